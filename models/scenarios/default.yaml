@@ -1,0 +1,54 @@
+# The default blind-retrieval scenario. A scenario file overrides only what
+# it names; see tbas_drake/scenario.py for every key.
+tool: T
+seed: 0
+time_limit_s: 120.0
+plant:
+  time_step: 0.001
+  contact_model: point
+  discrete_contact_approximation: sap
+  penetration_allowance: 0.001
+  stiction_tolerance: 0.001
+camera:
+  name: overhead
+  width: 128
+  height: 128
+  fps: 10.0
+  focal: !FovDegrees {y: 44.0}
+  renderer_class: RenderEngineVtk
+  clipping_near: 0.5
+  clipping_far: 5.0
+  z_near: 0.5
+  z_far: 5.0
+  rgb: true
+  depth: false
+  background: {rgba: [0.0, 0.0, 0.0, 1.0]}
+  X_PB:
+    translation: [0.0, 0.35, 2.0]
+    rotation: !Rpy {deg: [180.0, 0.0, 0.0]}
+wrist_sensor:
+  force_sigma_N: 0.05
+  torque_sigma_Nm: 0.005
+  bias: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+  rate_hz: 1000.0
+camera_noise:
+  pixel_sigma: 0.0
+  drop_probability: 0.0
+target:
+  present: true
+  position_W: [0.05, 0.78]
+  mass_kg: 0.2
+  friction: 0.3
+blinder:
+  x_range: [-0.35, 0.35]
+  y_range: [0.55, 0.95]
+distractor:
+  present: true
+  center_W: [-0.50, 0.30]
+  radius_m: 0.10
+  period_s: 3.0
+  in_step_until_s: 0.0
+swing:
+  duration_s: 5.0
+  rest_s: 0.5
+table_friction: 0.3

@@ -1,0 +1,179 @@
+"""The robot's own model of its bare arm: planar kinematics and dynamics.
+
+This is what the robot knows about itself (its link lengths, link inertias
+and joint damping), the same numbers as models/arm.sdf; a test checks them
+against the plant. TBAS modules use this model, never the plant.
+
+Frames: W is the world (z up, base at the origin). All joints turn about z in
+the working plane z = WORKING_PLANE_Z. θ_i = q_1 + ... + q_i is the absolute
+angle of link i. G is the grip frame at the tip of link 3, x along link 3.
+A planar pose is (x, y, φ); a planar wrench is (f_x, f_y, τ_z).
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+WORKING_PLANE_Z = 0.03
+NUM_JOINTS = 3
+
+
+@dataclass(frozen=True)
+class PlanarBody:
+    """A rigid body riding on a link: mass, centre of mass in the link frame
+    (x along the link, from the link's joint), and inertia about z at the
+    centre of mass."""
+
+    mass_kg: float
+    com_L: tuple[float, float]
+    izz_com_kgm2: float
+
+
+@dataclass(frozen=True)
+class ArmParameters:
+    link_lengths_m: tuple[float, float, float] = (0.30, 0.25, 0.10)
+    links: tuple[PlanarBody, PlanarBody, PlanarBody] = (
+        PlanarBody(1.2, (0.15, 0.0), 0.00913),
+        PlanarBody(0.8, (0.125, 0.0), 0.00423),
+        PlanarBody(0.3, (0.05, 0.0), 0.00026),
+    )
+    damping_Nms: tuple[float, float, float] = (0.05, 0.05, 0.05)
+    position_lower_rad: tuple[float, float, float] = (-0.3, -2.6, -2.6)
+    position_upper_rad: tuple[float, float, float] = (3.4416, 2.6, 2.6)
+    velocity_limit_rad_s: tuple[float, float, float] = (3.0, 4.0, 5.0)
+    effort_limit_Nm: tuple[float, float, float] = (40.0, 25.0, 12.0)
+    # Outline half-widths of the link boxes (for the body schema).
+    link_half_widths_m: tuple[float, float, float] = (0.02, 0.0175, 0.015)
+
+    @property
+    def reach_m(self) -> float:
+        return float(sum(self.link_lengths_m))
+
+
+def _cross2(a: np.ndarray, b: np.ndarray) -> float:
+    return float(a[0] * b[1] - a[1] * b[0])
+
+
+def _rot90(r: np.ndarray) -> np.ndarray:
+    """ẑ × r for a planar vector r."""
+    return np.array([-r[1], r[0]])
+
+
+def _unit(theta: float) -> np.ndarray:
+    return np.array([np.cos(theta), np.sin(theta)])
+
+
+@dataclass
+class ArmModel:
+    """Kinematics and inverse dynamics of the planar arm, optionally carrying
+    a payload (an assimilated tool) rigidly attached at G."""
+
+    parameters: ArmParameters = field(default_factory=ArmParameters)
+
+    def joint_positions_W(self, q: np.ndarray) -> np.ndarray:
+        """(4, 2): the three joints and G, in the working plane."""
+        L = self.parameters.link_lengths_m
+        theta = np.cumsum(q)
+        points = [np.zeros(2)]
+        for i in range(NUM_JOINTS):
+            points.append(points[-1] + L[i] * _unit(theta[i]))
+        return np.array(points)
+
+    def link_poses_W(self, q: np.ndarray) -> list[tuple[np.ndarray, float]]:
+        """(origin xy, angle) of each link frame."""
+        joints = self.joint_positions_W(q)
+        theta = np.cumsum(q)
+        return [(joints[i], float(theta[i])) for i in range(NUM_JOINTS)]
+
+    def hand_pose(self, q: np.ndarray) -> np.ndarray:
+        """X_WG as (x, y, φ)."""
+        p = self.joint_positions_W(q)[-1]
+        return np.array([p[0], p[1], float(np.sum(q))])
+
+    def hand_jacobian(self, q: np.ndarray) -> np.ndarray:
+        """(3, 3) planar Jacobian: (ẋ, ẏ, φ̇) of G = J(q) v."""
+        joints = self.joint_positions_W(q)
+        p_G = joints[-1]
+        J = np.zeros((3, NUM_JOINTS))
+        for j in range(NUM_JOINTS):
+            J[:2, j] = _rot90(p_G - joints[j])
+            J[2, j] = 1.0
+        return J
+
+    def hand_velocity(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        return self.hand_jacobian(q) @ v
+
+    def hand_acceleration(self, q: np.ndarray, v: np.ndarray,
+                          vdot: np.ndarray) -> np.ndarray:
+        """(ẍ, ÿ, φ̈) of G from joint accelerations."""
+        L = self.parameters.link_lengths_m
+        theta = np.cumsum(q)
+        omega = np.cumsum(v)
+        alpha = np.cumsum(vdot)
+        a = np.zeros(2)
+        for i in range(NUM_JOINTS):
+            r = L[i] * _unit(theta[i])
+            a = a + alpha[i] * _rot90(r) - omega[i] ** 2 * r
+        return np.array([a[0], a[1], alpha[-1]])
+
+    def inverse_dynamics(self, q: np.ndarray, v: np.ndarray,
+                         vdot: np.ndarray,
+                         payload: PlanarBody | None = None) -> np.ndarray:
+        """Joint torques for the accelerations `vdot` (recursive
+        Newton–Euler in the plane; gravity acts along the joint axes and so
+        needs no torque). `payload`'s com_L is its centre of mass in G."""
+        params = self.parameters
+        L = params.link_lengths_m
+        theta = np.cumsum(q)
+        omega = np.cumsum(v)
+        alpha = np.cumsum(vdot)
+        bodies = [[b] for b in params.links]
+        if payload is not None:
+            c = np.asarray(payload.com_L, dtype=float)
+            bodies[-1].append(PlanarBody(
+                payload.mass_kg, (L[-1] + c[0], c[1]), payload.izz_com_kgm2))
+        # Forward pass: acceleration of each joint origin.
+        a_joint = [np.zeros(2)]
+        for i in range(NUM_JOINTS - 1):
+            r = L[i] * _unit(theta[i])
+            a_joint.append(a_joint[-1] + alpha[i] * _rot90(r)
+                           - omega[i] ** 2 * r)
+        # Backward pass: force f on link i from link i-1 at joint i, and the
+        # moment about joint i.
+        tau = np.zeros(NUM_JOINTS)
+        f_child = np.zeros(2)
+        n_child = 0.0
+        for i in reversed(range(NUM_JOINTS)):
+            c_i, s_i = np.cos(theta[i]), np.sin(theta[i])
+            R = np.array([[c_i, -s_i], [s_i, c_i]])
+            f = f_child.copy()
+            n = n_child + _cross2(L[i] * _unit(theta[i]), f_child)
+            for body in bodies[i]:
+                r = R @ np.asarray(body.com_L)
+                a_com = a_joint[i] + alpha[i] * _rot90(r) - omega[i] ** 2 * r
+                f = f + body.mass_kg * a_com
+                n += body.izz_com_kgm2 * alpha[i]
+                n += _cross2(r, body.mass_kg * a_com)
+            tau[i] = n + params.damping_Nms[i] * v[i]
+            f_child, n_child = f, n
+        return tau
+
+    def mass_matrix(self, q: np.ndarray,
+                    payload: PlanarBody | None = None) -> np.ndarray:
+        zero = np.zeros(NUM_JOINTS)
+        bias = self.inverse_dynamics(q, zero, zero, payload)
+        return np.column_stack([
+            self.inverse_dynamics(q, zero, e, payload) - bias
+            for e in np.eye(NUM_JOINTS)
+        ])
+
+    def link_outlines_W(self, q: np.ndarray) -> list[np.ndarray]:
+        """Each link's rectangle outline (4, 2) in W, counter-clockwise."""
+        outlines = []
+        L = self.parameters.link_lengths_m
+        for i, (origin, angle) in enumerate(self.link_poses_W(q)):
+            w = self.parameters.link_half_widths_m[i]
+            local = np.array([[0, -w], [L[i], -w], [L[i], w], [0, w]])
+            c, s = np.cos(angle), np.sin(angle)
+            outlines.append(local @ np.array([[c, s], [-s, c]]) + origin)
+        return outlines

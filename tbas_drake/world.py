@@ -1,0 +1,337 @@
+"""The world: the plant (arm, tool, table, target, blinder, distractor), the
+robot's sensors (encoders, wrist force/torque, tactile skin, camera) and the
+distractor's own drive.
+
+Sensor models turn plant state into what a real sensor reports; they live
+here, apart from the TBAS modules, which see only their output ports.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.geometry import (
+    AddContactMaterial,
+    CollisionFilterDeclaration,
+    Cylinder,
+    Sphere,
+    ProximityProperties,
+    MakeRenderEngineVtk,
+    RenderEngineVtkParams,
+)
+from pydrake.math import RigidTransform
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import (
+    AddMultibodyPlant,
+    ContactResults,
+    CoulombFriction,
+    MultibodyPlant,
+)
+from pydrake.multibody.math import SpatialForce
+from pydrake.multibody.tree import RigidBody, SpatialInertia
+from pydrake.systems.controllers import PidController
+
+from pydrake.common.value import AbstractValue, Value
+from pydrake.systems.framework import (
+    BasicVector,
+    DiagramBuilder,
+    InputPort,
+    LeafSystem,
+    OutputPort,
+)
+from pydrake.systems.primitives import (
+    Adder,
+    ConstantVectorSource,
+    Gain,
+    RandomSource,
+    TrajectorySource,
+)
+from pydrake.common import RandomDistribution
+from pydrake.systems.sensors import RgbdSensor
+from pydrake.trajectories import PiecewisePolynomial
+
+from tbas_drake.arm_model import NUM_JOINTS, WORKING_PLANE_Z
+from tbas_drake.camera_model import CameraModel
+from tbas_drake.messages import TactileContacts
+from tbas_drake.scenario import MODELS_DIR, Scenario
+from tbas_drake.tools import AddTool, ToolSpec
+
+ARM_LINK_NAMES = ("link1", "link2", "link3")
+TARGET_RADIUS_M = 0.03
+TARGET_HEIGHT_M = 0.04
+TARGET_FOOT_RADIUS_M = 0.004
+
+
+@dataclass
+class World:
+    """Handles to what AddTbasWorld added. Ground-truth handles (plant,
+    bodies) are for the EpisodeMonitor and tests only."""
+
+    plant: MultibodyPlant
+    scene_graph: object
+    arm: object  # ModelInstanceIndex
+    tool: ToolSpec | None
+    tool_body: RigidBody | None
+    target_body: RigidBody | None
+    distractor: object | None
+    camera_model: CameraModel
+    # What the robot senses and commands:
+    arm_state: OutputPort  # encoders [q, v]
+    arm_actuation: InputPort  # joint torques
+    wrist_wrench: OutputPort  # noisy [τ, f] in G
+    wrist_wrench_noise_free: OutputPort
+    tactile_contacts: OutputPort
+    color_image: OutputPort
+
+
+class WristWrenchSensor(LeafSystem):
+    """The wrist force/torque sensor's ideal reading: the reaction wrench of
+    the weld between the hand and the tool, F_CJc_Jc (on the tool, at G,
+    expressed in G), as [τx, τy, τz, fx, fy, fz]. Zero with no tool.
+
+    .. pydrake_system::
+
+        name: WristWrenchSensor
+        input_ports:
+        - reaction_forces
+        output_ports:
+        - wrench
+    """
+
+    def __init__(self, weld_index: int | None):
+        super().__init__()
+        self._weld_index = weld_index
+        self.DeclareAbstractInputPort(
+            "reaction_forces", Value[list[SpatialForce]]([]))
+        self.DeclareVectorOutputPort("wrench", 6, self._calc_wrench)
+
+    def _calc_wrench(self, context, output: BasicVector):
+        if self._weld_index is None:
+            output.SetZero()
+            return
+        forces = self.get_input_port().Eval(context)
+        output.SetFromVector(forces[self._weld_index].get_coeffs())
+
+
+class TactileSkin(LeafSystem):
+    """The tactile skin on the arm's links: the contacts the links feel, with
+    point and normal force (from the plant's contact results, as a real skin
+    reports pressure where it is touched).
+
+    .. pydrake_system::
+
+        name: TactileSkin
+        input_ports:
+        - contact_results
+        output_ports:
+        - tactile_contacts
+    """
+
+    def __init__(self, plant: MultibodyPlant, link_bodies: list[RigidBody]):
+        super().__init__()
+        self._link_of_body = {
+            body.index(): i for i, body in enumerate(link_bodies)}
+        self.DeclareAbstractInputPort(
+            "contact_results", AbstractValue.Make(ContactResults()))
+        self.DeclareAbstractOutputPort(
+            "tactile_contacts", lambda: AbstractValue.Make(TactileContacts()),
+            self._calc_contacts)
+        self._plant = plant
+
+    def _calc_contacts(self, context, output):
+        results = self.get_input_port().Eval(context)
+        touched = TactileContacts(time_s=context.get_time())
+        for k in range(results.num_point_pair_contacts()):
+            info = results.point_pair_contact_info(k)
+            for body_index in (info.bodyA_index(), info.bodyB_index()):
+                link = self._link_of_body.get(body_index)
+                if link is None:
+                    continue
+                touched.link_indices.append(link)
+                touched.points_W.append(np.array(info.contact_point()[:2]))
+                normal = info.point_pair().nhat_BA_W
+                touched.normal_forces_N.append(
+                    float(abs(np.dot(info.contact_force(), normal))))
+        output.set_value(touched)
+
+
+def _add_wrist_sensor(builder: DiagramBuilder, plant: MultibodyPlant,
+                      weld_index: int | None, scenario: Scenario):
+    """The ideal wrench plus seeded white noise and a constant bias."""
+    config = scenario.wrist_sensor
+    ideal = builder.AddNamedSystem(
+        "wrist_wrench_sensor", WristWrenchSensor(weld_index))
+    builder.Connect(plant.get_reaction_forces_output_port(),
+                    ideal.get_input_port())
+    noise = builder.AddNamedSystem("wrist_noise", RandomSource(
+        RandomDistribution.kGaussian, 6, 1.0 / config.rate_hz))
+    sigma = np.array([config.torque_sigma_Nm] * 3 + [config.force_sigma_N] * 3)
+    scale = builder.AddNamedSystem("wrist_noise_sigma", Gain(sigma))
+    bias = builder.AddNamedSystem(
+        "wrist_bias", ConstantVectorSource(np.asarray(config.bias, float)))
+    total = builder.AddNamedSystem("wrist_wrench", Adder(3, 6))
+    builder.Connect(noise.get_output_port(), scale.get_input_port())
+    builder.Connect(ideal.get_output_port(), total.get_input_port(0))
+    builder.Connect(scale.get_output_port(), total.get_input_port(1))
+    builder.Connect(bias.get_output_port(), total.get_input_port(2))
+    return ideal.get_output_port(), total.get_output_port()
+
+
+def distractor_trajectory(scenario: Scenario,
+                          hand_path=None) -> PiecewisePolynomial:
+    """The distractor's (x, y, yaw) against time: its circle, or first the
+    hand's own path (shifted) when the scenario asks for an in-step phase.
+    `hand_path(t) -> (x, y, φ)` gives the scripted hand motion."""
+    config = scenario.distractor
+    duration = scenario.time_limit_s + 1.0
+    times = np.arange(0.0, duration, 0.02)
+    omega = 2 * np.pi / config.period_s
+    center = np.asarray(config.center_W)
+    samples = np.vstack([
+        center[0] + config.radius_m * np.cos(omega * times),
+        center[1] + config.radius_m * np.sin(omega * times),
+        omega * times,
+    ])
+    if config.in_step_until_s > 0 and hand_path is not None:
+        offset = np.asarray(config.in_step_offset_W)
+        blend_s = 0.5
+        for k, t in enumerate(times):
+            if t > config.in_step_until_s + blend_s:
+                break
+            x, y, phi = hand_path(t)
+            in_step = np.array([x + offset[0], y + offset[1], phi])
+            w = np.clip((t - config.in_step_until_s) / blend_s, 0.0, 1.0)
+            samples[:, k] = (1 - w) * in_step + w * samples[:, k]
+    return PiecewisePolynomial.CubicShapePreserving(times, samples, True)
+
+
+def AddTbasWorld(builder: DiagramBuilder, scenario: Scenario,
+                 tool: ToolSpec | None, *, hand_path=None) -> World:
+    """Adds the plant, scene graph, sensors and distractor drive to
+    `builder`. `tool=None` leaves the hand empty."""
+    plant, scene_graph = AddMultibodyPlant(scenario.plant, builder)
+    parser = Parser(plant)
+    parser.package_map().Add("tbas_drake", str(MODELS_DIR))
+    (arm,) = parser.AddModelsFromUrl("package://tbas_drake/arm.sdf")
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base", arm),
+                     RigidTransform([0.0, 0.0, WORKING_PLANE_Z]))
+    parser.AddModelsFromUrl("package://tbas_drake/table.sdf")
+    table = plant.GetModelInstanceByName("table")
+    plant.WeldFrames(plant.world_frame(),
+                     plant.GetFrameByName("table_top", table),
+                     RigidTransform([0.0, 0.4, -0.025]))
+    parser.AddModelsFromUrl("package://tbas_drake/blinder.sdf")
+
+    friction = CoulombFriction(scenario.table_friction,
+                               scenario.table_friction)
+    link_bodies = [plant.GetBodyByName(n, arm) for n in ARM_LINK_NAMES]
+    tool_body, tool_weld = None, None
+    if tool is not None:
+        tool_body, tool_weld = AddTool(plant, tool,
+                            parent_frame=plant.GetFrameByName("grip", arm),
+                            friction=friction)
+    target_body = None
+    if scenario.target.present:
+        target_body = _add_target(plant, scenario)
+    distractor = None
+    if scenario.distractor.present:
+        (distractor,) = parser.AddModelsFromUrl(
+            "package://tbas_drake/distractor.sdf")
+    plant.Finalize()
+
+    if target_body is not None:
+        x, y = scenario.target.position_W
+        plant.SetDefaultFloatingBaseBodyPose(target_body, RigidTransform([x, y, 0.0]))
+
+    # The arm never collides with itself or its own tool.
+    arm_and_tool = link_bodies + ([tool_body] if tool_body else [])
+    geometries = plant.CollectRegisteredGeometries(arm_and_tool)
+    scene_graph.collision_filter_manager().Apply(
+        CollisionFilterDeclaration().ExcludeWithin(geometries))
+
+    weld_index = None if tool_weld is None else int(tool_weld.index())
+    wrench_ideal, wrench_noisy = _add_wrist_sensor(
+        builder, plant, weld_index, scenario)
+
+    skin = builder.AddNamedSystem("tactile_skin",
+                                  TactileSkin(plant, link_bodies))
+    builder.Connect(plant.get_contact_results_output_port(),
+                    skin.get_input_port())
+
+    if distractor is not None:
+        trajectory = distractor_trajectory(scenario, hand_path)
+        source = builder.AddNamedSystem(
+            "distractor_path", TrajectorySource(trajectory, 1))
+        pid = builder.AddNamedSystem("distractor_drive", PidController(
+            kp=np.full(3, 400.0), ki=np.zeros(3), kd=np.full(3, 40.0)))
+        builder.Connect(plant.get_state_output_port(distractor),
+                        pid.get_input_port_estimated_state())
+        builder.Connect(source.get_output_port(),
+                        pid.get_input_port_desired_state())
+        builder.Connect(pid.get_output_port_control(),
+                        plant.get_actuation_input_port(distractor))
+
+    camera_model, image_port = _add_camera(builder, scene_graph, scenario)
+    return World(
+        plant=plant, scene_graph=scene_graph, arm=arm, tool=tool,
+        tool_body=tool_body, target_body=target_body, distractor=distractor,
+        camera_model=camera_model,
+        arm_state=plant.get_state_output_port(arm),
+        arm_actuation=plant.get_actuation_input_port(arm),
+        wrist_wrench=wrench_noisy, wrist_wrench_noise_free=wrench_ideal,
+        tactile_contacts=skin.get_output_port(),
+        color_image=image_port)
+
+
+def _add_target(plant: MultibodyPlant, scenario: Scenario) -> RigidBody:
+    """The target: a cylinder (r 3 cm, h 4 cm) standing on the table, free to
+    slide, red so that the camera sees it when it is not hidden."""
+    config = scenario.target
+    inertia = SpatialInertia.SolidCylinderWithMass(
+        config.mass_kg, TARGET_RADIUS_M, TARGET_HEIGHT_M, [0.0, 0.0, 1.0])
+    inertia = inertia.Shift([0.0, 0.0, -TARGET_HEIGHT_M / 2])
+    instance = plant.AddModelInstance("target")
+    body = plant.AddRigidBody("target", instance, inertia)
+    proximity = ProximityProperties()
+    AddContactMaterial(friction=CoulombFriction(
+        config.friction, config.friction), properties=proximity)
+    # The wall that tools touch stands just clear of the table; four small
+    # feet carry the target, because point contact of a flat face on a flat
+    # face is one arbitrary point and makes the target spin.
+    wall_height = TARGET_HEIGHT_M - TARGET_FOOT_RADIUS_M
+    plant.RegisterCollisionGeometry(
+        body, RigidTransform([0.0, 0.0, TARGET_HEIGHT_M - wall_height / 2]),
+        Cylinder(TARGET_RADIUS_M, wall_height), "target", proximity)
+    for k in range(4):
+        angle = np.pi / 4 + k * np.pi / 2
+        p_BFoot = [0.7 * TARGET_RADIUS_M * np.cos(angle),
+                   0.7 * TARGET_RADIUS_M * np.sin(angle),
+                   TARGET_FOOT_RADIUS_M]
+        plant.RegisterCollisionGeometry(
+            body, RigidTransform(p_BFoot), Sphere(TARGET_FOOT_RADIUS_M),
+            f"target_foot{k}", proximity)
+    plant.RegisterVisualGeometry(
+        body, RigidTransform([0.0, 0.0, TARGET_HEIGHT_M / 2]),
+        Cylinder(TARGET_RADIUS_M, TARGET_HEIGHT_M), "target_visual",
+        np.array([0.9, 0.1, 0.1, 1.0]))
+    return body
+
+
+def _add_camera(builder: DiagramBuilder, scene_graph, scenario: Scenario):
+    config = scenario.camera
+    renderer = config.renderer_name
+    if not scene_graph.HasRenderer(renderer):
+        scene_graph.AddRenderer(
+            renderer, MakeRenderEngineVtk(RenderEngineVtkParams(
+                default_clear_color=[0.0, 0.0, 0.0])))
+    color_camera, depth_camera = config.MakeCameras()
+    X_PB = config.X_PB.GetDeterministicValue()
+    sensor = builder.AddNamedSystem("camera", RgbdSensor(
+        parent_id=scene_graph.world_frame_id(), X_PB=X_PB,
+        color_camera=color_camera, depth_camera=depth_camera))
+    builder.Connect(scene_graph.get_query_output_port(),
+                    sensor.query_object_input_port())
+    return CameraModel.from_config(config), sensor.color_image_output_port()
+
+
+__all__ = ["AddTbasWorld", "World", "WORKING_PLANE_Z", "NUM_JOINTS",
+           "ARM_LINK_NAMES", "distractor_trajectory"]
