@@ -1,0 +1,94 @@
+"""ArmController: computed-torque control of the arm from the robot's own
+model, extended with the tool once the body schema holds its inertia."""
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from tbas_drake.arm_model import NUM_JOINTS, ArmModel, PlanarBody
+from tbas_drake.messages import DESIRED_STATE_SIZE, BodySchema
+
+
+def payload_from_schema(schema: BodySchema) -> PlanarBody | None:
+    """The tool as a payload at G, if the body schema has assimilated its
+    inertia."""
+    inertia = schema.inertia
+    if not schema.assimilated or inertia is None or not inertia.valid:
+        return None
+    return PlanarBody(float(inertia.mass_kg),
+                      (float(inertia.com_G[0]), float(inertia.com_G[1])),
+                      float(inertia.izz_com_kgm2))
+
+
+class ArmController(LeafSystem):
+    """τ = ID(q, v, v̇_d + Kp e + Kd ė) + Kp_joint e + Kd_joint ė, with
+    e = q_d − q: computed torque from the robot's model, which is the bare
+    arm until `body_schema` carries the tool's inertia and then the arm with
+    the tool at G (the body-schema extension of control), plus a joint-level
+    PD that keeps the arm stable while the model misses the tool. Torques are
+    clipped to the joint effort limits.
+
+    .. pydrake_system::
+
+        name: ArmController
+        input_ports:
+        - desired_state
+        - arm_state
+        - body_schema
+        output_ports:
+        - joint_torques
+    """
+
+    def __init__(self, arm_model: ArmModel | None = None, *,
+                 kp: float = 100.0, kd: float = 20.0,
+                 kp_joint=(60.0, 40.0, 15.0), kd_joint=(6.0, 4.0, 1.5),
+                 use_body_schema: bool = True):
+        super().__init__()
+        self._arm = arm_model or ArmModel()
+        self._kp, self._kd = kp, kd
+        self._kp_joint = np.asarray(kp_joint, dtype=float)
+        self._kd_joint = np.asarray(kd_joint, dtype=float)
+        self._use_body_schema = use_body_schema
+        self._limits = np.asarray(self._arm.parameters.effort_limit_Nm)
+        self._desired = self.DeclareVectorInputPort(
+            "desired_state", DESIRED_STATE_SIZE)
+        self._state = self.DeclareVectorInputPort(
+            "arm_state", 2 * NUM_JOINTS)
+        self._schema = self.DeclareAbstractInputPort(
+            "body_schema", AbstractValue.Make(BodySchema()))
+        self.DeclareVectorOutputPort(
+            "joint_torques", NUM_JOINTS, self._calc_torques)
+
+    def payload(self, context) -> PlanarBody | None:
+        """The tool model the controller is using in `context`."""
+        if not self._use_body_schema or not self._schema.HasValue(context):
+            return None
+        return payload_from_schema(self._schema.Eval(context))
+
+    def _calc_torques(self, context, output: BasicVector):
+        desired = self._desired.Eval(context)
+        x = self._state.Eval(context)
+        n = NUM_JOINTS
+        q, v = x[:n], x[n:]
+        q_d, v_d, vdot_d = desired[:n], desired[n:2 * n], desired[2 * n:]
+        e, edot = q_d - q, v_d - v
+        vdot = vdot_d + self._kp * e + self._kd * edot
+        tau = self._arm.inverse_dynamics(q, v, vdot, self.payload(context))
+        tau += self._kp_joint * e + self._kd_joint * edot
+        output.SetFromVector(np.clip(tau, -self._limits, self._limits))
+
+
+def AddArmController(builder, *, desired_state_port, arm_state_port,
+                     actuation_port, body_schema_port=None,
+                     arm_model: ArmModel | None = None,
+                     **gains) -> ArmController:
+    controller = builder.AddSystem(ArmController(arm_model, **gains))
+    controller.set_name("arm_controller")
+    builder.Connect(desired_state_port,
+                    controller.GetInputPort("desired_state"))
+    builder.Connect(arm_state_port, controller.GetInputPort("arm_state"))
+    if body_schema_port is not None:
+        builder.Connect(body_schema_port,
+                        controller.GetInputPort("body_schema"))
+    builder.Connect(controller.GetOutputPort("joint_torques"), actuation_port)
+    return controller

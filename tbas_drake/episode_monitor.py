@@ -1,0 +1,121 @@
+"""EpisodeMonitor: the experimenter's view of an episode. It alone reads
+ground truth (the plant's state, Drake's ContactResults, the tool file) and
+only to score the episode; nothing it computes flows back into the robot."""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.multibody.plant import ContactResults
+from pydrake.systems.framework import EventStatus, LeafSystem
+from pydrake.systems.sensors import ImageRgba8U
+
+from tbas_drake.messages import HAND_STATE_SIZE
+
+
+@dataclass
+class EpisodeLog:
+    """Samples of one simulation. It grows during the run; see the class
+    docstring for why it lives in abstract state and is appended in place."""
+
+    times_s: list[float] = field(default_factory=list)
+    plant_positions: list[np.ndarray] = field(default_factory=list)
+    hand_states: list[np.ndarray] = field(default_factory=list)
+    wrenches: list[np.ndarray] = field(default_factory=list)
+    frame_times_s: list[float] = field(default_factory=list)
+    frames: list[np.ndarray] = field(default_factory=list)
+    true_contacts: list[tuple[float, np.ndarray, float]] = field(
+        default_factory=list)
+    # Values of optional TBAS ports, by port name: list of (t, value).
+    tbas_values: dict[str, list] = field(default_factory=dict)
+
+    def __deepcopy__(self, memo):
+        # Context clones copy abstract state; a log is per-simulation, and a
+        # clone starts a fresh one.
+        return EpisodeLog()
+
+
+class EpisodeMonitor(LeafSystem):
+    """Records ground truth and the TBAS systems' outputs for the episode
+    record and figures.
+
+    Like Drake's VectorLogSink, the log is per-context storage that a
+    periodic publish event appends to in place; copying it on every update
+    (an unrestricted update) would cost O(n²) over an episode.
+
+    Optional inputs named in `tbas_ports` (abstract values) are sampled at
+    `rate_hz` when connected.
+
+    .. pydrake_system::
+
+        name: EpisodeMonitor
+        input_ports:
+        - plant_state
+        - contact_results
+        - color_image
+        - hand_state
+        - wrist_wrench
+        - (optional TBAS ports, e.g. contingency, body_schema, contact)
+        output_ports: []
+    """
+
+    def __init__(self, *, num_positions: int, rate_hz: float = 10.0,
+                 frame_rate_hz: float = 2.0, tool_body_index=None,
+                 tbas_ports: dict | None = None, end_time_s: float | None = None):
+        super().__init__()
+        self._tool_body_index = tool_body_index
+        self._plant_state = self.DeclareVectorInputPort(
+            "plant_state", num_positions)
+        self._contact_results = self.DeclareAbstractInputPort(
+            "contact_results", AbstractValue.Make(ContactResults()))
+        self._image = self.DeclareAbstractInputPort(
+            "color_image", AbstractValue.Make(ImageRgba8U()))
+        self._hand_state = self.DeclareVectorInputPort(
+            "hand_state", HAND_STATE_SIZE)
+        self._wrench = self.DeclareVectorInputPort("wrist_wrench", 6)
+        self._tbas_ports = {}
+        for name, model in (tbas_ports or {}).items():
+            self._tbas_ports[name] = self.DeclareAbstractInputPort(
+                name, AbstractValue.Make(model))
+        self._log_index = self.DeclareAbstractState(
+            AbstractValue.Make(EpisodeLog()))
+        self._frame_period_s = 1.0 / frame_rate_hz
+        self._end_time_s = end_time_s
+        self.DeclarePeriodicPublishEvent(
+            period_sec=1.0 / rate_hz, offset_sec=0.0, publish=self._sample)
+        self.DeclarePeriodicPublishEvent(
+            period_sec=self._frame_period_s, offset_sec=0.0,
+            publish=self._sample_frame)
+
+    def log(self, context) -> EpisodeLog:
+        return context.get_abstract_state(self._log_index).get_value()
+
+    def _sample(self, context):
+        log = self.log(context)
+        t = context.get_time()
+        log.times_s.append(t)
+        log.plant_positions.append(
+            np.array(self._plant_state.Eval(context)))
+        log.hand_states.append(np.array(self._hand_state.Eval(context)))
+        log.wrenches.append(np.array(self._wrench.Eval(context)))
+        results = self._contact_results.Eval(context)
+        for k in range(results.num_point_pair_contacts()):
+            info = results.point_pair_contact_info(k)
+            if self._tool_body_index in (info.bodyA_index(),
+                                         info.bodyB_index()):
+                log.true_contacts.append(
+                    (t, np.array(info.contact_point()),
+                     float(np.linalg.norm(info.contact_force()))))
+        for name, port in self._tbas_ports.items():
+            if port.HasValue(context):
+                log.tbas_values.setdefault(name, []).append(
+                    (t, port.Eval(context)))
+        if self._end_time_s is not None and t >= self._end_time_s:
+            return EventStatus.ReachedTermination(self, "episode time bound")
+        return EventStatus.Succeeded()
+
+    def _sample_frame(self, context):
+        log = self.log(context)
+        image = self._image.Eval(context)
+        log.frame_times_s.append(context.get_time())
+        log.frames.append(np.array(image.data[:, :, :3], copy=True))
