@@ -50,7 +50,8 @@ def build_tbas_diagram(scenario: Scenario, tool: ToolSpec | None = None, *,
     swing = make_swing(scenario)
     arm_model = ArmModel()
     world = AddTbasWorld(builder, scenario, tool,
-                         hand_path=swing.hand_path(arm_model))
+                         hand_path=swing.hand_path(arm_model),
+                         initial_arm_q=swing.home_q)
     end_time_s = min(swing.end_s + 0.5, scenario.time_limit_s)
 
     hand = AddHandKinematics(

@@ -10,12 +10,18 @@ import time
 
 import numpy as np
 from pydrake.common import RandomGenerator
-from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.analysis import (
+    ApplySimulatorConfig,
+    Simulator,
+    SimulatorStatus,
+)
 
 from tbas_drake.diagram import TbasDiagram, build_tbas_diagram
 from tbas_drake.episode_monitor import EpisodeLog
 from tbas_drake.scenario import Scenario
 from tbas_drake.tools import ToolSpec, load_tool
+
+_TERMINATED = SimulatorStatus.ReturnReason.kReachedTerminationCondition
 
 
 @dataclass
@@ -75,20 +81,20 @@ def make_record(scenario: Scenario, handles: TbasDiagram, log: EpisodeLog,
 
 def run_episode(scenario: Scenario, *, tool: ToolSpec | None = None,
                 empty_hand: bool = False, progress=None,
-                chunk_s: float = 0.5) -> EpisodeResult:
+                chunk_s: float = 0.5,
+                frame_rate_hz: float = 2.0) -> EpisodeResult:
     """Builds the diagram and simulates it to its time bound. A simulation
     that fails ends with outcome "error" and the failure's message."""
     if tool is None and not empty_hand:
         tool = load_tool(scenario.tool)
-    handles = build_tbas_diagram(scenario, tool, empty_hand=empty_hand)
+    handles = build_tbas_diagram(scenario, tool, empty_hand=empty_hand,
+                                 frame_rate_hz=frame_rate_hz)
     simulator = Simulator(handles.diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)
     context = simulator.get_mutable_context()
     handles.diagram.SetRandomContext(context, RandomGenerator(scenario.seed))
     plant = handles.world.plant
     plant_context = plant.GetMyMutableContextFromRoot(context)
-    plant.SetPositions(plant_context, handles.world.arm,
-                       np.asarray(handles.swing.home_q))
     wall_start = time.perf_counter()
     outcome, message = None, None
     end = handles.end_time_s
@@ -100,7 +106,7 @@ def run_episode(scenario: Scenario, *, tool: ToolSpec | None = None,
             if progress is not None:
                 progress(f"t = {context.get_time():5.2f} s  "
                          f"phase = {_phase_name(handles, context)}")
-            if status.reason() == status.ReturnReason.kReachedTerminationCondition:
+            if status.reason() == _TERMINATED:
                 break
         if not np.all(np.isfinite(plant.GetPositions(plant_context))):
             raise RuntimeError("the simulation diverged (non-finite state)")

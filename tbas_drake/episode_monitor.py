@@ -61,7 +61,8 @@ class EpisodeMonitor(LeafSystem):
 
     def __init__(self, *, num_positions: int, rate_hz: float = 10.0,
                  frame_rate_hz: float = 2.0, tool_body_index=None,
-                 tbas_ports: dict | None = None, end_time_s: float | None = None):
+                 tbas_ports: dict | None = None,
+                 end_time_s: float | None = None):
         super().__init__()
         self._tool_body_index = tool_body_index
         self._plant_state = self.DeclareVectorInputPort(
@@ -79,13 +80,13 @@ class EpisodeMonitor(LeafSystem):
                 name, AbstractValue.Make(model))
         self._log_index = self.DeclareAbstractState(
             AbstractValue.Make(EpisodeLog()))
-        self._frame_period_s = 1.0 / frame_rate_hz
         self._end_time_s = end_time_s
         self.DeclarePeriodicPublishEvent(
             period_sec=1.0 / rate_hz, offset_sec=0.0, publish=self._sample)
-        self.DeclarePeriodicPublishEvent(
-            period_sec=self._frame_period_s, offset_sec=0.0,
-            publish=self._sample_frame)
+        if frame_rate_hz > 0:
+            self.DeclarePeriodicPublishEvent(
+                period_sec=1.0 / frame_rate_hz, offset_sec=0.0,
+                publish=self._sample_frame)
 
     def log(self, context) -> EpisodeLog:
         return context.get_abstract_state(self._log_index).get_value()

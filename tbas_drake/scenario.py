@@ -51,6 +51,17 @@ class DistractorConfig:
 
 
 @dc.dataclass
+class PostConfig:
+    """A fixed post (a welded cylinder standing on the table) to poke, for
+    measuring contact sensing apart from the target. Absent by default."""
+
+    present: bool = False
+    position_W: list[float] = dc.field(default_factory=lambda: [0.0, 0.6])
+    radius_m: float = 0.015
+    height_m: float = 0.08
+
+
+@dc.dataclass
 class WristSensorConfig:
     force_sigma_N: float = 0.05
     torque_sigma_Nm: float = 0.005
@@ -89,6 +100,7 @@ class Scenario:
     target: TargetConfig = dc.field(default_factory=TargetConfig)
     blinder: BlinderConfig = dc.field(default_factory=BlinderConfig)
     distractor: DistractorConfig = dc.field(default_factory=DistractorConfig)
+    post: PostConfig = dc.field(default_factory=PostConfig)
     swing: SwingConfig = dc.field(default_factory=SwingConfig)
     table_friction: float = 0.3
 

@@ -17,7 +17,6 @@ from pydrake.geometry import AddContactMaterial, Convex, ProximityProperties
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
 from pydrake.multibody.tree import (
-    RigidBody,
     RotationalInertia,
     SpatialInertia,
 )
@@ -50,9 +49,9 @@ class MassProperties:
 
     def to_spatial_inertia(self) -> SpatialInertia:
         """The spatial inertia about Go, expressed in G."""
-        I = self.inertia_about_com_G
+        J = self.inertia_about_com_G
         rotational = RotationalInertia(
-            I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]
+            J[0, 0], J[1, 1], J[2, 2], J[0, 1], J[0, 2], J[1, 2]
         )
         return SpatialInertia.MakeFromCentralInertia(
             self.mass_kg, self.com_G, rotational

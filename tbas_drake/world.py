@@ -9,16 +9,19 @@ here, apart from the TBAS modules, which see only their output ports.
 from dataclasses import dataclass
 
 import numpy as np
+from pydrake.common import RandomDistribution
+from pydrake.common.value import AbstractValue, Value
 from pydrake.geometry import (
     AddContactMaterial,
     CollisionFilterDeclaration,
     Cylinder,
-    Sphere,
-    ProximityProperties,
     MakeRenderEngineVtk,
+    ProximityProperties,
     RenderEngineVtkParams,
+    Sphere,
 )
 from pydrake.math import RigidTransform
+from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import (
     AddMultibodyPlant,
@@ -26,11 +29,8 @@ from pydrake.multibody.plant import (
     CoulombFriction,
     MultibodyPlant,
 )
-from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.tree import RigidBody, SpatialInertia
 from pydrake.systems.controllers import PidController
-
-from pydrake.common.value import AbstractValue, Value
 from pydrake.systems.framework import (
     BasicVector,
     DiagramBuilder,
@@ -45,7 +45,6 @@ from pydrake.systems.primitives import (
     RandomSource,
     TrajectorySource,
 )
-from pydrake.common import RandomDistribution
 from pydrake.systems.sensors import RgbdSensor
 from pydrake.trajectories import PiecewisePolynomial
 
@@ -81,6 +80,7 @@ class World:
     wrist_wrench_noise_free: OutputPort
     tactile_contacts: OutputPort
     color_image: OutputPort
+    post_body: RigidBody | None = None  # scenario.post, ground truth
 
 
 class WristWrenchSensor(LeafSystem):
@@ -205,9 +205,11 @@ def distractor_trajectory(scenario: Scenario,
 
 
 def AddTbasWorld(builder: DiagramBuilder, scenario: Scenario,
-                 tool: ToolSpec | None, *, hand_path=None) -> World:
+                 tool: ToolSpec | None, *, hand_path=None,
+                 initial_arm_q=None) -> World:
     """Adds the plant, scene graph, sensors and distractor drive to
-    `builder`. `tool=None` leaves the hand empty."""
+    `builder`. `tool=None` leaves the hand empty. The plant's default state
+    has the arm at `initial_arm_q` and the distractor at its path's start."""
     plant, scene_graph = AddMultibodyPlant(scenario.plant, builder)
     parser = Parser(plant)
     parser.package_map().Add("tbas_drake", str(MODELS_DIR))
@@ -232,6 +234,9 @@ def AddTbasWorld(builder: DiagramBuilder, scenario: Scenario,
     target_body = None
     if scenario.target.present:
         target_body = _add_target(plant, scenario)
+    post_body = None
+    if scenario.post.present:
+        post_body = _add_post(plant, scenario)
     distractor = None
     if scenario.distractor.present:
         (distractor,) = parser.AddModelsFromUrl(
@@ -240,7 +245,8 @@ def AddTbasWorld(builder: DiagramBuilder, scenario: Scenario,
 
     if target_body is not None:
         x, y = scenario.target.position_W
-        plant.SetDefaultFloatingBaseBodyPose(target_body, RigidTransform([x, y, 0.0]))
+        plant.SetDefaultFloatingBaseBodyPose(
+            target_body, RigidTransform([x, y, 0.0]))
 
     # The arm never collides with itself or its own tool.
     arm_and_tool = link_bodies + ([tool_body] if tool_body else [])
@@ -257,8 +263,11 @@ def AddTbasWorld(builder: DiagramBuilder, scenario: Scenario,
     builder.Connect(plant.get_contact_results_output_port(),
                     skin.get_input_port())
 
+    if initial_arm_q is not None:
+        plant.SetDefaultPositions(arm, np.asarray(initial_arm_q, float))
     if distractor is not None:
         trajectory = distractor_trajectory(scenario, hand_path)
+        plant.SetDefaultPositions(distractor, trajectory.value(0.0)[:, 0])
         source = builder.AddNamedSystem(
             "distractor_path", TrajectorySource(trajectory, 1))
         pid = builder.AddNamedSystem("distractor_drive", PidController(
@@ -279,7 +288,7 @@ def AddTbasWorld(builder: DiagramBuilder, scenario: Scenario,
         arm_actuation=plant.get_actuation_input_port(arm),
         wrist_wrench=wrench_noisy, wrist_wrench_noise_free=wrench_ideal,
         tactile_contacts=skin.get_output_port(),
-        color_image=image_port)
+        color_image=image_port, post_body=post_body)
 
 
 def _add_target(plant: MultibodyPlant, scenario: Scenario) -> RigidBody:
@@ -313,6 +322,29 @@ def _add_target(plant: MultibodyPlant, scenario: Scenario) -> RigidBody:
         body, RigidTransform([0.0, 0.0, TARGET_HEIGHT_M / 2]),
         Cylinder(TARGET_RADIUS_M, TARGET_HEIGHT_M), "target_visual",
         np.array([0.9, 0.1, 0.1, 1.0]))
+    return body
+
+
+def _add_post(plant: MultibodyPlant, scenario: Scenario) -> RigidBody:
+    """A fixed post: a grey cylinder welded to the world, standing on the
+    table, tall enough to meet the tool in the working plane."""
+    config = scenario.post
+    instance = plant.AddModelInstance("post")
+    body = plant.AddRigidBody(
+        "post", instance, SpatialInertia.SolidCylinderWithMass(
+            1.0, config.radius_m, config.height_m, [0.0, 0.0, 1.0]))
+    x, y = config.position_W
+    plant.WeldFrames(plant.world_frame(), body.body_frame(),
+                     RigidTransform([x, y, config.height_m / 2]))
+    proximity = ProximityProperties()
+    AddContactMaterial(friction=CoulombFriction(
+        scenario.table_friction, scenario.table_friction),
+        properties=proximity)
+    shape = Cylinder(config.radius_m, config.height_m)
+    plant.RegisterCollisionGeometry(body, RigidTransform(), shape, "post",
+                                    proximity)
+    plant.RegisterVisualGeometry(body, RigidTransform(), shape,
+                                 "post_visual", np.array([0.5, 0.5, 0.5, 1.0]))
     return body
 
 

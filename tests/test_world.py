@@ -1,0 +1,137 @@
+"""The world: plant, wrist sensor and camera, against Drake's own answers."""
+
+import numpy as np
+from pydrake.common import RandomGenerator
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+import pytest
+
+from tbas_drake.scenario import load_scenario
+from tbas_drake.swing import HOME_Q
+from tbas_drake.tools import builtin_tool_names, load_tool
+from tbas_drake.world import AddTbasWorld
+
+GRAVITY = 9.81
+
+
+def _held_still(scenario, tool, *, seconds=0.3):
+    """The arm held at home by a stiff joint PD (a plain Drake controller,
+    not ours), simulated for `seconds`."""
+    from pydrake.systems.controllers import PidController
+    builder = DiagramBuilder()
+    world = AddTbasWorld(builder, scenario, tool, initial_arm_q=HOME_Q)
+    pid = builder.AddSystem(PidController(
+        kp=np.full(3, 400.0), ki=np.zeros(3), kd=np.full(3, 40.0)))
+    desired = builder.AddSystem(ConstantVectorSource(
+        np.concatenate([HOME_Q, np.zeros(3)])))
+    builder.Connect(world.arm_state, pid.get_input_port_estimated_state())
+    builder.Connect(desired.get_output_port(),
+                    pid.get_input_port_desired_state())
+    builder.Connect(pid.get_output_port_control(), world.arm_actuation)
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    diagram.SetRandomContext(context, RandomGenerator(scenario.seed))
+    simulator.AdvanceTo(seconds)
+    return world, diagram, context
+
+
+def _eval(port, root_context):
+    return port.Eval(port.get_system().GetMyContextFromRoot(root_context))
+
+
+@pytest.mark.parametrize("tool_name", builtin_tool_names() + ["hook"])
+def test_plant_builds_and_wrist_reads_gravity_wrench(tool_name, hook_file):
+    scenario = load_scenario()
+    scenario.wrist_sensor.force_sigma_N = 0.0
+    scenario.wrist_sensor.torque_sigma_Nm = 0.0
+    tool = load_tool(str(hook_file) if tool_name == "hook" else tool_name)
+    world, _, context = _held_still(scenario, tool)
+    assert world.tool_body is not None
+    truth = tool.mass_properties()
+    # At rest the hand holds the tool up: f = m g ẑ, τ = p_GoGcm × f (G's z
+    # is W's z, the arm turns about z).
+    f = np.array([0.0, 0.0, truth.mass_kg * GRAVITY])
+    expected = np.concatenate([np.cross(truth.com_G, f), f])
+    wrench = _eval(world.wrist_wrench, context)
+    np.testing.assert_allclose(wrench, expected, atol=1e-6)
+
+
+def test_wrist_noise_is_seeded_white_and_of_stated_size():
+    scenario = load_scenario()
+    tool = load_tool("I")
+    world, diagram, context = _held_still(scenario, tool, seconds=0.01)
+    simulator = Simulator(diagram, context)
+    readings = []
+    for k in range(400):
+        simulator.AdvanceTo(0.01 + 1e-3 * (k + 1))
+        readings.append(_eval(world.wrist_wrench, context)
+                        - _eval(world.wrist_wrench_noise_free, context))
+    noise = np.array(readings)
+    np.testing.assert_allclose(noise[:, 3:].std(0), 0.05, rtol=0.2)
+    np.testing.assert_allclose(noise[:, :3].std(0), 0.005, rtol=0.2)
+    lag1 = np.corrcoef(noise[:-1, 3], noise[1:, 3])[0, 1]
+    assert abs(lag1) < 0.2  # white, not held for many samples
+    # Same seed, same noise.
+    first = _held_still(scenario, tool, seconds=0.05)
+    second = _held_still(scenario, tool, seconds=0.05)
+    np.testing.assert_array_equal(_eval(first[0].wrist_wrench, first[2]),
+                                  _eval(second[0].wrist_wrench, second[2]))
+
+
+def test_wrist_bias_is_added():
+    scenario = load_scenario()
+    scenario.wrist_sensor.force_sigma_N = 0.0
+    scenario.wrist_sensor.torque_sigma_Nm = 0.0
+    scenario.wrist_sensor.bias = [0.01, -0.02, 0.03, 0.5, -0.4, 0.3]
+    world, _, context = _held_still(scenario, load_tool("T"))
+    difference = (_eval(world.wrist_wrench, context)
+                  - _eval(world.wrist_wrench_noise_free, context))
+    np.testing.assert_allclose(difference, scenario.wrist_sensor.bias,
+                               atol=1e-12)
+
+
+def _pixels_of(image, rgb, tolerance=40):
+    diff = np.abs(image[:, :, :3].astype(int) - np.asarray(rgb) * 255)
+    return np.all(diff < tolerance, axis=2)
+
+
+def test_camera_shows_arm_tool_distractor_and_hides_the_target():
+    scenario = load_scenario()  # target at (0.05, 0.78), under the blinder
+    tool = load_tool("T")
+    world, _, context = _held_still(scenario, tool, seconds=0.2)
+    image = np.array(_eval(world.color_image, context).data)
+    assert image.shape == (128, 128, 4)
+    assert _pixels_of(image, tool.color).sum() >= 10
+    assert _pixels_of(image, (0.55, 0.55, 0.6)).sum() >= 20  # arm links
+    assert _pixels_of(image, (0.15, 0.45, 0.95)).sum() >= 4  # distractor
+    assert _pixels_of(image, (0.9, 0.1, 0.1)).sum() == 0  # hidden target
+    # The tool appears where the plant has it: its colour's centroid is
+    # within two pixels of the projected true centroid of its outline.
+    plant = world.plant
+    X_WG = plant.EvalBodyPoseInWorld(plant.GetMyContextFromRoot(context),
+                                     world.tool_body)
+    centroid_G = np.array(tool.shape_G.centroid.coords[0] + (0.0,))
+    centroid_W = X_WG.multiply(centroid_G)
+    expected_uv = world.camera_model.plane_to_pixel(centroid_W[:2],
+                                                    centroid_W[2])[0]
+    rows, cols = np.nonzero(_pixels_of(image, tool.color))
+    seen_uv = np.array([cols.mean() + 0.5, rows.mean() + 0.5])
+    assert np.linalg.norm(seen_uv - expected_uv) < 2.0
+
+
+def test_camera_shows_a_target_that_is_not_hidden():
+    scenario = load_scenario()
+    scenario.target.position_W = [-0.45, 0.45]
+    world, _, context = _held_still(scenario, load_tool("I"), seconds=0.1)
+    image = np.array(_eval(world.color_image, context).data)
+    assert _pixels_of(image, (0.9, 0.1, 0.1)).sum() >= 10
+
+
+def test_empty_hand_world_has_no_tool_and_zero_wrench():
+    scenario = load_scenario()
+    world, _, context = _held_still(scenario, None, seconds=0.05)
+    assert world.tool_body is None
+    np.testing.assert_array_equal(
+        _eval(world.wrist_wrench_noise_free, context), np.zeros(6))
