@@ -11,6 +11,7 @@ A planar pose is (x, y, φ); a planar wrench is (f_x, f_y, τ_z).
 """
 
 from dataclasses import dataclass, field
+import math
 
 import numpy as np
 
@@ -101,7 +102,16 @@ class ArmModel:
         return J
 
     def hand_velocity(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        return self.hand_jacobian(q) @ v
+        """(ẋ, ẏ, φ̇) of G (scalar math, as for inverse_dynamics)."""
+        L = self.parameters.link_lengths_m
+        t = w = 0.0
+        vx = vy = 0.0
+        for i in range(NUM_JOINTS):
+            t += float(q[i])
+            w += float(v[i])
+            vx -= w * L[i] * math.sin(t)
+            vy += w * L[i] * math.cos(t)
+        return np.array([vx, vy, w])
 
     def hand_acceleration(self, q: np.ndarray, v: np.ndarray,
                           vdot: np.ndarray) -> np.ndarray:
@@ -121,41 +131,57 @@ class ArmModel:
                          payload: PlanarBody | None = None) -> np.ndarray:
         """Joint torques for the accelerations `vdot` (recursive
         Newton–Euler in the plane; gravity acts along the joint axes and so
-        needs no torque). `payload`'s com_L is its centre of mass in G."""
+        needs no torque). `payload`'s com_L is its centre of mass in G.
+
+        Written with scalar math: it runs at the control rate, where numpy's
+        per-call overhead on 2-vectors would dominate."""
         params = self.parameters
         L = params.link_lengths_m
-        theta = np.cumsum(q)
-        omega = np.cumsum(v)
-        alpha = np.cumsum(vdot)
         bodies = [[b] for b in params.links]
         if payload is not None:
-            c = np.asarray(payload.com_L, dtype=float)
+            cx, cy = float(payload.com_L[0]), float(payload.com_L[1])
             bodies[-1].append(PlanarBody(
-                payload.mass_kg, (L[-1] + c[0], c[1]), payload.izz_com_kgm2))
+                payload.mass_kg, (L[-1] + cx, cy), payload.izz_com_kgm2))
+        theta, omega, alpha = [], [], []
+        t = w = a = 0.0
+        for i in range(NUM_JOINTS):
+            t += float(q[i])
+            w += float(v[i])
+            a += float(vdot[i])
+            theta.append(t)
+            omega.append(w)
+            alpha.append(a)
+        cos_t = [math.cos(x) for x in theta]
+        sin_t = [math.sin(x) for x in theta]
         # Forward pass: acceleration of each joint origin.
-        a_joint = [np.zeros(2)]
+        a_joint = [(0.0, 0.0)]
         for i in range(NUM_JOINTS - 1):
-            r = L[i] * _unit(theta[i])
-            a_joint.append(a_joint[-1] + alpha[i] * _rot90(r)
-                           - omega[i] ** 2 * r)
-        # Backward pass: force f on link i from link i-1 at joint i, and the
-        # moment about joint i.
+            rx, ry = L[i] * cos_t[i], L[i] * sin_t[i]
+            ax, ay = a_joint[-1]
+            a_joint.append((ax - alpha[i] * ry - omega[i] ** 2 * rx,
+                            ay + alpha[i] * rx - omega[i] ** 2 * ry))
+        # Backward pass: force (fx, fy) on link i from link i-1 at joint i,
+        # and the moment n about joint i.
         tau = np.zeros(NUM_JOINTS)
-        f_child = np.zeros(2)
-        n_child = 0.0
+        fx_child = fy_child = n_child = 0.0
         for i in reversed(range(NUM_JOINTS)):
-            c_i, s_i = np.cos(theta[i]), np.sin(theta[i])
-            R = np.array([[c_i, -s_i], [s_i, c_i]])
-            f = f_child.copy()
-            n = n_child + _cross2(L[i] * _unit(theta[i]), f_child)
+            c, s = cos_t[i], sin_t[i]
+            lx, ly = L[i] * c, L[i] * s
+            fx, fy = fx_child, fy_child
+            n = n_child + lx * fy_child - ly * fx_child
+            ax0, ay0 = a_joint[i]
+            w2 = omega[i] ** 2
             for body in bodies[i]:
-                r = R @ np.asarray(body.com_L)
-                a_com = a_joint[i] + alpha[i] * _rot90(r) - omega[i] ** 2 * r
-                f = f + body.mass_kg * a_com
-                n += body.izz_com_kgm2 * alpha[i]
-                n += _cross2(r, body.mass_kg * a_com)
-            tau[i] = n + params.damping_Nms[i] * v[i]
-            f_child, n_child = f, n
+                bx, by = body.com_L
+                rx, ry = c * bx - s * by, s * bx + c * by
+                m = body.mass_kg
+                max_ = m * (ax0 - alpha[i] * ry - w2 * rx)
+                may_ = m * (ay0 + alpha[i] * rx - w2 * ry)
+                fx += max_
+                fy += may_
+                n += body.izz_com_kgm2 * alpha[i] + rx * may_ - ry * max_
+            tau[i] = n + params.damping_Nms[i] * float(v[i])
+            fx_child, fy_child, n_child = fx, fy, n
         return tau
 
     def mass_matrix(self, q: np.ndarray,

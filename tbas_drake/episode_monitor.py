@@ -24,6 +24,7 @@ class EpisodeLog:
     wrenches: list[np.ndarray] = field(default_factory=list)
     frame_times_s: list[float] = field(default_factory=list)
     frames: list[np.ndarray] = field(default_factory=list)
+    # Drake's contacts on the tool: (t, point in W, force magnitude).
     true_contacts: list[tuple[float, np.ndarray, float]] = field(
         default_factory=list)
     # Values of optional TBAS ports, by port name: list of (t, value).
@@ -62,7 +63,8 @@ class EpisodeMonitor(LeafSystem):
     def __init__(self, *, num_positions: int, rate_hz: float = 10.0,
                  frame_rate_hz: float = 2.0, tool_body_index=None,
                  tbas_ports: dict | None = None,
-                 end_time_s: float | None = None):
+                 end_time_s: float | None = None,
+                 contact_rate_hz: float = 100.0):
         super().__init__()
         self._tool_body_index = tool_body_index
         self._plant_state = self.DeclareVectorInputPort(
@@ -83,6 +85,9 @@ class EpisodeMonitor(LeafSystem):
         self._end_time_s = end_time_s
         self.DeclarePeriodicPublishEvent(
             period_sec=1.0 / rate_hz, offset_sec=0.0, publish=self._sample)
+        self.DeclarePeriodicPublishEvent(
+            period_sec=1.0 / contact_rate_hz, offset_sec=0.0,
+            publish=self._sample_contacts)
         if frame_rate_hz > 0:
             self.DeclarePeriodicPublishEvent(
                 period_sec=1.0 / frame_rate_hz, offset_sec=0.0,
@@ -99,14 +104,6 @@ class EpisodeMonitor(LeafSystem):
             np.array(self._plant_state.Eval(context)))
         log.hand_states.append(np.array(self._hand_state.Eval(context)))
         log.wrenches.append(np.array(self._wrench.Eval(context)))
-        results = self._contact_results.Eval(context)
-        for k in range(results.num_point_pair_contacts()):
-            info = results.point_pair_contact_info(k)
-            if self._tool_body_index in (info.bodyA_index(),
-                                         info.bodyB_index()):
-                log.true_contacts.append(
-                    (t, np.array(info.contact_point()),
-                     float(np.linalg.norm(info.contact_force()))))
         for name, port in self._tbas_ports.items():
             if port.HasValue(context):
                 log.tbas_values.setdefault(name, []).append(
@@ -114,6 +111,19 @@ class EpisodeMonitor(LeafSystem):
         if self._end_time_s is not None and t >= self._end_time_s:
             return EventStatus.ReachedTermination(self, "episode time bound")
         return EventStatus.Succeeded()
+
+    def _sample_contacts(self, context):
+        if self._tool_body_index is None:
+            return
+        log = self.log(context)
+        results = self._contact_results.Eval(context)
+        for k in range(results.num_point_pair_contacts()):
+            info = results.point_pair_contact_info(k)
+            if self._tool_body_index in (info.bodyA_index(),
+                                         info.bodyB_index()):
+                log.true_contacts.append(
+                    (context.get_time(), np.array(info.contact_point()),
+                     float(np.linalg.norm(info.contact_force()))))
 
     def _sample_frame(self, context):
         log = self.log(context)

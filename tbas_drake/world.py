@@ -56,7 +56,9 @@ from tbas_drake.tools import AddTool, ToolSpec
 
 ARM_LINK_NAMES = ("link1", "link2", "link3")
 TARGET_RADIUS_M = 0.03
-TARGET_HEIGHT_M = 0.04
+# The target's centre of mass is at the working plane, where tools touch
+# it: a push there cannot tip it over.
+TARGET_HEIGHT_M = 0.06
 TARGET_FOOT_RADIUS_M = 0.004
 
 
@@ -292,7 +294,7 @@ def AddTbasWorld(builder: DiagramBuilder, scenario: Scenario,
 
 
 def _add_target(plant: MultibodyPlant, scenario: Scenario) -> RigidBody:
-    """The target: a cylinder (r 3 cm, h 4 cm) standing on the table, free to
+    """The target: a cylinder (r 3 cm, h 6 cm) standing on the table, free to
     slide, red so that the camera sees it when it is not hidden."""
     config = scenario.target
     inertia = SpatialInertia.SolidCylinderWithMass(

@@ -1,0 +1,421 @@
+"""VisualHapticMemory: the likelihood grid on synthetic evidence (camera,
+negative sweep, contact, push), against hand-computed expectations."""
+
+import math
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
+import pytest
+
+from tbas_drake.associative_memory import AssociativeMemory
+from tbas_drake.camera_model import CameraModel
+from tbas_drake.messages import (
+    BodySchema,
+    ContactEstimate,
+    Likelihood,
+    Observations,
+    ObservedObject,
+)
+from tbas_drake.scenario import load_scenario
+from tbas_drake.visual_haptic_memory import (
+    AddVisualHapticMemory,
+    GridSpec,
+    Occluder,
+    VisualHapticMemory,
+    mass_within,
+    occluders_from_blinder,
+    push_convolve,
+)
+
+RED = (0.9, 0.1, 0.1)
+RADIUS = 0.03
+# A bar 0.3 m long, 2 cm wide, from the grip point along x of G.
+BAR_G = np.array([[0.0, -0.01], [0.3, -0.01], [0.3, 0.01], [0.0, 0.01]])
+PERIOD = 0.05
+
+
+def make_memory(a=2.0, sigma0=0.002, slope=0.0, lateral=0.002):
+    return AssociativeMemory(
+        a_m_per_N2s2=a,
+        sigma0_m=sigma0,
+        sigma_slope=slope,
+        lateral_sigma_m=lateral,
+        target_radius_m=RADIUS,
+        target_color=RED,
+    )
+
+
+class Rig:
+    """The dut alone, its inputs fixed, stepped one update at a time."""
+
+    def __init__(self, memory=None, **kwargs):
+        kwargs.setdefault("occluders", (Occluder(),))
+        kwargs.setdefault("update_period_s", PERIOD)
+        self.dut = VisualHapticMemory(memory or make_memory(), **kwargs)
+        self.context = self.dut.CreateDefaultContext()
+        self.set(
+            contact=ContactEstimate(),
+            observations=Observations(),
+            pose=(0.0, 0.3, 0.0),
+            schema=BodySchema(),
+        )
+        self.simulator = Simulator(self.dut, self.context)
+        self.updates = 0
+
+    def set(self, *, contact=None, observations=None, pose=None, schema=None):
+        if contact is not None:
+            self.dut.GetInputPort("contact").FixValue(self.context, contact)
+        if observations is not None:
+            self.dut.GetInputPort("observations").FixValue(
+                self.context, observations
+            )
+        if pose is not None:
+            hand = np.zeros(9)
+            hand[:3] = pose
+            self.dut.GetInputPort("hand_state").FixValue(self.context, hand)
+        if schema is not None:
+            self.dut.GetInputPort("body_schema").FixValue(self.context, schema)
+
+    def step(self) -> np.ndarray:
+        """Runs exactly one more periodic update; returns the grid."""
+        self.simulator.AdvanceTo(self.updates * PERIOD + 0.5 * PERIOD)
+        self.updates += 1
+        return self.dut.probability(self.context)
+
+    def likelihood(self) -> Likelihood:
+        return self.dut.GetOutputPort("likelihood").Eval(self.context)
+
+
+def bar_schema():
+    return BodySchema(tool_polygon_G=BAR_G.copy(), tool_id=7, assimilated=True)
+
+
+def value_at(rig, p, x, y):
+    i, j = rig.dut.grid.index_of((x, y))
+    return p[i, j]
+
+
+def mean_position(rig, p):
+    X, Y = rig.dut.grid.centers()
+    return np.array([np.sum(p * X), np.sum(p * Y)])
+
+
+def test_initial_map_is_uniform_over_the_half_disc():
+    rig = Rig()
+    grid = rig.dut.grid
+    assert grid.shape == (110, 200)
+    X, Y = grid.centers()
+    support = (Y > 0) & (np.hypot(X, Y) <= 1.1)
+    p = rig.dut.probability(rig.context)
+    np.testing.assert_allclose(p[support], 1.0 / support.sum())
+    assert np.all(p[~support] == 0)
+    likelihood = rig.likelihood()
+    assert likelihood.entropy_bits == pytest.approx(math.log2(support.sum()))
+    # No tool: the reach is the bare arm's 0.65 m.
+    inside = support & (np.hypot(X, Y) <= 0.65)
+    assert likelihood.mass_within_reach == pytest.approx(
+        inside.sum() / support.sum()
+    )
+    # With the bar assimilated the reach grows by its extent from Go.
+    rig.set(schema=bar_schema())
+    rig.step()
+    reach = 0.65 + math.hypot(0.3, 0.01)
+    inside = support & (np.hypot(X, Y) <= reach)
+    assert rig.likelihood().mass_within_reach == pytest.approx(
+        inside.sum() / support.sum()
+    )
+    np.testing.assert_array_equal(likelihood.origin_W, [-1.0, 0.0])
+    assert likelihood.cell_m == 0.01
+
+
+def test_camera_seeing_no_target_leaves_only_the_screen():
+    rig = Rig()
+    rig.set(observations=Observations(time_s=0.0))
+    p = rig.step()
+    # Orthographic screen: centres x ∈ [-0.345, 0.345] (70 columns),
+    # y ∈ [0.555, 0.945] (40 rows) stay possible.
+    hidden = ~rig.dut.visible & rig.dut.grid.support()
+    assert hidden.sum() == 70 * 40
+    visible_count = rig.dut.visible.sum()
+    expected_hidden = 1.0 / (hidden.sum() + 0.02 * visible_count)
+    assert value_at(rig, p, 0.0, 0.75) == pytest.approx(expected_hidden)
+    assert value_at(rig, p, 0.6, 0.3) == pytest.approx(0.02 * expected_hidden)
+    # The same frame again is not evidence twice.
+    p_again = rig.step()
+    np.testing.assert_allclose(p_again, p)
+    # A new frame is: after a few, the mass is under the screen.
+    for k in range(1, 5):
+        rig.set(observations=Observations(time_s=0.1 * k))
+        p = rig.step()
+    assert np.sum(p[hidden]) > 0.999
+
+
+def test_projected_screen_hides_its_shadow():
+    scenario = load_scenario()
+    camera = CameraModel.from_config(scenario.camera)
+    rig = Rig(
+        camera_model=camera, occluders=occluders_from_blinder(scenario.blinder)
+    )
+    X, Y = rig.dut.grid.centers()
+    hidden = ~rig.dut.visible & rig.dut.grid.support()
+    # The camera at (0, 0.35, 2) sees the target's top (z 0.04) past the
+    # screen's edges at z 0.25: x = ±0.35·1.96/1.75, y from
+    # 0.35 + 0.2·1.12 to 0.35 + 0.6·1.12.
+    under = hidden & (np.abs(X) < 0.6) & (Y > 0.4) & (Y < 1.1)
+    assert X[under].max() == pytest.approx(0.385)
+    assert Y[under].min() == pytest.approx(0.575)
+    assert Y[under].max() == pytest.approx(1.015)
+    # Outside the field of view (|x| > 2·tan 22° ≈ 0.79) is hidden too.
+    assert hidden[rig.dut.grid.index_of((0.95, 0.2))]
+    assert not hidden[rig.dut.grid.index_of((0.5, 0.3))]
+
+
+def test_camera_seeing_the_target_concentrates_there():
+    rig = Rig()
+    target = ObservedObject(
+        id=3,
+        color=RED,
+        center_W=np.array([0.5, 0.45]),
+        axis_angle_rad=0.0,
+        contour_W=np.zeros((0, 2)),
+        area_m2=math.pi * RADIUS**2,
+    )
+    # A tool of the same colour is not the target.
+    tool = ObservedObject(
+        id=7,
+        color=RED,
+        center_W=np.array([-0.5, 0.3]),
+        axis_angle_rad=0.0,
+        contour_W=np.zeros((0, 2)),
+        area_m2=0.01,
+    )
+    rig.set(
+        observations=Observations(time_s=0.0, objects=[tool, target]),
+        schema=bar_schema(),
+    )
+    rig.step()
+    likelihood = rig.likelihood()
+    assert np.linalg.norm(likelihood.most_likely_W - [0.5, 0.45]) < 0.0075
+    # A Gaussian of σ = 1 cm holds 1 − e^{−4.5} ≈ 0.989 within 3 cm.
+    assert mass_within(likelihood, (0.5, 0.45), 0.03) == pytest.approx(
+        1 - math.exp(-4.5), abs=0.01
+    )
+
+
+def test_negative_sweep_removes_where_the_tool_passed():
+    rig = Rig()
+    rig.set(pose=(0.0, 0.6, 0.0), schema=bar_schema())
+    rig.step()  # remembers the first pose; nothing swept yet
+    rig.set(pose=(0.0, 0.7, 0.0))
+    p = rig.step()
+    # Swept: x ∈ [0, 0.3], y ∈ [0.59, 0.71], grown by r − margin = 0.025.
+    far = value_at(rig, p, 0.155, 0.905)
+    assert value_at(rig, p, 0.155, 0.655) == pytest.approx(0.02 * far)
+    assert value_at(rig, p, 0.155, 0.725) == pytest.approx(0.02 * far)
+    assert value_at(rig, p, 0.155, 0.745) == pytest.approx(far)  # 3.5 cm
+    assert value_at(rig, p, 0.155, 0.565) == pytest.approx(0.02 * far)
+    assert value_at(rig, p, 0.155, 0.555) == pytest.approx(far)  # 3.5 cm
+    assert value_at(rig, p, -0.015, 0.655) == pytest.approx(0.02 * far)
+    assert value_at(rig, p, -0.035, 0.655) == pytest.approx(far)
+    # Corner: (0.32, 0.725) is hypot(0.02, 0.015) = 0.025 from (0.3, 0.71).
+    assert value_at(rig, p, 0.315, 0.725) == pytest.approx(0.02 * far)
+    assert value_at(rig, p, 0.325, 0.725) == pytest.approx(far)
+    # Uniform elsewhere: the swept cells' lost mass went everywhere else.
+    X, Y = rig.dut.grid.centers()
+    support = rig.dut.grid.support()
+    untouched = support & np.isclose(p, far, rtol=1e-9, atol=0)
+    assert untouched.sum() > 0.95 * support.sum()
+
+
+def test_contact_puts_the_target_on_the_far_side_of_the_face():
+    rig = Rig()
+    # The bar's tip face is at x = 0.305, y ∈ [0.695, 0.715].
+    rig.set(
+        pose=(0.005, 0.705, 0.0),
+        schema=bar_schema(),
+        contact=ContactEstimate(
+            time_s=0.0,
+            in_contact=True,
+            chosen_W=np.array([0.305, 0.705]),
+            force_W=np.array([1.0, 0.0]),
+        ),
+    )
+    p = rig.step()
+    likelihood = rig.likelihood()
+    np.testing.assert_allclose(
+        likelihood.most_likely_W, [0.335, 0.705], atol=1e-9
+    )
+    peak = value_at(rig, p, 0.335, 0.705)
+    # (0.335, 0.725): nearest polygon point is the corner (0.305, 0.715),
+    # d = hypot(0.03, 0.01), 1 cm from the contact point.
+    d = math.hypot(0.03, 0.01)
+    expected = math.exp(
+        -0.5 * ((d - RADIUS) / 0.01) ** 2 - 0.5 * (0.01 / 0.015) ** 2
+    )
+    assert value_at(rig, p, 0.335, 0.725) / peak == pytest.approx(expected)
+    # One centimetre further out along the normal.
+    assert value_at(rig, p, 0.345, 0.705) / peak == pytest.approx(
+        math.exp(-0.5)
+    )
+    # Nothing inside the tool or on its near side.
+    assert value_at(rig, p, 0.255, 0.705) / peak < 1e-5
+    # The arc wraps round the 2 cm wide tip (the contact point is known to
+    # about 1.5 cm), all of it within 7 cm.
+    assert mass_within(likelihood, (0.335, 0.705), 0.05) > 0.6
+    assert mass_within(likelihood, (0.335, 0.705), 0.07) > 0.95
+    assert likelihood.entropy_bits < 8.0
+
+
+def test_push_moves_the_probability_by_the_recalled_displacement():
+    rig = Rig(make_memory(a=2.0))
+    touching = ContactEstimate(
+        time_s=0.0,
+        in_contact=True,
+        chosen_W=np.array([0.305, 0.705]),
+        force_W=np.array([1.0, 0.0]),
+    )
+    rig.set(pose=(0.005, 0.705, 0.0), schema=bar_schema(), contact=touching)
+    before = mean_position(rig, rig.step())
+    # Released: the tool gave the target an impulse (0.2, 0) N·s, so it was
+    # pushed along +x by a·J² = 2 · 0.04 = 0.08 m.
+    rig.set(
+        contact=ContactEstimate(
+            time_s=0.05,
+            in_contact=False,
+            chosen_W=np.array([0.305, 0.705]),
+            impulse_W=np.array([0.2, 0.0]),
+            contact_count=1,
+        )
+    )
+    after = mean_position(rig, rig.step())
+    np.testing.assert_allclose(after - before, [0.08, 0.0], atol=0.002)
+    assert (
+        np.linalg.norm(rig.likelihood().most_likely_W - [0.335 + 0.08, 0.705])
+        < 0.011
+    )
+
+
+def test_short_poke_between_updates_still_counts():
+    rig = Rig(make_memory(a=2.0))
+    rig.set(pose=(0.005, 0.705, 0.0), schema=bar_schema())
+    rig.step()
+    # The contact began and ended between two updates: only its point, the
+    # push direction and the impulse are known.
+    rig.set(
+        contact=ContactEstimate(
+            time_s=0.05,
+            in_contact=False,
+            chosen_W=np.array([0.305, 0.705]),
+            impulse_W=np.array([0.1, 0.1]),
+            contact_count=1,
+        )
+    )
+    p = rig.step()
+    u = np.array([1.0, 1.0]) / math.sqrt(2)
+    expected = np.array([0.305, 0.705]) + (RADIUS + 2.0 * 0.02) * u
+    np.testing.assert_allclose(mean_position(rig, p), expected, atol=0.003)
+
+
+def test_push_convolve_shifts_a_point_mass_by_whole_cells():
+    grid = GridSpec()
+    p = np.zeros(grid.shape)
+    i, j = grid.index_of((0.1, 0.5))
+    p[i, j] = 1.0
+    out = push_convolve(p, grid, (0.0, -1.0), 0.12, 0.0, 0.0)
+    assert out[i - 12, j] == pytest.approx(1.0)
+    spread = push_convolve(p, grid, (1.0, 0.0), 0.10, 0.02, 0.0)
+    X, Y = grid.centers()
+    mean_x = np.sum(spread * X)
+    std_x = math.sqrt(np.sum(spread * (X - mean_x) ** 2))
+    assert mean_x == pytest.approx(0.105 + 0.10, abs=1e-3)
+    assert std_x == pytest.approx(0.02, rel=0.1)
+    assert np.sum(spread) == pytest.approx(1.0)
+
+
+def test_conflicting_evidence_stays_a_distribution():
+    rig = Rig()
+    # A contact in the open, where the camera shows no target.
+    rig.set(
+        observations=Observations(time_s=0.0),
+        pose=(0.2, 0.2, 0.0),
+        schema=bar_schema(),
+        contact=ContactEstimate(
+            time_s=0.0, in_contact=True, chosen_W=np.array([0.5, 0.2])
+        ),
+    )
+    p = rig.step()
+    assert np.all(np.isfinite(p)) and np.sum(p) == pytest.approx(1.0)
+    assert np.linalg.norm(rig.likelihood().most_likely_W - [0.53, 0.2]) < 0.011
+
+
+def test_contexts_are_independent():
+    rig = Rig()
+    fresh = rig.dut.CreateDefaultContext()
+    rig.set(observations=Observations(time_s=0.0))
+    rig.step()
+    np.testing.assert_allclose(
+        rig.dut.probability(fresh), rig.dut.initial_probability()
+    )
+
+
+def test_add_visual_haptic_memory_wires_the_ports():
+    builder = DiagramBuilder()
+    sources = {
+        "contact": ConstantValueSource(AbstractValue.Make(ContactEstimate())),
+        "observations": ConstantValueSource(
+            AbstractValue.Make(Observations(time_s=0.0))
+        ),
+        "body_schema": ConstantValueSource(AbstractValue.Make(BodySchema())),
+    }
+    ports = {
+        name: builder.AddSystem(s).get_output_port()
+        for name, s in sources.items()
+    }
+    hand = builder.AddSystem(ConstantVectorSource(np.zeros(9)))
+    dut = AddVisualHapticMemory(
+        builder,
+        contact_port=ports["contact"],
+        observations_port=ports["observations"],
+        hand_state_port=hand.get_output_port(),
+        body_schema_port=ports["body_schema"],
+        memory=make_memory(),
+    )
+    builder.ExportOutput(dut.GetOutputPort("likelihood"), "likelihood")
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    simulator.AdvanceTo(0.15)
+    likelihood = diagram.GetOutputPort("likelihood").Eval(
+        simulator.get_context()
+    )
+    assert likelihood.time_s == pytest.approx(0.1)
+    # One camera frame: the screen's 2800 cells keep 1/(2800 + 0.02·N_v)
+    # each, the N_v visible cells 0.02 of that.
+    visible = dut.visible.sum()
+    hidden = 1.0 / (2800 + 0.02 * visible)
+    expected = -(
+        2800 * hidden * math.log2(hidden)
+        + visible * 0.02 * hidden * math.log2(0.02 * hidden)
+    )
+    assert likelihood.entropy_bits == pytest.approx(expected, rel=1e-6)
+
+
+def test_push_follows_the_impulse_without_a_tool_polygon():
+    # Before assimilation there is no polygon to check the sign against:
+    # the ContactLineSolver's impulse is what the target received.
+    rig = Rig(make_memory(a=2.0))
+    rig.step()
+    rig.set(
+        contact=ContactEstimate(
+            time_s=0.05,
+            in_contact=False,
+            chosen_W=np.array([0.305, 0.705]),
+            impulse_W=np.array([0.0, -0.2]),
+            contact_count=1,
+        )
+    )
+    p = rig.step()
+    expected = np.array([0.305, 0.705 - RADIUS - 0.08])
+    np.testing.assert_allclose(mean_position(rig, p), expected, atol=0.003)
