@@ -1,26 +1,57 @@
 """The whole TBAS diagram: world, sensors, TBAS modules, controller and the
 EpisodeMonitor, wired as DESIGN.md describes.
 
-    diagram_handles = build_tbas_diagram(scenario)
-    simulator = Simulator(diagram_handles.diagram)
+    handles = build_tbas_diagram(scenario)
+    simulator = Simulator(handles.diagram)
 
-A user can build the world alone (tbas_drake.world.AddTbasWorld) and add
-their own modules in place of ours.
+Every module is added by a function in MODULE_BUILDERS; a user replaces one
+by passing `replace={"contact": my_builder}`, a function (builder, handles)
+-> system whose output ports carry the same names, or removes the
+localisation (contact solver and memory) with `use_localization=False`.
+
+    world ─ arm_state ─ HandKinematics ─ hand_state ─┬─ CcaContingency
+      │  └ color_image ─ CameraNoise ─ CameraSegmenter ┤  BodySchema
+      │  └ wrist_wrench ─ InertiaEstimator ─ inertia ──┘     │
+      │  └ tactile ─ ContactLineSolver ─ contact ─ VisualHapticMemory
+      │                                   likelihood ─ RetrievalPlanner
+      └─ actuation ─ ArmController ─ desired_state ──────────┘
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from pathlib import Path
 
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import TrajectorySource
 
 from tbas_drake.arm_controller import AddArmController, ArmController
 from tbas_drake.arm_model import ArmModel
+from tbas_drake.associative_memory import AssociativeMemory, load_memory
+from tbas_drake.contact_line_solver import AddContactLineSolver
 from tbas_drake.episode_monitor import EpisodeMonitor
 from tbas_drake.hand_kinematics import AddHandKinematics, HandKinematics
-from tbas_drake.scenario import Scenario
+from tbas_drake.inertia_estimator import AddInertiaEstimator
+from tbas_drake.messages import (
+    BodySchema,
+    ContactEstimate,
+    Contingency,
+    InertiaEstimate,
+    Likelihood,
+)
+from tbas_drake.perception import AddPerception
+from tbas_drake.retrieval_planner import (
+    AddRetrievalPlanner,
+    PlannerConfig,
+    PlannerStatus,
+)
+from tbas_drake.scenario import MODELS_DIR, Scenario
 from tbas_drake.swing import Swing
 from tbas_drake.tools import ToolSpec, load_tool
+from tbas_drake.visual_haptic_memory import (
+    AddVisualHapticMemory,
+    occluders_from_blinder,
+)
 from tbas_drake.world import AddTbasWorld, World
+
+DEFAULT_MEMORY = MODELS_DIR / "memory" / "default_memory.json"
 
 
 @dataclass
@@ -32,6 +63,14 @@ class TbasDiagram:
     controller: ArmController
     monitor: EpisodeMonitor
     end_time_s: float
+    systems: dict = field(default_factory=dict)  # module name -> system
+    mode: str = "run"
+
+    def __getattr__(self, name):
+        systems = self.__dict__.get("systems", {})
+        if name in systems:
+            return systems[name]
+        raise AttributeError(name)
 
 
 def make_swing(scenario: Scenario) -> Swing:
@@ -39,38 +78,167 @@ def make_swing(scenario: Scenario) -> Swing:
                  duration_s=scenario.swing.duration_s)
 
 
+def planner_config(scenario: Scenario, swing: Swing,
+                   memory: AssociativeMemory | None, *,
+                   identify_only: bool = False,
+                   use_localization: bool = True) -> PlannerConfig:
+    config = PlannerConfig(
+        swing=swing, blinder_x=tuple(scenario.blinder.x_range),
+        blinder_y=tuple(scenario.blinder.y_range),
+        time_limit_s=scenario.time_limit_s, seed=scenario.seed,
+        use_localization=use_localization, identify_only=identify_only)
+    if memory is not None:
+        config.target_radius_m = memory.target_radius_m
+        if memory.target_color is not None:
+            config.target_color = tuple(memory.target_color)
+    return config
+
+
 def build_tbas_diagram(scenario: Scenario, tool: ToolSpec | None = None, *,
-                       empty_hand: bool = False,
+                       empty_hand: bool = False, mode: str = "run",
+                       memory: AssociativeMemory | None = None,
+                       memory_path: Path | None = None,
+                       use_localization: bool = True,
+                       replace: dict | None = None,
                        frame_rate_hz: float = 2.0) -> TbasDiagram:
-    """The swing episode: the arm swings the tool (the scenario's, unless
-    `tool` is given; none with `empty_hand`) and holds still."""
+    """The episode's diagram. `mode` is "run" (the whole task) or
+    "identify" (swing and assimilation only). `memory` (or the file at
+    `memory_path`, default models/memory/default_memory.json) is the
+    visual-haptic associative memory learned by `tbas learn`."""
+    if mode not in ("run", "identify"):
+        raise ValueError(f"unknown mode {mode!r}")
     if tool is None and not empty_hand:
         tool = load_tool(scenario.tool)
+    if memory is None and mode == "run" and use_localization:
+        memory = load_memory(memory_path or DEFAULT_MEMORY)
+    replace = replace or {}
     builder = DiagramBuilder()
     swing = make_swing(scenario)
     arm_model = ArmModel()
     world = AddTbasWorld(builder, scenario, tool,
                          hand_path=swing.hand_path(arm_model),
                          initial_arm_q=swing.home_q)
-    end_time_s = min(swing.end_s + 0.5, scenario.time_limit_s)
-
+    if mode == "identify":
+        end_time_s = min(swing.end_s + 1.0, scenario.time_limit_s)
+    else:
+        end_time_s = scenario.time_limit_s
+    systems = {}
     hand = AddHandKinematics(
         builder, world.arm_state,
         period_s=1.0 / scenario.wrist_sensor.rate_hz, arm_model=arm_model)
-    swing_source = builder.AddNamedSystem(
-        "swing", TrajectorySource(swing.trajectory(), 2))
-    controller = AddArmController(
-        builder, desired_state_port=swing_source.get_output_port(),
-        arm_state_port=world.arm_state, actuation_port=world.arm_actuation,
-        arm_model=arm_model)
+    systems["hand_kinematics"] = hand
+    hand_state = hand.GetOutputPort("hand_state")
 
+    inertia = AddInertiaEstimator(
+        builder, wrist_wrench_port=world.wrist_wrench,
+        hand_state_port=hand_state, arm_state_port=world.arm_state,
+        arm_model=arm_model, period_s=1.0 / scenario.wrist_sensor.rate_hz,
+        start_s=0.0, end_s=swing.end_s,
+        force_sigma_N=scenario.wrist_sensor.force_sigma_N,
+        torque_sigma_Nm=scenario.wrist_sensor.torque_sigma_Nm)
+    systems["inertia"] = inertia
+    perception = AddPerception(
+        builder, world, hand, scenario=scenario,
+        assimilate_at_s=swing.end_s,
+        inertia_port=inertia.GetOutputPort("inertia"), arm_model=arm_model)
+    systems.update(camera_noise=perception.camera_noise,
+                   segmenter=perception.segmenter,
+                   contingency=perception.contingency,
+                   body_schema=perception.body_schema)
+    observations = perception.segmenter.GetOutputPort("observations")
+    body_schema = perception.body_schema.GetOutputPort("body_schema")
+
+    planner_ports = {}
+    if mode == "run" and use_localization:
+        contact = replace.get("contact", _add_contact)(builder, dict(
+            world=world, hand_state=hand_state, body_schema=body_schema))
+        systems["contact"] = contact
+        memory_system = replace.get("memory", _add_memory)(builder, dict(
+            world=world, hand_state=hand_state, body_schema=body_schema,
+            observations=observations,
+            contact=contact.GetOutputPort("contact"), memory=memory,
+            scenario=scenario))
+        systems["memory"] = memory_system
+        planner_ports = dict(
+            contact_port=contact.GetOutputPort("contact"),
+            likelihood_port=memory_system.GetOutputPort("likelihood"))
+    config = planner_config(scenario, swing, memory,
+                            identify_only=mode == "identify",
+                            use_localization=use_localization)
+    planner = AddRetrievalPlanner(
+        builder, arm_state_port=world.arm_state,
+        body_schema_port=body_schema, observations_port=observations,
+        config=config, arm_model=arm_model, **planner_ports)
+    systems["planner"] = planner
+    controller = AddArmController(
+        builder, desired_state_port=planner.GetOutputPort("desired_state"),
+        arm_state_port=world.arm_state, actuation_port=world.arm_actuation,
+        body_schema_port=body_schema, arm_model=arm_model)
+    systems["controller"] = controller
+
+    monitor = _add_monitor(builder, world, hand, systems,
+                           end_time_s=end_time_s,
+                           frame_rate_hz=frame_rate_hz)
+    diagram = builder.Build()
+    diagram.set_name("tbas")
+    return TbasDiagram(diagram=diagram, world=world, swing=swing,
+                       hand_kinematics=hand, controller=controller,
+                       monitor=monitor, end_time_s=end_time_s,
+                       systems=systems, mode=mode)
+
+
+def _add_contact(builder, ports):
+    world = ports["world"]
+    return AddContactLineSolver(
+        builder, wrist_wrench_port=world.wrist_wrench,
+        hand_state_port=ports["hand_state"],
+        body_schema_port=ports["body_schema"],
+        tactile_port=world.tactile_contacts)
+
+
+def _add_memory(builder, ports):
+    world = ports["world"]
+    return AddVisualHapticMemory(
+        builder, contact_port=ports["contact"],
+        observations_port=ports["observations"],
+        hand_state_port=ports["hand_state"],
+        body_schema_port=ports["body_schema"], memory=ports["memory"],
+        camera_model=world.camera_model,
+        occluders=occluders_from_blinder(ports["scenario"].blinder))
+
+
+_MONITORED = {
+    "contingency": ("contingency", "contingency", Contingency()),
+    "body_schema": ("body_schema", "body_schema", BodySchema()),
+    "inertia": ("inertia", "inertia", InertiaEstimate()),
+    "contact": ("contact", "contact", ContactEstimate()),
+    "likelihood": ("memory", "likelihood", Likelihood()),
+    "phase": ("planner", "phase", PlannerStatus()),
+}
+
+
+def _target_slice(world: World) -> slice | None:
+    """Where the target's x, y sit in the plant's state vector."""
+    if world.target_body is None:
+        return None
+    # A floating body's positions: quaternion (4), then translation (3).
+    start = world.target_body.floating_positions_start() + 4
+    return slice(start, start + 2)
+
+
+def _add_monitor(builder, world: World, hand, systems, *, end_time_s,
+                 frame_rate_hz):
     plant = world.plant
+    connected = {name: spec for name, spec in _MONITORED.items()
+                 if spec[0] in systems}
     monitor = builder.AddNamedSystem("episode_monitor", EpisodeMonitor(
         num_positions=plant.num_multibody_states(),
         frame_rate_hz=frame_rate_hz,
         tool_body_index=(world.tool_body.index() if world.tool_body
                          else None),
-        end_time_s=end_time_s))
+        tbas_ports={name: spec[2] for name, spec in connected.items()},
+        end_time_s=end_time_s,
+        target_position_slice=_target_slice(world)))
     builder.Connect(plant.get_state_output_port(),
                     monitor.GetInputPort("plant_state"))
     builder.Connect(plant.get_contact_results_output_port(),
@@ -79,8 +247,7 @@ def build_tbas_diagram(scenario: Scenario, tool: ToolSpec | None = None, *,
     builder.Connect(hand.GetOutputPort("hand_state"),
                     monitor.GetInputPort("hand_state"))
     builder.Connect(world.wrist_wrench, monitor.GetInputPort("wrist_wrench"))
-    diagram = builder.Build()
-    diagram.set_name("tbas")
-    return TbasDiagram(diagram=diagram, world=world, swing=swing,
-                       hand_kinematics=hand, controller=controller,
-                       monitor=monitor, end_time_s=end_time_s)
+    for name, (system_name, port_name, _) in connected.items():
+        builder.Connect(systems[system_name].GetOutputPort(port_name),
+                        monitor.GetInputPort(name))
+    return monitor

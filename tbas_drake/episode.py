@@ -15,6 +15,7 @@ from pydrake.systems.analysis import (
     Simulator,
     SimulatorStatus,
 )
+from shapely.geometry import Polygon
 
 from tbas_drake.diagram import TbasDiagram, build_tbas_diagram
 from tbas_drake.episode_monitor import EpisodeLog
@@ -50,62 +51,174 @@ def _target_positions(handles: TbasDiagram, log: EpisodeLog):
     return first.tolist(), last.tolist()
 
 
+def _last(log: EpisodeLog, name: str):
+    values = log.tbas_values.get(name)
+    return values[-1][1] if values else None
+
+
+def _contingency_record(log: EpisodeLog, swing_end_s: float) -> dict:
+    samples = log.tbas_values.get("contingency", [])
+    last = samples[-1][1] if samples else None
+    if last is None:
+        return {"tool_detected": None, "detected_at_s": None,
+                "tool_correlation": None, "max_distractor_correlation": None}
+    detected = last.tool_id >= 0
+    start = last.detected_at_s if detected else 0.0
+    tool_values, others = [], []
+    for t, value in samples:
+        if t < start or t > swing_end_s:
+            continue
+        for object_id, rho in zip(value.object_ids, value.correlations):
+            (tool_values if object_id == last.tool_id else others).append(
+                float(rho))
+    return {
+        "tool_detected": bool(detected),
+        "detected_at_s": last.detected_at_s if detected else None,
+        "tool_correlation": (float(np.median(tool_values)) if tool_values
+                             else None),
+        "max_distractor_correlation": (float(np.max(others)) if others
+                                       else None),
+    }
+
+
+def _body_schema_record(log: EpisodeLog, tool: ToolSpec | None) -> dict:
+    schema = _last(log, "body_schema")
+    if schema is None or schema.tool_polygon_G is None:
+        return {"polygon_G": None, "iou_truth": None}
+    polygon = np.asarray(schema.tool_polygon_G)
+    iou = None
+    if tool is not None:
+        learned = Polygon(polygon).buffer(0)
+        truth = tool.shape_G
+        union = learned.union(truth).area
+        iou = float(learned.intersection(truth).area / union) if union else 0
+    return {"polygon_G": polygon.tolist(), "iou_truth": iou}
+
+
+def _inertia_record(log: EpisodeLog, tool: ToolSpec | None) -> dict:
+    truth = _true_inertia(tool)
+    estimate = _last(log, "inertia")
+    if estimate is None or not estimate.valid:
+        return {"estimate": None, "truth": truth, "rel_error": None}
+    est = {"mass_kg": float(estimate.mass_kg),
+           "com_G": np.asarray(estimate.com_G, float).tolist(),
+           "izz_com_kgm2": float(estimate.izz_com_kgm2),
+           "condition_number": float(estimate.condition_number)}
+    rel = None
+    if truth is not None:
+        c_true = np.asarray(truth["com_G"])
+        rel = {
+            "mass": abs(est["mass_kg"] - truth["mass_kg"]) / truth["mass_kg"],
+            "com": float(np.linalg.norm(np.asarray(est["com_G"]) - c_true)
+                         / np.linalg.norm(c_true)),
+            "izz": abs(est["izz_com_kgm2"] - truth["izz_com_kgm2"])
+            / truth["izz_com_kgm2"],
+        }
+    return {"estimate": est, "truth": truth, "rel_error": rel}
+
+
+def _contacts_record(log: EpisodeLog) -> list[dict]:
+    """One entry per contact the robot felt: its chosen point in the middle
+    of the contact, scored against Drake's contact point at that time."""
+    by_contact = {}
+    for t, estimate in log.contact_estimates:
+        if estimate.chosen_W is not None and not estimate.on_arm:
+            by_contact.setdefault(estimate.contact_count, []).append(
+                (t, np.asarray(estimate.chosen_W, float)))
+    truth_by_time = {}
+    for t, point, _force in log.true_contacts:
+        truth_by_time.setdefault(round(t, 6), []).append(point[:2])
+    entries = []
+    for _, samples in sorted(by_contact.items()):
+        t, chosen = samples[len(samples) // 2]
+        candidates = truth_by_time.get(round(t, 6))
+        truth = error = None
+        if candidates:
+            truth = min(candidates, key=lambda p: np.linalg.norm(p - chosen))
+            error = float(np.linalg.norm(truth - chosen))
+            truth = truth.tolist()
+        entries.append({"t_s": float(t), "estimate_W": chosen.tolist(),
+                        "truth_W": truth, "error_m": error})
+    return entries
+
+
+def _likelihood_record(log: EpisodeLog) -> list[dict]:
+    return [{"t_s": float(t), "entropy_bits": float(entropy),
+             "mass_within_5cm_of_truth": (None if near is None
+                                          else float(near))}
+            for t, entropy, _, near, _ in log.likelihood_summaries]
+
+
 def make_record(scenario: Scenario, handles: TbasDiagram, log: EpisodeLog,
                 *, outcome: str | None, sim_time_s: float,
                 wall_time_s: float, message: str | None = None) -> dict:
-    """The episode record. Keys that this build of the pipeline cannot fill
-    are null or empty, never invented."""
+    """The episode record, from the monitor's log. Keys that an episode
+    cannot fill (a module absent, `identify` mode) are null or empty, never
+    invented."""
     tool = handles.world.tool
     initial, final = _target_positions(handles, log)
+    status = log.planner_status
+    if outcome is None and status is not None:
+        outcome = status.outcome
+    run = handles.mode == "run"
     record = {
         "tool": tool.name if tool else None,
         "seed": scenario.seed,
         "outcome": outcome,
         "sim_time_s": sim_time_s,
         "wall_time_s": wall_time_s,
-        "actions": None,
-        "contingency": {"tool_detected": None, "detected_at_s": None,
-                        "tool_correlation": None,
-                        "max_distractor_correlation": None},
-        "body_schema": {"polygon_G": None, "iou_truth": None},
-        "inertia": {"estimate": None, "truth": _true_inertia(tool),
-                    "rel_error": None},
-        "contacts": [],
-        "likelihood": [],
+        "actions": status.actions if (status is not None and run) else None,
+        "contingency": _contingency_record(log, handles.swing.end_s),
+        "body_schema": _body_schema_record(log, tool),
+        "inertia": _inertia_record(log, tool),
+        "contacts": _contacts_record(log) if run else [],
+        "likelihood": _likelihood_record(log) if run else [],
         "target": {"initial_W": initial, "final_W": final},
     }
+    if status is not None:
+        record["events"] = [{"t_s": t, "event": text}
+                            for t, text in status.events]
     if message is not None:
         record["message"] = message
     return record
 
 
 def run_episode(scenario: Scenario, *, tool: ToolSpec | None = None,
-                empty_hand: bool = False, progress=None,
-                chunk_s: float = 0.5,
+                empty_hand: bool = False, mode: str = "run",
+                memory=None, memory_path=None, use_localization: bool = True,
+                progress=None, chunk_s: float = 0.5,
                 frame_rate_hz: float = 2.0) -> EpisodeResult:
-    """Builds the diagram and simulates it to its time bound. A simulation
-    that fails ends with outcome "error" and the failure's message."""
+    """Builds the diagram and simulates it until the planner is done or the
+    time bound. A simulation that fails ends with outcome "error" and the
+    failure's message."""
     if tool is None and not empty_hand:
         tool = load_tool(scenario.tool)
-    handles = build_tbas_diagram(scenario, tool, empty_hand=empty_hand,
-                                 frame_rate_hz=frame_rate_hz)
+    handles = build_tbas_diagram(
+        scenario, tool, empty_hand=empty_hand, mode=mode, memory=memory,
+        memory_path=memory_path, use_localization=use_localization,
+        frame_rate_hz=frame_rate_hz)
     simulator = Simulator(handles.diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)
     context = simulator.get_mutable_context()
     handles.diagram.SetRandomContext(context, RandomGenerator(scenario.seed))
     plant = handles.world.plant
     plant_context = plant.GetMyMutableContextFromRoot(context)
+    planner = handles.systems["planner"]
+    planner_context = planner.GetMyContextFromRoot(context)
     wall_start = time.perf_counter()
     outcome, message = None, None
     end = handles.end_time_s
+    said = 0
     try:
         simulator.Initialize()
         while context.get_time() < end - 1e-9:
             target = min(end, context.get_time() + chunk_s)
             status = simulator.AdvanceTo(target)
+            events = planner.status(planner_context).events
             if progress is not None:
-                progress(f"t = {context.get_time():5.2f} s  "
-                         f"phase = {_phase_name(handles, context)}")
+                for t, text in events[said:]:
+                    progress(f"[{t:6.2f} s] {text}")
+            said = len(events)
             if status.reason() == _TERMINATED:
                 break
         if not np.all(np.isfinite(plant.GetPositions(plant_context))):
@@ -114,17 +227,11 @@ def run_episode(scenario: Scenario, *, tool: ToolSpec | None = None,
         outcome, message = "error", str(e).strip().splitlines()[0]
     wall = time.perf_counter() - wall_start
     log = handles.monitor.log(handles.monitor.GetMyContextFromRoot(context))
+    log.planner_status = planner.status(planner_context)
     record = make_record(scenario, handles, log, outcome=outcome,
                          sim_time_s=float(context.get_time()),
                          wall_time_s=wall, message=message)
     return EpisodeResult(record=record, log=log, handles=handles)
-
-
-def _phase_name(handles: TbasDiagram, context) -> str:
-    t = context.get_time()
-    if t < handles.swing.rest_s:
-        return "rest"
-    return "swing" if t < handles.swing.end_s else "hold"
 
 
 def write_json_atomic(path: Path, data: dict):

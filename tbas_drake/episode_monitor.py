@@ -2,6 +2,7 @@
 ground truth (the plant's state, Drake's ContactResults, the tool file) and
 only to score the episode; nothing it computes flows back into the robot."""
 
+import copy
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -11,6 +12,7 @@ from pydrake.systems.framework import EventStatus, LeafSystem
 from pydrake.systems.sensors import ImageRgba8U
 
 from tbas_drake.messages import HAND_STATE_SIZE
+from tbas_drake.visual_haptic_memory import mass_within
 
 
 @dataclass
@@ -29,6 +31,15 @@ class EpisodeLog:
         default_factory=list)
     # Values of optional TBAS ports, by port name: list of (t, value).
     tbas_values: dict[str, list] = field(default_factory=dict)
+    # The contact estimate at the contact rate while the robot or Drake
+    # reports a contact: (t, ContactEstimate).
+    contact_estimates: list = field(default_factory=list)
+    # Likelihood: a summary at every sample (t, entropy, most likely,
+    # mass within 5 cm of the true target or None) and full snapshots.
+    likelihood_summaries: list = field(default_factory=list)
+    likelihood_snapshots: list = field(default_factory=list)
+    last_snapshot_s: float = -1e9
+    planner_status: object = None  # the planner's last PlannerStatus
 
     def __deepcopy__(self, memo):
         # Context clones copy abstract state; a log is per-simulation, and a
@@ -64,8 +75,12 @@ class EpisodeMonitor(LeafSystem):
                  frame_rate_hz: float = 2.0, tool_body_index=None,
                  tbas_ports: dict | None = None,
                  end_time_s: float | None = None,
-                 contact_rate_hz: float = 100.0):
+                 contact_rate_hz: float = 100.0,
+                 target_position_slice: slice | None = None,
+                 snapshot_period_s: float = 2.0):
         super().__init__()
+        self._target_slice = target_position_slice
+        self._snapshot_period_s = snapshot_period_s
         self._tool_body_index = tool_body_index
         self._plant_state = self.DeclareVectorInputPort(
             "plant_state", num_positions)
@@ -105,17 +120,56 @@ class EpisodeMonitor(LeafSystem):
         log.hand_states.append(np.array(self._hand_state.Eval(context)))
         log.wrenches.append(np.array(self._wrench.Eval(context)))
         for name, port in self._tbas_ports.items():
-            if port.HasValue(context):
+            if not port.HasValue(context):
+                continue
+            value = port.Eval(context)
+            if name == "likelihood":
+                self._sample_likelihood(log, t, value, context)
+            elif name == "phase":
                 log.tbas_values.setdefault(name, []).append(
-                    (t, port.Eval(context)))
+                    (t, value.phase, value.actions, value.outcome,
+                     None if value.motion is None else value.motion.kind))
+                log.planner_status = value
+            else:
+                log.tbas_values.setdefault(name, []).append(
+                    (t, copy.deepcopy(value)))
         if self._end_time_s is not None and t >= self._end_time_s:
             return EventStatus.ReachedTermination(self, "episode time bound")
         return EventStatus.Succeeded()
+
+    def target_position(self, context) -> np.ndarray | None:
+        """The target's true (x, y), or None without a target."""
+        if self._target_slice is None:
+            return None
+        return np.array(self._plant_state.Eval(context)[self._target_slice])
+
+    def _sample_likelihood(self, log, t, likelihood, context):
+        if not likelihood.probability.size:
+            return
+        truth = self.target_position(context)
+        near = None
+        if truth is not None:
+            near = mass_within(likelihood, truth, 0.05)
+        log.likelihood_summaries.append(
+            (t, likelihood.entropy_bits,
+             None if likelihood.most_likely_W is None
+             else np.array(likelihood.most_likely_W), near,
+             likelihood.mass_within_reach))
+        if t - log.last_snapshot_s >= self._snapshot_period_s:
+            log.likelihood_snapshots.append((t, copy.deepcopy(likelihood),
+                                             truth))
+            log.last_snapshot_s = t
 
     def _sample_contacts(self, context):
         if self._tool_body_index is None:
             return
         log = self.log(context)
+        port = self._tbas_ports.get("contact")
+        if port is not None and port.HasValue(context):
+            estimate = port.Eval(context)
+            if estimate.in_contact:
+                log.contact_estimates.append(
+                    (context.get_time(), copy.deepcopy(estimate)))
         results = self._contact_results.Eval(context)
         for k in range(results.num_point_pair_contacts()):
             info = results.point_pair_contact_info(k)

@@ -1,0 +1,567 @@
+"""RetrievalPlanner: the phase machine of the blind-retrieval task.
+
+swing → assimilate → search → retrieve → done (Sec. III-A, III-D, IV).
+
+- swing: the scripted persistently exciting swing (tbas_drake.swing).
+- assimilate: hold still until the body schema holds the tool's polygon and
+  inertia (or, after a timeout, go on with the bare arm).
+- search: the innate strategy sweeps the tool over the band of radii where
+  the likelihood holds the most mass, joint 1 turning with the elbow and
+  wrist fixed; a sweep stops at a contact.
+- retrieve: once the likelihood is concentrated (after a contact), every
+  face of the tool polygon is checked for how well it holds the target and
+  whether the arm can put it behind the likely target; RRT-Connect takes the
+  tool round the likely target to a pre-pose beside it, joint 1 swings the
+  face in behind, and a straight Cartesian pull brings it toward the base.
+- done: `retrieved` when the camera sees the target out from under the
+  blinder within the bare hand's reach; `not_found` when the probability
+  mass within the tool's reach falls below a threshold or the time bound
+  or action budget is spent.
+
+Inputs are the robot's own: likelihood, body schema, contact estimate,
+camera observations and encoders; it plans with the bare-arm model plus the
+assimilated polygon (tbas_drake.motion_planning).
+"""
+
+import copy
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
+from pydrake.trajectories import PiecewisePolynomial
+from shapely.geometry import Point, Polygon
+
+from tbas_drake import motion_planning as mp
+from tbas_drake import retrieval_strategy as strategy
+from tbas_drake.arm_model import NUM_JOINTS, ArmModel
+from tbas_drake.messages import (
+    DESIRED_STATE_SIZE,
+    BodySchema,
+    ContactEstimate,
+    Likelihood,
+    Observations,
+)
+from tbas_drake.swing import Swing
+
+PHASES = ("swing", "assimilate", "search", "retrieve", "done")
+
+# The hand itself (link 3's outline in G), used as the "tool" when the
+# robot holds nothing.
+_BARE_HAND_G = np.array([[-0.10, -0.015], [0.0, -0.015], [0.0, 0.015],
+                         [-0.10, 0.015]])
+
+
+@dataclass
+class PlannerConfig:
+    swing: Swing = field(default_factory=Swing)
+    blinder_x: tuple[float, float] = (-0.35, 0.35)
+    blinder_y: tuple[float, float] = (0.55, 0.95)
+    target_radius_m: float = 0.03
+    target_color: tuple[float, float, float] = (0.9, 0.1, 0.1)
+    bare_reach_m: float = 0.65
+    retrieved_radius_m: float = 0.45  # pull the target to this radius
+    not_found_mass: float = 0.05
+    concentrated_mass: float = 0.3  # within 5 cm of the peak
+    max_actions: int = 16
+    time_limit_s: float = 120.0
+    assimilate_timeout_s: float = 3.0
+    sweep_speed_rad_s: float = 0.5
+    pull_speed_m_s: float = 0.08
+    rate_hz: float = 20.0
+    use_localization: bool = True  # False: the innate sweep alone
+    identify_only: bool = False  # stop after assimilation
+    baseline_spacing_m: float = 0.07  # between the baseline's pulls
+    seed: int = 0
+
+
+@dataclass
+class Motion:
+    kind: str  # hold, transit, sweep, approach, pull, check
+    trajectory: PiecewisePolynomial
+    stop_on_contact: bool = False
+
+    @property
+    def end_s(self) -> float:
+        return self.trajectory.end_time()
+
+
+@dataclass
+class PlannerStatus:
+    """The planner's abstract state, also its `phase` output."""
+
+    phase: str = "swing"
+    outcome: str | None = None
+    reason: str = ""
+    actions: int = 0
+    motion: Motion | None = None
+    queue: list = field(default_factory=list)  # Motions, relative times
+    contacts_seen: int = 0
+    lanes_done: int = 0
+    retrieve_attempts: int = 0
+    target_estimate_W: np.ndarray | None = None
+    face: dict | None = None
+    events: list = field(default_factory=list)  # (t, text)
+    action_log: list = field(default_factory=list)  # (t0, t1, kind, face)
+
+
+def _hold(q, t: float, duration: float = 0.3) -> PiecewisePolynomial:
+    q = np.asarray(q, float)[:, None]
+    return PiecewisePolynomial.FirstOrderHold([t, t + duration],
+                                              np.hstack([q, q]))
+
+
+def _shifted(trajectory: PiecewisePolynomial, t0: float):
+    moved = copy.deepcopy(trajectory)
+    moved.shiftRight(t0 - moved.start_time())
+    return moved
+
+
+class RetrievalPlanner(LeafSystem):
+    """The blind-retrieval phase machine; see the module docstring.
+
+    .. pydrake_system::
+
+        name: RetrievalPlanner
+        input_ports:
+        - arm_state
+        - likelihood
+        - body_schema
+        - contact
+        - observations
+        output_ports:
+        - desired_state
+        - phase
+    """
+
+    def __init__(self, config: PlannerConfig | None = None,
+                 arm_model: ArmModel | None = None):
+        super().__init__()
+        self._config = config or PlannerConfig()
+        self._arm = arm_model or ArmModel()
+        self._swing_trajectory = self._config.swing.trajectory()
+        self._arm_state = self.DeclareVectorInputPort(
+            "arm_state", 2 * NUM_JOINTS)
+        self._likelihood = self.DeclareAbstractInputPort(
+            "likelihood", AbstractValue.Make(Likelihood()))
+        self._schema = self.DeclareAbstractInputPort(
+            "body_schema", AbstractValue.Make(BodySchema()))
+        self._contact = self.DeclareAbstractInputPort(
+            "contact", AbstractValue.Make(ContactEstimate()))
+        self._observations = self.DeclareAbstractInputPort(
+            "observations", AbstractValue.Make(Observations()))
+        self._status = self.DeclareAbstractState(
+            AbstractValue.Make(PlannerStatus()))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(
+            period_sec=1.0 / self._config.rate_hz, offset_sec=0.0,
+            update=self._update)
+        self.DeclareVectorOutputPort(
+            "desired_state", DESIRED_STATE_SIZE, self._calc_desired,
+            prerequisites_of_calc={self.all_state_ticket(),
+                                   self.time_ticket()})
+        self.DeclareAbstractOutputPort(
+            "phase", lambda: AbstractValue.Make(PlannerStatus()),
+            self._calc_phase,
+            prerequisites_of_calc={self.all_state_ticket()})
+
+    @property
+    def config(self) -> PlannerConfig:
+        return self._config
+
+    # Outputs.
+
+    def status(self, context) -> PlannerStatus:
+        return context.get_abstract_state(self._status).get_value()
+
+    def _calc_desired(self, context, output: BasicVector):
+        status = self.status(context)
+        t = context.get_time()
+        trajectory = (self._swing_trajectory if status.motion is None
+                      else status.motion.trajectory)
+        output.SetFromVector(mp.desired_state(trajectory, t))
+
+    def _calc_phase(self, context, output):
+        output.set_value(self.status(context))
+
+    # The phase machine.
+
+    def _update(self, context, state):
+        status = copy.deepcopy(self.status(context))
+        t = context.get_time()
+        x = self._arm_state.Eval(context)
+        q = np.array(x[:NUM_JOINTS])
+        result = None
+        if status.phase == "swing":
+            if t >= self._config.swing.end_s:
+                self._enter(status, t, "assimilate")
+                status.motion = Motion("hold", _hold(
+                    self._config.swing.home_q, t, 0.1))
+        elif status.phase == "assimilate":
+            schema = self._schema.Eval(context)
+            ready = schema.assimilated and (
+                schema.tool_polygon_G is None
+                or (schema.inertia is not None and schema.inertia.valid))
+            if ready or t > self._config.swing.end_s + (
+                    self._config.assimilate_timeout_s):
+                self._say(status, t, "tool polygon and inertia in the body "
+                          "schema" if schema.tool_polygon_G is not None
+                          else "no tool assimilated: bare arm")
+                if self._config.identify_only:
+                    self._finish(status, t, None, "identified", q)
+                else:
+                    self._enter(status, t, "search")
+        elif status.phase in ("search", "retrieve"):
+            self._step_task(context, status, t, q)
+        if status.phase == "done":
+            result = EventStatus.ReachedTermination(
+                self, f"done: {status.outcome}")
+        state.get_mutable_abstract_state(self._status).set_value(status)
+        return result
+
+    def _enter(self, status: PlannerStatus, t: float, phase: str):
+        status.phase = phase
+        self._say(status, t, f"phase {phase}")
+
+    def _say(self, status: PlannerStatus, t: float, text: str):
+        status.events.append((round(t, 3), text))
+
+    def _finish(self, status, t, outcome, reason, q):
+        status.outcome, status.reason = outcome, reason
+        status.motion = Motion("hold", _hold(q, t))
+        status.queue = []
+        self._enter(status, t, "done")
+        self._say(status, t, f"outcome {outcome}: {reason}")
+
+    def _tool_polygon(self, schema: BodySchema) -> np.ndarray:
+        if schema.tool_polygon_G is None or len(schema.tool_polygon_G) < 3:
+            return _BARE_HAND_G
+        return np.asarray(schema.tool_polygon_G)
+
+    def _step_task(self, context, status: PlannerStatus, t: float, q):
+        config = self._config
+        contact = (self._contact.Eval(context)
+                   if self._contact.HasValue(context) else ContactEstimate())
+        motion = status.motion
+        new_contact = contact.contact_count > status.contacts_seen or (
+            contact.in_contact)
+        if t >= config.time_limit_s - 1.0:
+            self._finish(status, t, "not_found", "time bound", q)
+            return
+        if (motion is not None and motion.stop_on_contact and new_contact
+                and t < motion.end_s):
+            self._say(status, t, f"contact during {motion.kind}: stop")
+            status.motion = Motion("hold", _hold(q, t, 0.6))
+            status.queue = []
+            # The contact under way completes later and raises the count.
+            status.contacts_seen = contact.contact_count + int(
+                contact.in_contact)
+            return
+        if motion is not None and t < motion.end_s:
+            return
+        status.contacts_seen = max(status.contacts_seen,
+                                   contact.contact_count)
+        if status.queue:
+            following = status.queue.pop(0)
+            status.motion = Motion(following.kind,
+                                   _shifted(following.trajectory, t),
+                                   following.stop_on_contact)
+            self._say(status, t, f"{following.kind} starts")
+            return
+        if motion is not None and motion.kind == "pull":
+            status.motion = Motion("check", _hold(q, t, 0.4))
+            return
+        if motion is not None and motion.kind == "check":
+            seen = self._target_seen(self._observations.Eval(context))
+            if seen is not None:
+                self._finish(status, t, "retrieved",
+                             f"target seen at {np.round(seen, 3).tolist()}",
+                             q)
+                return
+        if status.actions >= config.max_actions:
+            self._finish(status, t, "not_found", "action budget spent", q)
+            return
+        likelihood = (self._likelihood.Eval(context)
+                      if self._likelihood.HasValue(context) else Likelihood())
+        if (config.use_localization and likelihood.probability.size
+                and likelihood.mass_within_reach < config.not_found_mass):
+            self._finish(status, t, "not_found",
+                         f"mass within reach "
+                         f"{likelihood.mass_within_reach:.3f}", q)
+            return
+        schema = self._schema.Eval(context)
+        polygon = self._tool_polygon(schema)
+        if not config.use_localization:
+            self._plan_baseline_pull(status, t, q, polygon)
+            return
+        if self._concentrated(likelihood):
+            if self._plan_retrieval(status, t, q, likelihood, polygon,
+                                    _weighted_peak(likelihood, 0.08)):
+                return
+        self._plan_sweep(status, t, q, likelihood, polygon)
+
+    def _target_seen(self, observations: Observations):
+        colour = np.asarray(self._config.target_color)
+        for obj in observations.objects:
+            if obj.is_self:
+                continue
+            if np.max(np.abs(np.asarray(obj.color) - colour)) > 0.25:
+                continue
+            center = np.asarray(obj.center_W)
+            if np.linalg.norm(center) <= self._config.bare_reach_m:
+                return center
+        return None
+
+    def _concentrated(self, likelihood: Likelihood) -> bool:
+        if likelihood.most_likely_W is None or not likelihood.probability.size:
+            return False
+        return _mass_near(likelihood, likelihood.most_likely_W, 0.05) >= (
+            self._config.concentrated_mass)
+
+    # Search.
+
+    def _plan_sweep(self, status, t, q, likelihood, polygon):
+        config = self._config
+        region = strategy.occluded_region(config.blinder_x, config.blinder_y)
+        lanes = strategy.sweep_lanes(
+            polygon, region, self._arm.parameters.link_lengths_m)
+        if not lanes:
+            self._finish(status, t, "not_found", "no sweep can reach the "
+                         "hidden region", q)
+            return
+        if config.use_localization and likelihood.probability.size:
+            cx, cy = _cell_centers(likelihood)
+            masses = [strategy.lane_probability(
+                lane, likelihood.probability, cx, cy) for lane in lanes]
+            lane = lanes[int(np.argmax(masses))]
+        else:
+            lane = lanes[status.lanes_done % len(lanes)]
+        status.lanes_done += 1
+        start = np.array([lane.start_q1, lane.q2, lane.q3])
+        end = np.array([lane.end_q1, lane.q2, lane.q3])
+        if abs(q[0] - end[0]) < abs(q[0] - start[0]):
+            start, end = end, start
+        obstacles = _region_obstacles(region)
+        model = mp.CollisionModel(polygon, obstacles)
+        path = mp.plan_joint_path(model, q, start, seed=config.seed
+                                  + status.actions)
+        if path is None:
+            path = [q, start]  # the start is clear of the region
+        transit = mp.time_parameterize(path, start_time_s=t)
+        duration = abs(end[0] - start[0]) / config.sweep_speed_rad_s
+        sweep = _smooth_segment(start, end, duration)
+        status.motion = Motion("transit", transit)
+        status.queue = [Motion("sweep", sweep, stop_on_contact=True)]
+        status.actions += 1
+        status.action_log.append((t, "sweep", lane.hand_radius_m))
+        if status.phase != "search":
+            self._enter(status, t, "search")
+        self._say(status, t, f"action {status.actions}: sweep band "
+                  f"{lane.inner_m:.2f}-{lane.outer_m:.2f} m")
+
+    # Retrieval.
+
+    def _plan_baseline_pull(self, status, t, q, polygon):
+        """The innate strategy alone: rake pulls at evenly spaced places
+        over the hidden region, farthest first, until the target shows."""
+        config = self._config
+        region = strategy.occluded_region(config.blinder_x, config.blinder_y,
+                                          margin_m=0.0)
+        places = _baseline_places(region, config.baseline_spacing_m,
+                                  self._arm.parameters.reach_m
+                                  + float(np.max(polygon[:, 0])) - 0.05)
+        while status.lanes_done < len(places):
+            place = places[status.lanes_done]
+            status.lanes_done += 1
+            if self._plan_retrieval(status, t, q, None, polygon, place):
+                return
+        self._finish(status, t, "not_found", "every baseline pull done", q)
+
+    def _plan_retrieval(self, status, t, q, likelihood, polygon,
+                        target) -> bool:
+        """Checks every face of the tool (and pull directions up to 70°
+        off the straight line to the base) for how well it holds the
+        target and whether the arm can put it behind the target and pull;
+        plans the best that can."""
+        config = self._config
+        target = np.asarray(target, float)
+        radius = float(np.linalg.norm(target))
+        if radius <= config.retrieved_radius_m:
+            return False
+        inward = -target / radius
+        options = []
+        for face in strategy.face_candidates(polygon, config.target_radius_m):
+            for deviation in np.linspace(-1.2, 1.2, 13):
+                c, s = np.cos(deviation), np.sin(deviation)
+                direction = np.array([c * inward[0] - s * inward[1],
+                                      s * inward[0] + c * inward[1]])
+                length = _pull_length(target, direction,
+                                      config.retrieved_radius_m,
+                                      config.bare_reach_m - 0.07)
+                if length is None:
+                    continue
+                hand = strategy.hand_pose_for_face(face, target, direction)
+                if not mp.reachable(hand):
+                    continue
+                score = face.enclosure - 0.15 * abs(deviation)
+                options.append((score, face, direction, hand, length))
+        options.sort(key=lambda option: -option[0])
+        # Far from the target the tool keeps a margin for the estimate's
+        # error; the last swing-in only has to miss the target itself (the
+        # checker pads obstacles by its own padding).
+        far = mp.CollisionModel(polygon, [(
+            target[0], target[1], config.target_radius_m + 0.03)])
+        near = mp.CollisionModel(polygon, [(
+            target[0], target[1], config.target_radius_m - 0.008)])
+        shape = Polygon(polygon)
+        target_disk = _disk(target, config.target_radius_m)
+        for score, face, direction, hand, length in options[:40]:
+            q_behind = mp.solve_ik_nearest(hand, q)
+            if q_behind is None or strategy.polygon_in_W(
+                    shape, hand).distance(target_disk) < 0.002:
+                continue
+            approach = self._approach(far, near, q, q_behind)
+            if approach is None:
+                continue
+            pull = mp.cartesian_pull(
+                q_behind, face.target_G, target + length * direction,
+                speed_m_s=config.pull_speed_m_s, allow_partial=True)
+            if pull is None:
+                continue
+            status.target_estimate_W = target
+            status.face = {"edge": face.edge_index,
+                           "target_G": face.target_G.tolist(),
+                           "enclosure": face.enclosure}
+            transit = mp.time_parameterize(approach, start_time_s=t)
+            status.motion = Motion("approach", transit, stop_on_contact=True)
+            status.queue = [Motion("pull", pull)]
+            status.actions += 1
+            status.retrieve_attempts += 1
+            status.action_log.append((t, "retrieve", face.edge_index))
+            if status.phase != "retrieve":
+                self._enter(status, t, "retrieve")
+            self._say(status, t, f"action {status.actions}: retrieve from "
+                      f"{np.round(target, 3).tolist()} with face "
+                      f"{face.edge_index} at {np.round(face.target_G, 3)} "
+                      f"(enclosure {face.enclosure:.2f})")
+            return True
+        self._say(status, t, "no face can reach behind the likely target "
+                  f"({len(options)} reachable placements)")
+        return False
+
+    def _approach(self, far, near, q, q_behind):
+        """A path round the likely target to a pre-pose beside it, then
+        joint 1 swings the face in behind it."""
+        if not near.is_free(q_behind):
+            return None
+        for delta in (0.3, -0.3, 0.5, -0.5):
+            q_pre = q_behind + np.array([delta, 0.0, 0.0])
+            if not (far.is_free(q_pre) and near.is_edge_free(q_pre,
+                                                             q_behind)):
+                continue
+            path = mp.plan_joint_path(far, q, q_pre, seed=self._config.seed)
+            if path is not None:
+                return path + [q_behind]
+        return None
+
+
+def _pull_length(target, direction, radius, acceptable) -> float | None:
+    """How far to pull the target along `direction`: until it is within
+    `radius` of the base, or else to the line's closest point to the base
+    if that is within `acceptable`; None if neither."""
+    b = float(np.dot(target, direction))
+    c = float(np.dot(target, target)) - radius**2
+    disc = b * b - c
+    if disc >= 0 and -b - np.sqrt(disc) > 0:
+        return float(-b - np.sqrt(disc))
+    closest = -b
+    if closest > 0 and np.linalg.norm(target + closest * direction) <= (
+            acceptable):
+        return float(closest)
+    return None
+
+
+def _disk(center, radius):
+    return Point(float(center[0]), float(center[1])).buffer(radius)
+
+
+def _cell_centers(likelihood: Likelihood):
+    ny, nx = likelihood.probability.shape
+    c = likelihood.cell_m
+    x = likelihood.origin_W[0] + (np.arange(nx) + 0.5) * c
+    y = likelihood.origin_W[1] + (np.arange(ny) + 0.5) * c
+    return np.meshgrid(x, y)
+
+
+def _mass_near(likelihood: Likelihood, point, radius: float) -> float:
+    cx, cy = _cell_centers(likelihood)
+    near = np.hypot(cx - point[0], cy - point[1]) <= radius
+    return float(likelihood.probability[near].sum())
+
+
+def _weighted_peak(likelihood: Likelihood, radius: float) -> np.ndarray:
+    cx, cy = _cell_centers(likelihood)
+    peak = np.asarray(likelihood.most_likely_W)
+    near = np.hypot(cx - peak[0], cy - peak[1]) <= radius
+    weights = likelihood.probability * near
+    total = weights.sum()
+    if total <= 0:
+        return peak
+    return np.array([(weights * cx).sum() / total,
+                     (weights * cy).sum() / total])
+
+
+def _baseline_places(region, spacing: float, reach: float):
+    """Points over `region` on arcs about the base, spaced `spacing`
+    apart, the farthest arc (within `reach`) first."""
+    x0, y0, x1, y1 = region.bounds
+    corners = [(x0, y0), (x0, y1), (x1, y0), (x1, y1)]
+    far = min(reach, max(np.hypot(x, y) for x, y in corners))
+    near = min(np.hypot(x, y) for x, y in corners)
+    places = []
+    radius = far - 0.04
+    while radius > near:
+        angles = np.arange(0.0, np.pi, spacing / radius)
+        for angle in angles:
+            p = radius * np.array([np.cos(angle), np.sin(angle)])
+            if region.contains(Point(*p)):
+                places.append(p)
+        radius -= 0.15
+    return places
+
+
+def _region_obstacles(region, spacing: float = 0.1, radius: float = 0.07):
+    """Cylinders covering the hidden region, so transits go round it."""
+    x0, y0, x1, y1 = region.bounds
+    obstacles = []
+    for x in np.arange(x0 + spacing / 2, x1, spacing):
+        for y in np.arange(y0 + spacing / 2, y1, spacing):
+            obstacles.append((float(x), float(y), radius))
+    return obstacles
+
+
+def _smooth_segment(q_from, q_to, duration: float) -> PiecewisePolynomial:
+    """A rest-to-rest quintic from q_from to q_to over `duration`, starting
+    at time 0 (shifted when it runs)."""
+    tau = np.linspace(0.0, 1.0, 6)
+    s = 10 * tau**3 - 15 * tau**4 + 6 * tau**5
+    samples = np.asarray(q_from)[:, None] + np.outer(
+        np.asarray(q_to) - np.asarray(q_from), s)
+    return PiecewisePolynomial.LagrangeInterpolatingPolynomial(
+        duration * tau, samples)
+
+
+def AddRetrievalPlanner(builder, *, arm_state_port, likelihood_port,
+                        body_schema_port, contact_port, observations_port,
+                        config: PlannerConfig | None = None,
+                        arm_model: ArmModel | None = None
+                        ) -> RetrievalPlanner:
+    planner = builder.AddSystem(RetrievalPlanner(config, arm_model))
+    planner.set_name("retrieval_planner")
+    builder.Connect(arm_state_port, planner.GetInputPort("arm_state"))
+    builder.Connect(likelihood_port, planner.GetInputPort("likelihood"))
+    builder.Connect(body_schema_port, planner.GetInputPort("body_schema"))
+    builder.Connect(contact_port, planner.GetInputPort("contact"))
+    builder.Connect(observations_port, planner.GetInputPort("observations"))
+    return planner
+
+

@@ -1,0 +1,210 @@
+"""The geometry of searching and retrieving with a tool the robot has
+assimilated: which faces of the tool polygon can pull a target, where to put
+the hand for a face, and the innate sweep over the hidden region.
+
+Everything here works from the robot's body schema (the learned polygon in
+G) and what it knows of the target from `tbas learn` (its radius); nothing
+reads the world.
+
+Frames: W is the world; G the grip frame; a planar pose is (x, y, φ).
+"""
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+import shapely
+from shapely import affinity
+from shapely.geometry import Point, Polygon, box
+
+
+@dataclass(frozen=True)
+class FaceCandidate:
+    """A place on the tool's outline where the target can sit and be
+    pulled: the target's centre would be at `target_G` touching the edge
+    `edge_index` at `point_G`; moving the tool along `normal_G` pushes it
+    (the face's outward normal, or for a pocket the direction into it).
+    `enclosure` in [0, 1] is how much of the target's surroundings the tool
+    wraps (a flat face about 0.5, a pocket or fork more)."""
+
+    edge_index: int
+    point_G: np.ndarray
+    normal_G: np.ndarray
+    target_G: np.ndarray
+    enclosure: float
+
+
+def _rotation(angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, -s], [s, c]])
+
+
+def polygon_in_W(polygon_G: Polygon, pose) -> Polygon:
+    x, y, phi = pose
+    return affinity.translate(
+        affinity.rotate(polygon_G, phi, origin=(0, 0), use_radians=True),
+        x, y)
+
+
+def enclosure(polygon_G: Polygon, center_G: np.ndarray,
+              radius_m: float, *, reach_m: float = 0.04,
+              rays: int = 48) -> float:
+    """The fraction of rays from `center_G`, of length radius + reach, that
+    meet the tool: how well the tool holds a disk placed there."""
+    hits = 0
+    for k in range(rays):
+        angle = 2 * math.pi * k / rays
+        end = center_G + (radius_m + reach_m) * np.array(
+            [math.cos(angle), math.sin(angle)])
+        if polygon_G.intersects(shapely.LineString([center_G, end])):
+            hits += 1
+    return hits / rays
+
+
+def push_direction(polygon_G: Polygon, center_G: np.ndarray,
+                   radius_m: float, *, reach_m: float = 0.015,
+                   samples: int = 400) -> np.ndarray:
+    """The direction the tool pushes a disk at `center_G` when it moves:
+    the mean of the directions from the nearby outline (within radius +
+    reach) to the centre. A flat face gives its normal; a pocket the
+    direction that pushes the disk into it."""
+    ring = polygon_G.exterior
+    points = np.array([ring.interpolate(s, normalized=True).coords[0]
+                       for s in np.linspace(0, 1, samples, endpoint=False)])
+    offsets = center_G - points
+    distances = np.linalg.norm(offsets, axis=1)
+    near = distances <= radius_m + reach_m
+    if not np.any(near):
+        near = distances <= distances.min() + 1e-9
+    weights = 1.0 / np.maximum(distances[near], 1e-6)
+    direction = (offsets[near] * (weights / distances[near])[:, None]).sum(0)
+    return direction / np.linalg.norm(direction)
+
+
+def face_candidates(polygon_G: np.ndarray, target_radius_m: float, *,
+                    gap_m: float = 0.004, spacing_m: float = 0.015,
+                    min_enclosure: float = 0.3) -> list[FaceCandidate]:
+    """Points along every edge of the tool polygon where a disk of the
+    target's radius fits touching the edge from outside, best-holding
+    first."""
+    polygon = shapely.geometry.polygon.orient(Polygon(polygon_G), 1.0)
+    ring = np.asarray(polygon.exterior.coords)
+    candidates = []
+    for i in range(len(ring) - 1):
+        a, b = ring[i], ring[i + 1]
+        length = float(np.linalg.norm(b - a))
+        if length < 1e-4:
+            continue
+        tangent = (b - a) / length
+        normal = np.array([tangent[1], -tangent[0]])  # outward for CCW
+        count = max(1, int(length // spacing_m))
+        for k in range(count):
+            point = a + (k + 0.5) / count * (b - a)
+            center = point + (target_radius_m + gap_m) * normal
+            disk = Point(center).buffer(target_radius_m + gap_m * 0.5,
+                                        quad_segs=12)
+            if disk.intersects(polygon):
+                continue  # the target would not fit there
+            score = enclosure(polygon, center, target_radius_m)
+            if score >= min_enclosure:
+                push = push_direction(polygon, center, target_radius_m)
+                candidates.append(FaceCandidate(i, point, push, center,
+                                                score))
+    candidates.sort(key=lambda c: -c.enclosure)
+    return candidates
+
+
+def hand_pose_for_face(face: FaceCandidate, target_W: np.ndarray,
+                       pull_direction_W: np.ndarray) -> np.ndarray:
+    """The hand pose that puts the target at `face.target_G` with the face
+    pushing it along `pull_direction_W`."""
+    phi = (math.atan2(pull_direction_W[1], pull_direction_W[0])
+           - math.atan2(face.normal_G[1], face.normal_G[0]))
+    p_WG = np.asarray(target_W) - _rotation(phi) @ face.target_G
+    return np.array([p_WG[0], p_WG[1], math.atan2(math.sin(phi),
+                                                    math.cos(phi))])
+
+
+def occluded_region(blinder_x, blinder_y, margin_m: float = 0.03):
+    """The part of the table the robot cannot see: the screen's footprint,
+    grown by a margin for the perspective of its edges."""
+    return box(blinder_x[0] - margin_m, blinder_y[0] - margin_m,
+               blinder_x[1] + margin_m, blinder_y[1] + margin_m)
+
+
+@dataclass(frozen=True)
+class SweepLane:
+    """One innate sweep: joint 1 turns from `start_q1` to `end_q1` with the
+    elbow and wrist held at `q2`, `q3`, so the tool sweeps the band of radii
+    [inner_m, outer_m]."""
+
+    hand_radius_m: float
+    q2: float
+    q3: float
+    start_q1: float
+    end_q1: float
+    inner_m: float
+    outer_m: float
+
+
+def radial_arm(hand_radius_m: float, link_lengths) -> tuple[float, float,
+                                                            float] | None:
+    """Joint angles (q1 for the hand on the +x axis) that put the hand at
+    `hand_radius_m` from the base pointing radially outward."""
+    L1, L2, L3 = link_lengths
+    wrist = hand_radius_m - L3
+    if wrist <= abs(L1 - L2) or wrist > L1 + L2:
+        return None
+    c2 = (wrist**2 - L1**2 - L2**2) / (2 * L1 * L2)
+    c2 = min(1.0, max(-1.0, c2))
+    q2 = -math.acos(c2)  # elbow bent clockwise
+    q1 = -math.atan2(L2 * math.sin(q2), L1 + L2 * math.cos(q2))
+    q3 = -(q1 + q2)
+    return q1, q2, q3
+
+
+def sweep_lanes(polygon_G: np.ndarray, region, link_lengths, *,
+                clearance_m: float = 0.04,
+                joint1_limits=(-0.3, 3.44)) -> list[SweepLane]:
+    """Lanes of the innate sweep over `region`, from the farthest band in,
+    each starting and ending with the tool clear of the region."""
+    polygon = Polygon(polygon_G)
+    length = float(np.max(np.asarray(polygon_G)[:, 0]))
+    reach = float(sum(link_lengths))
+    region_far = max(math.hypot(x, y)
+                     for x, y in np.asarray(region.exterior.coords))
+    region_near = Point(0, 0).distance(region)
+    lanes = []
+    hand_radius = min(reach, region_far - 0.6 * length)
+    grown = region.buffer(clearance_m)
+    while hand_radius + length > region_near and hand_radius > 0.25:
+        arm = radial_arm(hand_radius, link_lengths)
+        if arm is None:
+            hand_radius -= 0.05
+            continue
+        q1_offset, q2, q3 = arm
+        angles = np.linspace(joint1_limits[0] + 0.1, joint1_limits[1] - 0.1,
+                             200)
+        clear = []
+        for alpha in angles:
+            pose = (hand_radius * math.cos(alpha),
+                    hand_radius * math.sin(alpha), alpha)
+            clear.append(not polygon_in_W(polygon, pose).intersects(grown))
+        clear = np.array(clear)
+        blocked = np.nonzero(~clear)[0]
+        if len(blocked) and blocked[0] > 0 and blocked[-1] < len(angles) - 1:
+            start = angles[blocked[0] - 1]
+            end = angles[blocked[-1] + 1]
+            lanes.append(SweepLane(
+                hand_radius, q2, q3, start + q1_offset, end + q1_offset,
+                max(hand_radius, region_near), hand_radius + length))
+        hand_radius -= 0.7 * length
+    return lanes
+
+
+def lane_probability(lane: SweepLane, likelihood_probability: np.ndarray,
+                     centers_x: np.ndarray, centers_y: np.ndarray) -> float:
+    """The probability mass in the band of radii a lane sweeps."""
+    radius = np.hypot(centers_x, centers_y)
+    band = (radius >= lane.inner_m) & (radius <= lane.outer_m)
+    return float(likelihood_probability[band].sum())
