@@ -59,6 +59,11 @@ class InertiaEstimate:
     covariance: np.ndarray = field(default_factory=lambda: np.zeros((4, 4)))
     num_samples: int = 0
     condition_number: float = float("nan")
+    # The identified constant wrist-sensor bias [τ; f] in G (zero where the
+    # estimator's bias model does not estimate it), and whether the swing is
+    # over and the estimate frozen.
+    wrench_bias: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    final: bool = False
 
 
 @dataclass

@@ -1,0 +1,126 @@
+"""The robot's bare-arm model (tbas_drake/arm_model.py) against Drake's
+MultibodyPlant loaded from models/arm.sdf: kinematics of G, inverse
+dynamics (plant.CalcInverseDynamics plus the SDF's joint damping) and the
+mass matrix, with and without a payload welded at G."""
+
+import numpy as np
+from pydrake.math import RigidTransform
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import (
+    JacobianWrtVariable,
+    MultibodyForces,
+    RotationalInertia,
+    SpatialInertia,
+)
+import pytest
+
+from tbas_drake.arm_model import WORKING_PLANE_Z, ArmModel, PlanarBody
+from tbas_drake.scenario import MODELS_DIR
+
+PAYLOAD = PlanarBody(0.7, (0.12, -0.03), 0.0045)
+
+
+def make_plant(payload: PlanarBody | None):
+    plant = MultibodyPlant(time_step=0.0)
+    parser = Parser(plant)
+    parser.package_map().Add("tbas_drake", str(MODELS_DIR))
+    (arm,) = parser.AddModelsFromUrl("package://tbas_drake/arm.sdf")
+    plant.WeldFrames(
+        plant.world_frame(),
+        plant.GetFrameByName("base", arm),
+        RigidTransform([0.0, 0.0, WORKING_PLANE_Z]),
+    )
+    if payload is not None:
+        inertia = SpatialInertia.MakeFromCentralInertia(
+            payload.mass_kg,
+            [*payload.com_L, 0.0],
+            RotationalInertia(
+                0.6 * payload.izz_com_kgm2,
+                0.6 * payload.izz_com_kgm2,
+                payload.izz_com_kgm2,
+            ),
+        )
+        body = plant.AddRigidBody("payload", arm, inertia)
+        plant.WeldFrames(
+            plant.GetFrameByName("grip", arm),
+            body.body_frame(),
+            RigidTransform(),
+        )
+    plant.Finalize()
+    return plant, arm
+
+
+def damping(plant, arm):
+    return np.array(
+        [
+            plant.get_joint(j).default_damping()
+            for j in plant.GetJointIndices(arm)
+            if plant.get_joint(j).num_velocities() == 1
+        ]
+    )
+
+
+@pytest.mark.parametrize("payload", [None, PAYLOAD])
+def test_inverse_dynamics_and_mass_matrix_match_drake(payload):
+    plant, arm = make_plant(payload)
+    context = plant.CreateDefaultContext()
+    model = ArmModel()
+    np.testing.assert_allclose(
+        damping(plant, arm), model.parameters.damping_Nms
+    )
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        q, v, vdot = rng.normal(size=(3, 3)) * [[1.5], [2.0], [10.0]]
+        plant.SetPositions(context, q)
+        plant.SetVelocities(context, v)
+        forces = MultibodyForces(plant)
+        expected = (
+            plant.CalcInverseDynamics(context, vdot, forces)
+            + damping(plant, arm) * v
+        )
+        np.testing.assert_allclose(
+            model.inverse_dynamics(q, v, vdot, payload),
+            expected,
+            rtol=1e-10,
+            atol=1e-10,
+        )
+        np.testing.assert_allclose(
+            model.mass_matrix(q, payload),
+            plant.CalcMassMatrix(context),
+            rtol=1e-10,
+            atol=1e-12,
+        )
+
+
+def test_hand_kinematics_match_drake():
+    plant, arm = make_plant(None)
+    context = plant.CreateDefaultContext()
+    model = ArmModel()
+    grip = plant.GetFrameByName("grip", arm)
+    W = plant.world_frame()
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        q, v, vdot = rng.normal(size=(3, 3)) * [[1.5], [2.0], [10.0]]
+        plant.SetPositions(context, q)
+        plant.SetVelocities(context, v)
+        X_WG = plant.CalcRelativeTransform(context, W, grip)
+        pose = model.hand_pose(q)
+        np.testing.assert_allclose(pose[:2], X_WG.translation()[:2], atol=1e-12)
+        np.testing.assert_allclose(
+            X_WG.rotation().matrix()[:2, 0],
+            [np.cos(pose[2]), np.sin(pose[2])],
+            atol=1e-12,
+        )
+        J = plant.CalcJacobianSpatialVelocity(
+            context, JacobianWrtVariable.kV, grip, [0, 0, 0], W, W
+        )
+        J_planar = J[[3, 4, 2], :]  # (ẋ, ẏ, φ̇)
+        np.testing.assert_allclose(model.hand_jacobian(q), J_planar, atol=1e-12)
+        bias = plant.CalcBiasSpatialAcceleration(
+            context, JacobianWrtVariable.kV, grip, [0, 0, 0], W, W
+        )
+        A = J @ vdot + bias.get_coeffs()
+        np.testing.assert_allclose(
+            model.hand_acceleration(q, v, vdot), A[[3, 4, 2]], atol=1e-10
+        )

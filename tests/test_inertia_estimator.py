@@ -1,0 +1,272 @@
+"""InertiaEstimator: exact recovery on synthetic wrenches (oracle: Drake's
+SpatialInertia / SpatialAcceleration / SpatialForce algebra), the recorded
+truth against Drake's CalcSpatialInertia, the full simulated swing per tool,
+bias handling, rejection, freezing, and the controller's extended model."""
+
+import numpy as np
+from pydrake.geometry import Convex
+from pydrake.multibody.math import SpatialAcceleration, SpatialForce
+from pydrake.multibody.tree import CalcSpatialInertia
+import pytest
+import shapely
+
+from tbas_drake.arm_controller import ArmController
+from tbas_drake.identification import (
+    body_schema_with,
+    run_identification_swing,
+)
+from tbas_drake.inertia_estimator import (
+    InertiaEstimator,
+    make_estimate,
+    parameters_from_mass_properties,
+    tool_regressor,
+    weighted_rows,
+    wrench_sigma,
+)
+from tbas_drake.messages import BodySchema, InertiaEstimate
+from tbas_drake.scenario import load_scenario
+from tbas_drake.tools import builtin_tool_names, load_tool
+
+G = 9.81
+
+
+def drake_wrench_G(mass, com_G, izz_com, phi, omega, alpha, a_WGo_W):
+    """[τ; f] the hand applies on the tool at Go, in G, from Drake's spatial
+    algebra: F_Gcm = M_Gcm·A_WGcm − m g, shifted to Go."""
+    c, s = np.cos(phi), np.sin(phi)
+    R_WG = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    p_GoGcm_W = R_WG @ np.array([com_G[0], com_G[1], 0.0])
+    A_WGo_W = SpatialAcceleration([0, 0, alpha], [*a_WGo_W, 0.0])
+    A_WGcm_W = A_WGo_W.Shift(p_GoGcm_W, [0, 0, omega])
+    f_W = mass * (A_WGcm_W.translational() + [0, 0, G])
+    # Planar body: ω × (I ω) = 0 for inertia with no xz, yz products.
+    tau_cm_W = np.array([0, 0, izz_com * alpha])
+    F_Go_W = SpatialForce(tau_cm_W, f_W).Shift(-p_GoGcm_W)
+    return np.concatenate(
+        [R_WG.T @ F_Go_W.rotational(), R_WG.T @ F_Go_W.translational()]
+    )
+
+
+def random_hand_states(rng, n):
+    """(n, 9) hand states with rich, random kinematics."""
+    h = np.zeros((n, 9))
+    h[:, 2] = rng.uniform(-np.pi, np.pi, n)
+    h[:, 5] = rng.normal(0, 3, n)
+    h[:, 6:8] = rng.normal(0, 4, (n, 2))
+    h[:, 8] = rng.normal(0, 20, n)
+    return h
+
+
+TOOL = dict(mass=0.3, com=np.array([0.18, -0.02]), izz=0.0031)
+
+
+def feed(dut, context, hand_states, wrenches, t0=0.0, period=1e-3):
+    """Drives dut's periodic update with the given samples."""
+    for k, (h, w) in enumerate(zip(hand_states, wrenches)):
+        context.SetTime(t0 + (k + 1) * period)
+        dut.GetInputPort("hand_state").FixValue(context, h)
+        dut.GetInputPort("wrist_wrench").FixValue(context, w)
+        context.SetDiscreteState(dut.EvalUniquePeriodicDiscreteUpdate(context))
+
+
+def test_regressor_matches_drake_spatial_algebra():
+    rng = np.random.default_rng(1)
+    theta = parameters_from_mass_properties(
+        TOOL["mass"], TOOL["com"], TOOL["izz"]
+    )
+    for h in random_hand_states(rng, 20):
+        expected = drake_wrench_G(
+            TOOL["mass"], TOOL["com"], TOOL["izz"], h[2], h[5], h[8], h[6:8]
+        )
+        Y = tool_regressor(h[2], h[5], h[8], h[6:8])
+        np.testing.assert_allclose(Y @ theta, expected, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "bias_model, bias",
+    [
+        ("in_plane", [0, 0, 0.03, 0.4, -0.2, 0]),
+        ("full", [0.02, -0.01, 0.03, 0.4, -0.2, 0.7]),
+        ("auto", [0.02, -0.01, 0.03, 0.4, -0.2, 0.7]),
+    ],
+)
+def test_exact_recovery_on_synthetic_wrenches(bias_model, bias):
+    rng = np.random.default_rng(2)
+    hand_states = random_hand_states(rng, 400)
+    wrenches = [
+        drake_wrench_G(
+            TOOL["mass"], TOOL["com"], TOOL["izz"], h[2], h[5], h[8], h[6:8]
+        )
+        + bias
+        for h in hand_states
+    ]
+    dut = InertiaEstimator(bias_model=bias_model)
+    context = dut.CreateDefaultContext()
+    feed(dut, context, hand_states, wrenches)
+    estimate = dut.GetOutputPort("inertia").Eval(context)
+    assert estimate.valid and estimate.num_samples == 400
+    assert estimate.mass_kg == pytest.approx(TOOL["mass"], rel=1e-9)
+    np.testing.assert_allclose(estimate.com_G, TOOL["com"], rtol=1e-9)
+    assert estimate.izz_com_kgm2 == pytest.approx(TOOL["izz"], rel=1e-9)
+    np.testing.assert_allclose(estimate.wrench_bias, bias, atol=1e-9)
+    assert np.isfinite(estimate.condition_number)
+    assert estimate.covariance.shape == (4, 4)
+
+
+def test_rejects_impossible_estimates():
+    rng = np.random.default_rng(3)
+    sigma = wrench_sigma(0.05, 0.005)
+    for theta, word in [
+        (np.array([-0.2, -0.02, 0.0, 0.003]), "mass"),
+        # Izz about Go below m|c|²: negative about the COG.
+        (np.array([0.2, 0.04, 0.0, 0.005]), "moment of inertia"),
+    ]:
+        gram = np.zeros((11, 11))
+        for h in random_hand_states(rng, 100):
+            Y = tool_regressor(h[2], h[5], h[8], h[6:8])
+            rows = weighted_rows(Y, Y @ theta, sigma)
+            gram += rows.T @ rows
+        estimate, reason = make_estimate(gram, 100, bias_model="in_plane")
+        assert not estimate.valid
+        assert word in reason
+
+
+def test_rest_alone_is_not_an_estimate_and_freezes_after_end():
+    dut = InertiaEstimator(end_s=0.2)
+    context = dut.CreateDefaultContext()
+    rest = np.zeros((50, 9))
+    rest[:, 2] = 0.3
+    gravity_wrench = drake_wrench_G(
+        TOOL["mass"], TOOL["com"], TOOL["izz"], 0.3, 0.0, 0.0, [0.0, 0.0]
+    )
+    feed(dut, context, rest, [gravity_wrench] * 50)
+    estimate = dut.GetOutputPort("inertia").Eval(context)
+    assert not estimate.valid and estimate.num_samples == 50
+
+    rng = np.random.default_rng(4)
+    swing = random_hand_states(rng, 300)
+    wrenches = [
+        drake_wrench_G(
+            TOOL["mass"], TOOL["com"], TOOL["izz"], h[2], h[5], h[8], h[6:8]
+        )
+        for h in swing
+    ]
+    feed(dut, context, swing, wrenches, t0=0.05)
+    estimate = dut.GetOutputPort("inertia").Eval(context)
+    assert estimate.valid and estimate.final
+    assert estimate.num_samples == 200  # samples up to end_s = 0.2 s
+    assert estimate.mass_kg == pytest.approx(TOOL["mass"], rel=1e-9)
+
+
+def _triangles(shape):
+    return [
+        np.asarray(t.exterior.coords)[:3]
+        for t in shapely.constrained_delaunay_triangles(shape).geoms
+    ]
+
+
+@pytest.mark.parametrize("name", builtin_tool_names())
+def test_truth_agrees_with_drake_calc_spatial_inertia(name):
+    tool = load_tool(name)
+    truth = tool.mass_properties()
+    shape = tool.shape_G  # the union: overlapping parts counted once
+    half = tool.thickness_m / 2
+    total = None
+    for triangle in _triangles(shape):
+        points = np.vstack(
+            [
+                np.c_[triangle, np.full(3, -half)],
+                np.c_[triangle, np.full(3, half)],
+            ]
+        ).T
+        M = CalcSpatialInertia(Convex(points, "piece"), tool.density_kg_m3)
+        if total is None:
+            total = M
+        else:
+            total += M
+    assert total.get_mass() == pytest.approx(truth.mass_kg, rel=1e-9)
+    assert total.get_mass() == pytest.approx(tool.mass_kg, rel=1e-9)
+    np.testing.assert_allclose(total.get_com(), truth.com_G, atol=1e-10)
+    I_com = total.Shift(total.get_com()).CalcRotationalInertia()
+    np.testing.assert_allclose(
+        I_com.CopyToFullMatrix3(), truth.inertia_about_com_G, atol=1e-10
+    )
+
+
+def _scenario(noise=1.0, bias=None):
+    scenario = load_scenario()
+    scenario.wrist_sensor.force_sigma_N *= noise
+    scenario.wrist_sensor.torque_sigma_Nm *= noise
+    if bias is not None:
+        scenario.wrist_sensor.bias = list(bias)
+    return scenario
+
+
+@pytest.mark.parametrize("name", builtin_tool_names())
+def test_full_swing_meets_the_targets(name):
+    result = run_identification_swing(_scenario(), load_tool(name))
+    assert result.reason is None
+    assert result.estimate.final
+    assert result.estimate.condition_number < 10
+    errors = result.rel_error
+    assert errors["mass"] < 0.01 and errors["com"] < 0.01
+    assert errors["izz"] < 0.02
+
+
+def test_noise_free_swing_is_exact():
+    result = run_identification_swing(_scenario(noise=0.0), load_tool("branch"))
+    assert max(result.rel_error.values()) < 1e-6
+
+
+def test_sensor_bias_is_estimated():
+    bias = [0.01, -0.02, 0.02, 0.3, -0.2, 0.5]
+    tool = load_tool("cloud")
+    result = run_identification_swing(_scenario(bias=bias), tool)
+    bias_error = np.abs(result.estimate.wrench_bias - bias)
+    assert np.all(bias_error <= [2e-3] * 3 + [1e-2] * 3)
+    errors = result.rel_error
+    assert errors["mass"] < 0.01 and errors["com"] < 0.01
+    assert errors["izz"] < 0.02
+    # Assuming the out-of-plane channels tared makes the fz bias look like
+    # mass: at most b_fz / (g m) (the fz rows alone), less where the
+    # dynamics rows pull the other way.
+    tared = run_identification_swing(
+        _scenario(bias=bias), tool, bias_model="in_plane"
+    )
+    predicted = bias[5] / G / tool.mass_kg
+    assert 0.5 * predicted < tared.rel_error["mass"] < predicted
+
+
+def test_controller_model_changes_after_assimilation():
+    dut = ArmController()
+    context = dut.CreateDefaultContext()
+    dut.GetInputPort("body_schema").FixValue(context, BodySchema())
+    assert dut.payload(context) is None
+    estimate = InertiaEstimate(
+        valid=True, mass_kg=0.5, com_G=np.array([0.1, 0.02]), izz_com_kgm2=0.002
+    )
+    dut.GetInputPort("body_schema").FixValue(
+        context, BodySchema(inertia=estimate, assimilated=False)
+    )
+    assert dut.payload(context) is None
+    dut.GetInputPort("body_schema").FixValue(
+        context, body_schema_with(estimate)
+    )
+    payload = dut.payload(context)
+    assert payload.mass_kg == 0.5 and payload.com_L == (0.1, 0.02)
+    assert payload.izz_com_kgm2 == 0.002
+
+
+def test_extended_model_tracks_better_with_the_identified_tool():
+    scenario = _scenario()
+    tool = load_tool("cloud")
+    bare = run_identification_swing(scenario, tool)
+    assert bare.controller_payload is None
+    extended = run_identification_swing(
+        scenario, tool, body_schema=body_schema_with(bare.estimate)
+    )
+    assert extended.controller_payload.mass_kg == pytest.approx(
+        bare.estimate.mass_kg
+    )
+    ratio = extended.tracking_rms_rad / bare.tracking_rms_rad
+    assert np.all(ratio < 0.1)
