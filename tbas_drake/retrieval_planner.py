@@ -72,6 +72,7 @@ class PlannerConfig:
     use_localization: bool = True  # False: the innate sweep alone
     identify_only: bool = False  # stop after assimilation
     baseline_spacing_m: float = 0.07  # between the baseline's pulls
+    face_gap_m: float = 0.012  # face to target when placed behind it
     seed: int = 0
 
 
@@ -100,6 +101,7 @@ class PlannerStatus:
     lanes_done: int = 0
     retrieve_attempts: int = 0
     target_estimate_W: np.ndarray | None = None
+    pull_direction_W: np.ndarray | None = None
     face: dict | None = None
     events: list = field(default_factory=list)  # (t, text)
     action_log: list = field(default_factory=list)  # (t0, t1, kind, face)
@@ -249,9 +251,15 @@ class RetrievalPlanner(LeafSystem):
             return
         if (motion is not None and motion.stop_on_contact and new_contact
                 and t < motion.end_s):
-            self._say(status, t, f"contact during {motion.kind}: stop")
-            status.motion = Motion("hold", _hold(q, t, 0.6))
-            status.queue = []
+            self._say(status, t, f"contact during {motion.kind}: stop and "
+                      "back off")
+            # Back to where the tool was a moment ago (free space: it just
+            # came from there), then hold while the likelihood settles.
+            back = np.asarray(motion.trajectory.value(
+                max(motion.trajectory.start_time(), t - 0.4))[:, 0])
+            status.motion = Motion("retreat", mp.time_parameterize(
+                [q, back], start_time_s=t))
+            status.queue = [Motion("hold", _hold(back, 0.0, 0.4))]
             # The contact under way completes later and raises the count.
             status.contacts_seen = contact.contact_count + int(
                 contact.in_contact)
@@ -268,7 +276,21 @@ class RetrievalPlanner(LeafSystem):
             self._say(status, t, f"{following.kind} starts")
             return
         if motion is not None and motion.kind == "pull":
-            status.motion = Motion("check", _hold(q, t, 0.4))
+            # Let go of the target (back off against the pull) so the
+            # camera sees it apart from the tool, then look.
+            release = None
+            if status.pull_direction_W is not None:
+                hand = self._arm.hand_pose(q)
+                release = mp.cartesian_pull(
+                    q, [0.0, 0.0], hand[:2] - 0.05 * np.asarray(
+                        status.pull_direction_W),
+                    speed_m_s=config.pull_speed_m_s, start_time_s=t,
+                    allow_partial=True)
+            if release is None:
+                release = _hold(q, t, 0.1)
+            status.motion = Motion("release", release)
+            status.queue = [Motion("check", _hold(
+                release.value(release.end_time())[:, 0], 0.0, 0.5))]
             return
         if motion is not None and motion.kind == "check":
             seen = self._target_seen(self._observations.Eval(context))
@@ -389,7 +411,8 @@ class RetrievalPlanner(LeafSystem):
             return False
         inward = -target / radius
         options = []
-        for face in strategy.face_candidates(polygon, config.target_radius_m):
+        for face in strategy.face_candidates(polygon, config.target_radius_m,
+                                             gap_m=config.face_gap_m):
             for deviation in np.linspace(-1.2, 1.2, 13):
                 c, s = np.cos(deviation), np.sin(deviation)
                 direction = np.array([c * inward[0] - s * inward[1],
@@ -408,8 +431,10 @@ class RetrievalPlanner(LeafSystem):
         # Far from the target the tool keeps a margin for the estimate's
         # error; the last swing-in only has to miss the target itself (the
         # checker pads obstacles by its own padding).
+        spread = 0.03 if likelihood is None else min(0.06, _spread(
+            likelihood, target, 0.8))
         far = mp.CollisionModel(polygon, [(
-            target[0], target[1], config.target_radius_m + 0.03)])
+            target[0], target[1], config.target_radius_m + spread)])
         near = mp.CollisionModel(polygon, [(
             target[0], target[1], config.target_radius_m - 0.008)])
         shape = Polygon(polygon)
@@ -428,6 +453,7 @@ class RetrievalPlanner(LeafSystem):
             if pull is None:
                 continue
             status.target_estimate_W = target
+            status.pull_direction_W = direction
             status.face = {"edge": face.edge_index,
                            "target_G": face.target_G.tolist(),
                            "enclosure": face.enclosure}
@@ -496,6 +522,18 @@ def _mass_near(likelihood: Likelihood, point, radius: float) -> float:
     cx, cy = _cell_centers(likelihood)
     near = np.hypot(cx - point[0], cy - point[1]) <= radius
     return float(likelihood.probability[near].sum())
+
+
+def _spread(likelihood: Likelihood, center, fraction: float) -> float:
+    """The radius about `center` that holds `fraction` of the mass."""
+    cx, cy = _cell_centers(likelihood)
+    distance = np.hypot(cx - center[0], cy - center[1]).ravel()
+    order = np.argsort(distance)
+    mass = np.cumsum(likelihood.probability.ravel()[order])
+    if mass[-1] <= 0:
+        return float("inf")
+    k = int(np.searchsorted(mass, fraction * mass[-1]))
+    return float(distance[order][min(k, len(order) - 1)])
 
 
 def _weighted_peak(likelihood: Likelihood, radius: float) -> np.ndarray:
