@@ -31,8 +31,13 @@ class TargetConfig:
 
 @dc.dataclass
 class BlinderConfig:
+    """The opaque screen, above the table region x_range × y_range at
+    height_m; visual only. `present: false` takes it away (`tbas learn`)."""
+
+    present: bool = True
     x_range: list[float] = dc.field(default_factory=lambda: [-0.35, 0.35])
     y_range: list[float] = dc.field(default_factory=lambda: [0.55, 0.95])
+    height_m: float = 0.25
 
 
 @dc.dataclass

@@ -51,7 +51,7 @@ from tbas_drake.messages import (
 )
 
 BARE_REACH_M = 0.65
-BLINDER_HEIGHT_M = 0.25  # models/blinder.sdf: the screen's height
+BLINDER_HEIGHT_M = 0.25  # the default screen height (BlinderConfig)
 
 
 @dataclass(frozen=True)
@@ -736,7 +736,11 @@ class VisualHapticMemory(LeafSystem):
 
 
 def occluders_from_blinder(blinder_config, height_m: float = BLINDER_HEIGHT_M):
-    """The scenario's blinder as the robot sees it: one Occluder."""
+    """The scenario's blinder as the robot sees it: one Occluder (none when
+    the blinder is away)."""
+    if not getattr(blinder_config, "present", True):
+        return ()
+    height_m = getattr(blinder_config, "height_m", height_m)
     return (
         Occluder(
             tuple(blinder_config.x_range),

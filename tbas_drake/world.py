@@ -13,6 +13,7 @@ from pydrake.common import RandomDistribution
 from pydrake.common.value import AbstractValue, Value
 from pydrake.geometry import (
     AddContactMaterial,
+    Box,
     CollisionFilterDeclaration,
     Cylinder,
     MakeRenderEngineVtk,
@@ -223,7 +224,8 @@ def AddTbasWorld(builder: DiagramBuilder, scenario: Scenario,
     plant.WeldFrames(plant.world_frame(),
                      plant.GetFrameByName("table_top", table),
                      RigidTransform([0.0, 0.4, -0.025]))
-    parser.AddModelsFromUrl("package://tbas_drake/blinder.sdf")
+    if scenario.blinder.present:
+        _add_blinder(plant, scenario)
 
     friction = CoulombFriction(scenario.table_friction,
                                scenario.table_friction)
@@ -272,8 +274,11 @@ def AddTbasWorld(builder: DiagramBuilder, scenario: Scenario,
         plant.SetDefaultPositions(distractor, trajectory.value(0.0)[:, 0])
         source = builder.AddNamedSystem(
             "distractor_path", TrajectorySource(trajectory, 1))
+        # Yaw gains sized for the box's 1e-3 kg·m² (kd·h/I < 2 at h = 1 ms;
+        # 40 N·m·s/rad made the explicit yaw loop unstable).
         pid = builder.AddNamedSystem("distractor_drive", PidController(
-            kp=np.full(3, 400.0), ki=np.zeros(3), kd=np.full(3, 40.0)))
+            kp=np.array([400.0, 400.0, 10.0]), ki=np.zeros(3),
+            kd=np.array([40.0, 40.0, 0.2])))
         builder.Connect(plant.get_state_output_port(distractor),
                         pid.get_input_port_estimated_state())
         builder.Connect(source.get_output_port(),
@@ -291,6 +296,18 @@ def AddTbasWorld(builder: DiagramBuilder, scenario: Scenario,
         wrist_wrench=wrench_noisy, wrist_wrench_noise_free=wrench_ideal,
         tactile_contacts=skin.get_output_port(),
         color_image=image_port, post_body=post_body)
+
+
+def _add_blinder(plant: MultibodyPlant, scenario: Scenario):
+    """The screen: a thin grey box over the blinder region, visual only,
+    so the camera cannot see below it and nothing collides with it."""
+    config = scenario.blinder
+    (x0, x1), (y0, y1) = config.x_range, config.y_range
+    plant.RegisterVisualGeometry(
+        plant.world_body(),
+        RigidTransform([(x0 + x1) / 2, (y0 + y1) / 2, config.height_m]),
+        Box(x1 - x0, y1 - y0, 0.005), "blinder",
+        np.array([0.6, 0.6, 0.6, 1.0]))
 
 
 def _add_target(plant: MultibodyPlant, scenario: Scenario) -> RigidBody:

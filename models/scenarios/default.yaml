@@ -13,7 +13,7 @@ camera:
   name: overhead
   width: 128
   height: 128
-  fps: 10.0
+  fps: 30.0
   focal: !FovDegrees {y: 44.0}
   renderer_class: RenderEngineVtk
   clipping_near: 0.5

@@ -1,0 +1,415 @@
+"""CameraSegmenter: the objects in the overhead camera's image, found by
+background subtraction and connected components, tracked by colour, with
+the arm's own links recognised as self.
+
+Frames: W is the world; image coordinates are (u, v) = (column, row) with
+pixel centres at index + 0.5 (the CameraModel's convention).
+"""
+
+from dataclasses import dataclass, field, replace
+
+import cv2
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import EventStatus, LeafSystem
+from pydrake.systems.sensors import ImageRgba8U
+
+from tbas_drake.arm_model import NUM_JOINTS, WORKING_PLANE_Z, ArmModel
+from tbas_drake.camera_model import CameraModel
+from tbas_drake.messages import Observations, ObservedObject
+
+# Ids of the arm's own links (is_self objects); tracked objects count up
+# from 0 and never reach them.
+SELF_ID_BASE = 100
+# Upsampling of an object's mask before contour extraction, so that the
+# contour follows the pixel squares' outline, not their centres.
+_CONTOUR_UPSAMPLE = 4
+
+
+@dataclass
+class BackgroundModel:
+    """The bare table's colour statistics (0..255 per channel)."""
+
+    color: np.ndarray  # (3,) median colour of the table
+    sigma: np.ndarray  # (3,) robust spread per channel (noise included)
+    threshold: float  # foreground distance threshold (colour units)
+
+
+@dataclass
+class SegmenterState:
+    background: BackgroundModel | None = None
+    arm_color: np.ndarray | None = None  # (3,) the links' colour, 0..255
+    track_colors: list[np.ndarray] = field(default_factory=list)  # 0..1
+    observations: Observations = field(default_factory=Observations)
+    frames_seen: int = 0
+
+
+def learn_background(
+    rgb: np.ndarray, *, min_contrast: float = 25.0, noise_factor: float = 5.0
+) -> BackgroundModel:
+    """The table's colour from one image of the work space: the table fills
+    most of the view, so its colour is the image's dominant colour (the
+    mode of a coarse colour histogram, refined by a median); its spread
+    (robust, from the median absolute deviation) sets the threshold."""
+    pixels = rgb.reshape(-1, 3).astype(np.float32)
+    bins = np.clip(pixels // 16, 0, 15).astype(np.int64)
+    keys = bins[:, 0] * 256 + bins[:, 1] * 16 + bins[:, 2]
+    mode = np.bincount(keys).argmax()
+    center = np.array([mode // 256, (mode // 16) % 16, mode % 16]) * 16 + 8.0
+    for radius in (40.0, 30.0):
+        near = np.linalg.norm(pixels - center, axis=1) < radius
+        center = np.median(pixels[near], axis=0)
+    deviation = np.median(np.abs(pixels[near] - center), axis=0)
+    sigma = np.maximum(1.4826 * deviation, 1.0)
+    threshold = max(min_contrast, noise_factor * float(np.linalg.norm(sigma)))
+    return BackgroundModel(color=center, sigma=sigma, threshold=threshold)
+
+
+def _inside_convex(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
+    """Which of `points` (..., 2) lie inside the counter-clockwise convex
+    `polygon` (n, 2)."""
+    inside = np.ones(points.shape[:-1], bool)
+    for a, b in zip(polygon, np.roll(polygon, -1, axis=0)):
+        edge, rel = b - a, points - a
+        inside &= edge[0] * rel[..., 1] - edge[1] * rel[..., 0] >= 0
+    return inside
+
+
+def principal_axis_angle(points: np.ndarray, weights: np.ndarray) -> float:
+    """The principal axis of weighted points (n, 2), in (-π/2, π/2]."""
+    w = weights / weights.sum()
+    mean = w @ points
+    d = points - mean
+    m20 = w @ (d[:, 0] ** 2)
+    m02 = w @ (d[:, 1] ** 2)
+    m11 = w @ (d[:, 0] * d[:, 1])
+    angle = 0.5 * np.arctan2(2 * m11, m20 - m02)
+    if angle <= -np.pi / 2:
+        angle += np.pi
+    return float(angle)
+
+
+class CameraSegmenter(LeafSystem):
+    """Segments the camera image into objects (the paper's Sec. III-B).
+
+    Background: the robot learns the bare table's colour statistics from
+    the first frame it sees (the dominant colour of the image and its
+    spread; see learn_background), which any robot can do by looking at its
+    work space. A pixel is foreground when its colour differs from the
+    table's by more than the learned threshold; unlike a reference image
+    this has no ghosts where an object stood when the image was taken.
+
+    Self: the encoders and the bare-arm model give each link's outline
+    (ArmModel.link_outlines_W) and the base disc; projected into the image
+    they mask the arm. Pixels in a thin band around the outline are self
+    only when their colour is the arm's own (learned in the first frame
+    inside the outlines), so the tool held at the link-3 tip is not eaten.
+    The links are reported as is_self objects (ids SELF_ID_BASE + i), never
+    as tool candidates.
+
+    Objects: 8-connected components of the remaining foreground (at least
+    `min_area_px`), tracked by colour: a component takes the id of the track
+    of the nearest colour within `color_tolerance`, else a new id;
+    components of one colour are one object. Per object: its colour, the
+    centre in W (coverage-weighted centroid mapped to the plane z =
+    `plane_z_W`), principal-axis angle in W from second moments, area, and
+    the outline in W (the pixels covered at least half).
+
+    .. pydrake_system::
+
+        name: CameraSegmenter
+        input_ports:
+        - color_image
+        - arm_state
+        - frame_dropped (optional)
+        output_ports:
+        - observations
+    """
+
+    def __init__(
+        self,
+        camera_model: CameraModel,
+        *,
+        period_s: float,
+        arm_model: ArmModel | None = None,
+        plane_z_W: float = WORKING_PLANE_Z,
+        base_radius_m: float = 0.05,
+        min_area_px: int = 3,
+        color_tolerance: float = 0.15,
+        self_band_px: int = 2,
+        arm_color_tolerance: float = 30.0,
+        offset_s: float = 0.0,
+    ):
+        super().__init__()
+        self._camera = camera_model
+        self._arm = arm_model or ArmModel()
+        self._plane_z = plane_z_W
+        self._base_radius = base_radius_m
+        self._min_area = min_area_px
+        self._color_tolerance = color_tolerance
+        self._band = self_band_px
+        self._arm_color_tolerance = arm_color_tolerance
+        self._period_s = period_s
+        # The pixel centres' positions in W, once.
+        u, v = np.meshgrid(
+            np.arange(camera_model.width) + 0.5,
+            np.arange(camera_model.height) + 0.5,
+        )
+        self._pixel_W = camera_model.pixel_to_plane(
+            np.column_stack([u.ravel(), v.ravel()]), plane_z_W
+        ).reshape(camera_model.height, camera_model.width, 2)
+        self._image = self.DeclareAbstractInputPort(
+            "color_image", AbstractValue.Make(ImageRgba8U())
+        )
+        self._arm_state = self.DeclareVectorInputPort(
+            "arm_state", 2 * NUM_JOINTS
+        )
+        self._dropped = self.DeclareVectorInputPort("frame_dropped", 1)
+        self._state = self.DeclareAbstractState(
+            AbstractValue.Make(SegmenterState())
+        )
+        self.DeclarePeriodicUnrestrictedUpdateEvent(
+            period_sec=period_s, offset_sec=offset_s, update=self._update
+        )
+        self.DeclareAbstractOutputPort(
+            "observations",
+            lambda: AbstractValue.Make(Observations()),
+            self._calc_observations,
+            prerequisites_of_calc={self.all_state_ticket()},
+        )
+
+    @property
+    def period_s(self) -> float:
+        return self._period_s
+
+    def _calc_observations(self, context, output):
+        state = context.get_abstract_state(self._state).get_value()
+        output.set_value(state.observations)
+
+    # --- the arm as self -------------------------------------------------
+
+    def self_masks(self, q: np.ndarray) -> list[np.ndarray]:
+        """One boolean mask per link (the base disc joins link 1): the
+        pixels whose centres fall inside the link's outline projected with
+        the camera model (the renderer's own coverage rule)."""
+        masks = []
+        for i, outline_W in enumerate(self._arm.link_outlines_W(q)):
+            mask = _inside_convex(self._pixel_W, outline_W)
+            if i == 0:
+                mask |= np.linalg.norm(self._pixel_W, axis=2) < (
+                    self._base_radius
+                )
+            masks.append(mask)
+        return masks
+
+    # --- the update ------------------------------------------------------
+
+    def _update(self, context, state):
+        previous = context.get_abstract_state(self._state).get_value()
+        t = context.get_time()
+        dropped = (
+            self._dropped.HasValue(context)
+            and self._dropped.Eval(context)[0] > 0.5
+        )
+        if dropped:
+            new = replace(
+                previous,
+                observations=Observations(
+                    time_s=t, objects=[], frame_dropped=True
+                ),
+            )
+            state.get_mutable_abstract_state(self._state).set_value(new)
+            return EventStatus.Succeeded()
+        image = self._image.Eval(context)
+        rgb = np.asarray(image.data)[:, :, :3]
+        q = self._arm_state.Eval(context)[:NUM_JOINTS]
+        new = self.segment(rgb, q, previous, t)
+        state.get_mutable_abstract_state(self._state).set_value(new)
+        return EventStatus.Succeeded()
+
+    def segment(
+        self, rgb: np.ndarray, q: np.ndarray, previous: SegmenterState, t: float
+    ) -> SegmenterState:
+        """One frame: (h, w, 3) uint8 image and joint angles q to the next
+        state (pure; the update event and tests call it)."""
+        background = previous.background
+        if background is None:
+            background = learn_background(rgb)
+        pixels = rgb.astype(np.float32)
+        difference = pixels - background.color
+        distance = np.linalg.norm(difference, axis=2)
+        foreground = distance > background.threshold
+
+        link_masks = self.self_masks(q)
+        core = np.logical_or.reduce(link_masks)
+        arm_color = previous.arm_color
+        if arm_color is None:
+            inner = cv2.erode(core.astype(np.uint8), np.ones((3, 3))) > 0
+            inner &= foreground
+            if inner.sum() >= 5:
+                arm_color = np.median(pixels[inner], axis=0)
+        self_mask = core.copy()
+        if self._band > 0:
+            kernel = np.ones((2 * self._band + 1,) * 2, np.uint8)
+            band = cv2.dilate(core.astype(np.uint8), kernel) > 0
+            if arm_color is not None:
+                # The arm's colour, or a blend of it with the table's (edge
+                # pixels and the links' shaded sides).
+                towards_arm = arm_color - background.color
+                share = np.clip(
+                    difference
+                    @ towards_arm
+                    / max(towards_arm @ towards_arm, 1e-9),
+                    0.0,
+                    1.0,
+                )
+                residual = difference - share[..., None] * towards_arm
+                arm_like = np.linalg.norm(residual, axis=2) < (
+                    self._arm_color_tolerance
+                )
+                self_mask |= band & arm_like
+        candidates = foreground & ~self_mask
+
+        objects = []
+        track_colors = [c.copy() for c in previous.track_colors]
+        count, labels = cv2.connectedComponents(
+            candidates.astype(np.uint8), connectivity=8
+        )
+        groups: dict[int, list[np.ndarray]] = {}
+        group_colors: dict[int, np.ndarray] = {}
+        for label in range(1, count):
+            component = labels == label
+            if component.sum() < self._min_area:
+                continue
+            color = self._robust_color(pixels, distance, component)
+            index = self._match_track(color / 255.0, track_colors)
+            groups.setdefault(index, []).append(component)
+            group_colors[index] = color
+        for index, components in sorted(groups.items()):
+            mask = np.logical_or.reduce(components)
+            color = group_colors[index]
+            track_colors[index] = (
+                0.9 * track_colors[index] + 0.1 * color / 255.0
+            )
+            obj = self._describe(index, mask, color, difference, background)
+            if obj is not None:
+                objects.append(obj)
+        for i, link_mask in enumerate(link_masks):
+            mask = link_mask & foreground
+            if mask.sum() >= self._min_area:
+                weights = mask[mask].astype(float)
+                points = self._pixel_W[mask]
+                objects.append(
+                    ObservedObject(
+                        id=SELF_ID_BASE + i,
+                        color=tuple(np.median(pixels[mask], 0) / 255.0),
+                        center_W=weights @ points / weights.sum(),
+                        axis_angle_rad=principal_axis_angle(points, weights),
+                        contour_W=np.zeros((0, 2)),
+                        area_m2=float(mask.sum()) * self._pixel_area(),
+                        is_self=True,
+                    )
+                )
+        return SegmenterState(
+            background=background,
+            arm_color=arm_color,
+            track_colors=track_colors,
+            observations=Observations(time_s=t, objects=objects),
+            frames_seen=previous.frames_seen + 1,
+        )
+
+    def _pixel_area(self) -> float:
+        return self._camera.meters_per_pixel(self._plane_z) ** 2
+
+    @staticmethod
+    def _robust_color(pixels, distance, component) -> np.ndarray:
+        """The object's own colour: the median of its more contrasted half
+        (edge pixels blend with the table)."""
+        d = distance[component]
+        solid = d >= np.median(d)
+        return np.median(pixels[component][solid], axis=0)
+
+    def _match_track(self, color: np.ndarray, track_colors: list) -> int:
+        if track_colors:
+            distances = [np.linalg.norm(color - c) for c in track_colors]
+            best = int(np.argmin(distances))
+            if distances[best] < self._color_tolerance:
+                return best
+        track_colors.append(color.copy())
+        return len(track_colors) - 1
+
+    def _describe(
+        self,
+        index: int,
+        mask: np.ndarray,
+        color: np.ndarray,
+        difference: np.ndarray,
+        background: BackgroundModel,
+    ) -> ObservedObject | None:
+        # Coverage of each pixel by the object: the projection of its colour
+        # change onto the object's own contrast against the table.
+        contrast = color - background.color
+        coverage = np.clip(
+            difference[mask] @ contrast / max(contrast @ contrast, 1e-9),
+            0.0,
+            1.0,
+        )
+        if coverage.sum() <= 0:
+            return None
+        points = self._pixel_W[mask]
+        center = coverage @ points / coverage.sum()
+        solid = np.zeros(mask.shape, np.uint8)
+        solid[mask] = coverage >= 0.5
+        contour = self._contour_W(
+            solid if solid.any() else mask.astype(np.uint8)
+        )
+        return ObservedObject(
+            id=index,
+            color=tuple(float(c) for c in color / 255.0),
+            center_W=center,
+            axis_angle_rad=principal_axis_angle(points, coverage),
+            contour_W=contour,
+            area_m2=float(coverage.sum()) * self._pixel_area(),
+        )
+
+    def _contour_W(self, mask: np.ndarray) -> np.ndarray:
+        """The outer outline of the largest piece of `mask`, in W,
+        following the pixel squares' edges (to 1/8 pixel)."""
+        k = _CONTOUR_UPSAMPLE
+        big = cv2.resize(
+            mask, None, fx=k, fy=k, interpolation=cv2.INTER_NEAREST
+        )
+        contours, _ = cv2.findContours(
+            big, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE
+        )
+        if not contours:
+            return np.zeros((0, 2))
+        largest = max(contours, key=cv2.contourArea)[:, 0, :]
+        uv = (largest.astype(float) + 0.5) / k
+        return self._camera.pixel_to_plane(uv, self._plane_z)
+
+
+def AddCameraSegmenter(
+    builder,
+    camera_model: CameraModel,
+    color_image_port,
+    arm_state_port,
+    *,
+    rate_hz: float,
+    frame_dropped_port=None,
+    arm_model: ArmModel | None = None,
+    name: str = "camera_segmenter",
+) -> CameraSegmenter:
+    system = builder.AddNamedSystem(
+        name,
+        CameraSegmenter(
+            camera_model, period_s=1.0 / rate_hz, arm_model=arm_model
+        ),
+    )
+    builder.Connect(color_image_port, system.GetInputPort("color_image"))
+    builder.Connect(arm_state_port, system.GetInputPort("arm_state"))
+    if frame_dropped_port is not None:
+        builder.Connect(
+            frame_dropped_port, system.GetInputPort("frame_dropped")
+        )
+    return system

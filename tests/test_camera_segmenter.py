@@ -1,0 +1,215 @@
+"""CameraSegmenter on synthetic images drawn with OpenCV (known centres,
+angles, colours) and on a frame rendered from the world."""
+
+import cv2
+from matplotlib.path import Path
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.sensors import ImageRgba8U
+import pytest
+
+from tbas_drake.arm_model import WORKING_PLANE_Z, ArmModel
+from tbas_drake.camera_model import CameraModel
+from tbas_drake.camera_segmenter import SELF_ID_BASE, CameraSegmenter
+from tbas_drake.scenario import load_scenario
+from tbas_drake.tools import load_tool
+from tbas_drake.world import AddTbasWorld
+
+TABLE = (31, 31, 36)
+Z = WORKING_PLANE_Z
+# The arm folded towards -x, well away from the drawn objects.
+Q_AWAY = np.array([2.6, 0.4, 0.3])
+
+
+@pytest.fixture(scope="module")
+def camera():
+    return CameraModel.from_config(load_scenario().camera)
+
+
+def blank():
+    image = np.zeros((128, 128, 3), np.uint8)
+    image[:] = TABLE
+    return image
+
+
+def draw_box(image, camera, center_W, angle, size, color):
+    """A filled rectangle of `size` (m) at `center_W`, long axis at
+    `angle`, drawn with sub-pixel vertices."""
+    c, s = np.cos(angle), np.sin(angle)
+    half = np.array(size) / 2
+    corners = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * half
+    corners_W = corners @ np.array([[c, s], [-s, c]]) + center_W
+    fill(image, camera, corners_W, color)
+    return corners_W
+
+
+def fill(image, camera, polygon_W, color):
+    """Colours the pixels whose centres lie inside the polygon (the
+    renderer's coverage rule)."""
+    u, v = np.meshgrid(np.arange(128) + 0.5, np.arange(128) + 0.5)
+    uv = camera.plane_to_pixel(polygon_W, Z)
+    inside = Path(uv).contains_points(np.column_stack([u.ravel(), v.ravel()]))
+    image[inside.reshape(128, 128)] = color
+
+
+def run(dut, frames, q=Q_AWAY, dropped=None):
+    """Feeds frames (list of images) at the segmenter's period; returns the
+    observations after each."""
+    context = dut.CreateDefaultContext()
+    simulator = Simulator(dut, context)
+    dut.GetInputPort("arm_state").FixValue(context, np.r_[q, np.zeros(3)])
+    out = []
+    for k, rgb in enumerate(frames):
+        image = ImageRgba8U(128, 128)
+        image.mutable_data[:, :, :3] = rgb
+        image.mutable_data[:, :, 3] = 255
+        dut.GetInputPort("color_image").FixValue(
+            context, AbstractValue.Make(image)
+        )
+        if dropped is not None:
+            dut.GetInputPort("frame_dropped").FixValue(
+                context, [1.0 if dropped[k] else 0.0]
+            )
+        simulator.AdvanceTo((k + 0.5) * dut.period_s)
+        out.append(dut.GetOutputPort("observations").Eval(context))
+    return out
+
+
+def angle_error(a, b):
+    return abs((a - b + np.pi / 2) % np.pi - np.pi / 2)
+
+
+def test_synthetic_objects_centres_angles_colours_and_ids(camera):
+    dut = CameraSegmenter(camera, period_s=0.1)
+    truth = [  # centre, angle, size, colour
+        (np.array([0.30, 0.30]), 0.4, (0.20, 0.05), (230, 200, 30)),
+        (np.array([-0.30, 0.50]), -1.1, (0.12, 0.04), (40, 110, 240)),
+    ]
+    frames = []
+    for shift in (np.zeros(2), np.array([0.03, -0.02])):
+        image = blank()
+        for center, angle, size, color in truth:
+            draw_box(image, camera, center + shift, angle, size, color)
+        frames.append(image)
+    first, second = run(dut, frames)
+    assert first.time_s == 0.0 and not first.frame_dropped
+    objects = [o for o in first.objects if not o.is_self]
+    assert len(objects) == 2
+    by_color = {}
+    for obj in objects:
+        match = min(
+            truth,
+            key=lambda tr: np.linalg.norm(
+                np.array(obj.color) - np.array(tr[3]) / 255
+            ),
+        )
+        by_color[obj.id] = match
+        center, angle, size, color = match
+        np.testing.assert_allclose(obj.color, np.array(color) / 255, atol=0.02)
+        assert np.linalg.norm(obj.center_W - center) < 0.004
+        assert angle_error(obj.axis_angle_rad, angle) < 0.05
+        assert -np.pi / 2 < obj.axis_angle_rad <= np.pi / 2
+        assert obj.area_m2 == pytest.approx(size[0] * size[1], rel=0.15)
+        outline_area = cv2.contourArea(obj.contour_W.astype(np.float32))
+        assert outline_area == pytest.approx(size[0] * size[1], rel=0.15)
+    # The next frame: same ids by colour, centres moved with the shift.
+    for obj in second.objects:
+        if obj.is_self:
+            continue
+        center = by_color[obj.id][0] + np.array([0.03, -0.02])
+        assert np.linalg.norm(obj.center_W - center) < 0.004
+
+
+def draw_arm(image, camera, q, color=(140, 140, 150)):
+    for outline in ArmModel().link_outlines_W(q):
+        fill(image, camera, outline, color)
+
+
+def test_the_arm_is_self_and_the_tool_at_its_tip_is_not(camera):
+    q = np.array([1.53, -1.54, -0.49])
+    X_WG = ArmModel().hand_pose(q)
+    image = blank()
+    draw_arm(image, camera, q)
+    # A 0.2 m bar held at G along the hand.
+    c, s = np.cos(X_WG[2]), np.sin(X_WG[2])
+    center = X_WG[:2] + 0.1 * np.array([c, s])
+    draw_box(image, camera, center, X_WG[2], (0.2, 0.03), (240, 220, 30))
+    dut = CameraSegmenter(camera, period_s=0.1)
+    (observations,) = run(dut, [image], q=q)
+    tools = [o for o in observations.objects if not o.is_self]
+    selves = [o for o in observations.objects if o.is_self]
+    assert len(tools) == 1, [o.color for o in tools]
+    assert {o.id for o in selves} == {SELF_ID_BASE + i for i in range(3)}
+    bar = tools[0]
+    assert np.linalg.norm(bar.center_W - center) < 0.006
+    # The bar is whole: it reaches G (within a pixel).
+    tip_distance = np.min(np.linalg.norm(bar.contour_W - X_WG[:2], axis=1))
+    assert tip_distance < camera.meters_per_pixel(Z)
+
+
+def test_a_dropped_frame_is_flagged_and_keeps_the_tracks(camera):
+    image = blank()
+    draw_box(
+        image, camera, np.array([0.2, 0.4]), 0.0, (0.1, 0.04), (240, 80, 80)
+    )
+    dut = CameraSegmenter(camera, period_s=0.1)
+    first, lost, third = run(dut, [image] * 3, dropped=[False, True, False])
+    assert lost.frame_dropped and lost.objects == []
+    assert not third.frame_dropped
+    assert [o.id for o in first.objects if not o.is_self] == [
+        o.id for o in third.objects if not o.is_self
+    ]
+
+
+def test_pixel_noise_does_not_create_objects(camera):
+    rng = np.random.default_rng(0)
+    image = blank().astype(float) + rng.normal(0, 8, (128, 128, 3))
+    image = np.clip(image, 0, 255).astype(np.uint8)
+    dut = CameraSegmenter(camera, period_s=0.1)
+    (observations,) = run(dut, [image])
+    assert [o for o in observations.objects if not o.is_self] == []
+
+
+def test_a_rendered_frame_from_the_world():
+    """The render's objects against the plant's ground truth (the tool's
+    pose from the plant, the distractor's from its joints)."""
+    scenario = load_scenario()
+    tool = load_tool("I")
+    builder = DiagramBuilder()
+    world = AddTbasWorld(builder, scenario, tool)
+    builder.ExportOutput(world.color_image, "image")
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    plant = world.plant
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    q = np.array([1.2, -1.0, -0.6])
+    plant.SetPositions(plant_context, world.arm, q)
+    image = diagram.GetOutputPort("image").Eval(context)
+    rgb = np.array(image.data)[:, :, :3]
+
+    dut = CameraSegmenter(world.camera_model, period_s=0.1)
+    (observations,) = run(dut, [rgb], q=q)
+    X_WT = plant.EvalBodyPoseInWorld(plant_context, world.tool_body)
+    centroid_G = np.array(tool.shape_G.centroid.coords[0])
+    tool_center_W = X_WT.multiply(np.r_[centroid_G, 0.0])[:2]
+    tool_angle = np.arctan2(
+        X_WT.rotation().matrix()[1, 0], X_WT.rotation().matrix()[0, 0]
+    )
+    objects = [o for o in observations.objects if not o.is_self]
+    found = min(
+        objects, key=lambda o: np.linalg.norm(np.array(o.color) - tool.color)
+    )
+    np.testing.assert_allclose(found.color, tool.color, atol=0.1)
+    assert np.linalg.norm(found.center_W - tool_center_W) < 0.008
+    assert angle_error(found.axis_angle_rad, tool_angle) < 0.05
+    assert found.area_m2 == pytest.approx(tool.shape_G.area, rel=0.25)
+
+    box = plant.GetPositions(plant_context, world.distractor)
+    distractor = min(
+        objects,
+        key=lambda o: np.linalg.norm(np.array(o.color) - (0.15, 0.45, 0.95)),
+    )
+    assert np.linalg.norm(distractor.center_W - box[:2]) < 0.01
+    assert sum(o.is_self for o in observations.objects) == 3
