@@ -12,6 +12,8 @@ import sys
 import tempfile
 
 EXIT_BAD_INPUT = 2
+LEARN_SCENARIO = (Path(__file__).resolve().parent.parent / "models"
+                  / "scenarios" / "learn.yaml")
 
 
 class BadInput(Exception):
@@ -42,6 +44,13 @@ def _build_parser() -> argparse.ArgumentParser:
 
     run = commands.add_parser("run", help="one blind-retrieval episode")
     episode_options(run)
+    run.add_argument("--memory", help="associative memory file (default: "
+                     "models/memory/default_memory.json, made by tbas learn)")
+    run.add_argument("--baseline", action="store_true",
+                     help="no contact localisation or memory: the innate "
+                     "sweep alone")
+    run.add_argument("--no-video", action="store_true",
+                     help="skip the camera video")
     target = run.add_mutually_exclusive_group()
     target.add_argument("--target", nargs=2, type=float, metavar=("X", "Y"),
                         help="target position on the table (m)")
@@ -52,6 +61,21 @@ def _build_parser() -> argparse.ArgumentParser:
     episode_options(identify)
     identify.add_argument("--empty-hand", action="store_true",
                           help="swing with nothing in the hand")
+    learn = commands.add_parser(
+        "learn", help="learn the visual-haptic associative memory by poking "
+        "a visible target")
+    learn.add_argument("--scenario", default=str(LEARN_SCENARIO),
+                       help="scenario YAML (default: models/scenarios/"
+                       "learn.yaml, the blinder away)")
+    learn.add_argument("--tool", help="the tool to poke with")
+    learn.add_argument("--seed", type=int, help="random seed (>= 0)")
+    learn.add_argument("--pokes", type=int, default=16,
+                       help="number of pokes (default 16)")
+    learn.add_argument("--out", default="out/memory.json",
+                       help="memory file to write (default out/memory.json)")
+    learn.add_argument("--quiet", action="store_true")
+    from tbas_drake.evaluation import add_evaluate_command
+    add_evaluate_command(commands)
     return parser
 
 
@@ -82,38 +106,120 @@ def _check_output_dir(out: Path):
         raise BadInput(f"--out {out}: parent directory {parent} is missing")
 
 
+def _staged(out: Path):
+    """A temporary directory beside `out`; its files move into `out` only
+    when the command succeeds."""
+    return Path(tempfile.mkdtemp(prefix=".tbas-", dir=out.resolve().parent))
+
+
+def _publish(staging: Path, out: Path):
+    out.mkdir(exist_ok=True)
+    for item in staging.iterdir():
+        item.replace(out / item.name)
+
+
 def _run_episode_command(args) -> int:
+    from tbas_drake.associative_memory import load_memory
+    from tbas_drake.diagram import DEFAULT_MEMORY
     from tbas_drake.episode import run_episode, write_json_atomic
-    from tbas_drake.figures import contact_sheet
 
     scenario, tool = _prepare_scenario(args)
     out = Path(args.out)
     _check_output_dir(out)
+    memory = None
+    baseline = getattr(args, "baseline", False)
+    if args.command == "run" and not baseline:
+        memory = load_memory(args.memory or DEFAULT_MEMORY)
     say = None if args.quiet else (lambda line: print(line, flush=True))
     if say:
         what = tool.name if tool else "nothing"
-        say(f"tbas {args.command}: tool {what}, seed {scenario.seed}")
+        say(f"tbas {args.command}: tool {what}, seed {scenario.seed}, "
+            f"time bound {scenario.time_limit_s:.0f} s")
+    video = args.command == "run" and not getattr(args, "no_video", False)
+    frame_rate = 5.0 if video else 2.0
     result = run_episode(scenario, tool=tool, empty_hand=tool is None,
-                         progress=say)
-    staging = Path(tempfile.mkdtemp(prefix=".tbas-", dir=out.resolve().parent))
+                         mode=args.command, memory=memory,
+                         use_localization=not baseline, progress=say,
+                         frame_rate_hz=frame_rate)
+    staging = _staged(out)
     try:
         write_json_atomic(staging / "episode.json", result.record)
-        log = result.log
-        if log.frames:
-            contact_sheet(log.frames, log.frame_times_s,
-                          staging / "camera_contact_sheet.png",
-                          title=f"camera, tool {result.record['tool']}")
-        out.mkdir(exist_ok=True)
-        for item in staging.iterdir():
-            item.replace(out / item.name)
+        _write_figures(result, scenario, staging, args.command, video,
+                       frame_rate)
+        _publish(staging, out)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     if say:
-        say(f"outcome: {result.record['outcome']}; wrote {out}/episode.json")
+        record = result.record
+        say(f"outcome: {record['outcome']} after {record['actions']} "
+            f"actions, {record['sim_time_s']:.1f} s simulated in "
+            f"{record['wall_time_s']:.1f} s; wrote {out}/")
+    return 0
+
+
+def _write_figures(result, scenario, staging: Path, command: str,
+                   video: bool, frame_rate: float):
+    from tbas_drake import figures
+    from tbas_drake.figures_perception import plot_contingency
+
+    log, record = result.log, result.record
+    if log.frames:
+        figures.contact_sheet(log.frames, log.frame_times_s,
+                              staging / "camera_contact_sheet.png",
+                              title=f"camera, tool {record['tool']}")
+    samples = [value for _, value in log.tbas_values.get("contingency", [])]
+    if samples:
+        plot_contingency(samples, staging / "fig6_contingency.png",
+                         swing_start_s=result.handles.swing.rest_s)
+    if command == "run":
+        figures.tool_paths(record, log, result.handles, scenario,
+                           staging / "fig7_tool_paths.png")
+        figures.likelihood_snapshots(log, scenario,
+                                     staging / "fig8_likelihood.png")
+        if video:
+            figures.camera_video(log.frames, log.frame_times_s,
+                                 staging / "camera.mp4", fps=frame_rate)
+
+
+def _learn_command(args) -> int:
+    from tbas_drake.associative_memory import save_memory
+    from tbas_drake.episode import learn_from_episode, run_episode
+    from tbas_drake.scenario import load_scenario
+    from tbas_drake.tools import load_tool
+
+    if args.pokes < 3:
+        raise BadInput(f"--pokes {args.pokes}: need at least 3 pokes")
+    scenario = load_scenario(args.scenario)
+    if args.tool is not None:
+        scenario.tool = args.tool
+    if args.seed is not None:
+        scenario.seed = args.seed
+    tool = load_tool(scenario.tool)
+    out = Path(args.out)
+    if out.is_dir():
+        raise BadInput(f"--out {out}: is a directory; give a file name")
+    if not out.resolve().parent.exists():
+        raise BadInput(f"--out {out}: directory {out.parent} is missing")
+    say = None if args.quiet else (lambda line: print(line, flush=True))
+    if say:
+        say(f"tbas learn: tool {tool.name}, {args.pokes} pokes")
+    result = run_episode(scenario, tool=tool, mode="learn",
+                         learn_pokes=args.pokes, progress=say)
+    if result.record["outcome"] == "error":
+        print("tbas learn: the simulation failed: "
+              f"{result.record.get('message')}", file=sys.stderr)
+        return 1
+    memory = learn_from_episode(result)
+    save_memory(memory, out)
+    if say:
+        say(f"memory: s = {memory.a_m_per_N2s2:.3f}·J² m from "
+            f"{memory.num_pokes} pokes (R² {memory.r_squared:.2f}); "
+            f"wrote {out}")
     return 0
 
 
 def main(argv=None) -> int:
+    from tbas_drake.associative_memory import MemoryFileError
     from tbas_drake.scenario import ScenarioError
     from tbas_drake.tools import ToolFileError
     parser = _build_parser()
@@ -121,10 +227,15 @@ def main(argv=None) -> int:
         args = parser.parse_args(argv)
         if args.command in ("run", "identify"):
             return _run_episode_command(args)
+        if args.command == "learn":
+            return _learn_command(args)
+        if args.command == "evaluate":
+            from tbas_drake.evaluation import evaluate_command
+            return evaluate_command(args)
     except BadInput as e:
         print(str(e), file=sys.stderr)
         return EXIT_BAD_INPUT
-    except (ToolFileError, ScenarioError) as e:
+    except (ToolFileError, ScenarioError, MemoryFileError) as e:
         first = str(e).strip().splitlines()[0] if str(e) else repr(e)
         print(f"tbas: {first}", file=sys.stderr)
         return EXIT_BAD_INPUT

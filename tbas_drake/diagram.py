@@ -100,12 +100,14 @@ def build_tbas_diagram(scenario: Scenario, tool: ToolSpec | None = None, *,
                        memory_path: Path | None = None,
                        use_localization: bool = True,
                        replace: dict | None = None,
+                       learn_pokes: int = 16,
                        frame_rate_hz: float = 2.0) -> TbasDiagram:
     """The episode's diagram. `mode` is "run" (the whole task) or
-    "identify" (swing and assimilation only). `memory` (or the file at
+    "identify" (swing and assimilation only) or "learn" (pokes on a visible
+    target, for `tbas learn`; no memory needed). `memory` (or the file at
     `memory_path`, default models/memory/default_memory.json) is the
     visual-haptic associative memory learned by `tbas learn`."""
-    if mode not in ("run", "identify"):
+    if mode not in ("run", "identify", "learn"):
         raise ValueError(f"unknown mode {mode!r}")
     if tool is None and not empty_hand:
         tool = load_tool(scenario.tool)
@@ -119,7 +121,7 @@ def build_tbas_diagram(scenario: Scenario, tool: ToolSpec | None = None, *,
                          hand_path=swing.hand_path(arm_model),
                          initial_arm_q=swing.home_q)
     if mode == "identify":
-        end_time_s = min(swing.end_s + 1.0, scenario.time_limit_s)
+        end_time_s = min(swing.end_s + 4.0, scenario.time_limit_s)
     else:
         end_time_s = scenario.time_limit_s
     systems = {}
@@ -149,22 +151,25 @@ def build_tbas_diagram(scenario: Scenario, tool: ToolSpec | None = None, *,
     body_schema = perception.body_schema.GetOutputPort("body_schema")
 
     planner_ports = {}
-    if mode == "run" and use_localization:
+    if mode == "learn" or (mode == "run" and use_localization):
         contact = replace.get("contact", _add_contact)(builder, dict(
             world=world, hand_state=hand_state, body_schema=body_schema))
         systems["contact"] = contact
+        planner_ports["contact_port"] = contact.GetOutputPort("contact")
+    if mode == "run" and use_localization:
         memory_system = replace.get("memory", _add_memory)(builder, dict(
             world=world, hand_state=hand_state, body_schema=body_schema,
             observations=observations,
             contact=contact.GetOutputPort("contact"), memory=memory,
             scenario=scenario))
         systems["memory"] = memory_system
-        planner_ports = dict(
-            contact_port=contact.GetOutputPort("contact"),
-            likelihood_port=memory_system.GetOutputPort("likelihood"))
+        planner_ports["likelihood_port"] = memory_system.GetOutputPort(
+            "likelihood")
     config = planner_config(scenario, swing, memory,
                             identify_only=mode == "identify",
                             use_localization=use_localization)
+    if mode == "learn":
+        config.learn_pokes = learn_pokes
     planner = AddRetrievalPlanner(
         builder, arm_state_port=world.arm_state,
         body_schema_port=body_schema, observations_port=observations,

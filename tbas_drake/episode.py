@@ -19,6 +19,7 @@ from shapely.geometry import Polygon
 
 from tbas_drake.diagram import TbasDiagram, build_tbas_diagram
 from tbas_drake.episode_monitor import EpisodeLog
+from tbas_drake.perception import summarize_contingency
 from tbas_drake.scenario import Scenario
 from tbas_drake.tools import ToolSpec, load_tool
 
@@ -56,29 +57,10 @@ def _last(log: EpisodeLog, name: str):
     return values[-1][1] if values else None
 
 
-def _contingency_record(log: EpisodeLog, swing_end_s: float) -> dict:
-    samples = log.tbas_values.get("contingency", [])
-    last = samples[-1][1] if samples else None
-    if last is None:
-        return {"tool_detected": None, "detected_at_s": None,
-                "tool_correlation": None, "max_distractor_correlation": None}
-    detected = last.tool_id >= 0
-    start = last.detected_at_s if detected else 0.0
-    tool_values, others = [], []
-    for t, value in samples:
-        if t < start or t > swing_end_s:
-            continue
-        for object_id, rho in zip(value.object_ids, value.correlations):
-            (tool_values if object_id == last.tool_id else others).append(
-                float(rho))
-    return {
-        "tool_detected": bool(detected),
-        "detected_at_s": last.detected_at_s if detected else None,
-        "tool_correlation": (float(np.median(tool_values)) if tool_values
-                             else None),
-        "max_distractor_correlation": (float(np.max(others)) if others
-                                       else None),
-    }
+def _contingency_record(log: EpisodeLog, swing) -> dict:
+    return summarize_contingency(log.tbas_values.get("contingency", []),
+                                 swing_start_s=swing.rest_s,
+                                 swing_end_s=swing.end_s)
 
 
 def _body_schema_record(log: EpisodeLog, tool: ToolSpec | None) -> dict:
@@ -168,7 +150,7 @@ def make_record(scenario: Scenario, handles: TbasDiagram, log: EpisodeLog,
         "sim_time_s": sim_time_s,
         "wall_time_s": wall_time_s,
         "actions": status.actions if (status is not None and run) else None,
-        "contingency": _contingency_record(log, handles.swing.end_s),
+        "contingency": _contingency_record(log, handles.swing),
         "body_schema": _body_schema_record(log, tool),
         "inertia": _inertia_record(log, tool),
         "contacts": _contacts_record(log) if run else [],
@@ -187,6 +169,7 @@ def run_episode(scenario: Scenario, *, tool: ToolSpec | None = None,
                 empty_hand: bool = False, mode: str = "run",
                 memory=None, memory_path=None, use_localization: bool = True,
                 progress=None, chunk_s: float = 0.5,
+                learn_pokes: int = 16,
                 frame_rate_hz: float = 2.0) -> EpisodeResult:
     """Builds the diagram and simulates it until the planner is done or the
     time bound. A simulation that fails ends with outcome "error" and the
@@ -196,7 +179,7 @@ def run_episode(scenario: Scenario, *, tool: ToolSpec | None = None,
     handles = build_tbas_diagram(
         scenario, tool, empty_hand=empty_hand, mode=mode, memory=memory,
         memory_path=memory_path, use_localization=use_localization,
-        frame_rate_hz=frame_rate_hz)
+        learn_pokes=learn_pokes, frame_rate_hz=frame_rate_hz)
     simulator = Simulator(handles.diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)
     context = simulator.get_mutable_context()
@@ -232,6 +215,20 @@ def run_episode(scenario: Scenario, *, tool: ToolSpec | None = None,
                          sim_time_s=float(context.get_time()),
                          wall_time_s=wall, message=message)
     return EpisodeResult(record=record, log=log, handles=handles)
+
+
+def learn_from_episode(result: EpisodeResult):
+    """The associative memory from a `learn` episode's pokes (impulses from
+    the contact solver, displacements from the camera)."""
+    from tbas_drake.associative_memory import learn_memory
+
+    status = result.log.planner_status
+    if status is None or status.target_view is None:
+        raise RuntimeError("the learning session saw no target")
+    _, color, area = status.target_view
+    return learn_memory(
+        status.pokes, tool=result.record["tool"] or "bare hand",
+        target_radius_m=float(np.sqrt(area / np.pi)), target_color=color)
 
 
 def write_json_atomic(path: Path, data: dict):

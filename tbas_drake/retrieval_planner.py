@@ -25,6 +25,7 @@ assimilated polygon (tbas_drake.motion_planning).
 
 import copy
 from dataclasses import dataclass, field
+import math
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -44,7 +45,9 @@ from tbas_drake.messages import (
 )
 from tbas_drake.swing import Swing
 
-PHASES = ("swing", "assimilate", "search", "retrieve", "done")
+PHASES = ("swing", "assimilate", "search", "retrieve", "learn", "done")
+
+_POKE_GAP_M = 0.05  # a poke starts with the face this far from the target
 
 # The hand itself (link 3's outline in G), used as the "tool" when the
 # robot holds nothing.
@@ -66,11 +69,15 @@ class PlannerConfig:
     max_actions: int = 16
     time_limit_s: float = 120.0
     assimilate_timeout_s: float = 3.0
-    sweep_speed_rad_s: float = 0.5
+    sweep_speed_rad_s: float = 0.25  # slow: a touch, not a blow
+    swing_in_speed_scale: float = 0.3  # the last move in behind the target
     pull_speed_m_s: float = 0.08
     rate_hz: float = 20.0
     use_localization: bool = True  # False: the innate sweep alone
     identify_only: bool = False  # stop after assimilation
+    learn_pokes: int = 0  # > 0: `tbas learn`, poke the visible target
+    poke_speeds_m_s: tuple[float, ...] = (0.08, 0.14, 0.2, 0.26, 0.32)
+    settle_s: float = 1.5
     baseline_spacing_m: float = 0.07  # between the baseline's pulls
     face_gap_m: float = 0.012  # face to target when placed behind it
     seed: int = 0
@@ -104,6 +111,11 @@ class PlannerStatus:
     pull_direction_W: np.ndarray | None = None
     face: dict | None = None
     events: list = field(default_factory=list)  # (t, text)
+    # `tbas learn`: (impulse_W, torque impulse, displacement_W) per poke,
+    # and what the robot saw of the target (centre, colour, area).
+    pokes: list = field(default_factory=list)
+    poke_start_W: np.ndarray | None = None
+    target_view: tuple | None = None
     action_log: list = field(default_factory=list)  # (t0, t1, kind, face)
 
 
@@ -210,10 +222,14 @@ class RetrievalPlanner(LeafSystem):
                           else "no tool assimilated: bare arm")
                 if self._config.identify_only:
                     self._finish(status, t, None, "identified", q)
+                elif self._config.learn_pokes > 0:
+                    self._enter(status, t, "learn")
                 else:
                     self._enter(status, t, "search")
         elif status.phase in ("search", "retrieve"):
             self._step_task(context, status, t, q)
+        elif status.phase == "learn":
+            self._step_learning(context, status, t, q)
         if status.phase == "done":
             result = EventStatus.ReachedTermination(
                 self, f"done: {status.outcome}")
@@ -273,7 +289,8 @@ class RetrievalPlanner(LeafSystem):
             status.motion = Motion(following.kind,
                                    _shifted(following.trajectory, t),
                                    following.stop_on_contact)
-            self._say(status, t, f"{following.kind} starts")
+            if following.kind in ("sweep", "pull"):
+                self._say(status, t, f"{following.kind} starts")
             return
         if motion is not None and motion.kind == "pull":
             # Let go of the target (back off against the pull) so the
@@ -320,6 +337,117 @@ class RetrievalPlanner(LeafSystem):
                                     _weighted_peak(likelihood, 0.08)):
                 return
         self._plan_sweep(status, t, q, likelihood, polygon)
+
+    # `tbas learn`: pokes on the visible target.
+
+    def _visible_target(self, context, near=None):
+        """The object the camera sees that is neither the arm nor the tool
+        (the one nearest `near`): (centre, colour, area) or None."""
+        observations = self._observations.Eval(context)
+        tool_id = self._schema.Eval(context).tool_id
+        found = [o for o in observations.objects
+                 if not o.is_self and o.id != tool_id and o.area_m2 < 0.02]
+        if not found:
+            return None
+        if near is not None:
+            found.sort(key=lambda o: np.linalg.norm(o.center_W - near))
+        o = found[0]
+        return np.asarray(o.center_W, float), tuple(o.color), o.area_m2
+
+    def _step_learning(self, context, status, t, q):
+        config = self._config
+        motion = status.motion
+        if motion is not None and t < motion.end_s:
+            return
+        if status.queue:
+            following = status.queue.pop(0)
+            status.motion = Motion(following.kind,
+                                   _shifted(following.trajectory, t))
+            return
+        last = None if status.target_view is None else status.target_view[0]
+        seen = self._visible_target(context, last)
+        if motion is not None and motion.kind == "settle":
+            contact = self._contact.Eval(context)
+            if seen is not None and status.poke_start_W is not None and (
+                    contact.contact_count > status.contacts_seen):
+                status.pokes.append((
+                    np.asarray(contact.impulse_W, float).copy(),
+                    float(contact.torque_impulse_Nms),
+                    seen[0] - status.poke_start_W))
+                self._say(status, t, f"poke {len(status.pokes)}: impulse "
+                          f"{np.linalg.norm(contact.impulse_W):.3f} N·s, "
+                          f"moved {np.linalg.norm(status.pokes[-1][2]):.3f}"
+                          " m")
+            status.contacts_seen = contact.contact_count
+        if seen is None:
+            self._finish(status, t, None, "the camera sees no target", q)
+            return
+        status.target_view = seen
+        if status.actions >= config.learn_pokes:
+            self._finish(status, t, None,
+                         f"learned from {len(status.pokes)} pokes", q)
+            return
+        if not self._plan_poke(context, status, t, q, seen[0]):
+            status.actions += 1  # skip this poke's variation
+            self._say(status, t, "no poke placement for this variation")
+
+    def _plan_poke(self, context, status, t, q, target) -> bool:
+        """Push the target from behind with one face at one speed: the
+        variations cycle through directions, faces and speeds so the memory
+        sees a spread of impulses."""
+        config = self._config
+        k = status.actions
+        polygon = self._tool_polygon(self._schema.Eval(context))
+        # Push toward the middle of the reachable area, ±0.5 rad.
+        home = np.array([0.1, 0.5])
+        base = math.atan2(*(home - target)[::-1]) if np.linalg.norm(
+            home - target) > 0.05 else -math.pi / 2
+        angle = base + 0.5 * ((k % 3) - 1)
+        direction = np.array([math.cos(angle), math.sin(angle)])
+        speed = config.poke_speeds_m_s[k % len(config.poke_speeds_m_s)]
+        faces = strategy.face_candidates(polygon, config.target_radius_m,
+                                         gap_m=_POKE_GAP_M, min_enclosure=0.0)
+        near = mp.CollisionModel(polygon, [(
+            target[0], target[1], config.target_radius_m + 0.02)])
+        start = len(faces) and (k // 3) % max(1, len(faces))
+        for face in faces[start:] + faces[:start]:
+            hand = strategy.hand_pose_for_face(face, target, direction)
+            q_start = mp.solve_ik_nearest(hand, q)
+            if q_start is None or not near.is_free(q_start):
+                continue
+            path = mp.plan_joint_path(near, q, q_start, seed=config.seed + k)
+            if path is None:
+                continue
+            p0 = mp.tool_point_W(hand, face.target_G)
+            # A strike, not a shove: the face stops 1 cm past where it
+            # meets the target, braking harder than friction slows the
+            # target, so the target slides off on its own impulse.
+            push = mp.cartesian_pull(
+                q_start, face.target_G, p0 + (_POKE_GAP_M + 0.01) * direction,
+                speed_m_s=speed, acceleration_m_s2=8.0, allow_partial=True)
+            if push is None:
+                continue
+            end_q = push.value(push.end_time())[:, 0]
+            hand_end = self._arm.hand_pose(end_q)
+            back = mp.cartesian_pull(end_q, [0.0, 0.0],
+                                     hand_end[:2] - 0.06 * direction,
+                                     speed_m_s=0.1, allow_partial=True)
+            status.poke_start_W = np.asarray(target, float)
+            status.motion = Motion("approach", mp.time_parameterize(
+                path, start_time_s=t))
+            status.queue = [Motion("poke", push)]
+            if back is not None:
+                status.queue.append(Motion("release", back))
+            back_q = (end_q if back is None
+                      else back.value(back.end_time())[:, 0])
+            status.queue.append(Motion("settle", _hold(back_q, 0.0,
+                                                       config.settle_s)))
+            status.actions += 1
+            self._say(status, t, f"poke {k + 1}: {speed:.2f} m/s toward "
+                      f"{math.degrees(angle):.0f}° with face "
+                      f"{face.edge_index}")
+            return True
+        return False
 
     def _target_seen(self, observations: Observations):
         colour = np.asarray(self._config.target_color)
@@ -457,9 +585,17 @@ class RetrievalPlanner(LeafSystem):
             status.face = {"edge": face.edge_index,
                            "target_G": face.target_G.tolist(),
                            "enclosure": face.enclosure}
-            transit = mp.time_parameterize(approach, start_time_s=t)
+            # Round the target at full speed, then in behind it slowly, so
+            # that touching it where the estimate was wrong barely moves it.
+            transit = mp.time_parameterize(approach[:-1], start_time_s=t)
+            limits = config.swing_in_speed_scale * np.asarray(
+                self._arm.parameters.velocity_limit_rad_s)
+            swing_in = mp.time_parameterize(approach[-2:],
+                                            velocity_limits=limits)
             status.motion = Motion("approach", transit, stop_on_contact=True)
-            status.queue = [Motion("pull", pull)]
+            status.queue = [Motion("swing-in", swing_in,
+                                   stop_on_contact=True),
+                            Motion("pull", pull)]
             status.actions += 1
             status.retrieve_attempts += 1
             status.action_log.append((t, "retrieve", face.edge_index))
@@ -588,17 +724,20 @@ def _smooth_segment(q_from, q_to, duration: float) -> PiecewisePolynomial:
         duration * tau, samples)
 
 
-def AddRetrievalPlanner(builder, *, arm_state_port, likelihood_port,
-                        body_schema_port, contact_port, observations_port,
+def AddRetrievalPlanner(builder, *, arm_state_port, body_schema_port,
+                        observations_port, likelihood_port=None,
+                        contact_port=None,
                         config: PlannerConfig | None = None,
                         arm_model: ArmModel | None = None
                         ) -> RetrievalPlanner:
     planner = builder.AddSystem(RetrievalPlanner(config, arm_model))
     planner.set_name("retrieval_planner")
     builder.Connect(arm_state_port, planner.GetInputPort("arm_state"))
-    builder.Connect(likelihood_port, planner.GetInputPort("likelihood"))
+    if likelihood_port is not None:
+        builder.Connect(likelihood_port, planner.GetInputPort("likelihood"))
     builder.Connect(body_schema_port, planner.GetInputPort("body_schema"))
-    builder.Connect(contact_port, planner.GetInputPort("contact"))
+    if contact_port is not None:
+        builder.Connect(contact_port, planner.GetInputPort("contact"))
     builder.Connect(observations_port, planner.GetInputPort("observations"))
     return planner
 

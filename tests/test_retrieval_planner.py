@@ -1,0 +1,197 @@
+"""RetrievalPlanner: face choice, sweeps and the phase machine on fixed
+inputs, against hand-computed geometry."""
+
+import math
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+import pytest
+from shapely.geometry import Point, Polygon
+
+from tbas_drake import retrieval_strategy as strategy
+from tbas_drake.messages import BodySchema, InertiaEstimate, Likelihood
+from tbas_drake.retrieval_planner import (
+    PlannerConfig,
+    RetrievalPlanner,
+    _pull_length,
+)
+from tbas_drake.swing import Swing
+
+BAR = np.array([[0.0, -0.01], [0.3, -0.01], [0.3, 0.01], [0.0, 0.01]])
+# An L-shaped hook: a bar along x and a 12 cm finger at its end along +y.
+HOOK = np.array([[0.0, -0.01], [0.36, -0.01], [0.36, 0.12], [0.34, 0.12],
+                 [0.34, 0.01], [0.0, 0.01]])
+
+
+def test_flat_face_pushes_along_its_normal():
+    faces = strategy.face_candidates(BAR, 0.03, min_enclosure=0.0)
+    side = [f for f in faces if f.edge_index == 0]  # the y = -0.01 side
+    assert side
+    for face in side:
+        assert abs(face.point_G[1] + 0.01) < 1e-12
+        if 0.08 < face.point_G[0] < 0.22:  # away from the bar's ends
+            # The outline is sampled every 1.6 mm: a direction to 0.01.
+            np.testing.assert_allclose(face.normal_G, [0.0, -1.0],
+                                       atol=0.01)
+        # The target would touch the face from outside.
+        assert face.target_G[1] == pytest.approx(-0.01 - 0.03 - 0.004)
+
+
+def test_hook_pocket_holds_better_than_a_flat_face():
+    faces = strategy.face_candidates(HOOK, 0.03)
+    best = faces[0]
+    # The best place is the hook's inner corner: inside the finger
+    # (x < 0.34) and above the bar (y > 0.01).
+    assert best.target_G[0] < 0.34 and best.target_G[1] > 0.01
+    flat = max(f.enclosure for f in strategy.face_candidates(
+        BAR, 0.03, min_enclosure=0.0))
+    assert best.enclosure > flat + 0.1
+    # The corner's walls push the target when the hook moves: the finger
+    # (on its +x side) toward −x, the bar (below it) toward +y.
+    assert best.normal_G[0] < -0.3 and best.normal_G[1] > 0.3
+    # The disk fits there without overlapping the hook.
+    assert not Point(best.target_G).buffer(0.0295).intersects(Polygon(HOOK))
+
+
+def test_hand_pose_puts_the_target_at_the_face_and_pushes_along_d():
+    face = strategy.face_candidates(HOOK, 0.03)[0]
+    target = np.array([0.1, 0.8])
+    direction = np.array([0.0, -1.0])
+    x, y, phi = strategy.hand_pose_for_face(face, target, direction)
+    R = np.array([[math.cos(phi), -math.sin(phi)],
+                  [math.sin(phi), math.cos(phi)]])
+    np.testing.assert_allclose(np.array([x, y]) + R @ face.target_G, target,
+                               atol=1e-12)
+    np.testing.assert_allclose(R @ face.normal_G, direction, atol=1e-12)
+
+
+def test_sweep_lanes_start_and_end_clear_of_the_hidden_region():
+    region = strategy.occluded_region((-0.35, 0.35), (0.55, 0.95))
+    lanes = strategy.sweep_lanes(HOOK, region, (0.30, 0.25, 0.10))
+    assert len(lanes) >= 2
+    tool = Polygon(HOOK)
+    covered = []
+    for lane in lanes:
+        for q1 in (lane.start_q1, lane.end_q1):
+            arm = strategy.radial_arm(lane.hand_radius_m, (0.3, 0.25, 0.1))
+            alpha = q1 - arm[0]
+            pose = (lane.hand_radius_m * math.cos(alpha),
+                    lane.hand_radius_m * math.sin(alpha), alpha)
+            assert not strategy.polygon_in_W(tool, pose).intersects(region)
+        covered.append((lane.inner_m, lane.outer_m))
+    # Together the bands cover the region's radii within the tool's reach.
+    near = Point(0, 0).distance(region)
+    assert min(a for a, _ in covered) <= near + 1e-9
+    assert max(b for _, b in covered) >= 0.65 + 0.36 - 1e-9
+
+
+def test_radial_arm_points_the_hand_outward_at_the_radius():
+    from tbas_drake.arm_model import ArmModel
+    for radius in (0.3, 0.45, 0.6, 0.65):
+        q = strategy.radial_arm(radius, (0.3, 0.25, 0.1))
+        x, y, phi = ArmModel().hand_pose(np.array(q))
+        assert math.hypot(x, y) == pytest.approx(radius, abs=1e-12)
+        assert y == pytest.approx(0.0, abs=1e-12) and phi == pytest.approx(
+            0.0, abs=1e-12)
+
+
+def test_pull_length_by_hand():
+    # Straight in from 0.8 to 0.45: 0.35.
+    assert _pull_length(np.array([0.0, 0.8]), np.array([0.0, -1.0]), 0.45,
+                        0.58) == pytest.approx(0.35)
+    # Sideways from (0, 0.5): the closest point is (0, 0.5) itself → None.
+    assert _pull_length(np.array([0.0, 0.8]), np.array([1.0, 0.0]), 0.45,
+                        0.58) is None
+    # A slanted line that passes within 0.58 but not 0.45: to its closest
+    # point, the projection.
+    d = np.array([math.sin(0.8), -math.cos(0.8)])
+    p = np.array([0.0, 0.8])
+    length = _pull_length(p, d, 0.45, 0.58)
+    assert length == pytest.approx(-float(p @ d))
+    assert np.linalg.norm(p + length * d) == pytest.approx(0.8 * math.sin(
+        0.8))
+
+
+def _planner_with_inputs(config, *, schema=None, likelihood=None):
+    dut = RetrievalPlanner(config)
+    simulator = Simulator(dut)
+    context = simulator.get_mutable_context()
+    dut.GetInputPort("arm_state").FixValue(
+        context, np.concatenate([config.swing.home_q, np.zeros(3)]))
+    dut.GetInputPort("body_schema").FixValue(context, schema or BodySchema())
+    from tbas_drake.messages import Observations
+    dut.GetInputPort("observations").FixValue(context, Observations())
+    if likelihood is not None:
+        dut.GetInputPort("likelihood").FixValue(context, likelihood)
+    return dut, simulator, context
+
+
+def _assimilated():
+    return BodySchema(tool_polygon_G=HOOK, assimilated=True,
+                      inertia=InertiaEstimate(valid=True, mass_kg=0.2,
+                                              com_G=np.array([0.2, 0.01]),
+                                              izz_com_kgm2=0.002))
+
+
+def test_phases_swing_assimilate_then_done_when_identifying():
+    config = PlannerConfig(swing=Swing(rest_s=0.1, duration_s=0.4),
+                           identify_only=True)
+    dut, simulator, context = _planner_with_inputs(
+        config, schema=_assimilated())
+    simulator.AdvanceTo(0.3)
+    assert dut.status(context).phase == "swing"
+    # The desired state follows the swing while it lasts.
+    desired = dut.GetOutputPort("desired_state").Eval(context)
+    q_d, _, _ = config.swing.sample(0.3)
+    np.testing.assert_allclose(desired[:3], q_d[:, 0], atol=1e-3)
+    simulator.AdvanceTo(1.0)
+    status = dut.status(context)
+    assert status.phase == "done" and status.outcome is None
+    texts = [text for _, text in status.events]
+    assert "phase assimilate" in texts and "phase done" in texts
+
+
+def test_assimilation_waits_for_the_body_schema_then_times_out():
+    config = PlannerConfig(swing=Swing(rest_s=0.1, duration_s=0.4),
+                           identify_only=True, assimilate_timeout_s=1.0)
+    dut, simulator, context = _planner_with_inputs(config)  # never ready
+    simulator.AdvanceTo(1.2)
+    assert dut.status(context).phase == "assimilate"
+    simulator.AdvanceTo(1.7)
+    assert dut.status(context).phase == "done"
+    assert any("bare arm" in text for _, text in dut.status(context).events)
+
+
+def test_not_found_when_no_mass_is_left_within_reach():
+    config = PlannerConfig(swing=Swing(rest_s=0.1, duration_s=0.4))
+    empty = Likelihood(time_s=1.0, probability=np.full((10, 10), 0.01),
+                       most_likely_W=np.array([0.0, 0.8]),
+                       mass_within_reach=0.01)
+    dut, simulator, context = _planner_with_inputs(
+        config, schema=_assimilated(), likelihood=empty)
+    from tbas_drake.messages import ContactEstimate
+    dut.GetInputPort("contact").FixValue(context, ContactEstimate())
+    simulator.AdvanceTo(1.0)
+    status = dut.status(context)
+    assert status.phase == "done" and status.outcome == "not_found"
+    assert "mass within reach" in status.reason
+
+
+def test_time_bound_ends_the_task():
+    # The planner ends the task 1 s before the episode's time bound, so the
+    # episode always closes with an outcome.
+    config = PlannerConfig(swing=Swing(rest_s=0.1, duration_s=0.4),
+                           time_limit_s=3.0)
+    full = Likelihood(time_s=1.0, probability=np.full((10, 10), 0.01),
+                      most_likely_W=np.array([0.0, 0.8]),
+                      mass_within_reach=1.0)
+    dut, simulator, context = _planner_with_inputs(
+        config, schema=_assimilated(), likelihood=full)
+    from tbas_drake.messages import ContactEstimate
+    dut.GetInputPort("contact").FixValue(context, ContactEstimate())
+    simulator.AdvanceTo(1.5)
+    assert dut.status(context).phase == "search"  # a sweep under way
+    assert dut.status(context).actions == 1
+    simulator.AdvanceTo(2.1)
+    status = dut.status(context)
+    assert status.phase == "done" and status.reason == "time bound"
