@@ -63,22 +63,42 @@ def enclosure(polygon_G: Polygon, center_G: np.ndarray,
 
 def push_direction(polygon_G: Polygon, center_G: np.ndarray,
                    radius_m: float, *, reach_m: float = 0.015,
-                   samples: int = 400) -> np.ndarray:
+                   samples_per_edge: int = 24) -> np.ndarray:
     """The direction the tool pushes a disk at `center_G` when it moves:
-    the mean of the directions from the nearby outline (within radius +
-    reach) to the centre. A flat face gives its normal; a pocket the
-    direction that pushes the disk into it."""
-    ring = polygon_G.exterior
-    points = np.array([ring.interpolate(s, normalized=True).coords[0]
-                       for s in np.linspace(0, 1, samples, endpoint=False)])
-    offsets = center_G - points
-    distances = np.linalg.norm(offsets, axis=1)
-    near = distances <= radius_m + reach_m
-    if not np.any(near):
-        near = distances <= distances.min() + 1e-9
-    weights = 1.0 / np.maximum(distances[near], 1e-6)
-    direction = (offsets[near] * (weights / distances[near])[:, None]).sum(0)
-    return direction / np.linalg.norm(direction)
+    the mean, weighted by 1/distance, of the directions from the outline
+    within radius + reach of the centre to the centre. Each edge is clipped
+    to that circle and sampled evenly over the chord, so a flat face gives
+    exactly its normal and a pocket the direction its walls push."""
+    center = np.asarray(center_G, float)
+    rho = radius_m + reach_m
+    ring = np.asarray(polygon_G.exterior.coords)
+    total = np.zeros(2)
+    for a, b in zip(ring[:-1], ring[1:]):
+        d = b - a
+        length2 = float(d @ d)
+        if length2 < 1e-16:
+            continue
+        # Points a + s d within rho of the centre: a quadratic in s.
+        f = a - center
+        bq, cq = float(f @ d), float(f @ f) - rho**2
+        disc = bq * bq - length2 * cq
+        if disc <= 0:
+            continue
+        s0 = max(0.0, (-bq - math.sqrt(disc)) / length2)
+        s1 = min(1.0, (-bq + math.sqrt(disc)) / length2)
+        if s1 <= s0:
+            continue
+        ss = s0 + (np.arange(samples_per_edge) + 0.5) / samples_per_edge * (
+            s1 - s0)
+        offsets = center - (a + np.outer(ss, d))
+        distances = np.linalg.norm(offsets, axis=1)
+        weight = (s1 - s0) * math.sqrt(length2) / samples_per_edge
+        total += (offsets / distances[:, None] ** 2).sum(0) * weight
+    if np.linalg.norm(total) < 1e-12:
+        nearest = np.asarray(polygon_G.exterior.interpolate(
+            polygon_G.exterior.project(Point(center))).coords[0])
+        total = center - nearest
+    return total / np.linalg.norm(total)
 
 
 def face_candidates(polygon_G: np.ndarray, target_radius_m: float, *,

@@ -30,9 +30,8 @@ def test_flat_face_pushes_along_its_normal():
     for face in side:
         assert abs(face.point_G[1] + 0.01) < 1e-12
         if 0.08 < face.point_G[0] < 0.22:  # away from the bar's ends
-            # The outline is sampled every 1.6 mm: a direction to 0.01.
             np.testing.assert_allclose(face.normal_G, [0.0, -1.0],
-                                       atol=0.01)
+                                       atol=1e-9)
         # The target would touch the face from outside.
         assert face.target_G[1] == pytest.approx(-0.01 - 0.03 - 0.004)
 
