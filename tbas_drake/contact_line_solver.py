@@ -1,0 +1,971 @@
+"""ContactLineSolver: where the tool touched, from the wrist wrench alone
+(the paper's sensory extension, Sec. II-D and III-B).
+
+Frames: W is the world, G the grip frame (origin Go at the grip point, x
+along the hand, z up = W's z). Planar vectors are (x, y); a planar wrench is
+(f_x, f_y, τ_z). R_WG is the rotation by the hand angle φ.
+
+Signs. The wrist sensor reports W_hand, the wrench the hand applies ON the
+tool at Go, expressed in G. The tool's equations of motion are
+    W_hand + W_contact + W_gravity = d/dt(momentum about Go) =: W_inertial,
+so the wrench the touched object applies to the tool is
+    W_contact = (W_inertial − W_gravity) − W_hand = W_predicted − W_hand,
+where W_predicted is what the hand would have to apply with no contact. This
+module works throughout with the opposite, the *residual*
+    W_residual = W_hand − W_predicted = −W_contact,
+which is the wrench the tool applies to the touched object, referred to Go
+and expressed in G: a force f and a moment τ = p × f about Go, p being the
+contact point. ContactEstimate.force_W is that force (on the touched
+object) expressed in W, ContactEstimate.torque_z_Nm its moment about Go.
+
+The first half of this file is plain numpy/shapely math (no Drake); the
+LeafSystem at the end holds the per-simulation state and calls it.
+"""
+
+from dataclasses import dataclass, field, replace
+import math
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem
+import shapely
+from shapely.geometry import LineString, Polygon
+
+from tbas_drake.arm_model import ArmParameters
+from tbas_drake.messages import (
+    HAND_STATE_SIZE,
+    BodySchema,
+    ContactEstimate,
+    InertiaEstimate,
+    TactileContacts,
+)
+
+GRAVITY_M_S2 = 9.81
+
+
+# ---------------------------------------------------------------------------
+# Pure math (no Drake).
+# ---------------------------------------------------------------------------
+
+
+def _rotation(phi: float) -> np.ndarray:
+    c, s = math.cos(phi), math.sin(phi)
+    return np.array([[c, -s], [s, c]])
+
+
+def _cross2(a, b) -> float:
+    return float(a[0] * b[1] - a[1] * b[0])
+
+
+def _perp(r: np.ndarray) -> np.ndarray:
+    """ẑ × r."""
+    return np.array([-r[1], r[0]])
+
+
+@dataclass(frozen=True)
+class ToolInertia:
+    """Identified tool inertia: mass, p_GoGcm_G (x, y), Izz about Gcm, and an
+    optional constant sensor offset [τx τy τz fx fy fz] (the estimator's
+    InertiaEstimate.wrench_bias) to subtract from the measurement."""
+
+    mass_kg: float
+    com_G: np.ndarray
+    izz_com_kgm2: float
+    wrench_offset_G: np.ndarray | None = None
+
+    @staticmethod
+    def from_estimate(estimate: InertiaEstimate | None) -> "ToolInertia | None":
+        if estimate is None or not estimate.valid:
+            return None
+        offset = getattr(estimate, "wrench_bias", None)
+        if offset is not None:
+            offset = np.asarray(offset, dtype=float).reshape(6)
+        return ToolInertia(
+            float(estimate.mass_kg),
+            np.asarray(estimate.com_G, dtype=float)[:2].copy(),
+            float(estimate.izz_com_kgm2),
+            offset,
+        )
+
+
+def predicted_tool_wrench_G(
+    inertia: ToolInertia, hand_state: np.ndarray, gravity: float = GRAVITY_M_S2
+) -> np.ndarray:
+    """The wrench [τx τy τz fx fy fz] the hand must apply on the tool at Go,
+    in G, to move it as `hand_state` says with nothing touching it: the
+    tool's inertial wrench minus its weight (a flat tool symmetric about G's
+    xy plane, so its products of inertia Ixz, Iyz vanish)."""
+    x = np.asarray(hand_state, dtype=float)
+    phi, omega, alpha = x[2], x[5], x[8]
+    R_GW = _rotation(phi).T
+    c = inertia.com_G
+    m = inertia.mass_kg
+    a_Go_G = R_GW @ x[6:8]
+    # Acceleration of the centre of mass, expressed in G (c fixed in G).
+    a_com_G = a_Go_G + alpha * _perp(c) - omega**2 * c
+    f = m * a_com_G
+    tau_z = inertia.izz_com_kgm2 * alpha + _cross2(c, f)
+    weight = m * gravity
+    # Moment of the hand's vertical support about Go: c × (0, 0, m g).
+    wrench = np.array(
+        [c[1] * weight, -c[0] * weight, tau_z, f[0], f[1], weight]
+    )
+    if inertia.wrench_offset_G is not None:
+        wrench = wrench + inertia.wrench_offset_G
+    return wrench
+
+
+def residual_wrench_G(
+    measured_G: np.ndarray, inertia: ToolInertia, hand_state: np.ndarray
+) -> tuple[np.ndarray, float]:
+    """(f (2,), τ_z): the planar wrench the tool applies to whatever it
+    touches, referred to Go, in G (measured minus predicted)."""
+    residual = np.asarray(measured_G, dtype=float) - predicted_tool_wrench_G(
+        inertia, hand_state
+    )
+    return residual[3:5].copy(), float(residual[2])
+
+
+def line_of_action(
+    force: np.ndarray, torque_z: float
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """The reference line {p : p × f = τ} as (point closest to the origin,
+    unit direction), or None for a zero force."""
+    f = np.asarray(force, dtype=float)
+    norm2 = float(f @ f)
+    if norm2 < 1e-18:
+        return None
+    point = torque_z * np.array([f[1], -f[0]]) / norm2
+    return point, f / math.sqrt(norm2)
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """A point where the reference line crosses the polygon's boundary."""
+
+    point_G: np.ndarray
+    face_index: int  # edge from vertex i to vertex i+1 of the polygon
+    outward_normal_G: np.ndarray
+
+
+def as_ccw_polygon(vertices_G: np.ndarray) -> np.ndarray:
+    """(n, 2) vertices, counter-clockwise, without a repeated last vertex."""
+    v = np.asarray(vertices_G, dtype=float)
+    if len(v) > 1 and abs(v[0] - v[-1]).max() < 1e-12:
+        v = v[:-1]
+    x, y = v[:, 0], v[:, 1]
+    signed_area = 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+    return v[::-1].copy() if signed_area < 0 else v
+
+
+def polygon_from_shape(shape_G: Polygon) -> np.ndarray:
+    """A shapely polygon's exterior as a counter-clockwise (n, 2) array."""
+    return as_ccw_polygon(np.asarray(shape_G.exterior.coords))
+
+
+def edge_outward_normals(vertices_G: np.ndarray) -> np.ndarray:
+    """(n, 2) unit outward normals of the edges of a CCW polygon."""
+    edges = np.roll(vertices_G, -1, axis=0) - vertices_G
+    lengths = np.maximum(np.linalg.norm(edges, axis=1), 1e-12)
+    return np.column_stack([edges[:, 1], -edges[:, 0]]) / lengths[:, None]
+
+
+def line_polygon_candidates(
+    vertices_G: np.ndarray,
+    line_point: np.ndarray,
+    line_direction: np.ndarray,
+    *,
+    half_length_m: float = 2.0,
+) -> list[Candidate]:
+    """The reference line's crossings of the polygon boundary (shapely),
+    each with the edge it lies on (the nearest one; at a vertex the first
+    of the two). A stretch of the line lying along an edge counts as one
+    candidate at the stretch's midpoint."""
+    vertices_G = as_ccw_polygon(vertices_G)
+    ring = shapely.LinearRing(vertices_G)
+    line = LineString(
+        [
+            line_point - half_length_m * line_direction,
+            line_point + half_length_m * line_direction,
+        ]
+    )
+    crossing = ring.intersection(line)
+    points = []
+    for geometry in getattr(crossing, "geoms", [crossing]):
+        if geometry.is_empty:
+            continue
+        if geometry.geom_type == "Point":
+            points.append(geometry.coords[0])
+        elif geometry.geom_type == "LineString":
+            points.append(geometry.interpolate(0.5, True).coords[0])
+    if not points:
+        return []
+    points = np.array(points)
+    # Distance of every point to every edge.
+    a = vertices_G
+    d = np.roll(vertices_G, -1, axis=0) - a
+    length2 = np.maximum(np.einsum("ij,ij->i", d, d), 1e-18)
+    rel = points[:, None, :] - a[None, :, :]
+    t = np.clip(np.einsum("pij,ij->pi", rel, d) / length2, 0.0, 1.0)
+    gap = rel - t[:, :, None] * d[None, :, :]
+    distances = np.einsum("pij,pij->pi", gap, gap)
+    normals = edge_outward_normals(vertices_G)
+    candidates = []
+    for p, row in zip(points, distances):
+        if any(
+            abs(p[0] - c.point_G[0]) + abs(p[1] - c.point_G[1]) < 1e-9
+            for c in candidates
+        ):
+            continue
+        k = int(np.argmax(row <= row.min() + 1e-18))
+        candidates.append(Candidate(p.copy(), k, normals[k]))
+    return candidates
+
+
+@dataclass(frozen=True)
+class PruningConfig:
+    friction_coefficient: float = 0.4
+    friction_margin_rad: float = math.radians(10.0)
+    # A candidate this close to a polygon vertex may take the normal of
+    # either adjacent edge, or any between them at a convex corner.
+    vertex_tolerance_m: float = 0.004
+    # The contact point may move out of the face at most this fast (noise,
+    # a resting contact).
+    approach_speed_tolerance_m_s: float = 0.01
+    # Points the tool occupied before the contact held no obstacle; this
+    # margin (inside the polygon) absorbs penetration and shape error.
+    free_space_margin_m: float = 0.004
+    # Within one contact the chosen point moves at most this far from the
+    # previous choice, unless no candidate is that close.
+    continuity_m: float = 0.03
+    # The touched object needs this much room in front of the face.
+    clearance_m: float = 0.005
+    # Boundary length over which the ranking's face normal is averaged.
+    normal_arc_m: float = 0.02
+
+
+def _normal_fan(
+    vertices_G: np.ndarray,
+    normals: np.ndarray,
+    candidate: Candidate,
+    tolerance_m: float,
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Arcs of outward normals the contact may have at `candidate`, as
+    (normal_a, normal_b) pairs: its edge's normal and, within
+    `tolerance_m` of a vertex, every normal between it and the neighbouring
+    edge's (a corner touches with any normal in that fan)."""
+    n = len(vertices_G)
+    k = candidate.face_index
+    fans = [(normals[k], normals[k])]
+    for vertex, neighbour in ((k, (k - 1) % n), ((k + 1) % n, (k + 1) % n)):
+        distance = np.linalg.norm(candidate.point_G - vertices_G[vertex])
+        if distance <= tolerance_m:
+            fans.append((normals[k], normals[neighbour]))
+    return fans
+
+
+def _angle_to_fan(direction: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    """Angle from `direction` to the shorter arc between unit vectors a, b."""
+
+    def angle(u, v):
+        return math.atan2(_cross2(u, v), float(u @ v))
+
+    span = angle(a, b)
+    to_dir = angle(a, direction)
+    if span >= 0 and 0 <= to_dir <= span or span < 0 and span <= to_dir <= 0:
+        return 0.0
+    return min(abs(angle(direction, a)), abs(angle(direction, b)))
+
+
+def friction_cone_angle(
+    vertices_G: np.ndarray,
+    candidate: Candidate,
+    force_G: np.ndarray,
+    config: PruningConfig,
+    normals: np.ndarray | None = None,
+) -> float:
+    """The smallest angle between the force the tool applies to the object
+    and an admissible outward normal at the candidate (0 inside the fan)."""
+    if normals is None:
+        normals = edge_outward_normals(vertices_G)
+    direction = force_G / max(np.linalg.norm(force_G), 1e-12)
+    return min(
+        _angle_to_fan(direction, a, b)
+        for a, b in _normal_fan(
+            vertices_G, normals, candidate, config.vertex_tolerance_m
+        )
+    )
+
+
+def inside_friction_cone(
+    vertices_G, candidate, force_G, config: PruningConfig
+) -> bool:
+    limit = math.atan(config.friction_coefficient) + config.friction_margin_rad
+    return friction_cone_angle(vertices_G, candidate, force_G, config) <= limit
+
+
+def point_velocity_G(twist_G: np.ndarray, point_G: np.ndarray) -> np.ndarray:
+    """Velocity in W of the tool point at `point_G`, expressed in G, from
+    the twist (v_Go expressed in G (2), ω)."""
+    return twist_G[:2] + twist_G[2] * _perp(point_G)
+
+
+def twist_in_G(hand_state: np.ndarray) -> np.ndarray:
+    """(v_WGo expressed in G, ω) from hand_state."""
+    x = np.asarray(hand_state, dtype=float)
+    return np.concatenate([_rotation(x[2]).T @ x[3:5], [x[5]]])
+
+
+def approach_speed(candidate: Candidate, twist_G: np.ndarray) -> float:
+    """How fast the candidate's face moves out along its normal (into the
+    touched object); negative when it moves away."""
+    return float(
+        point_velocity_G(twist_G, candidate.point_G)
+        @ candidate.outward_normal_G
+    )
+
+
+def occupied_before(
+    vertices_G: np.ndarray,
+    point_W: np.ndarray,
+    past_poses_W: np.ndarray,
+    margin_m: float,
+) -> bool:
+    """Whether the W point lay inside the tool (shrunk by `margin_m`) at any
+    of the past hand poses (k, 3): then no fixed object can be there."""
+    if len(past_poses_W) == 0:
+        return False
+    shrunk = Polygon(vertices_G).buffer(-margin_m)
+    if shrunk.is_empty:
+        return False
+    d = point_W[None, :] - past_poses_W[:, :2]
+    c, s = np.cos(past_poses_W[:, 2]), np.sin(past_poses_W[:, 2])
+    x_G = c * d[:, 0] + s * d[:, 1]
+    y_G = -s * d[:, 0] + c * d[:, 1]
+    return bool(np.any(shapely.contains_xy(shrunk, x_G, y_G)))
+
+
+def smoothed_normal(ring, point_G: np.ndarray, arc_m: float) -> np.ndarray:
+    """The outward normal of the chord between the boundary points arc_m/2
+    before and after `point_G` along a counter-clockwise ring."""
+    length = ring.length
+    at = ring.project(shapely.Point(point_G))
+    a = ring.interpolate((at - arc_m / 2) % length)
+    b = ring.interpolate((at + arc_m / 2) % length)
+    tangent = np.array([b.x - a.x, b.y - a.y])
+    norm = np.linalg.norm(tangent)
+    if norm < 1e-12:
+        return np.zeros(2)
+    return np.array([tangent[1], -tangent[0]]) / norm
+
+
+def has_clearance(
+    shape: Polygon, candidate: Candidate, clearance_m: float
+) -> bool:
+    """Whether the segment from the candidate out along its face normal
+    stays clear of the tool for `clearance_m` (the object fits there)."""
+    p = candidate.point_G
+    n = candidate.outward_normal_G
+    segment = LineString([p + 1e-4 * n, p + clearance_m * n])
+    return not shape.intersects(segment)
+
+
+@dataclass
+class PruningResult:
+    candidates: list[Candidate]
+    survivors: list[Candidate]
+    chosen: Candidate | None
+
+
+def prune_candidates(
+    vertices_G: np.ndarray,
+    candidates: list[Candidate],
+    force_G: np.ndarray,
+    *,
+    twists_G: list[np.ndarray] = (),
+    pose_W: np.ndarray | None = None,
+    past_poses_W: np.ndarray | None = None,
+    previous_G: np.ndarray | None = None,
+    hand_G: np.ndarray | None = None,
+    config: PruningConfig = PruningConfig(),
+) -> PruningResult:
+    """Keep the candidates that (1) the force pushes into, within the
+    friction cone, (2) whose face moves into the contact under at least one
+    of `twists_G` (e.g. the approach and the current twist), (3) that the
+    tool did not occupy at `past_poses_W` (the action's history; needs the
+    current `pose_W` to place the point in W), and (4) lie within
+    `config.continuity_m` of `previous_G`. A test that would remove every
+    remaining candidate is skipped. The chosen one is the survivor nearest
+    `previous_G`; else the exposed one (the last crossing along the force)
+    if it survived, then the one best aligned with its face normal."""
+    vertices_G = as_ccw_polygon(vertices_G)
+    survivors = list(candidates)
+
+    def keep(test):
+        nonlocal survivors
+        passed = [c for c in survivors if test(c)]
+        if passed:
+            survivors = passed
+
+    if config.clearance_m > 0:
+        shape = Polygon(vertices_G)
+        if hand_G is not None:
+            shape = shape.union(Polygon(hand_G))
+        keep(lambda c: has_clearance(shape, c, config.clearance_m))
+    normals = edge_outward_normals(vertices_G)
+    ring = shapely.LinearRing(vertices_G)
+    direction = force_G / max(np.linalg.norm(force_G), 1e-12)
+    smoothed = {
+        id(c): smoothed_normal(ring, c.point_G, config.normal_arc_m)
+        for c in candidates
+    }
+    # The force's angle to the face: to the edge's normal (or a corner's
+    # fan), or to the boundary's normal smoothed over normal_arc_m, which
+    # ever is smaller (a learned outline's short edges are noisy).
+    cone = {
+        id(c): min(
+            friction_cone_angle(vertices_G, c, force_G, config, normals),
+            math.acos(float(np.clip(smoothed[id(c)] @ direction, -1, 1))),
+        )
+        for c in candidates
+    }
+    limit = math.atan(config.friction_coefficient) + config.friction_margin_rad
+    keep(lambda c: cone[id(c)] <= limit)
+    if twists_G:
+        tol = config.approach_speed_tolerance_m_s
+        keep(lambda c: max(approach_speed(c, t) for t in twists_G) >= -tol)
+    if pose_W is not None and past_poses_W is not None and len(past_poses_W):
+        R = _rotation(pose_W[2])
+
+        def free(c):
+            point_W = pose_W[:2] + R @ c.point_G
+            return not occupied_before(
+                vertices_G, point_W, past_poses_W, config.free_space_margin_m
+            )
+
+        keep(free)
+    if previous_G is not None:
+        keep(
+            lambda c: (
+                np.linalg.norm(c.point_G - previous_G) <= config.continuity_m
+            )
+        )
+    chosen = None
+    if survivors:
+        if previous_G is not None:
+            chosen = min(
+                survivors,
+                key=lambda c: float(np.linalg.norm(c.point_G - previous_G)),
+            )
+        else:
+            # Rank by how well the force lines up with the face's normal
+            # averaged over config.normal_arc_m of boundary (robust to the
+            # short, noisy edges of a learned outline).
+            chosen = min(
+                survivors, key=lambda c: -float(smoothed[id(c)] @ direction)
+            )
+    return PruningResult(list(candidates), survivors, chosen)
+
+
+@dataclass(frozen=True)
+class DetectionConfig:
+    """Onset when the filtered residual force stays above `onset_N` for
+    `min_duration_s`; release when it stays below `release_N` for
+    `release_duration_s`."""
+
+    onset_N: float = 0.25
+    release_N: float = 0.12
+    min_duration_s: float = 0.008
+    release_duration_s: float = 0.005
+    filter_time_constant_s: float = 0.004
+
+
+@dataclass
+class DetectorState:
+    filtered_force: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    filtered_torque: float = 0.0
+    in_contact: bool = False
+    above_since_s: float | None = None  # first time above release_N
+    onset_candidate_s: float | None = None  # first time above onset_N
+    below_since_s: float | None = None
+
+
+def update_detector(
+    state: DetectorState,
+    force: np.ndarray,
+    torque: float,
+    time_s: float,
+    dt: float,
+    config: DetectionConfig,
+) -> tuple[DetectorState, str]:
+    """One step of the hysteresis detector on the residual. Returns the new
+    state and an event: "onset", "release", "rising" (the force first rose
+    above the release level), or ""."""
+    a = min(1.0, dt / max(config.filter_time_constant_s, 1e-12))
+    filtered_force = (1 - a) * state.filtered_force + a * np.asarray(force)
+    filtered_torque = (1 - a) * state.filtered_torque + a * torque
+    s = replace(
+        state, filtered_force=filtered_force, filtered_torque=filtered_torque
+    )
+    magnitude = float(np.linalg.norm(filtered_force))
+    eps = 1e-9
+    event = ""
+    if not s.in_contact:
+        if magnitude > config.release_N:
+            if s.above_since_s is None:
+                s.above_since_s = time_s
+                event = "rising"
+        else:
+            s.above_since_s = None
+        if magnitude > config.onset_N:
+            if s.onset_candidate_s is None:
+                s.onset_candidate_s = time_s
+            if time_s - s.onset_candidate_s >= config.min_duration_s - eps:
+                s.in_contact = True
+                s.below_since_s = None
+                event = "onset"
+        else:
+            s.onset_candidate_s = None
+    else:
+        if magnitude < config.release_N:
+            if s.below_since_s is None:
+                s.below_since_s = time_s
+            if time_s - s.below_since_s >= config.release_duration_s - eps:
+                s.in_contact = False
+                s.above_since_s = None
+                s.onset_candidate_s = None
+                s.below_since_s = None
+                event = "release"
+        else:
+            s.below_since_s = None
+    return s, event
+
+
+# ---------------------------------------------------------------------------
+# The LeafSystem.
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ContactLineSolverConfig:
+    period_s: float = 1e-3
+    detection: DetectionConfig = DetectionConfig()
+    pruning: PruningConfig = PruningConfig()
+    # The reference line comes from the residual wrench averaged with this
+    # time constant since the onset (a fixed contact point makes τ = p × f
+    # linear in f, so averaging keeps the line and averages out the noise).
+    line_time_constant_s: float = 0.05
+    # Choices made this soon after the onset (the impact) do not yet bind
+    # the next ones by continuity.
+    commit_after_s: float = 0.05
+    # The line is intersected and pruned every solve_period_s in contact;
+    # in between, the last candidates and choice ride with the tool.
+    solve_period_s: float = 0.005
+    # Hand poses kept for the free-space history test.
+    history_period_s: float = 0.01
+    history_duration_s: float = 1.0
+    # Skin contacts above this normal force count as a contact on the arm.
+    tactile_threshold_N: float = 0.2
+    # Replace hand_state's acceleration by the backward difference of its
+    # velocity over `period_s`, taken here (it must match the wrench's step;
+    # see the report on HandKinematics, whose acceleration reads zero when
+    # its update and the plant's step coincide).
+    differentiate_velocity: bool = True
+
+
+@dataclass
+class _SolverState:
+    """Per-simulation state (kept small: it is copied every update)."""
+
+    detector: DetectorState = field(default_factory=DetectorState)
+    line_force_G: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    line_torque: float = 0.0
+    approach_twist_G: np.ndarray | None = None
+    rising_s: float | None = None
+    last_release_s: float = -math.inf
+    previous_G: np.ndarray | None = None
+    impulse_W: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    torque_impulse: float = 0.0
+    onset_s: float | None = None
+    contact_count: int = 0
+    arm_in_contact: bool = False
+    history: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
+    last_solve_s: float = -math.inf
+    candidates_G: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    face_index: int = -1
+    previous_velocity: np.ndarray | None = None
+    estimate: ContactEstimate = field(default_factory=ContactEstimate)
+    line_samples: int = 0
+    num_candidates: int = 0  # before pruning, at the last update
+    num_survivors: int = 0  # after pruning, at the last update
+
+
+class ContactLineSolver(LeafSystem):
+    """Estimates the tool's contact with the world from the wrist wrench,
+    the hand's kinematics and the body schema (identified inertia and the
+    tool polygon); contacts on the bare arm come from the tactile skin.
+
+    Every `period_s` (the encoder/wrench period, 1 ms) an unrestricted
+    update: the residual wrench (wrist wrench minus the tool's predicted
+    inertial and gravity wrench, and minus the estimator's sensor bias),
+    onset/release with hysteresis and a minimum duration, the reference
+    line from the residual averaged since the rise, and the impulses ∫f dt
+    and ∫τ dt. Every `solve_period_s` in contact the line is intersected
+    with the tool polygon and the crossings are pruned: room for the object
+    in front of the face (clear of the tool and the hand), the force inside
+    the friction cone about the face normal, the face moving into the
+    contact (now or at the rise), not inside the tool at its poses before
+    the contact, and, 50 ms after the onset, continuity with the previous
+    choice. Nothing is reported for the tool until the body schema holds a
+    valid inertia. The `contact` output is that state.
+
+    Stated sensitivity: contacts of ≥ 0.5 N lasting ≥ 20 ms are detected;
+    no false contact in free motion at the default noise (σf 0.05 N) with
+    the exact inertia.
+
+    ContactEstimate fields: force_W is the force the tool applies to the
+    touched object (in W, filtered over `detection.filter_time_constant_s`),
+    torque_z_Nm its moment about Go; line_point_W/line_direction_W the
+    reference line; candidates_W all crossings; chosen_W the chosen point;
+    face_index the polygon edge (vertex i to i+1 of
+    body_schema.tool_polygon_G); impulse_W = ∫ force_W dt and
+    torque_impulse_Nms = ∫ torque_z dt from onset. After release the last
+    contact's chosen point and impulses stay in the output with in_contact
+    False, and contact_count has grown by one.
+
+    .. pydrake_system::
+
+        name: ContactLineSolver
+        input_ports:
+        - wrist_wrench
+        - hand_state
+        - body_schema
+        - tactile_contacts
+        output_ports:
+        - contact
+    """
+
+    def __init__(
+        self,
+        config: ContactLineSolverConfig | None = None,
+        *,
+        period_s: float | None = None,
+    ):
+        super().__init__()
+        config = config or ContactLineSolverConfig()
+        if period_s is not None:
+            config = replace(config, period_s=period_s)
+        self._config = config
+        # The hand (the last link) in G, from the robot's own arm model.
+        arm = ArmParameters()
+        length, half = arm.link_lengths_m[-1], arm.link_half_widths_m[-1]
+        self._hand_G = np.array(
+            [[-length, -half], [0.0, -half], [0.0, half], [-length, half]]
+        )
+        self._wrench = self.DeclareVectorInputPort("wrist_wrench", 6)
+        self._hand = self.DeclareVectorInputPort("hand_state", HAND_STATE_SIZE)
+        self._schema = self.DeclareAbstractInputPort(
+            "body_schema", AbstractValue.Make(BodySchema())
+        )
+        self._tactile = self.DeclareAbstractInputPort(
+            "tactile_contacts", AbstractValue.Make(TactileContacts())
+        )
+        self._state_index = self.DeclareAbstractState(
+            AbstractValue.Make(_SolverState())
+        )
+        self.DeclarePeriodicUnrestrictedUpdateEvent(
+            period_sec=config.period_s, offset_sec=0.0, update=self._update
+        )
+        self.DeclareAbstractOutputPort(
+            "contact",
+            lambda: AbstractValue.Make(ContactEstimate()),
+            self._calc_contact,
+            prerequisites_of_calc={self.all_state_ticket()},
+        )
+
+    @property
+    def config(self) -> ContactLineSolverConfig:
+        return self._config
+
+    def solver_state(self, context) -> _SolverState:
+        """The per-simulation state (for tests and benchmarks)."""
+        return context.get_abstract_state(self._state_index).get_value()
+
+    def _calc_contact(self, context, output):
+        output.set_value(self.solver_state(context).estimate)
+
+    def _update(self, context, state):
+        old = self.solver_state(context)
+        new = self.step(
+            old,
+            context.get_time(),
+            self._wrench.Eval(context)
+            if self._wrench.HasValue(context)
+            else np.zeros(6),
+            self._hand.Eval(context),
+            self._schema.Eval(context)
+            if self._schema.HasValue(context)
+            else BodySchema(),
+            self._tactile.Eval(context)
+            if self._tactile.HasValue(context)
+            else TactileContacts(),
+        )
+        state.get_mutable_abstract_state(self._state_index).set_value(new)
+
+    def step(
+        self,
+        old: _SolverState,
+        time_s: float,
+        wrench_G: np.ndarray,
+        hand_state: np.ndarray,
+        schema: BodySchema,
+        tactile: TactileContacts,
+    ) -> _SolverState:
+        """One update, as a pure function of the old state and inputs."""
+        cfg = self._config
+        dt = cfg.period_s
+        hand_state = np.array(hand_state, dtype=float)
+        if cfg.differentiate_velocity:
+            velocity = hand_state[3:6].copy()
+            previous = old.previous_velocity
+            hand_state[6:9] = (
+                0.0 if previous is None else (velocity - previous) / dt
+            )
+        pose_W = hand_state[:3]
+        R_WG = _rotation(pose_W[2])
+        s = replace(old)
+        if not old.detector.in_contact and old.rising_s is None:
+            # Where the tool has been before the contact (frozen during it).
+            s.history = _append_history(old.history, time_s, pose_W, cfg)
+        s.previous_velocity = hand_state[3:6].copy()
+
+        inertia = ToolInertia.from_estimate(schema.inertia)
+        polygon = schema.tool_polygon_G  # made counter-clockwise on use
+        if polygon is not None and len(polygon) < 3:
+            polygon = None
+
+        tool_event = ""
+        if inertia is not None:
+            force_G, torque = residual_wrench_G(wrench_G, inertia, hand_state)
+            s.detector, tool_event = update_detector(
+                old.detector, force_G, torque, time_s, dt, cfg.detection
+            )
+        else:
+            s.detector = DetectorState()
+            force_G, torque = np.zeros(2), 0.0
+
+        rising = tool_event == "rising" or (
+            tool_event == "onset" and old.rising_s is None
+        )
+        if rising:
+            # The force has started to rise: the contact (if confirmed)
+            # starts here; remember how the hand was moving into it.
+            s.rising_s = time_s
+            s.approach_twist_G = twist_in_G(hand_state)
+            s.line_samples = 0
+            s.impulse_W = np.zeros(2)
+            s.torque_impulse = 0.0
+            s.previous_G = None
+            s.candidates_G = np.zeros((0, 2))
+            s.face_index = -1
+        elif not s.detector.in_contact and s.detector.above_since_s is None:
+            s.rising_s = None
+        if s.detector.in_contact or s.rising_s is not None:
+            # The line's wrench: the plain mean since the rise, until it has
+            # as many samples as the exponential filter's time constant.
+            s.line_samples = (0 if rising else old.line_samples) + 1
+            b = max(dt / cfg.line_time_constant_s, 1.0 / s.line_samples)
+            s.line_force_G = (1 - b) * old.line_force_G + b * force_G
+            s.line_torque = (1 - b) * old.line_torque + b * torque
+            s.impulse_W = s.impulse_W + (R_WG @ force_G) * dt
+            s.torque_impulse = s.torque_impulse + torque * dt
+
+        estimate = ContactEstimate(
+            time_s=time_s, contact_count=old.contact_count
+        )
+        if tool_event == "onset":
+            s.onset_s = s.rising_s
+        if s.detector.in_contact:
+            estimate.in_contact = True
+            estimate.force_W = R_WG @ s.detector.filtered_force
+            estimate.torque_z_Nm = s.detector.filtered_torque
+            estimate.onset_s = s.onset_s
+            estimate.impulse_W = s.impulse_W.copy()
+            estimate.torque_impulse_Nms = s.torque_impulse
+            line = line_of_action(s.line_force_G, s.line_torque)
+            if line is not None:
+                point_G, direction_G = line
+                estimate.line_point_W = pose_W[:2] + R_WG @ point_G
+                estimate.line_direction_W = R_WG @ direction_G
+                due = (
+                    tool_event == "onset"
+                    or time_s - old.last_solve_s >= cfg.solve_period_s - 1e-9
+                )
+                if polygon is not None and due:
+                    s.last_solve_s = time_s
+                    self._choose(
+                        s, polygon, point_G, direction_G, hand_state, pose_W
+                    )
+                if polygon is not None:
+                    # Between solves the points ride with the tool.
+                    estimate.candidates_W = (
+                        pose_W[:2] + s.candidates_G @ R_WG.T
+                    ).reshape(-1, 2)
+                    if s.previous_G is not None:
+                        estimate.chosen_W = pose_W[:2] + R_WG @ s.previous_G
+                        estimate.face_index = s.face_index
+        elif tool_event == "release":
+            s.contact_count = old.contact_count + 1
+            s.last_release_s = time_s
+            s.previous_G = None
+            s.rising_s = None
+            estimate = replace(
+                old.estimate,
+                time_s=time_s,
+                in_contact=False,
+                contact_count=s.contact_count,
+                force_W=np.zeros(2),
+                torque_z_Nm=0.0,
+            )
+        elif old.estimate.onset_s is not None and not old.arm_in_contact:
+            # Keep the last completed contact visible.
+            estimate = replace(old.estimate, time_s=time_s, in_contact=False)
+
+        # Contacts on the bare arm, felt by the skin.
+        s.arm_in_contact = False
+        if not s.detector.in_contact:
+            forces = np.asarray(tactile.normal_forces_N, dtype=float)
+            felt = np.flatnonzero(forces > cfg.tactile_threshold_N)
+            if len(felt):
+                s.arm_in_contact = True
+                points = np.array(
+                    [np.asarray(tactile.points_W[k])[:2] for k in felt]
+                )
+                strongest = felt[int(np.argmax(forces[felt]))]
+                if not old.arm_in_contact:
+                    s.onset_s = time_s
+                    s.impulse_W = np.zeros(2)
+                    s.torque_impulse = 0.0
+                estimate = ContactEstimate(
+                    time_s=time_s,
+                    in_contact=True,
+                    on_arm=True,
+                    candidates_W=points,
+                    chosen_W=np.asarray(tactile.points_W[strongest])[:2],
+                    onset_s=s.onset_s,
+                    contact_count=s.contact_count,
+                    impulse_W=s.impulse_W.copy(),
+                    torque_impulse_Nms=s.torque_impulse,
+                )
+            elif old.arm_in_contact:
+                s.contact_count = old.contact_count + 1
+                s.last_release_s = time_s
+                estimate = replace(
+                    old.estimate,
+                    time_s=time_s,
+                    in_contact=False,
+                    contact_count=s.contact_count,
+                )
+        s.estimate = estimate
+        return s
+
+    def _choose(
+        self, s: _SolverState, polygon, point_G, direction_G, hand_state, pose_W
+    ):
+        """Candidates on the reference line, pruned; updates `s`."""
+        cfg = self._config
+        polygon = as_ccw_polygon(polygon)
+        candidates = line_polygon_candidates(polygon, point_G, direction_G)
+        s.num_candidates = len(candidates)
+        s.candidates_G = np.array([c.point_G for c in candidates]).reshape(
+            -1, 2
+        )
+        if not candidates:
+            s.num_survivors = 0
+            return
+        twists = [twist_in_G(hand_state)]
+        if s.approach_twist_G is not None:
+            twists.append(s.approach_twist_G)
+        # Poses from well before the rise (the tool then still clear of
+        # the object), back to the previous release.
+        rise_s = s.rising_s if s.rising_s is not None else s.last_solve_s
+        start = rise_s - 0.02
+        earliest = max(start - cfg.history_duration_s, s.last_release_s)
+        times = s.history[:, 0]
+        # Continuity only once the impact transient has passed.
+        anchor = s.previous_G
+        if s.onset_s is None or s.last_solve_s - s.onset_s < (
+            cfg.commit_after_s
+        ):
+            anchor = None
+        past = s.history[(times < start) & (times > earliest), 1:]
+        result = prune_candidates(
+            polygon,
+            candidates,
+            s.line_force_G,
+            twists_G=twists,
+            pose_W=pose_W,
+            past_poses_W=past,
+            previous_G=anchor,
+            hand_G=self._hand_G,
+            config=cfg.pruning,
+        )
+        s.num_survivors = len(result.survivors)
+        if result.chosen is not None:
+            s.previous_G = result.chosen.point_G.copy()
+            s.face_index = result.chosen.face_index
+
+
+def _append_history(
+    history: np.ndarray,
+    time_s: float,
+    pose_W: np.ndarray,
+    cfg: ContactLineSolverConfig,
+) -> np.ndarray:
+    """Append (t, x, y, φ) every history_period_s, keeping the last
+    history_duration_s + 0.1 s."""
+    if len(history) and time_s - history[-1, 0] < cfg.history_period_s - 1e-9:
+        return history
+    keep = int(math.ceil((cfg.history_duration_s + 0.1) / cfg.history_period_s))
+    row = np.array([[time_s, *pose_W]])
+    return np.vstack([history[-(keep - 1) :], row]) if len(history) else row
+
+
+def AddContactLineSolver(
+    builder,
+    *,
+    wrist_wrench_port,
+    hand_state_port,
+    body_schema_port=None,
+    tactile_port=None,
+    config: ContactLineSolverConfig | None = None,
+    period_s: float | None = None,
+    name: str = "contact_line_solver",
+) -> ContactLineSolver:
+    """Adds a ContactLineSolver to `builder` and connects the given ports."""
+    solver = builder.AddSystem(ContactLineSolver(config, period_s=period_s))
+    solver.set_name(name)
+    builder.Connect(wrist_wrench_port, solver.GetInputPort("wrist_wrench"))
+    builder.Connect(hand_state_port, solver.GetInputPort("hand_state"))
+    if body_schema_port is not None:
+        builder.Connect(body_schema_port, solver.GetInputPort("body_schema"))
+    if tactile_port is not None:
+        builder.Connect(tactile_port, solver.GetInputPort("tactile_contacts"))
+    return solver
+
+
+__all__ = [
+    "AddContactLineSolver",
+    "Candidate",
+    "ContactLineSolver",
+    "ContactLineSolverConfig",
+    "DetectionConfig",
+    "PruningConfig",
+    "ToolInertia",
+    "line_of_action",
+    "line_polygon_candidates",
+    "predicted_tool_wrench_G",
+    "prune_candidates",
+    "residual_wrench_G",
+    "update_detector",
+]

@@ -1,0 +1,951 @@
+"""Many episodes at once: the evaluation engine behind `tbas evaluate`.
+
+A plan is tools × target positions × seeds, plus no-target cases. Each
+episode runs in a worker process (a local process pool, or the workers of a
+Dask distributed cluster), and its record (the episode record of
+DESIGN.md, plus the episode's spec and the worker's peak memory) is written
+atomically to OUT/episodes/<tool>_<target>_<seed>.json by this process, so
+the workers need no shared file system. A record already there for the same
+spec is not run again: an interrupted evaluation resumes where it stopped.
+At the end OUT/summary.json, OUT/summary.csv and the plots are written.
+
+    plan = make_plan(["T", "I"], random_targets=4, no_target_cases=1,
+                     seeds=2)
+    summary = run_evaluation(plan, "out/evaluation", workers=2)
+
+An episode's right outcome is "retrieved" when its target lies within the
+tool's reach (the bare hand's 0.65 m plus the tool polygon's farthest point
+from the grip), "not_found" when there is no target or it is out of reach.
+In `identify` mode (no retrieval) an episode succeeds when the tool was
+detected. An episode whose function raises is recorded with outcome "error"
+and its message, and the evaluation goes on.
+
+This module imports pydrake only inside the worker's episode function, so
+the parent and the plan are cheap.
+"""
+
+from concurrent.futures import (
+    FIRST_COMPLETED,
+    ProcessPoolExecutor,
+    as_completed,
+    wait,
+)
+from concurrent.futures.process import BrokenProcessPool
+import csv
+import dataclasses as dc
+import io
+import json
+import math
+import multiprocessing
+import os
+from pathlib import Path
+import re
+import resource
+import statistics
+import sys
+import tempfile
+import time
+import traceback
+from typing import Callable
+
+import numpy as np
+
+BUILTIN_TOOLS = ("I", "T", "F", "branch", "cloud")
+BARE_REACH_M = 0.65
+# Random and grid targets lie in this region, under the blinder.
+TARGET_X_RANGE = (-0.3, 0.3)
+TARGET_Y_RANGE = (0.6, 0.9)
+ENGINES = ("local", "dask")
+SUMMARY_VERSION = 1
+
+
+@dc.dataclass(frozen=True)
+class EpisodeSpec:
+    """What one episode is: the tool (a name or a tool file), the target's
+    position on the table (None: no target), the scenario seed, and what
+    differs from the scenario file (`overrides`: dotted scenario keys and
+    their values, e.g. (("time_limit_s", 30.0),))."""
+
+    tool: str
+    target_W: tuple[float, float] | None
+    seed: int
+    mode: str = "run"
+    use_localization: bool = True
+    scenario: str | None = None
+    memory_path: str | None = None
+    overrides: tuple = ()
+    tool_label: str = ""
+
+    @property
+    def label(self) -> str:
+        return self.tool_label or _safe(Path(self.tool).stem)
+
+    @property
+    def episode_id(self) -> str:
+        if self.target_W is None:
+            where = "none"
+        else:
+            where = "x{:+.3f}y{:+.3f}".format(*self.target_W)
+        return f"{self.label}_{where}_{self.seed}"
+
+    def to_dict(self) -> dict:
+        return {
+            "tool": self.tool,
+            "tool_label": self.label,
+            "target_W": (None if self.target_W is None
+                         else [float(v) for v in self.target_W]),
+            "seed": self.seed,
+            "mode": self.mode,
+            "use_localization": self.use_localization,
+            "scenario": self.scenario,
+            "memory_path": self.memory_path,
+            "overrides": {k: v for k, v in self.overrides},
+        }
+
+
+def _safe(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9.-]+", "-", text) or "tool"
+
+
+# ------------------------------------------------------------------ plans
+
+def random_targets(n: int, seed: int = 0) -> list[tuple[float, float]]:
+    """`n` positions drawn uniformly under the blinder, rounded to the
+    millimetre (so a plan, and its file names, are reproducible)."""
+    rng = np.random.default_rng(seed)
+    xs = rng.uniform(*TARGET_X_RANGE, size=n)
+    ys = rng.uniform(*TARGET_Y_RANGE, size=n)
+    return [(round(float(x), 3), round(float(y), 3)) for x, y in zip(xs, ys)]
+
+
+def grid_targets(nx: int, ny: int) -> list[tuple[float, float]]:
+    """An nx × ny grid spanning the target region, corners included (one
+    point along an axis sits at the middle of its range)."""
+
+    def axis(n, bounds):
+        if n == 1:
+            return [round(sum(bounds) / 2, 3)]
+        return [round(float(v), 3) for v in np.linspace(*bounds, n)]
+
+    return [(x, y) for y in axis(ny, TARGET_Y_RANGE)
+            for x in axis(nx, TARGET_X_RANGE)]
+
+
+def make_plan(tools=BUILTIN_TOOLS, *, targets=None, random_targets_n=None,
+              target_seed: int = 0, grid: tuple[int, int] | None = None,
+              no_target_cases: int = 1, seeds: int = 1, first_seed: int = 0,
+              mode: str = "run", use_localization: bool = True,
+              scenario: str | None = None, memory_path: str | None = None,
+              overrides: dict | None = None,
+              tool_labels: dict | None = None) -> list[EpisodeSpec]:
+    """Tools × target positions × seeds, then the no-target cases.
+
+    Targets are the explicit `targets`, or `random_targets_n` seeded random
+    ones, or a `grid` (nx, ny). Target episodes use seeds first_seed ..
+    first_seed + seeds - 1. No-target case k (k = 0 .. K-1) uses the next
+    block of seeds, first_seed + k·seeds + j, so every no-target episode is
+    a different run (the scenario seed is the only thing that tells two of
+    them apart)."""
+    if seeds < 1:
+        raise ValueError("seeds must be >= 1")
+    if no_target_cases < 0:
+        raise ValueError("no_target_cases must be >= 0")
+    positions = list(targets or [])
+    if random_targets_n:
+        positions += random_targets(random_targets_n, target_seed)
+    if grid is not None:
+        positions += grid_targets(*grid)
+    overrides = tuple(sorted((overrides or {}).items()))
+    tool_labels = tool_labels or {}
+    common = dict(mode=mode, use_localization=use_localization,
+                  scenario=scenario, memory_path=memory_path,
+                  overrides=overrides)
+    plan = []
+    for tool in tools:
+        label = tool_labels.get(tool, "")
+        for position in positions:
+            for j in range(seeds):
+                plan.append(EpisodeSpec(
+                    tool, tuple(float(v) for v in position), first_seed + j,
+                    tool_label=label, **common))
+        for k in range(no_target_cases):
+            for j in range(seeds):
+                plan.append(EpisodeSpec(
+                    tool, None, first_seed + k * seeds + j,
+                    tool_label=label, **common))
+    ids = [spec.episode_id for spec in plan]
+    if len(set(ids)) != len(ids):
+        duplicate = next(i for i in ids if ids.count(i) > 1)
+        raise ValueError(f"the plan has episode {duplicate} twice")
+    return plan
+
+
+def tool_reach_m(tool) -> float:
+    """The bare hand's reach plus the tool polygon's farthest point from
+    the grip point G."""
+    coords = np.asarray(tool.shape_G.exterior.coords)
+    return BARE_REACH_M + float(np.max(np.hypot(coords[:, 0], coords[:, 1])))
+
+
+def expected_outcome(spec: EpisodeSpec, reach_m: float) -> str | None:
+    if spec.mode != "run":
+        return None
+    if spec.target_W is None or math.hypot(*spec.target_W) > reach_m:
+        return "not_found"
+    return "retrieved"
+
+
+# -------------------------------------------------------- worker side
+
+def apply_overrides(scenario, overrides):
+    """Sets dotted keys (`target.mass_kg`) on the scenario dataclass."""
+    for key, value in overrides:
+        *path, name = key.split(".")
+        obj = scenario
+        for part in path:
+            obj = getattr(obj, part)
+        if not hasattr(obj, name):
+            raise ValueError(f"scenario has no key {key!r}")
+        setattr(obj, name, value)
+    return scenario
+
+
+def scenario_for(spec: EpisodeSpec):
+    """The spec's validated scenario (raises ScenarioError)."""
+    from tbas_drake.scenario import load_scenario, validate_scenario
+    scenario = load_scenario(spec.scenario)
+    scenario.tool = spec.tool
+    scenario.seed = spec.seed
+    if spec.target_W is None:
+        scenario.target.present = False
+    else:
+        scenario.target.present = True
+        scenario.target.position_W = list(spec.target_W)
+    apply_overrides(scenario, spec.overrides)
+    return validate_scenario(scenario, spec.episode_id)
+
+
+def run_spec_episode(spec: EpisodeSpec) -> dict:
+    """The default episode function: one real episode, its record."""
+    from tbas_drake.episode import run_episode
+    from tbas_drake.tools import load_tool
+    scenario = scenario_for(spec)
+    result = run_episode(scenario, tool=load_tool(spec.tool), mode=spec.mode,
+                         use_localization=spec.use_localization,
+                         memory_path=spec.memory_path)
+    return result.record
+
+
+def _peak_rss_mb() -> float:
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    # Linux reports kilobytes, macOS bytes.
+    return peak / (1024.0 * 1024.0 if sys.platform == "darwin" else 1024.0)
+
+
+def execute_spec(spec: EpisodeSpec, episode_fn: Callable | None = None
+                 ) -> dict:
+    """Runs in the worker: the episode's record, or an "error" record with
+    the exception's message; plus the spec and the worker's peak memory."""
+    episode_fn = episode_fn or run_spec_episode
+    start = time.perf_counter()
+    try:
+        record = dict(episode_fn(spec))
+    except Exception as e:  # noqa: BLE001 (one episode must not stop all)
+        lines = str(e).strip().splitlines()
+        record = {
+            "tool": spec.label, "seed": spec.seed, "outcome": "error",
+            "message": f"{type(e).__name__}: {lines[0] if lines else ''}",
+            "traceback": traceback.format_exc(limit=8),
+            "wall_time_s": time.perf_counter() - start,
+        }
+    record["spec"] = spec.to_dict()
+    record["episode_id"] = spec.episode_id
+    record["worker"] = {"pid": os.getpid(), "host": _hostname(),
+                        "peak_rss_mb": _peak_rss_mb()}
+    return record
+
+
+def _hostname() -> str:
+    try:
+        return os.uname().nodename
+    except AttributeError:  # pragma: no cover (not POSIX)
+        return ""
+
+
+# -------------------------------------------------------- parent side
+
+def _file_mode() -> int:
+    """What open() would give a new file (mkstemp's files are 0600)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    return 0o666 & ~umask
+
+
+def write_text_atomic(path: Path, text: str):
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    try:
+        with os.fdopen(fd, "w", newline="") as f:
+            f.write(text)
+        os.chmod(tmp, _file_mode())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _json_default(value):
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"cannot write {type(value).__name__} to JSON")
+
+
+def write_json_atomic(path: Path, data):
+    """JSON through a temporary file and a rename: a reader (or a resumed
+    evaluation) never sees half a record."""
+    write_text_atomic(path, json.dumps(data, indent=2,
+                                       default=_json_default) + "\n")
+
+
+def record_path(out: Path, spec: EpisodeSpec) -> Path:
+    return Path(out) / "episodes" / f"{spec.episode_id}.json"
+
+
+def load_finished(out: Path, spec: EpisodeSpec) -> dict | None:
+    """The finished record of this spec in `out`, or None (missing,
+    unreadable, or from a different spec)."""
+    path = record_path(out, spec)
+    try:
+        record = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(record, dict) or "outcome" not in record:
+        return None
+    if record.get("spec") != json.loads(json.dumps(spec.to_dict())):
+        return None
+    return record
+
+
+def _score(record: dict, spec: EpisodeSpec, reach_m: float) -> dict:
+    expected = expected_outcome(spec, reach_m)
+    outcome = record.get("outcome")
+    if outcome == "error":
+        success = False
+    elif spec.mode == "run":
+        success = outcome == expected
+    else:
+        detected = (record.get("contingency") or {}).get("tool_detected")
+        success = bool(detected)
+    record["expected_outcome"] = expected
+    record["tool_reach_m"] = reach_m
+    record["success"] = success
+    return record
+
+
+class _LocalEngine:
+    """A process pool with the "spawn" start method (fork is unsafe with
+    Drake's and VTK's threads). A worker that dies (a crash in C++) breaks
+    the whole pool, and which episode did it is unknown: the unfinished
+    episodes then run each in a pool of its own, `workers` at a time, so
+    the one that kills its worker is recorded as an error and the others
+    run."""
+
+    def __init__(self, workers: int):
+        self.workers = workers
+
+    def run(self, specs, episode_fn):
+        context = multiprocessing.get_context("spawn")
+        unfinished = []
+        with ProcessPoolExecutor(max_workers=self.workers,
+                                 mp_context=context) as pool:
+            futures = {pool.submit(execute_spec, spec, episode_fn): spec
+                       for spec in specs}
+            for future in as_completed(futures):
+                spec = futures[future]
+                try:
+                    record = future.result()
+                except BrokenProcessPool:
+                    unfinished.append(spec)
+                    continue
+                except Exception as e:  # noqa: BLE001 (e.g. unpicklable)
+                    record = _died(spec, e)
+                yield spec, record
+        yield from self._isolated(unfinished, episode_fn, context)
+
+    def _isolated(self, specs, episode_fn, context):
+        queue, running = list(specs), {}
+        while queue or running:
+            while queue and len(running) < self.workers:
+                spec = queue.pop(0)
+                pool = ProcessPoolExecutor(max_workers=1, mp_context=context)
+                running[pool.submit(execute_spec, spec, episode_fn)] = (
+                    pool, spec)
+            done, _ = wait(running, return_when=FIRST_COMPLETED)
+            for future in done:
+                pool, spec = running.pop(future)
+                try:
+                    record = future.result()
+                except Exception as e:  # noqa: BLE001 (a broken pool, ...)
+                    record = _died(spec, e)
+                pool.shutdown()
+                yield spec, record
+
+
+def _died(spec: EpisodeSpec, error: Exception) -> dict:
+    """The record of an episode whose worker failed outside the episode
+    function (the process died, or the record could not come back)."""
+    text = str(error).strip().splitlines()
+    return {"tool": spec.label, "seed": spec.seed, "outcome": "error",
+            "message": f"the worker failed: {type(error).__name__}: "
+                       f"{text[0] if text else ''}",
+            "spec": spec.to_dict(), "episode_id": spec.episode_id,
+            "worker": None}
+
+
+class _InlineEngine:
+    """In this process, one after another (tests, debugging)."""
+
+    workers = 1
+
+    def run(self, specs, episode_fn):
+        for spec in specs:
+            yield spec, execute_spec(spec, episode_fn)
+
+
+class _DaskEngine:
+    """The workers of a Dask distributed cluster: the one at `scheduler`
+    (tcp://host:port), or a LocalCluster of `workers` single-threaded
+    worker processes started here and closed at the end. Each worker must
+    have this package installed (and the tool files it is given)."""
+
+    def __init__(self, workers: int, scheduler: str | None = None):
+        self.workers = workers
+        self.scheduler = scheduler
+
+    def run(self, specs, episode_fn):
+        from distributed import Client, LocalCluster, as_completed
+        cluster = None
+        if self.scheduler is None:
+            cluster = LocalCluster(n_workers=self.workers,
+                                   threads_per_worker=1, processes=True,
+                                   dashboard_address=None, memory_limit=0)
+            client = Client(cluster)
+        else:
+            client = Client(self.scheduler)
+        try:
+            futures = {}
+            for spec in specs:
+                # pure=False: two submissions are two runs; key by episode.
+                future = client.submit(execute_spec, spec, episode_fn,
+                                       pure=False,
+                                       key=f"tbas-{spec.episode_id}-"
+                                           f"{time.time_ns()}")
+                futures[future.key] = (future, spec)
+            for future in as_completed([f for f, _ in futures.values()]):
+                _, spec = futures[future.key]
+                try:
+                    record = future.result()
+                except Exception as e:  # noqa: BLE001 (KilledWorker etc.)
+                    record = _died(spec, e)
+                yield spec, record
+                future.release()
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+
+
+def make_engine(engine: str, workers: int, scheduler: str | None = None):
+    if engine == "local":
+        return _LocalEngine(workers)
+    if engine == "dask":
+        return _DaskEngine(workers, scheduler)
+    if engine == "inline":
+        return _InlineEngine()
+    raise ValueError(f"unknown engine {engine!r} (known: {ENGINES})")
+
+
+def _reaches(plan) -> dict:
+    from tbas_drake.tools import load_tool
+    reaches = {}
+    for spec in plan:
+        if spec.tool not in reaches:
+            reaches[spec.tool] = tool_reach_m(load_tool(spec.tool))
+    return reaches
+
+
+def run_evaluation(plan: list[EpisodeSpec], out, *, workers: int | None =
+                   None, engine: str = "local", scheduler: str | None = None,
+                   episode_fn: Callable | None = None, progress: bool = True,
+                   retry_errors: bool = False, plots: bool = True,
+                   reaches: dict | None = None) -> dict:
+    """Runs the plan's unfinished episodes and writes every record, the
+    summary (returned), the CSV table and the plots under `out`.
+
+    `episode_fn(spec) -> record` replaces the real episode (it must be
+    importable by the workers, i.e. a module-level function). `reaches`
+    maps each spec.tool to its reach in m (default: from the tool files)."""
+    from tqdm import tqdm
+
+    out = Path(out)
+    (out / "episodes").mkdir(parents=True, exist_ok=True)
+    workers = workers or os.cpu_count() or 1
+    reaches = reaches if reaches is not None else _reaches(plan)
+    records, todo = {}, []
+    for spec in plan:
+        record = load_finished(out, spec)
+        if record is None or (retry_errors
+                              and record.get("outcome") == "error"):
+            todo.append(spec)
+        else:
+            records[spec.episode_id] = record
+
+    bar = tqdm(total=len(plan), initial=len(records), unit="episode",
+               desc="tbas evaluate", disable=not progress, dynamic_ncols=True,
+               file=sys.stderr)
+    _postfix(bar, records)
+    start = time.perf_counter()
+    if todo:
+        runner = make_engine(engine, min(workers, len(todo)), scheduler)
+        for spec, record in runner.run(todo, episode_fn):
+            record = _score(record, spec, reaches[spec.tool])
+            write_json_atomic(record_path(out, spec), record)
+            records[spec.episode_id] = record
+            _postfix(bar, records)
+            bar.update(1)
+    wall_s = time.perf_counter() - start
+    bar.close()
+
+    ordered = [records[spec.episode_id] for spec in plan]
+    summary = summarise(ordered)
+    summary["throughput"] = {
+        "engine": engine, "workers": min(workers, max(len(todo), 1)),
+        "episodes_run": len(todo), "episodes_resumed": len(plan) - len(todo),
+        "wall_s": wall_s,
+        "episodes_per_minute": (60.0 * len(todo) / wall_s
+                                if todo and wall_s > 0 else None),
+    }
+    write_json_atomic(out / "summary.json", summary)
+    write_text_atomic(out / "summary.csv", summary_csv(ordered))
+    if plots:
+        write_plots(summary, ordered, out)
+    return summary
+
+
+def _postfix(bar, records):
+    scored = [r.get("success") for r in records.values()]
+    scored = [s for s in scored if s is not None]
+    if scored:
+        bar.set_postfix(success=f"{sum(scored) / len(scored):.0%}",
+                        refresh=False)
+
+
+# ------------------------------------------------------------ summary
+
+MODULE_ERRORS = ("inertia_mass_rel", "inertia_com_rel", "inertia_izz_rel",
+                 "contact_error_m", "iou_truth", "detected_at_s")
+
+
+def _get(record, *keys):
+    value = record
+    for key in keys:
+        if not isinstance(value, dict):
+            return None
+        value = value.get(key)
+    return value
+
+
+def _finite(value):
+    return (isinstance(value, (int, float)) and not isinstance(value, bool)
+            and math.isfinite(value))
+
+
+def _median(values):
+    values = [float(v) for v in values if _finite(v)]
+    return statistics.median(values) if values else None
+
+
+def module_errors(record: dict) -> dict:
+    """One episode's module errors: lists, so that tools pool them."""
+    rel = _get(record, "inertia", "rel_error") or {}
+    contacts = record.get("contacts") or []
+    return {
+        "inertia_mass_rel": [rel.get("mass")],
+        "inertia_com_rel": [rel.get("com")],
+        "inertia_izz_rel": [rel.get("izz")],
+        "contact_error_m": [c.get("error_m") for c in contacts
+                            if isinstance(c, dict)],
+        "iou_truth": [_get(record, "body_schema", "iou_truth")],
+        "detected_at_s": [_get(record, "contingency", "detected_at_s")],
+    }
+
+
+def _group_summary(records: list[dict]) -> dict:
+    scored = [r.get("success") for r in records if r.get("success")
+              is not None]
+    pooled = {name: [] for name in MODULE_ERRORS}
+    for record in records:
+        for name, values in module_errors(record).items():
+            pooled[name] += values
+    outcomes = {}
+    for record in records:
+        key = str(record.get("outcome"))
+        outcomes[key] = outcomes.get(key, 0) + 1
+    return {
+        "episodes": len(records),
+        "success_rate": (sum(scored) / len(scored)) if scored else None,
+        "errors": sum(r.get("outcome") == "error" for r in records),
+        "outcomes": outcomes,
+        "actions_median": _median(r.get("actions") for r in records),
+        "sim_time_s_median": _median(r.get("sim_time_s") for r in records),
+        "wall_time_s_median": _median(r.get("wall_time_s")
+                                      for r in records),
+        "module_errors_median": {name: _median(values)
+                                 for name, values in pooled.items()},
+    }
+
+
+def _tool_of(record: dict) -> str:
+    return (_get(record, "spec", "tool_label") or record.get("tool")
+            or "?")
+
+
+def summarise(records: list[dict]) -> dict:
+    """summary.json: overall and per-tool success, medians of actions and
+    sim time, and the module errors' medians (contact errors pooled over
+    every contact of the group's episodes), plus peak worker memory."""
+    overall = _group_summary(records)
+    tools = {}
+    for record in records:
+        tools.setdefault(_tool_of(record), []).append(record)
+    memory = [_get(r, "worker", "peak_rss_mb") for r in records]
+    memory = [m for m in memory if _finite(m)]
+    summary = {
+        "version": SUMMARY_VERSION,
+        "episodes": overall["episodes"],
+        "success_rate": overall["success_rate"],
+        "errors": overall["errors"],
+        "outcomes": overall["outcomes"],
+        "actions_median": overall["actions_median"],
+        "sim_time_s_median": overall["sim_time_s_median"],
+        "module_errors_median": overall["module_errors_median"],
+        "per_tool": {tool: _group_summary(group)
+                     for tool, group in tools.items()},
+        "peak_rss_mb": {"max": max(memory) if memory else None,
+                        "median": _median(memory)},
+        "error_messages": sorted({str(r.get("message"))
+                                  for r in records
+                                  if r.get("outcome") == "error"}),
+    }
+    return summary
+
+
+CSV_COLUMNS = ("episode_id", "tool", "target_x", "target_y", "seed", "mode",
+               "use_localization", "expected_outcome", "outcome", "success",
+               "actions", "sim_time_s", "wall_time_s", "inertia_mass_rel",
+               "inertia_com_rel", "inertia_izz_rel", "contacts",
+               "contact_error_m_median", "iou_truth", "detected_at_s",
+               "peak_rss_mb", "message")
+
+
+def summary_csv(records: list[dict]) -> str:
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=CSV_COLUMNS,
+                            lineterminator="\n")
+    writer.writeheader()
+    for record in records:
+        errors = module_errors(record)
+        target = _get(record, "spec", "target_W") or [None, None]
+        writer.writerow({
+            "episode_id": record.get("episode_id"),
+            "tool": _tool_of(record),
+            "target_x": target[0], "target_y": target[1],
+            "seed": record.get("seed", _get(record, "spec", "seed")),
+            "mode": _get(record, "spec", "mode"),
+            "use_localization": _get(record, "spec", "use_localization"),
+            "expected_outcome": record.get("expected_outcome"),
+            "outcome": record.get("outcome"),
+            "success": record.get("success"),
+            "actions": record.get("actions"),
+            "sim_time_s": record.get("sim_time_s"),
+            "wall_time_s": record.get("wall_time_s"),
+            "inertia_mass_rel": errors["inertia_mass_rel"][0],
+            "inertia_com_rel": errors["inertia_com_rel"][0],
+            "inertia_izz_rel": errors["inertia_izz_rel"][0],
+            "contacts": len(record.get("contacts") or []),
+            "contact_error_m_median": _median(errors["contact_error_m"]),
+            "iou_truth": errors["iou_truth"][0],
+            "detected_at_s": errors["detected_at_s"][0],
+            "peak_rss_mb": _get(record, "worker", "peak_rss_mb"),
+            "message": record.get("message"),
+        })
+    return buffer.getvalue()
+
+
+# -------------------------------------------------------------- plots
+
+def _save_figure(fig, path: Path):
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    os.close(fd)
+    try:
+        fig.savefig(tmp, format="png", dpi=110)
+        os.chmod(tmp, _file_mode())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def write_plots(summary: dict, records: list[dict], out: Path):
+    """success_per_tool.png (success rate and actions per tool) and
+    module_errors_per_tool.png (one box plot per module error)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    tools = list(summary["per_tool"])
+    per_tool = summary["per_tool"]
+    fig, (ax_success, ax_actions) = plt.subplots(1, 2, figsize=(9, 3.6))
+    rates = [per_tool[t]["success_rate"] or 0.0 for t in tools]
+    ax_success.bar(tools, rates, color="tab:green")
+    ax_success.set_ylim(0, 1.05)
+    ax_success.set_ylabel("success rate")
+    for i, t in enumerate(tools):
+        ax_success.text(i, rates[i] + 0.02, f"n={per_tool[t]['episodes']}",
+                        ha="center", fontsize=8)
+    actions = {t: [r.get("actions") for r in records if _tool_of(r) == t]
+               for t in tools}
+    data = [[float(a) for a in actions[t] if _finite(a)] or [math.nan]
+            for t in tools]
+    ax_actions.boxplot(data, tick_labels=tools)
+    ax_actions.set_ylabel("actions per episode")
+    fig.suptitle(f"{summary['episodes']} episodes, success "
+                 f"{(summary['success_rate'] or 0):.0%}")
+    fig.tight_layout()
+    _save_figure(fig, out / "success_per_tool.png")
+    plt.close(fig)
+
+    titles = {"inertia_mass_rel": "mass rel. error",
+              "inertia_com_rel": "COG rel. error",
+              "inertia_izz_rel": "Izz rel. error",
+              "contact_error_m": "contact error (m)",
+              "iou_truth": "polygon IoU",
+              "detected_at_s": "tool detected at (s)"}
+    fig, axes = plt.subplots(2, 3, figsize=(11, 6))
+    for ax, name in zip(axes.flat, MODULE_ERRORS):
+        data = []
+        for t in tools:
+            values = []
+            for record in records:
+                if _tool_of(record) == t:
+                    values += [float(v) for v in module_errors(record)[name]
+                               if _finite(v)]
+            data.append(values or [math.nan])
+        ax.boxplot(data, tick_labels=tools)
+        ax.set_title(titles[name], fontsize=10)
+        if all(math.isnan(values[0]) for values in data):
+            ax.text(0.5, 0.5, "no data", transform=ax.transAxes,
+                    ha="center", va="center", color="gray")
+            ax.set_yticks([])
+    fig.tight_layout()
+    _save_figure(fig, out / "module_errors_per_tool.png")
+    plt.close(fig)
+
+
+# ------------------------------------------------------ `tbas evaluate`
+
+def _int_at_least(low):
+    import argparse
+
+    def parse(text):
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"invalid int value: {text!r}") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"must be >= {low}, got {value}")
+        return value
+
+    return parse
+
+
+def _positive_float(text):
+    import argparse
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"invalid float value: {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+    return value
+
+
+def add_evaluate_command(commands):
+    """The `tbas evaluate` subparser (called by tbas_drake.cli)."""
+    p = commands.add_parser(
+        "evaluate", help="many episodes in parallel; summary and plots")
+    p.add_argument("--tools", nargs="+", default=list(BUILTIN_TOOLS),
+                   metavar="TOOL", help="tool names or tool files (default: "
+                   "the five built-in tools)")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--targets", type=_int_at_least(0), metavar="N",
+                       help="N seeded random target positions under the "
+                       "blinder (default 4)")
+    where.add_argument("--grid", nargs=2, type=_int_at_least(1),
+                       metavar=("NX", "NY"), help="an NX × NY grid of target "
+                       "positions over x in [-0.3, 0.3], y in [0.6, 0.9]")
+    p.add_argument("--target-seed", type=_int_at_least(0), default=0,
+                   help="seed of the random target positions (default 0)")
+    p.add_argument("--no-target-cases", type=_int_at_least(0), default=1,
+                   metavar="K", help="no-target episodes per tool and seed "
+                   "(default 1)")
+    p.add_argument("--seeds", type=_int_at_least(1), default=1, metavar="S",
+                   help="seeds per case (default 1)")
+    p.add_argument("--first-seed", type=_int_at_least(0), default=0,
+                   help="the first seed (default 0)")
+    p.add_argument("--workers", type=_int_at_least(1), metavar="W",
+                   help="worker processes (default: all cores)")
+    p.add_argument("--out", default="out/evaluation",
+                   help="output directory (default: out/evaluation)")
+    p.add_argument("--scenario", help="scenario YAML for every episode")
+    p.add_argument("--time-limit", type=_positive_float, metavar="SECONDS",
+                   help="override the scenario's time_limit_s")
+    p.add_argument("--mode", choices=("run", "identify"), default="run",
+                   help="whole episodes, or swing and assimilation only")
+    p.add_argument("--baseline", action="store_true",
+                   help="no contact localisation (use_localization=False)")
+    p.add_argument("--memory", help="associative memory file (default: "
+                   "models/memory/default_memory.json)")
+    p.add_argument("--engine", choices=ENGINES, default="local",
+                   help="local process pool, or Dask distributed")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="Dask scheduler, e.g. tcp://host:8786 (default: a "
+                   "LocalCluster of --workers processes)")
+    p.add_argument("--retry-errors", action="store_true",
+                   help="run again the episodes recorded as errors")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    return p
+
+
+def plan_from_args(args) -> list[EpisodeSpec]:
+    """The plan the command line asks for, every input checked (raises
+    BadInput, ToolFileError or ScenarioError)."""
+    from tbas_drake.cli import BadInput
+    from tbas_drake.scenario import MODELS_DIR, load_scenario
+    from tbas_drake.tools import load_tool
+
+    default_memory = MODELS_DIR / "memory" / "default_memory.json"
+    load_scenario(args.scenario)  # a bad file fails here, once
+    labels = {}
+    for name in args.tools:
+        label = _safe(load_tool(name).name)
+        if label in labels.values():
+            raise BadInput(f"tbas evaluate: --tools: two tools are named "
+                           f"{label!r}")
+        labels[name] = label
+    if args.scheduler is not None and args.engine != "dask":
+        raise BadInput("tbas evaluate: --scheduler needs --engine dask")
+    if args.engine == "dask":
+        try:
+            import distributed  # noqa: F401
+        except ImportError:
+            raise BadInput("tbas evaluate: --engine dask needs the "
+                           "'distributed' extra (pip install "
+                           "'tbas-drake[distributed]')") from None
+    use_localization = not args.baseline
+    if args.memory is not None and not Path(args.memory).is_file():
+        raise BadInput(f"tbas evaluate: --memory {args.memory}: no such file")
+    if (args.mode == "run" and use_localization and args.memory is None
+            and not default_memory.is_file()):
+        raise BadInput(f"tbas evaluate: no associative memory at "
+                       f"{default_memory} (run `tbas learn`, give --memory, "
+                       "or use --baseline or --mode identify)")
+    overrides = {}
+    if args.time_limit is not None:
+        overrides["time_limit_s"] = args.time_limit
+    n_random = 4 if args.targets is None and args.grid is None else (
+        args.targets)
+    plan = make_plan(
+        args.tools, random_targets_n=n_random, target_seed=args.target_seed,
+        grid=tuple(args.grid) if args.grid else None,
+        no_target_cases=args.no_target_cases, seeds=args.seeds,
+        first_seed=args.first_seed, mode=args.mode,
+        use_localization=use_localization,
+        scenario=(str(Path(args.scenario).resolve()) if args.scenario
+                  else None),
+        memory_path=(str(Path(args.memory).resolve()) if args.memory
+                     else None),
+        overrides=overrides,
+        tool_labels={name: labels[name] for name in args.tools})
+    if not plan:
+        raise BadInput("tbas evaluate: the plan is empty (no targets and "
+                       "no no-target cases)")
+    # Tool files travel by path: make them absolute for the workers.
+    plan = [dc.replace(spec, tool=str(Path(spec.tool).resolve()))
+            if Path(spec.tool).suffix in (".yaml", ".yml") else spec
+            for spec in plan]
+    for spec in plan:
+        scenario_for(spec)
+    return plan
+
+
+def evaluate_command(args) -> int:
+    """`tbas evaluate`: exit 0 when the evaluation ran, whatever the
+    episodes' outcomes."""
+    from tbas_drake.cli import BadInput, _check_output_dir
+
+    out = Path(args.out)
+    _check_output_dir(out)
+    plan = plan_from_args(args)
+    if not args.quiet:
+        print(f"tbas evaluate: {len(plan)} episodes, engine {args.engine}, "
+              f"out {out}", flush=True)
+    try:
+        summary = run_evaluation(plan, out, workers=args.workers,
+                                 engine=args.engine,
+                                 scheduler=args.scheduler,
+                                 progress=not args.quiet,
+                                 retry_errors=args.retry_errors)
+    except OSError as e:
+        if args.engine == "dask" and args.scheduler:
+            raise BadInput(f"tbas evaluate: --scheduler {args.scheduler}: "
+                           f"{e}") from None
+        raise
+    if not args.quiet:
+        print(format_table(summary), flush=True)
+        print(f"wrote {out}/summary.json, summary.csv and plots", flush=True)
+    return 0
+
+
+def format_table(summary: dict) -> str:
+    """The per-tool table, as Markdown (README's results section)."""
+
+    def show(value, spec):
+        return "–" if value is None else format(value, spec)
+
+    lines = ["| tool | episodes | success | actions | sim time (s) | "
+             "mass err | COG err | Izz err | contact err (mm) | IoU | "
+             "detected at (s) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    rows = list(summary["per_tool"].items()) + [("all", {
+        **summary, "module_errors_median": summary["module_errors_median"],
+    })]
+    for tool, group in rows:
+        errors = group["module_errors_median"]
+        contact = errors["contact_error_m"]
+        lines.append(
+            f"| {tool} | {group['episodes']} | "
+            f"{show(group['success_rate'], '.0%')} | "
+            f"{show(group['actions_median'], '.0f')} | "
+            f"{show(group['sim_time_s_median'], '.1f')} | "
+            f"{show(errors['inertia_mass_rel'], '.1%')} | "
+            f"{show(errors['inertia_com_rel'], '.1%')} | "
+            f"{show(errors['inertia_izz_rel'], '.1%')} | "
+            f"{show(None if contact is None else 1000 * contact, '.0f')} | "
+            f"{show(errors['iou_truth'], '.2f')} | "
+            f"{show(errors['detected_at_s'], '.2f')} |")
+    return "\n".join(lines)

@@ -1,0 +1,423 @@
+"""ContactLineSolver: the math on synthetic wrenches from a known point force,
+the onset/release detector on noisy signals, the LeafSystem on fixed inputs,
+and pokes against a fixed post scored against Drake's ContactResults."""
+
+import math
+from pathlib import Path
+import sys
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.multibody.math import SpatialAcceleration, SpatialForce
+from pydrake.systems.analysis import Simulator
+import pytest
+from shapely.geometry import Point, Polygon
+
+from tbas_drake.contact_line_solver import (
+    ContactLineSolver,
+    DetectionConfig,
+    DetectorState,
+    ToolInertia,
+    edge_outward_normals,
+    line_of_action,
+    line_polygon_candidates,
+    polygon_from_shape,
+    predicted_tool_wrench_G,
+    prune_candidates,
+    residual_wrench_G,
+    update_detector,
+)
+from tbas_drake.messages import (
+    BodySchema,
+    ContactEstimate,
+    InertiaEstimate,
+    TactileContacts,
+)
+from tbas_drake.tools import builtin_tool_names, load_tool
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
+
+TOOLS = ["I", "T", "F", "branch", "cloud"]
+
+
+def _rot(phi):
+    c, s = math.cos(phi), math.sin(phi)
+    return np.array([[c, -s], [s, c]])
+
+
+def _inertia(tool) -> ToolInertia:
+    mp = tool.mass_properties()
+    return ToolInertia(mp.mass_kg, mp.com_G[:2].copy(), mp.izz_com_kgm2)
+
+
+def _schema(tool) -> BodySchema:
+    mp = tool.mass_properties()
+    return BodySchema(
+        tool_polygon_G=polygon_from_shape(tool.shape_G),
+        inertia=InertiaEstimate(
+            valid=True,
+            mass_kg=mp.mass_kg,
+            com_G=mp.com_G[:2].copy(),
+            izz_com_kgm2=mp.izz_com_kgm2,
+        ),
+        assimilated=True,
+    )
+
+
+def _measured(tool, hand_state, point_G, force_G):
+    """The wrist wrench for a point force `force_G` (what the tool applies
+    to the object) at `point_G`, with the tool moving as `hand_state`:
+    the hand supplies the tool's inertial wrench, minus its weight, plus
+    the reaction to the contact."""
+    wrench = predicted_tool_wrench_G(_inertia(tool), hand_state)
+    wrench[2] += point_G[0] * force_G[1] - point_G[1] * force_G[0]
+    wrench[3:5] += force_G
+    return wrench
+
+
+def test_predicted_wrench_matches_drake_spatial_inertia():
+    """Oracle: Drake's SpatialInertia times the spatial acceleration of G,
+    plus the velocity bias term and minus gravity, all about Go in G."""
+    rng = np.random.default_rng(1)
+    for name in TOOLS:
+        tool = load_tool(name)
+        M_GGo_G = tool.mass_properties().to_spatial_inertia()
+        for _ in range(5):
+            hs = np.concatenate(
+                [
+                    rng.uniform(-1, 1, 3),
+                    rng.normal(size=3),
+                    rng.normal(size=3) * 4,
+                ]
+            )
+            R_GW = _rot(hs[2]).T
+            w_G = np.array([0.0, 0.0, hs[5]])
+            alpha_G = np.array([0.0, 0.0, hs[8]])
+            a_G = np.concatenate([R_GW @ hs[6:8], [9.81]])  # minus gravity
+            F = M_GGo_G * SpatialAcceleration(alpha_G, a_G)
+            # Bias: ω × (I ω) (zero here) and m ω × (ω × p_GoGcm).
+            p = M_GGo_G.get_com()
+            m = M_GGo_G.get_mass()
+            I_Go = M_GGo_G.CalcRotationalInertia().CopyToFullMatrix3()
+            bias = SpatialForce(
+                np.cross(w_G, I_Go @ w_G), m * np.cross(w_G, np.cross(w_G, p))
+            )
+            expected = (F + bias).get_coeffs()
+            actual = predicted_tool_wrench_G(_inertia(tool), hs)
+            np.testing.assert_allclose(actual, expected, atol=1e-9)
+
+
+@pytest.mark.parametrize("name", TOOLS)
+def test_exact_recovery_on_every_face(name):
+    """A point force at the middle of each face, inside its friction cone,
+    with the tool moving into the contact: the line passes exactly through
+    the point, and pruning by face normal and motion keeps it. Where two
+    faces with the same normal lie on the line (F's prongs), the history
+    of where the tool has been decides; a short straight slide into F's
+    concavity leaves the twin face as likely (at most two faces)."""
+    tool = load_tool(name)
+    polygon = polygon_from_shape(tool.shape_G)
+    normals = edge_outward_normals(polygon)
+    rng = np.random.default_rng(2)
+    ambiguous = []
+    for k in range(len(polygon)):
+        a, b = polygon[k], polygon[(k + 1) % len(polygon)]
+        if np.linalg.norm(b - a) < 0.008:
+            continue
+        p_G, n_G = (a + b) / 2, normals[k]
+        f_G = 2.0 * _rot(math.radians(8.0)) @ n_G
+        hs = np.concatenate(
+            [
+                [0.1, 0.5, rng.uniform(-3, 3)],
+                rng.normal(size=3) * 0.3,
+                rng.normal(size=3) * 3,
+            ]
+        )
+        force, torque = residual_wrench_G(
+            _measured(tool, hs, p_G, f_G), _inertia(tool), hs
+        )
+        np.testing.assert_allclose(force, f_G, atol=1e-9)
+        point, direction = line_of_action(force, torque)
+        candidates = line_polygon_candidates(polygon, point, direction)
+        assert min(np.linalg.norm(c.point_G - p_G) for c in candidates) < 1e-9
+        # The approach: a straight slide along the normal, as far back as
+        # the point stays outside the tool (an obstacle cannot be inside).
+        pose_W = np.array([0.1, 0.5, 0.3])
+        p_W = pose_W[:2] + _rot(pose_W[2]) @ p_G
+        n_W = _rot(pose_W[2]) @ n_G
+        past = []
+        shape = Polygon(polygon)
+        for back in np.arange(0.004, 0.05, 0.004):
+            pose = pose_W.copy()
+            pose[:2] -= back * n_W
+            p_then_G = _rot(pose[2]).T @ (p_W - pose[:2])
+            if shape.buffer(-1e-4).contains(Point(*p_then_G)):
+                break
+            past.append(pose)
+        twist = np.array([*(0.05 * n_G), 0.0])
+        result = prune_candidates(
+            polygon,
+            candidates,
+            force,
+            twists_G=[twist],
+            pose_W=pose_W,
+            past_poses_W=np.array(past),
+        )
+        assert any(
+            np.linalg.norm(c.point_G - p_G) < 1e-9 for c in result.survivors
+        )
+        if np.linalg.norm(result.chosen.point_G - p_G) < 1e-9:
+            assert result.chosen.face_index == k
+        else:
+            # Inside a concavity, reached by a short straight slide: a twin
+            # face with the same normal on the same line is as consistent.
+            np.testing.assert_allclose(
+                result.chosen.outward_normal_G, n_G, atol=1e-9
+            )
+            ambiguous.append(k)
+    assert len(ambiguous) <= (2 if name == "F" else 0)
+
+
+def _crossing_case(tool, p_G, f_G, twist_G):
+    polygon = polygon_from_shape(tool.shape_G)
+    hs = np.array(
+        [0.0, 0.6, 0.4, *(_rot(0.4) @ twist_G[:2]), twist_G[2], 0.5, -0.2, 1.0]
+    )
+    force, torque = residual_wrench_G(
+        _measured(tool, hs, p_G, f_G), _inertia(tool), hs
+    )
+    point, direction = line_of_action(force, torque)
+    candidates = line_polygon_candidates(polygon, point, direction)
+    return polygon, force, candidates
+
+
+def test_branch_fork_resolved_by_motion():
+    """A +y force on the upper prong's outer face: the vertical line also
+    crosses the lower prong (both its faces) and the upper prong's inner
+    face. The face normals leave the upper outer and lower inner faces
+    (both within the cone of a +y force); moving in -x only the first moves
+    into the contact."""
+    tool = load_tool("branch")
+    a, b = np.array([0.32, 0.098]), np.array([0.17, 0.012])
+    p_G = a + 0.4 * (b - a)
+    f_G = np.array([0.0, 1.5])
+    twist = np.array([-0.05, 0.0, 0.0])
+    polygon, force, candidates = _crossing_case(tool, p_G, f_G, twist)
+    assert len(candidates) >= 4
+    only_normals = prune_candidates(polygon, candidates, force)
+    assert len(only_normals.survivors) == 2
+    result = prune_candidates(polygon, candidates, force, twists_G=[twist])
+    assert len(result.survivors) == 1
+    np.testing.assert_allclose(result.chosen.point_G, p_G, atol=1e-9)
+
+
+def test_f_prongs_resolved_by_normal_and_history():
+    """F pushed along +x at the outer prong's end: the line crosses both
+    prongs (4 points); the normals leave the two +x faces, and the tool's
+    earlier poses (it slid in from -x through where the middle prong's
+    face point would be) rule out the inner one."""
+    tool = load_tool("F")
+    p_G = np.array([0.31, 0.06])
+    f_G = np.array([1.2, 0.1])
+    twist = np.array([0.05, 0.0, 0.0])
+    polygon, force, candidates = _crossing_case(tool, p_G, f_G, twist)
+    assert len(candidates) == 4
+    normal_motion = prune_candidates(
+        polygon, candidates, force, twists_G=[twist]
+    )
+    assert len(normal_motion.survivors) == 2
+    pose_W = np.array([0.0, 0.6, 0.0])
+    past = np.array(
+        [[pose_W[0] - d, pose_W[1], 0.0] for d in np.arange(0.01, 0.12, 0.01)]
+    )
+    result = prune_candidates(
+        polygon,
+        candidates,
+        force,
+        twists_G=[twist],
+        pose_W=pose_W,
+        past_poses_W=past,
+    )
+    assert len(result.survivors) == 1
+    np.testing.assert_allclose(result.chosen.point_G, p_G, atol=1e-9)
+    # Continuity: with the previous choice on the inner face, it sticks.
+    inner = [
+        c
+        for c in normal_motion.survivors
+        if np.linalg.norm(c.point_G - p_G) > 0.01
+    ][0]
+    sticky = prune_candidates(
+        polygon,
+        candidates,
+        force,
+        twists_G=[twist],
+        previous_G=inner.point_G + [0.0, 0.002],
+    )
+    assert sticky.chosen is inner or np.allclose(
+        sticky.chosen.point_G, inner.point_G
+    )
+
+
+def _run_detector(force_series, dt=1e-3, config=DetectionConfig()):
+    state = DetectorState()
+    events, flags = [], []
+    for k, f in enumerate(force_series):
+        state, event = update_detector(state, f, 0.0, k * dt, dt, config)
+        if event in ("onset", "release"):
+            events.append((event, k * dt))
+        flags.append(state.in_contact)
+    return events, np.array(flags)
+
+
+def test_no_false_contact_in_free_motion_at_default_noise():
+    rng = np.random.default_rng(3)
+    noise = rng.normal(scale=0.05, size=(120_000, 2))  # 2 min at 1 kHz
+    events, flags = _run_detector(noise)
+    assert events == [] and not flags.any()
+
+
+@pytest.mark.parametrize("peak_N", [0.5, 1.0, 5.0])
+def test_onset_and_release_of_noisy_pokes(peak_N):
+    """Half-sine pokes of 60 ms (peak ≥ 0.5 N, the stated sensitivity)
+    are detected once each: confirmed within 30 ms of the start (the
+    reported onset_s is the earlier rise), released within 20 ms of the
+    end."""
+    rng = np.random.default_rng(4)
+    n = 3000
+    force = rng.normal(scale=0.05, size=(n, 2))
+    starts = [500, 1500, 2500]
+    for s in starts:
+        t = np.arange(60)
+        force[s : s + 60, 0] += peak_N * np.sin(np.pi * t / 60)
+    events, _ = _run_detector(force)
+    onsets = [t for e, t in events if e == "onset"]
+    releases = [t for e, t in events if e == "release"]
+    assert len(onsets) == len(releases) == 3
+    for s, onset, release in zip(starts, onsets, releases):
+        assert 0 <= onset - s * 1e-3 <= 0.030
+        assert abs(release - (s + 60) * 1e-3) <= 0.020
+
+
+def _fixed_context(dut, tool, wrench, hand_state, tactile=None):
+    context = dut.CreateDefaultContext()
+    dut.GetInputPort("wrist_wrench").FixValue(context, wrench)
+    dut.GetInputPort("hand_state").FixValue(context, hand_state)
+    dut.GetInputPort("body_schema").FixValue(
+        context, AbstractValue.Make(_schema(tool) if tool else BodySchema())
+    )
+    dut.GetInputPort("tactile_contacts").FixValue(
+        context, AbstractValue.Make(tactile or TactileContacts())
+    )
+    return context
+
+
+def test_leaf_system_on_fixed_inputs():
+    """A steady push on T's bar end, with the hand at rest: after 50 ms the
+    output holds the contact, its point in W, the face, the force on the
+    object and the impulse."""
+    tool = load_tool("T")
+    polygon = polygon_from_shape(tool.shape_G)
+    dut = ContactLineSolver()
+    # The face and point: the T's end face (largest x).
+    normals = edge_outward_normals(polygon)
+    k = int(np.argmax(normals[:, 0]))
+    p_G = (polygon[k] + polygon[(k + 1) % len(polygon)]) / 2 + [0, 0.005]
+    f_G = np.array([1.0, 0.2])
+    pose = np.array([0.1, 0.5, 0.7])
+    hand_state = np.concatenate([pose, np.zeros(6)])
+    wrench = _measured(tool, hand_state, p_G, f_G)
+    context = _fixed_context(dut, tool, wrench, hand_state)
+    estimate = dut.GetOutputPort("contact").Eval(context)
+    assert isinstance(estimate, ContactEstimate) and not estimate.in_contact
+    simulator = Simulator(dut, context)
+    simulator.AdvanceTo(0.05)
+    estimate = dut.GetOutputPort("contact").Eval(context)
+    R = _rot(pose[2])
+    assert estimate.in_contact and not estimate.on_arm
+    np.testing.assert_allclose(estimate.chosen_W, pose[:2] + R @ p_G, atol=1e-9)
+    assert estimate.face_index == k
+    np.testing.assert_allclose(estimate.force_W, R @ f_G, rtol=1e-6)
+    duration = 0.05 - estimate.onset_s + 1e-3
+    np.testing.assert_allclose(
+        estimate.impulse_W, R @ f_G * duration, rtol=0.05
+    )
+    torque = p_G[0] * f_G[1] - p_G[1] * f_G[0]
+    np.testing.assert_allclose(
+        estimate.torque_impulse_Nms, torque * duration, rtol=0.05
+    )
+    assert len(estimate.candidates_W) >= 2
+    # The wrench goes away: released, the contact counted, its point kept.
+    dut.GetInputPort("wrist_wrench").FixValue(
+        context, predicted_tool_wrench_G(_inertia(tool), hand_state)
+    )
+    simulator.AdvanceTo(0.1)
+    after = dut.GetOutputPort("contact").Eval(context)
+    assert not after.in_contact and after.contact_count == 1
+    np.testing.assert_allclose(after.chosen_W, estimate.chosen_W)
+
+
+def test_leaf_system_without_inertia_and_on_the_arm():
+    """No identified inertia: the raw wrench is no contact. A skin contact
+    on the arm: on_arm with its point."""
+    dut = ContactLineSolver(period_s=2e-3)
+    hand_state = np.zeros(9)
+    wrench = np.array([0, 0, 0.3, 5.0, 0, 2.0])
+    tactile = TactileContacts(
+        time_s=0.0,
+        link_indices=[1],
+        points_W=[np.array([0.2, 0.3, 0.03])],
+        normal_forces_N=[2.0],
+    )
+    context = _fixed_context(dut, None, wrench, hand_state)
+    Simulator(dut, context).AdvanceTo(0.05)
+    assert not dut.GetOutputPort("contact").Eval(context).in_contact
+    context = _fixed_context(dut, None, wrench, hand_state, tactile)
+    Simulator(dut, context).AdvanceTo(0.05)
+    estimate = dut.GetOutputPort("contact").Eval(context)
+    assert estimate.in_contact and estimate.on_arm
+    np.testing.assert_allclose(estimate.chosen_W, [0.2, 0.3])
+
+
+def test_output_depends_on_state_only():
+    dut = ContactLineSolver()
+    port = dut.GetOutputPort("contact")
+    for name in (
+        "wrist_wrench",
+        "hand_state",
+        "body_schema",
+        "tactile_contacts",
+    ):
+        assert not dut.HasDirectFeedthrough(
+            dut.GetInputPort(name).get_index(), port.get_index()
+        )
+
+
+def test_builtin_tools_are_the_five():
+    assert sorted(TOOLS) == builtin_tool_names()
+
+
+@pytest.mark.parametrize("name", TOOLS)
+def test_poke_against_post_scored_by_contact_results(name):
+    """One face of each tool driven into a fixed post at the default
+    noise: the contact is detected while Drake reports it, and the chosen
+    point lies within 3 mm of ContactResults' contact point."""
+    import contact_pokes
+
+    tool = load_tool(name)
+    polygon = polygon_from_shape(tool.shape_G)
+    lengths = np.linalg.norm(np.roll(polygon, -1, axis=0) - polygon, axis=1)
+    plan = None
+    for k in np.argsort(-lengths):
+        plan = contact_pokes.plan_poke(tool, int(k))
+        if plan is not None:
+            break
+    assert plan is not None
+    result = contact_pokes.run_poke(tool, plan, seed=7)
+    truth = result.truth_in_contact(min_force_N=1.0)
+    detected = result.estimate_in_contact()
+    assert truth.sum() > 300
+    assert detected[truth].mean() > 0.97
+    errors = result.errors_m(min_force_N=1.0)
+    assert np.median(errors) < 0.003
+    assert result.estimates[-1].contact_count >= 1
+    assert not detected[-100:].any()
