@@ -167,7 +167,10 @@ def _write_figures(result, scenario, staging: Path, command: str,
         figures.contact_sheet(log.frames, log.frame_times_s,
                               staging / "camera_contact_sheet.png",
                               title=f"camera, tool {record['tool']}")
-    samples = [value for _, value in log.tbas_values.get("contingency", [])]
+    # The contingency check is the swing's business: draw it to just after.
+    swing_end = result.handles.swing.end_s + 0.5
+    samples = [value for t, value in log.tbas_values.get("contingency", [])
+               if t <= swing_end]
     if samples:
         plot_contingency(samples, staging / "fig6_contingency.png",
                          swing_start_s=result.handles.swing.rest_s)

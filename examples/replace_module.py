@@ -1,0 +1,41 @@
+"""Swap one TBAS module for your own: here the contact line solver is
+replaced by one that never reports a contact, and the episode runs with
+everything else unchanged (identify only, to keep it short).
+
+A replacement is a function (builder, ports) -> system, whose system has
+the same input and output port names as the module it replaces (see
+tbas_drake/diagram.py).
+"""
+
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem
+
+from tbas_drake.diagram import build_tbas_diagram
+from tbas_drake.messages import ContactEstimate
+from tbas_drake.scenario import load_scenario
+
+
+class NeverTouches(LeafSystem):
+    """A contact module that feels nothing."""
+
+    def __init__(self):
+        super().__init__()
+        self.DeclareAbstractOutputPort(
+            "contact", lambda: AbstractValue.Make(ContactEstimate()),
+            lambda context, output: output.set_value(ContactEstimate()))
+
+
+def add_never_touches(builder, ports):
+    return builder.AddNamedSystem("never_touches", NeverTouches())
+
+
+def main():
+    scenario = load_scenario()
+    handles = build_tbas_diagram(scenario, replace={
+        "contact": add_never_touches})
+    print("contact module:", handles.systems["contact"].get_name())
+    return handles
+
+
+if __name__ == "__main__":
+    main()
