@@ -100,27 +100,32 @@ def _inertia_record(log: EpisodeLog, tool: ToolSpec | None) -> dict:
 
 
 def _contacts_record(log: EpisodeLog) -> list[dict]:
-    """One entry per contact the robot felt: its chosen point in the middle
-    of the contact, scored against Drake's contact point at that time."""
+    """One entry per contact the robot felt through the tool: its chosen
+    point at the middle sample of the contact at which Drake also reports a
+    tool contact, scored against the nearest of Drake's contact points then
+    (truth null when Drake saw none while the robot felt it)."""
+    truth_by_time = {}
+    for t, point, _force in log.true_contacts:
+        truth_by_time.setdefault(round(t, 4), []).append(point[:2])
     by_contact = {}
     for t, estimate in log.contact_estimates:
         if estimate.chosen_W is not None and not estimate.on_arm:
             by_contact.setdefault(estimate.contact_count, []).append(
                 (t, np.asarray(estimate.chosen_W, float)))
-    truth_by_time = {}
-    for t, point, _force in log.true_contacts:
-        truth_by_time.setdefault(round(t, 6), []).append(point[:2])
     entries = []
     for _, samples in sorted(by_contact.items()):
-        t, chosen = samples[len(samples) // 2]
-        candidates = truth_by_time.get(round(t, 6))
-        truth = error = None
-        if candidates:
+        paired = [(t, chosen, truth_by_time[round(t, 4)]) for t, chosen in
+                  samples if round(t, 4) in truth_by_time]
+        if paired:
+            t, chosen, candidates = paired[len(paired) // 2]
             truth = min(candidates, key=lambda p: np.linalg.norm(p - chosen))
-            error = float(np.linalg.norm(truth - chosen))
-            truth = truth.tolist()
-        entries.append({"t_s": float(t), "estimate_W": chosen.tolist(),
-                        "truth_W": truth, "error_m": error})
+            entries.append({"t_s": float(t), "estimate_W": chosen.tolist(),
+                            "truth_W": truth.tolist(),
+                            "error_m": float(np.linalg.norm(truth - chosen))})
+        else:
+            t, chosen = samples[len(samples) // 2]
+            entries.append({"t_s": float(t), "estimate_W": chosen.tolist(),
+                            "truth_W": None, "error_m": None})
     return entries
 
 

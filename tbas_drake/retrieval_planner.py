@@ -116,6 +116,15 @@ class PlannerStatus:
     pokes: list = field(default_factory=list)
     poke_start_W: np.ndarray | None = None
     target_view: tuple | None = None
+
+    def __deepcopy__(self, memo):
+        # Drake copies abstract state at every update. Motions and the
+        # items in the lists are never changed once made (a motion that runs
+        # is a shifted copy), so a copy of the lists is a full copy.
+        clone = copy.copy(self)
+        for name in ("queue", "events", "action_log", "pokes"):
+            setattr(clone, name, list(getattr(self, name)))
+        return clone
     action_log: list = field(default_factory=list)  # (t0, t1, kind, face)
 
 
@@ -200,7 +209,7 @@ class RetrievalPlanner(LeafSystem):
     # The phase machine.
 
     def _update(self, context, state):
-        status = copy.deepcopy(self.status(context))
+        status = copy.deepcopy(self.status(context))  # cheap: see __deepcopy__
         t = context.get_time()
         x = self._arm_state.Eval(context)
         q = np.array(x[:NUM_JOINTS])
