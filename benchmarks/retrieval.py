@@ -1,0 +1,108 @@
+"""Blind retrieval per tool, with TBAS and with the baseline (the innate
+sweep alone: no contact localisation, no memory), plus tool files the code
+has never seen at targets under the blinder, and the no-target case.
+
+    .venv/bin/python benchmarks/retrieval.py [--workers 2] [--quick]
+
+Prints one line per episode and a table; writes benchmarks/out/retrieval.json.
+"""
+
+import argparse
+from concurrent.futures import ProcessPoolExecutor
+import json
+import multiprocessing
+from pathlib import Path
+import tempfile
+
+UNSEEN = {
+    "hook": """\
+name: hook
+color: [0.85, 0.55, 0.10]
+thickness: 0.02
+mass: 0.25
+parts:
+  - [[0.00, -0.01], [0.36, -0.01], [0.36, 0.01], [0.00, 0.01]]
+  - [[0.34, 0.01], [0.36, 0.01], [0.36, 0.12], [0.34, 0.12]]
+""",
+    "rake": """\
+name: rake
+color: [0.20, 0.75, 0.85]
+thickness: 0.02
+density: 600.0
+parts:
+  - [[0.00, -0.012], [0.30, -0.012], [0.30, 0.012], [0.00, 0.012]]
+  - [[0.28, -0.09], [0.31, -0.09], [0.31, 0.09], [0.28, 0.09]]
+  - [[0.22, 0.06], [0.28, 0.06], [0.28, 0.09], [0.22, 0.09]]
+""",
+}
+
+
+def run_one(spec):
+    from tbas_drake.episode import run_episode
+    from tbas_drake.scenario import load_scenario
+    from tbas_drake.tools import load_tool
+
+    tool_ref, target, baseline, label = spec
+    scenario = load_scenario()
+    scenario.time_limit_s = 120.0
+    if target is None:
+        scenario.target.present = False
+    else:
+        scenario.target.position_W = list(target)
+    result = run_episode(scenario, tool=load_tool(tool_ref),
+                         use_localization=not baseline)
+    r = result.record
+    return {"label": label, "tool": r["tool"], "target": target,
+            "mode": "baseline" if baseline else "tbas",
+            "outcome": r["outcome"], "actions": r["actions"],
+            "sim_time_s": r["sim_time_s"], "wall_time_s": r["wall_time_s"]}
+
+
+def main():
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--quick", action="store_true",
+                        help="TBAS only, the four paper tools")
+    args = parser.parse_args()
+    folder = Path(tempfile.mkdtemp())
+    files = {}
+    for name, text in UNSEEN.items():
+        files[name] = str(folder / f"{name}.yaml")
+        Path(files[name]).write_text(text)
+    default = (0.05, 0.78)
+    specs = [(t, default, False, "default") for t in ("T", "F", "branch",
+                                                     "cloud")]
+    if not args.quick:
+        specs += [(t, default, True, "default") for t in ("T", "F", "branch",
+                                                         "cloud")]
+        specs += [(files["hook"], (-0.2, 0.7), False, "unseen"),
+                  (files["rake"], (0.2, 0.85), False, "unseen"),
+                  ("T", None, False, "no target")]
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(args.workers, mp_context=context) as pool:
+        results = []
+        for row in pool.map(run_one, specs):
+            print(f"{row['tool']:>7} {row['mode']:>8} {row['label']:>9} "
+                  f"target {row['target']}: {row['outcome']}, "
+                  f"{row['actions']} actions, {row['sim_time_s']:.1f} s sim, "
+                  f"{row['wall_time_s']:.0f} s wall", flush=True)
+            results.append(row)
+    out = Path(__file__).resolve().parent / "out"
+    out.mkdir(exist_ok=True)
+    (out / "retrieval.json").write_text(json.dumps(results, indent=2))
+    print("\ntool    | TBAS: outcome, actions, sim s | baseline: outcome, "
+          "actions, sim s")
+    for tool in ("T", "F", "branch", "cloud"):
+        rows = {r["mode"]: r for r in results
+                if r["tool"] == tool and r["label"] == "default"}
+        cells = []
+        for mode in ("tbas", "baseline"):
+            r = rows.get(mode)
+            cells.append("-" if r is None else
+                         f"{r['outcome']}, {r['actions']}, "
+                         f"{r['sim_time_s']:.1f}")
+        print(f"{tool:7} | {cells[0]:29} | {cells[1]}")
+
+
+if __name__ == "__main__":
+    main()
