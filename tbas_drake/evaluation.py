@@ -92,8 +92,11 @@ class EpisodeSpec:
         return {
             "tool": self.tool,
             "tool_label": self.label,
-            "target_W": (None if self.target_W is None
-                         else [float(v) for v in self.target_W]),
+            "target_W": (
+                None
+                if self.target_W is None
+                else [float(v) for v in self.target_W]
+            ),
             "seed": self.seed,
             "mode": self.mode,
             "use_localization": self.use_localization,
@@ -108,6 +111,7 @@ def _safe(text: str) -> str:
 
 
 # ------------------------------------------------------------------ plans
+
 
 def random_targets(n: int, seed: int = 0) -> list[tuple[float, float]]:
     """`n` positions drawn uniformly under the blinder, rounded to the
@@ -127,17 +131,30 @@ def grid_targets(nx: int, ny: int) -> list[tuple[float, float]]:
             return [round(sum(bounds) / 2, 3)]
         return [round(float(v), 3) for v in np.linspace(*bounds, n)]
 
-    return [(x, y) for y in axis(ny, TARGET_Y_RANGE)
-            for x in axis(nx, TARGET_X_RANGE)]
+    return [
+        (x, y)
+        for y in axis(ny, TARGET_Y_RANGE)
+        for x in axis(nx, TARGET_X_RANGE)
+    ]
 
 
-def make_plan(tools=BUILTIN_TOOLS, *, targets=None, random_targets_n=None,
-              target_seed: int = 0, grid: tuple[int, int] | None = None,
-              no_target_cases: int = 1, seeds: int = 1, first_seed: int = 0,
-              mode: str = "run", use_localization: bool = True,
-              scenario: str | None = None, memory_path: str | None = None,
-              overrides: dict | None = None,
-              tool_labels: dict | None = None) -> list[EpisodeSpec]:
+def make_plan(
+    tools=BUILTIN_TOOLS,
+    *,
+    targets=None,
+    random_targets_n=None,
+    target_seed: int = 0,
+    grid: tuple[int, int] | None = None,
+    no_target_cases: int = 1,
+    seeds: int = 1,
+    first_seed: int = 0,
+    mode: str = "run",
+    use_localization: bool = True,
+    scenario: str | None = None,
+    memory_path: str | None = None,
+    overrides: dict | None = None,
+    tool_labels: dict | None = None,
+) -> list[EpisodeSpec]:
     """Tools × target positions × seeds, then the no-target cases.
 
     Targets are the explicit `targets`, or `random_targets_n` seeded random
@@ -157,22 +174,38 @@ def make_plan(tools=BUILTIN_TOOLS, *, targets=None, random_targets_n=None,
         positions += grid_targets(*grid)
     overrides = tuple(sorted((overrides or {}).items()))
     tool_labels = tool_labels or {}
-    common = dict(mode=mode, use_localization=use_localization,
-                  scenario=scenario, memory_path=memory_path,
-                  overrides=overrides)
+    common = dict(
+        mode=mode,
+        use_localization=use_localization,
+        scenario=scenario,
+        memory_path=memory_path,
+        overrides=overrides,
+    )
     plan = []
     for tool in tools:
         label = tool_labels.get(tool, "")
         for position in positions:
             for j in range(seeds):
-                plan.append(EpisodeSpec(
-                    tool, tuple(float(v) for v in position), first_seed + j,
-                    tool_label=label, **common))
+                plan.append(
+                    EpisodeSpec(
+                        tool,
+                        tuple(float(v) for v in position),
+                        first_seed + j,
+                        tool_label=label,
+                        **common,
+                    )
+                )
         for k in range(no_target_cases):
             for j in range(seeds):
-                plan.append(EpisodeSpec(
-                    tool, None, first_seed + k * seeds + j,
-                    tool_label=label, **common))
+                plan.append(
+                    EpisodeSpec(
+                        tool,
+                        None,
+                        first_seed + k * seeds + j,
+                        tool_label=label,
+                        **common,
+                    )
+                )
     ids = [spec.episode_id for spec in plan]
     if len(set(ids)) != len(ids):
         duplicate = next(i for i in ids if ids.count(i) > 1)
@@ -197,6 +230,7 @@ def expected_outcome(spec: EpisodeSpec, reach_m: float) -> str | None:
 
 # -------------------------------------------------------- worker side
 
+
 def apply_overrides(scenario, overrides):
     """Sets dotted keys (`target.mass_kg`) on the scenario dataclass."""
     for key, value in overrides:
@@ -213,6 +247,7 @@ def apply_overrides(scenario, overrides):
 def scenario_for(spec: EpisodeSpec):
     """The spec's validated scenario (raises ScenarioError)."""
     from tbas_drake.scenario import load_scenario, validate_scenario
+
     scenario = load_scenario(spec.scenario)
     scenario.tool = spec.tool
     scenario.seed = spec.seed
@@ -229,10 +264,15 @@ def run_spec_episode(spec: EpisodeSpec) -> dict:
     """The default episode function: one real episode, its record."""
     from tbas_drake.episode import run_episode
     from tbas_drake.tools import load_tool
+
     scenario = scenario_for(spec)
-    result = run_episode(scenario, tool=load_tool(spec.tool), mode=spec.mode,
-                         use_localization=spec.use_localization,
-                         memory_path=spec.memory_path)
+    result = run_episode(
+        scenario,
+        tool=load_tool(spec.tool),
+        mode=spec.mode,
+        use_localization=spec.use_localization,
+        memory_path=spec.memory_path,
+    )
     return result.record
 
 
@@ -242,8 +282,7 @@ def _peak_rss_mb() -> float:
     return peak / (1024.0 * 1024.0 if sys.platform == "darwin" else 1024.0)
 
 
-def execute_spec(spec: EpisodeSpec, episode_fn: Callable | None = None
-                 ) -> dict:
+def execute_spec(spec: EpisodeSpec, episode_fn: Callable | None = None) -> dict:
     """Runs in the worker: the episode's record, or an "error" record with
     the exception's message; plus the spec and the worker's peak memory."""
     episode_fn = episode_fn or run_spec_episode
@@ -253,15 +292,20 @@ def execute_spec(spec: EpisodeSpec, episode_fn: Callable | None = None
     except Exception as e:  # noqa: BLE001 (one episode must not stop all)
         lines = str(e).strip().splitlines()
         record = {
-            "tool": spec.label, "seed": spec.seed, "outcome": "error",
+            "tool": spec.label,
+            "seed": spec.seed,
+            "outcome": "error",
             "message": f"{type(e).__name__}: {lines[0] if lines else ''}",
             "traceback": traceback.format_exc(limit=8),
             "wall_time_s": time.perf_counter() - start,
         }
     record["spec"] = spec.to_dict()
     record["episode_id"] = spec.episode_id
-    record["worker"] = {"pid": os.getpid(), "host": _hostname(),
-                        "peak_rss_mb": _peak_rss_mb()}
+    record["worker"] = {
+        "pid": os.getpid(),
+        "host": _hostname(),
+        "peak_rss_mb": _peak_rss_mb(),
+    }
     return record
 
 
@@ -273,6 +317,7 @@ def _hostname() -> str:
 
 
 # -------------------------------------------------------- parent side
+
 
 def _file_mode() -> int:
     """What open() would give a new file (mkstemp's files are 0600)."""
@@ -305,8 +350,9 @@ def _json_default(value):
 def write_json_atomic(path: Path, data):
     """JSON through a temporary file and a rename: a reader (or a resumed
     evaluation) never sees half a record."""
-    write_text_atomic(path, json.dumps(data, indent=2,
-                                       default=_json_default) + "\n")
+    write_text_atomic(
+        path, json.dumps(data, indent=2, default=_json_default) + "\n"
+    )
 
 
 def record_path(out: Path, spec: EpisodeSpec) -> Path:
@@ -358,10 +404,13 @@ class _LocalEngine:
     def run(self, specs, episode_fn):
         context = multiprocessing.get_context("spawn")
         unfinished = []
-        with ProcessPoolExecutor(max_workers=self.workers,
-                                 mp_context=context) as pool:
-            futures = {pool.submit(execute_spec, spec, episode_fn): spec
-                       for spec in specs}
+        with ProcessPoolExecutor(
+            max_workers=self.workers, mp_context=context
+        ) as pool:
+            futures = {
+                pool.submit(execute_spec, spec, episode_fn): spec
+                for spec in specs
+            }
             for future in as_completed(futures):
                 spec = futures[future]
                 try:
@@ -381,7 +430,9 @@ class _LocalEngine:
                 spec = queue.pop(0)
                 pool = ProcessPoolExecutor(max_workers=1, mp_context=context)
                 running[pool.submit(execute_spec, spec, episode_fn)] = (
-                    pool, spec)
+                    pool,
+                    spec,
+                )
             done, _ = wait(running, return_when=FIRST_COMPLETED)
             for future in done:
                 pool, spec = running.pop(future)
@@ -397,11 +448,16 @@ def _died(spec: EpisodeSpec, error: Exception) -> dict:
     """The record of an episode whose worker failed outside the episode
     function (the process died, or the record could not come back)."""
     text = str(error).strip().splitlines()
-    return {"tool": spec.label, "seed": spec.seed, "outcome": "error",
-            "message": f"the worker failed: {type(error).__name__}: "
-                       f"{text[0] if text else ''}",
-            "spec": spec.to_dict(), "episode_id": spec.episode_id,
-            "worker": None}
+    return {
+        "tool": spec.label,
+        "seed": spec.seed,
+        "outcome": "error",
+        "message": f"the worker failed: {type(error).__name__}: "
+        f"{text[0] if text else ''}",
+        "spec": spec.to_dict(),
+        "episode_id": spec.episode_id,
+        "worker": None,
+    }
 
 
 class _InlineEngine:
@@ -426,11 +482,16 @@ class _DaskEngine:
 
     def run(self, specs, episode_fn):
         from distributed import Client, LocalCluster, as_completed
+
         cluster = None
         if self.scheduler is None:
-            cluster = LocalCluster(n_workers=self.workers,
-                                   threads_per_worker=1, processes=True,
-                                   dashboard_address=None, memory_limit=0)
+            cluster = LocalCluster(
+                n_workers=self.workers,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+                memory_limit=0,
+            )
             client = Client(cluster)
         else:
             client = Client(self.scheduler)
@@ -438,10 +499,13 @@ class _DaskEngine:
             futures = {}
             for spec in specs:
                 # pure=False: two submissions are two runs; key by episode.
-                future = client.submit(execute_spec, spec, episode_fn,
-                                       pure=False,
-                                       key=f"tbas-{spec.episode_id}-"
-                                           f"{time.time_ns()}")
+                future = client.submit(
+                    execute_spec,
+                    spec,
+                    episode_fn,
+                    pure=False,
+                    key=f"tbas-{spec.episode_id}-{time.time_ns()}",
+                )
                 futures[future.key] = (future, spec)
             for future in as_completed([f for f, _ in futures.values()]):
                 _, spec = futures[future.key]
@@ -469,6 +533,7 @@ def make_engine(engine: str, workers: int, scheduler: str | None = None):
 
 def _reaches(plan) -> dict:
     from tbas_drake.tools import load_tool
+
     reaches = {}
     for spec in plan:
         if spec.tool not in reaches:
@@ -476,11 +541,19 @@ def _reaches(plan) -> dict:
     return reaches
 
 
-def run_evaluation(plan: list[EpisodeSpec], out, *, workers: int | None =
-                   None, engine: str = "local", scheduler: str | None = None,
-                   episode_fn: Callable | None = None, progress: bool = True,
-                   retry_errors: bool = False, plots: bool = True,
-                   reaches: dict | None = None) -> dict:
+def run_evaluation(
+    plan: list[EpisodeSpec],
+    out,
+    *,
+    workers: int | None = None,
+    engine: str = "local",
+    scheduler: str | None = None,
+    episode_fn: Callable | None = None,
+    progress: bool = True,
+    retry_errors: bool = False,
+    plots: bool = True,
+    reaches: dict | None = None,
+) -> dict:
     """Runs the plan's unfinished episodes and writes every record, the
     summary (returned), the CSV table and the plots under `out`.
 
@@ -496,15 +569,22 @@ def run_evaluation(plan: list[EpisodeSpec], out, *, workers: int | None =
     records, todo = {}, []
     for spec in plan:
         record = load_finished(out, spec)
-        if record is None or (retry_errors
-                              and record.get("outcome") == "error"):
+        if record is None or (
+            retry_errors and record.get("outcome") == "error"
+        ):
             todo.append(spec)
         else:
             records[spec.episode_id] = record
 
-    bar = tqdm(total=len(plan), initial=len(records), unit="episode",
-               desc="tbas evaluate", disable=not progress, dynamic_ncols=True,
-               file=sys.stderr)
+    bar = tqdm(
+        total=len(plan),
+        initial=len(records),
+        unit="episode",
+        desc="tbas evaluate",
+        disable=not progress,
+        dynamic_ncols=True,
+        file=sys.stderr,
+    )
     _postfix(bar, records)
     start = time.perf_counter()
     if todo:
@@ -521,31 +601,91 @@ def run_evaluation(plan: list[EpisodeSpec], out, *, workers: int | None =
     ordered = [records[spec.episode_id] for spec in plan]
     summary = summarise(ordered)
     summary["throughput"] = {
-        "engine": engine, "workers": min(workers, max(len(todo), 1)),
-        "episodes_run": len(todo), "episodes_resumed": len(plan) - len(todo),
+        "engine": engine,
+        "workers": min(workers, max(len(todo), 1)),
+        "episodes_run": len(todo),
+        "episodes_resumed": len(plan) - len(todo),
         "wall_s": wall_s,
-        "episodes_per_minute": (60.0 * len(todo) / wall_s
-                                if todo and wall_s > 0 else None),
+        "episodes_per_minute": (
+            60.0 * len(todo) / wall_s if todo and wall_s > 0 else None
+        ),
     }
+    summary["machine"] = machine_description()
+    summary["date"] = time.strftime("%Y-%m-%d %H:%M %Z")
     write_json_atomic(out / "summary.json", summary)
     write_text_atomic(out / "summary.csv", summary_csv(ordered))
+    write_text_atomic(out / "summary.md", summary_markdown(summary))
     if plots:
         write_plots(summary, ordered, out)
     return summary
+
+
+def machine_description() -> dict:
+    import platform
+
+    model = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {
+        "cpu": model,
+        "cores": os.cpu_count(),
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+    }
+
+
+def summary_markdown(summary: dict) -> str:
+    """The results section's text: the table, the figures, the machine."""
+    machine = summary.get("machine") or {}
+    throughput = summary.get("throughput") or {}
+    rate = throughput.get("episodes_per_minute")
+    memory = summary["peak_rss_mb"]["max"]
+    lines = [
+        format_table(summary),
+        "",
+        f"{summary['episodes']} episodes, {summary['errors']} errors; "
+        f"peak memory per worker "
+        f"{'–' if memory is None else f'{memory:.0f} MB'}; "
+        + (
+            f"{rate:.2f} episodes/min with {throughput.get('workers')} "
+            f"{throughput.get('engine')} workers. "
+            if rate
+            else ""
+        )
+        + f"Measured {summary.get('date')} on {machine.get('cpu')} "
+        f"({machine.get('cores')} cores), {machine.get('platform')}.",
+        "",
+        "![success and actions per tool](success_per_tool.png)",
+        "![module errors per tool](module_errors_per_tool.png)",
+        "",
+    ]
+    return "\n".join(lines)
 
 
 def _postfix(bar, records):
     scored = [r.get("success") for r in records.values()]
     scored = [s for s in scored if s is not None]
     if scored:
-        bar.set_postfix(success=f"{sum(scored) / len(scored):.0%}",
-                        refresh=False)
+        bar.set_postfix(
+            success=f"{sum(scored) / len(scored):.0%}", refresh=False
+        )
 
 
 # ------------------------------------------------------------ summary
 
-MODULE_ERRORS = ("inertia_mass_rel", "inertia_com_rel", "inertia_izz_rel",
-                 "contact_error_m", "iou_truth", "detected_at_s")
+MODULE_ERRORS = (
+    "inertia_mass_rel",
+    "inertia_com_rel",
+    "inertia_izz_rel",
+    "contact_error_m",
+    "iou_truth",
+    "detected_at_s",
+)
 
 
 def _get(record, *keys):
@@ -558,8 +698,11 @@ def _get(record, *keys):
 
 
 def _finite(value):
-    return (isinstance(value, (int, float)) and not isinstance(value, bool)
-            and math.isfinite(value))
+    return (
+        isinstance(value, (int, float))
+        and not isinstance(value, bool)
+        and math.isfinite(value)
+    )
 
 
 def _median(values):
@@ -575,16 +718,16 @@ def module_errors(record: dict) -> dict:
         "inertia_mass_rel": [rel.get("mass")],
         "inertia_com_rel": [rel.get("com")],
         "inertia_izz_rel": [rel.get("izz")],
-        "contact_error_m": [c.get("error_m") for c in contacts
-                            if isinstance(c, dict)],
+        "contact_error_m": [
+            c.get("error_m") for c in contacts if isinstance(c, dict)
+        ],
         "iou_truth": [_get(record, "body_schema", "iou_truth")],
         "detected_at_s": [_get(record, "contingency", "detected_at_s")],
     }
 
 
 def _group_summary(records: list[dict]) -> dict:
-    scored = [r.get("success") for r in records if r.get("success")
-              is not None]
+    scored = [r.get("success") for r in records if r.get("success") is not None]
     pooled = {name: [] for name in MODULE_ERRORS}
     for record in records:
         for name, values in module_errors(record).items():
@@ -600,16 +743,15 @@ def _group_summary(records: list[dict]) -> dict:
         "outcomes": outcomes,
         "actions_median": _median(r.get("actions") for r in records),
         "sim_time_s_median": _median(r.get("sim_time_s") for r in records),
-        "wall_time_s_median": _median(r.get("wall_time_s")
-                                      for r in records),
-        "module_errors_median": {name: _median(values)
-                                 for name, values in pooled.items()},
+        "wall_time_s_median": _median(r.get("wall_time_s") for r in records),
+        "module_errors_median": {
+            name: _median(values) for name, values in pooled.items()
+        },
     }
 
 
 def _tool_of(record: dict) -> str:
-    return (_get(record, "spec", "tool_label") or record.get("tool")
-            or "?")
+    return _get(record, "spec", "tool_label") or record.get("tool") or "?"
 
 
 def summarise(records: list[dict]) -> dict:
@@ -631,60 +773,88 @@ def summarise(records: list[dict]) -> dict:
         "actions_median": overall["actions_median"],
         "sim_time_s_median": overall["sim_time_s_median"],
         "module_errors_median": overall["module_errors_median"],
-        "per_tool": {tool: _group_summary(group)
-                     for tool, group in tools.items()},
-        "peak_rss_mb": {"max": max(memory) if memory else None,
-                        "median": _median(memory)},
-        "error_messages": sorted({str(r.get("message"))
-                                  for r in records
-                                  if r.get("outcome") == "error"}),
+        "per_tool": {
+            tool: _group_summary(group) for tool, group in tools.items()
+        },
+        "peak_rss_mb": {
+            "max": max(memory) if memory else None,
+            "median": _median(memory),
+        },
+        "error_messages": sorted(
+            {
+                str(r.get("message"))
+                for r in records
+                if r.get("outcome") == "error"
+            }
+        ),
     }
     return summary
 
 
-CSV_COLUMNS = ("episode_id", "tool", "target_x", "target_y", "seed", "mode",
-               "use_localization", "expected_outcome", "outcome", "success",
-               "actions", "sim_time_s", "wall_time_s", "inertia_mass_rel",
-               "inertia_com_rel", "inertia_izz_rel", "contacts",
-               "contact_error_m_median", "iou_truth", "detected_at_s",
-               "peak_rss_mb", "message")
+CSV_COLUMNS = (
+    "episode_id",
+    "tool",
+    "target_x",
+    "target_y",
+    "seed",
+    "mode",
+    "use_localization",
+    "expected_outcome",
+    "outcome",
+    "success",
+    "actions",
+    "sim_time_s",
+    "wall_time_s",
+    "inertia_mass_rel",
+    "inertia_com_rel",
+    "inertia_izz_rel",
+    "contacts",
+    "contact_error_m_median",
+    "iou_truth",
+    "detected_at_s",
+    "peak_rss_mb",
+    "message",
+)
 
 
 def summary_csv(records: list[dict]) -> str:
     buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=CSV_COLUMNS,
-                            lineterminator="\n")
+    writer = csv.DictWriter(buffer, fieldnames=CSV_COLUMNS, lineterminator="\n")
     writer.writeheader()
     for record in records:
         errors = module_errors(record)
         target = _get(record, "spec", "target_W") or [None, None]
-        writer.writerow({
-            "episode_id": record.get("episode_id"),
-            "tool": _tool_of(record),
-            "target_x": target[0], "target_y": target[1],
-            "seed": record.get("seed", _get(record, "spec", "seed")),
-            "mode": _get(record, "spec", "mode"),
-            "use_localization": _get(record, "spec", "use_localization"),
-            "expected_outcome": record.get("expected_outcome"),
-            "outcome": record.get("outcome"),
-            "success": record.get("success"),
-            "actions": record.get("actions"),
-            "sim_time_s": record.get("sim_time_s"),
-            "wall_time_s": record.get("wall_time_s"),
-            "inertia_mass_rel": errors["inertia_mass_rel"][0],
-            "inertia_com_rel": errors["inertia_com_rel"][0],
-            "inertia_izz_rel": errors["inertia_izz_rel"][0],
-            "contacts": len(record.get("contacts") or []),
-            "contact_error_m_median": _median(errors["contact_error_m"]),
-            "iou_truth": errors["iou_truth"][0],
-            "detected_at_s": errors["detected_at_s"][0],
-            "peak_rss_mb": _get(record, "worker", "peak_rss_mb"),
-            "message": record.get("message"),
-        })
+        writer.writerow(
+            {
+                "episode_id": record.get("episode_id"),
+                "tool": _tool_of(record),
+                "target_x": target[0],
+                "target_y": target[1],
+                "seed": record.get("seed", _get(record, "spec", "seed")),
+                "mode": _get(record, "spec", "mode"),
+                "use_localization": _get(record, "spec", "use_localization"),
+                "expected_outcome": record.get("expected_outcome"),
+                "outcome": record.get("outcome"),
+                "success": record.get("success"),
+                "actions": record.get("actions"),
+                "sim_time_s": record.get("sim_time_s"),
+                "wall_time_s": record.get("wall_time_s"),
+                "inertia_mass_rel": errors["inertia_mass_rel"][0],
+                "inertia_com_rel": errors["inertia_com_rel"][0],
+                "inertia_izz_rel": errors["inertia_izz_rel"][0],
+                "contacts": len(record.get("contacts") or []),
+                "contact_error_m_median": _median(errors["contact_error_m"]),
+                "iou_truth": errors["iou_truth"][0],
+                "detected_at_s": errors["detected_at_s"][0],
+                "peak_rss_mb": _get(record, "worker", "peak_rss_mb"),
+                "message": record.get("message"),
+            }
+        )
     return buffer.getvalue()
 
 
 # -------------------------------------------------------------- plots
+
 
 def _save_figure(fig, path: Path):
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
@@ -702,6 +872,7 @@ def write_plots(summary: dict, records: list[dict], out: Path):
     """success_per_tool.png (success rate and actions per tool) and
     module_errors_per_tool.png (one box plot per module error)."""
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
@@ -713,26 +884,39 @@ def write_plots(summary: dict, records: list[dict], out: Path):
     ax_success.set_ylim(0, 1.05)
     ax_success.set_ylabel("success rate")
     for i, t in enumerate(tools):
-        ax_success.text(i, rates[i] + 0.02, f"n={per_tool[t]['episodes']}",
-                        ha="center", fontsize=8)
-    actions = {t: [r.get("actions") for r in records if _tool_of(r) == t]
-               for t in tools}
-    data = [[float(a) for a in actions[t] if _finite(a)] or [math.nan]
-            for t in tools]
+        ax_success.text(
+            i,
+            rates[i] + 0.02,
+            f"n={per_tool[t]['episodes']}",
+            ha="center",
+            fontsize=8,
+        )
+    actions = {
+        t: [r.get("actions") for r in records if _tool_of(r) == t]
+        for t in tools
+    }
+    data = [
+        [float(a) for a in actions[t] if _finite(a)] or [math.nan]
+        for t in tools
+    ]
     ax_actions.boxplot(data, tick_labels=tools)
     ax_actions.set_ylabel("actions per episode")
-    fig.suptitle(f"{summary['episodes']} episodes, success "
-                 f"{(summary['success_rate'] or 0):.0%}")
+    fig.suptitle(
+        f"{summary['episodes']} episodes, success "
+        f"{(summary['success_rate'] or 0):.0%}"
+    )
     fig.tight_layout()
     _save_figure(fig, out / "success_per_tool.png")
     plt.close(fig)
 
-    titles = {"inertia_mass_rel": "mass rel. error",
-              "inertia_com_rel": "COG rel. error",
-              "inertia_izz_rel": "Izz rel. error",
-              "contact_error_m": "contact error (m)",
-              "iou_truth": "polygon IoU",
-              "detected_at_s": "tool detected at (s)"}
+    titles = {
+        "inertia_mass_rel": "mass rel. error",
+        "inertia_com_rel": "COG rel. error",
+        "inertia_izz_rel": "Izz rel. error",
+        "contact_error_m": "contact error (m)",
+        "iou_truth": "polygon IoU",
+        "detected_at_s": "tool detected at (s)",
+    }
     fig, axes = plt.subplots(2, 3, figsize=(11, 6))
     for ax, name in zip(axes.flat, MODULE_ERRORS):
         data = []
@@ -740,14 +924,24 @@ def write_plots(summary: dict, records: list[dict], out: Path):
             values = []
             for record in records:
                 if _tool_of(record) == t:
-                    values += [float(v) for v in module_errors(record)[name]
-                               if _finite(v)]
+                    values += [
+                        float(v)
+                        for v in module_errors(record)[name]
+                        if _finite(v)
+                    ]
             data.append(values or [math.nan])
         ax.boxplot(data, tick_labels=tools)
         ax.set_title(titles[name], fontsize=10)
         if all(math.isnan(values[0]) for values in data):
-            ax.text(0.5, 0.5, "no data", transform=ax.transAxes,
-                    ha="center", va="center", color="gray")
+            ax.text(
+                0.5,
+                0.5,
+                "no data",
+                transform=ax.transAxes,
+                ha="center",
+                va="center",
+                color="gray",
+            )
             ax.set_yticks([])
     fig.tight_layout()
     _save_figure(fig, out / "module_errors_per_tool.png")
@@ -755,6 +949,7 @@ def write_plots(summary: dict, records: list[dict], out: Path):
 
 
 # ------------------------------------------------------ `tbas evaluate`
+
 
 def _int_at_least(low):
     import argparse
@@ -764,7 +959,8 @@ def _int_at_least(low):
             value = int(text)
         except ValueError:
             raise argparse.ArgumentTypeError(
-                f"invalid int value: {text!r}") from None
+                f"invalid int value: {text!r}"
+            ) from None
         if value < low:
             raise argparse.ArgumentTypeError(f"must be >= {low}, got {value}")
         return value
@@ -774,11 +970,13 @@ def _int_at_least(low):
 
 def _positive_float(text):
     import argparse
+
     try:
         value = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(
-            f"invalid float value: {text!r}") from None
+            f"invalid float value: {text!r}"
+        ) from None
     if not (math.isfinite(value) and value > 0):
         raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
     return value
@@ -787,46 +985,107 @@ def _positive_float(text):
 def add_evaluate_command(commands):
     """The `tbas evaluate` subparser (called by tbas_drake.cli)."""
     p = commands.add_parser(
-        "evaluate", help="many episodes in parallel; summary and plots")
-    p.add_argument("--tools", nargs="+", default=list(BUILTIN_TOOLS),
-                   metavar="TOOL", help="tool names or tool files (default: "
-                   "the five built-in tools)")
+        "evaluate", help="many episodes in parallel; summary and plots"
+    )
+    p.add_argument(
+        "--tools",
+        nargs="+",
+        default=list(BUILTIN_TOOLS),
+        metavar="TOOL",
+        help="tool names or tool files (default: the five built-in tools)",
+    )
     where = p.add_mutually_exclusive_group()
-    where.add_argument("--targets", type=_int_at_least(0), metavar="N",
-                       help="N seeded random target positions under the "
-                       "blinder (default 4)")
-    where.add_argument("--grid", nargs=2, type=_int_at_least(1),
-                       metavar=("NX", "NY"), help="an NX × NY grid of target "
-                       "positions over x in [-0.3, 0.3], y in [0.6, 0.9]")
-    p.add_argument("--target-seed", type=_int_at_least(0), default=0,
-                   help="seed of the random target positions (default 0)")
-    p.add_argument("--no-target-cases", type=_int_at_least(0), default=1,
-                   metavar="K", help="no-target episodes per tool and seed "
-                   "(default 1)")
-    p.add_argument("--seeds", type=_int_at_least(1), default=1, metavar="S",
-                   help="seeds per case (default 1)")
-    p.add_argument("--first-seed", type=_int_at_least(0), default=0,
-                   help="the first seed (default 0)")
-    p.add_argument("--workers", type=_int_at_least(1), metavar="W",
-                   help="worker processes (default: all cores)")
-    p.add_argument("--out", default="out/evaluation",
-                   help="output directory (default: out/evaluation)")
+    where.add_argument(
+        "--targets",
+        type=_int_at_least(0),
+        metavar="N",
+        help="N seeded random target positions under the blinder (default 4)",
+    )
+    where.add_argument(
+        "--grid",
+        nargs=2,
+        type=_int_at_least(1),
+        metavar=("NX", "NY"),
+        help="an NX × NY grid of target "
+        "positions over x in [-0.3, 0.3], y in [0.6, 0.9]",
+    )
+    p.add_argument(
+        "--target-seed",
+        type=_int_at_least(0),
+        default=0,
+        help="seed of the random target positions (default 0)",
+    )
+    p.add_argument(
+        "--no-target-cases",
+        type=_int_at_least(0),
+        default=1,
+        metavar="K",
+        help="no-target episodes per tool and seed (default 1)",
+    )
+    p.add_argument(
+        "--seeds",
+        type=_int_at_least(1),
+        default=1,
+        metavar="S",
+        help="seeds per case (default 1)",
+    )
+    p.add_argument(
+        "--first-seed",
+        type=_int_at_least(0),
+        default=0,
+        help="the first seed (default 0)",
+    )
+    p.add_argument(
+        "--workers",
+        type=_int_at_least(1),
+        metavar="W",
+        help="worker processes (default: all cores)",
+    )
+    p.add_argument(
+        "--out",
+        default="out/evaluation",
+        help="output directory (default: out/evaluation)",
+    )
     p.add_argument("--scenario", help="scenario YAML for every episode")
-    p.add_argument("--time-limit", type=_positive_float, metavar="SECONDS",
-                   help="override the scenario's time_limit_s")
-    p.add_argument("--mode", choices=("run", "identify"), default="run",
-                   help="whole episodes, or swing and assimilation only")
-    p.add_argument("--baseline", action="store_true",
-                   help="no contact localisation (use_localization=False)")
-    p.add_argument("--memory", help="associative memory file (default: "
-                   "models/memory/default_memory.json)")
-    p.add_argument("--engine", choices=ENGINES, default="local",
-                   help="local process pool, or Dask distributed")
-    p.add_argument("--scheduler", metavar="ADDRESS",
-                   help="Dask scheduler, e.g. tcp://host:8786 (default: a "
-                   "LocalCluster of --workers processes)")
-    p.add_argument("--retry-errors", action="store_true",
-                   help="run again the episodes recorded as errors")
+    p.add_argument(
+        "--time-limit",
+        type=_positive_float,
+        metavar="SECONDS",
+        help="override the scenario's time_limit_s",
+    )
+    p.add_argument(
+        "--mode",
+        choices=("run", "identify"),
+        default="run",
+        help="whole episodes, or swing and assimilation only",
+    )
+    p.add_argument(
+        "--baseline",
+        action="store_true",
+        help="no contact localisation (use_localization=False)",
+    )
+    p.add_argument(
+        "--memory",
+        help="associative memory file (default: "
+        "models/memory/default_memory.json)",
+    )
+    p.add_argument(
+        "--engine",
+        choices=ENGINES,
+        default="local",
+        help="local process pool, or Dask distributed",
+    )
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="Dask scheduler, e.g. tcp://host:8786 (default: a "
+        "LocalCluster of --workers processes)",
+    )
+    p.add_argument(
+        "--retry-errors",
+        action="store_true",
+        help="run again the episodes recorded as errors",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
 
@@ -844,8 +1103,9 @@ def plan_from_args(args) -> list[EpisodeSpec]:
     for name in args.tools:
         label = _safe(load_tool(name).name)
         if label in labels.values():
-            raise BadInput(f"tbas evaluate: --tools: two tools are named "
-                           f"{label!r}")
+            raise BadInput(
+                f"tbas evaluate: --tools: two tools are named {label!r}"
+            )
         labels[name] = label
     if args.scheduler is not None and args.engine != "dask":
         raise BadInput("tbas evaluate: --scheduler needs --engine dask")
@@ -853,41 +1113,60 @@ def plan_from_args(args) -> list[EpisodeSpec]:
         try:
             import distributed  # noqa: F401
         except ImportError:
-            raise BadInput("tbas evaluate: --engine dask needs the "
-                           "'distributed' extra (pip install "
-                           "'tbas-drake[distributed]')") from None
+            raise BadInput(
+                "tbas evaluate: --engine dask needs the "
+                "'distributed' extra (pip install "
+                "'tbas-drake[distributed]')"
+            ) from None
     use_localization = not args.baseline
     if args.memory is not None and not Path(args.memory).is_file():
         raise BadInput(f"tbas evaluate: --memory {args.memory}: no such file")
-    if (args.mode == "run" and use_localization and args.memory is None
-            and not default_memory.is_file()):
-        raise BadInput(f"tbas evaluate: no associative memory at "
-                       f"{default_memory} (run `tbas learn`, give --memory, "
-                       "or use --baseline or --mode identify)")
+    if (
+        args.mode == "run"
+        and use_localization
+        and args.memory is None
+        and not default_memory.is_file()
+    ):
+        raise BadInput(
+            f"tbas evaluate: no associative memory at "
+            f"{default_memory} (run `tbas learn`, give --memory, "
+            "or use --baseline or --mode identify)"
+        )
     overrides = {}
     if args.time_limit is not None:
         overrides["time_limit_s"] = args.time_limit
-    n_random = 4 if args.targets is None and args.grid is None else (
-        args.targets)
+    n_random = (
+        4 if args.targets is None and args.grid is None else (args.targets)
+    )
     plan = make_plan(
-        args.tools, random_targets_n=n_random, target_seed=args.target_seed,
+        args.tools,
+        random_targets_n=n_random,
+        target_seed=args.target_seed,
         grid=tuple(args.grid) if args.grid else None,
-        no_target_cases=args.no_target_cases, seeds=args.seeds,
-        first_seed=args.first_seed, mode=args.mode,
+        no_target_cases=args.no_target_cases,
+        seeds=args.seeds,
+        first_seed=args.first_seed,
+        mode=args.mode,
         use_localization=use_localization,
-        scenario=(str(Path(args.scenario).resolve()) if args.scenario
-                  else None),
-        memory_path=(str(Path(args.memory).resolve()) if args.memory
-                     else None),
+        scenario=(
+            str(Path(args.scenario).resolve()) if args.scenario else None
+        ),
+        memory_path=(str(Path(args.memory).resolve()) if args.memory else None),
         overrides=overrides,
-        tool_labels={name: labels[name] for name in args.tools})
+        tool_labels={name: labels[name] for name in args.tools},
+    )
     if not plan:
-        raise BadInput("tbas evaluate: the plan is empty (no targets and "
-                       "no no-target cases)")
+        raise BadInput(
+            "tbas evaluate: the plan is empty (no targets and "
+            "no no-target cases)"
+        )
     # Tool files travel by path: make them absolute for the workers.
-    plan = [dc.replace(spec, tool=str(Path(spec.tool).resolve()))
-            if Path(spec.tool).suffix in (".yaml", ".yml") else spec
-            for spec in plan]
+    plan = [
+        dc.replace(spec, tool=str(Path(spec.tool).resolve()))
+        if Path(spec.tool).suffix in (".yaml", ".yml")
+        else spec
+        for spec in plan
+    ]
     for spec in plan:
         scenario_for(spec)
     return plan
@@ -902,23 +1181,41 @@ def evaluate_command(args) -> int:
     _check_output_dir(out)
     plan = plan_from_args(args)
     if not args.quiet:
-        print(f"tbas evaluate: {len(plan)} episodes, engine {args.engine}, "
-              f"out {out}", flush=True)
-    try:
-        summary = run_evaluation(plan, out, workers=args.workers,
-                                 engine=args.engine,
-                                 scheduler=args.scheduler,
-                                 progress=not args.quiet,
-                                 retry_errors=args.retry_errors)
-    except OSError as e:
-        if args.engine == "dask" and args.scheduler:
-            raise BadInput(f"tbas evaluate: --scheduler {args.scheduler}: "
-                           f"{e}") from None
-        raise
+        print(
+            f"tbas evaluate: {len(plan)} episodes, engine {args.engine}, "
+            f"out {out}",
+            flush=True,
+        )
+    if args.scheduler is not None:
+        _check_scheduler(args.scheduler, BadInput)
+    summary = run_evaluation(
+        plan,
+        out,
+        workers=args.workers,
+        engine=args.engine,
+        scheduler=args.scheduler,
+        progress=not args.quiet,
+        retry_errors=args.retry_errors,
+    )
     if not args.quiet:
         print(format_table(summary), flush=True)
         print(f"wrote {out}/summary.json, summary.csv and plots", flush=True)
     return 0
+
+
+def _check_scheduler(address: str, bad_input):
+    """Connects once before anything is written, so an unreachable or
+    malformed address is bad input, not a traceback after OUT exists."""
+    from distributed import Client
+
+    try:
+        Client(address, timeout="10s").close()
+    except (OSError, TimeoutError, ValueError, TypeError) as e:
+        text = str(e).strip().splitlines()
+        raise bad_input(
+            f"tbas evaluate: --scheduler {address}: "
+            f"{text[0] if text else type(e).__name__}"
+        ) from None
 
 
 def format_table(summary: dict) -> str:
@@ -927,13 +1224,21 @@ def format_table(summary: dict) -> str:
     def show(value, spec):
         return "–" if value is None else format(value, spec)
 
-    lines = ["| tool | episodes | success | actions | sim time (s) | "
-             "mass err | COG err | Izz err | contact err (mm) | IoU | "
-             "detected at (s) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
-    rows = list(summary["per_tool"].items()) + [("all", {
-        **summary, "module_errors_median": summary["module_errors_median"],
-    })]
+    lines = [
+        "| tool | episodes | success | actions | sim time (s) | "
+        "mass err | COG err | Izz err | contact err (mm) | IoU | "
+        "detected at (s) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    rows = list(summary["per_tool"].items()) + [
+        (
+            "all",
+            {
+                **summary,
+                "module_errors_median": summary["module_errors_median"],
+            },
+        )
+    ]
     for tool, group in rows:
         errors = group["module_errors_median"]
         contact = errors["contact_error_m"]
@@ -947,5 +1252,6 @@ def format_table(summary: dict) -> str:
             f"{show(errors['inertia_izz_rel'], '.1%')} | "
             f"{show(None if contact is None else 1000 * contact, '.0f')} | "
             f"{show(errors['iou_truth'], '.2f')} | "
-            f"{show(errors['detected_at_s'], '.2f')} |")
+            f"{show(errors['detected_at_s'], '.2f')} |"
+        )
     return "\n".join(lines)

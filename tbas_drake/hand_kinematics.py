@@ -12,9 +12,14 @@ class HandKinematics(LeafSystem):
     """Computes hand_state = [X_WG (x, y, φ), V_WG (3), A_WG (3)].
 
     The encoders give q and v but no acceleration: A_WG is the backward
-    difference of V_WG over one encoder period, (V(t) − V(t − h)) / h. In a
-    discrete plant stepping at h this is exactly the velocity change of the
-    last step, the same step whose reaction force the wrist sensor reports.
+    difference of V_WG over one encoder period, (V(t) − V(t − h)) / h, with
+    V(t − h) stored by this system's own update. It is meaningful when read
+    from another system's periodic *discrete* update at the encoder rate
+    (there the plant has already stepped); an unrestricted update or a
+    publish event at the same instant sees the stored sample equal to the
+    current one and reads zero. The ContactLineSolver and InertiaEstimator
+    therefore difference the velocity (or the encoders) themselves, in step
+    with the wrench.
 
     .. pydrake_system::
 

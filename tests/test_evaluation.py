@@ -1,0 +1,534 @@
+"""The evaluation engine: plans, resumable atomic records, error episodes,
+the summary against numbers worked out by hand, the local and Dask engines
+(on fake fast episode functions), `tbas evaluate`'s bad input, and one real
+two-episode evaluation through the local engine."""
+
+import csv
+import json
+import math
+import os
+import statistics
+
+import pytest
+
+from tbas_drake import evaluation as ev
+from tbas_drake.cli import main
+from tbas_drake.tools import load_tool
+
+# --------------------------------------------------------- fake episodes
+# Module-level, so the spawned workers can import them.
+
+
+def fake_episode(spec):
+    """A record shaped like run_episode's, instantly. Seed 13 raises."""
+    if spec.seed == 13:
+        raise RuntimeError("the simulation diverged\nsecond line")
+    present = spec.target_W is not None
+    return {
+        "tool": spec.label,
+        "seed": spec.seed,
+        "outcome": "retrieved" if present else "not_found",
+        "sim_time_s": 10.0 + spec.seed,
+        "wall_time_s": 0.01,
+        "actions": spec.seed + 1,
+        "contingency": {"tool_detected": True, "detected_at_s": 2.0},
+        "body_schema": {"iou_truth": 0.9},
+        "inertia": {"rel_error": {"mass": 0.01, "com": 0.02, "izz": 0.03}},
+        "contacts": [{"error_m": 0.004}, {"error_m": None}],
+        "target": {"initial_W": list(spec.target_W) if present else None},
+    }
+
+
+def dying_episode(spec):
+    """Kills its worker process for seed 1 (a crash in C++, say)."""
+    if spec.seed == 1:
+        os._exit(3)
+    return fake_episode(spec)
+
+
+class Counting:
+    """An inline episode function that counts its calls."""
+
+    def __init__(self):
+        self.calls = []
+
+    def __call__(self, spec):
+        self.calls.append(spec.episode_id)
+        return fake_episode(spec)
+
+
+REACH = {"I": 0.97, "T": 0.96}
+
+
+# ----------------------------------------------------------------- plans
+
+
+def test_grid_spans_the_region_corners_included():
+    grid = ev.grid_targets(3, 2)
+    assert len(grid) == 6
+    assert sorted({x for x, _ in grid}) == [-0.3, 0.0, 0.3]
+    assert sorted({y for _, y in grid}) == [0.6, 0.9]
+    assert ev.grid_targets(1, 1) == [(0.0, 0.75)]
+
+
+def test_random_targets_are_seeded_under_the_blinder_and_rounded():
+    a, b = ev.random_targets(20, seed=5), ev.random_targets(20, seed=5)
+    assert a == b and a != ev.random_targets(20, seed=6)
+    for x, y in a:
+        assert -0.3 <= x <= 0.3 and 0.6 <= y <= 0.9
+        assert x == round(x, 3) and y == round(y, 3)
+
+
+def test_plan_is_tools_by_targets_by_seeds_plus_no_target_cases():
+    plan = ev.make_plan(
+        ["I", "T"],
+        random_targets_n=3,
+        no_target_cases=2,
+        seeds=2,
+        first_seed=10,
+    )
+    assert len(plan) == 2 * (3 * 2 + 2 * 2)
+    assert len({s.episode_id for s in plan}) == len(plan)
+    none = [s for s in plan if s.target_W is None and s.tool == "I"]
+    # No-target case k uses its own block of seeds: all different runs.
+    assert sorted(s.seed for s in none) == [10, 11, 12, 13]
+    targeted = [s for s in plan if s.target_W is not None and s.tool == "T"]
+    assert sorted({s.seed for s in targeted}) == [10, 11]
+    assert plan[0].episode_id.startswith("I_x")
+    assert ev.EpisodeSpec("T", None, 4).episode_id == "T_none_4"
+    assert (
+        ev.EpisodeSpec("T", (-0.05, 0.7), 0).episode_id == "T_x-0.050y+0.700_0"
+    )
+
+
+def test_reach_and_expected_outcome():
+    tool = load_tool("I")
+    coords = tool.shape_G.exterior.coords
+    farthest = max(math.hypot(x, y) for x, y in coords)
+    assert ev.tool_reach_m(tool) == pytest.approx(0.65 + farthest)
+    reach = ev.tool_reach_m(tool)
+    near = ev.EpisodeSpec("I", (0.0, reach - 0.01), 0)
+    far = ev.EpisodeSpec("I", (0.0, reach + 0.01), 0)
+    assert ev.expected_outcome(near, reach) == "retrieved"
+    assert ev.expected_outcome(far, reach) == "not_found"
+    assert (
+        ev.expected_outcome(ev.EpisodeSpec("I", None, 0), reach) == "not_found"
+    )
+    identify = ev.EpisodeSpec("I", (0.0, 0.7), 0, mode="identify")
+    assert ev.expected_outcome(identify, reach) is None
+
+
+def test_overrides_reach_the_scenario():
+    spec = ev.EpisodeSpec(
+        "T",
+        (0.1, 0.7),
+        3,
+        overrides=(("time_limit_s", 12.5), ("target.mass_kg", 0.3)),
+    )
+    scenario = ev.scenario_for(spec)
+    assert scenario.time_limit_s == 12.5 and scenario.target.mass_kg == 0.3
+    assert scenario.seed == 3 and scenario.target.position_W == [0.1, 0.7]
+    assert ev.scenario_for(ev.EpisodeSpec("T", None, 0)).target.present is False
+
+
+# ------------------------------------------------- summary by hand
+
+
+def _record(
+    tool,
+    outcome,
+    expected,
+    *,
+    actions,
+    sim,
+    mass=None,
+    contacts=(),
+    iou=None,
+    detected=None,
+    rss=None,
+):
+    return {
+        "tool": tool,
+        "outcome": outcome,
+        "expected_outcome": expected,
+        "success": None
+        if expected is None and outcome != "error"
+        else outcome == expected,
+        "actions": actions,
+        "sim_time_s": sim,
+        "inertia": {
+            "rel_error": None
+            if mass is None
+            else {"mass": mass, "com": 2 * mass, "izz": 3 * mass}
+        },
+        "contacts": [{"error_m": e} for e in contacts],
+        "body_schema": {"iou_truth": iou},
+        "contingency": {"detected_at_s": detected},
+        "spec": {"tool_label": tool},
+        "worker": None if rss is None else {"peak_rss_mb": rss},
+    }
+
+
+def test_summary_numbers_match_a_hand_count():
+    records = [
+        _record(
+            "A",
+            "retrieved",
+            "retrieved",
+            actions=3,
+            sim=20.0,
+            mass=0.1,
+            contacts=[0.01, 0.03],
+            iou=0.8,
+            detected=2.0,
+            rss=500.0,
+        ),
+        _record(
+            "A",
+            "not_found",
+            "retrieved",
+            actions=5,
+            sim=40.0,
+            mass=0.3,
+            contacts=[0.02],
+            iou=0.9,
+            detected=3.0,
+            rss=700.0,
+        ),
+        _record(
+            "A",
+            "not_found",
+            "not_found",
+            actions=8,
+            sim=60.0,
+            contacts=[None],
+            iou=None,
+            detected=2.5,
+            rss=600.0,
+        ),
+        _record("B", "error", "retrieved", actions=None, sim=None),
+        _record(
+            "B",
+            "retrieved",
+            "retrieved",
+            actions=2,
+            sim=15.0,
+            mass=0.05,
+            contacts=[0.005],
+            iou=0.7,
+            detected=1.0,
+            rss=900.0,
+        ),
+    ]
+    summary = ev.summarise(records)
+    assert summary["episodes"] == 5
+    assert summary["success_rate"] == pytest.approx(3 / 5)
+    assert summary["errors"] == 1
+    a, b = summary["per_tool"]["A"], summary["per_tool"]["B"]
+    assert a["episodes"] == 3 and a["success_rate"] == pytest.approx(2 / 3)
+    assert a["actions_median"] == 5 and a["sim_time_s_median"] == 40.0
+    assert b["success_rate"] == 0.5 and b["errors"] == 1
+    assert b["actions_median"] == 2 and b["sim_time_s_median"] == 15.0
+    errors = a["module_errors_median"]
+    assert errors["inertia_mass_rel"] == pytest.approx(0.2)
+    assert errors["inertia_izz_rel"] == pytest.approx(0.6)
+    assert errors["contact_error_m"] == pytest.approx(0.02)  # pooled
+    assert errors["iou_truth"] == pytest.approx(0.85)
+    assert errors["detected_at_s"] == 2.5
+    overall = summary["module_errors_median"]
+    assert overall["contact_error_m"] == pytest.approx(
+        statistics.median([0.01, 0.03, 0.02, 0.005])
+    )
+    assert overall["inertia_com_rel"] == pytest.approx(0.2)
+    assert summary["peak_rss_mb"] == {"max": 900.0, "median": 650.0}
+    assert summary["actions_median"] == 4.0
+    # Nothing to take a median of: None, not a crash.
+    empty = ev.summarise([_record("C", "error", None, actions=None, sim=None)])
+    assert empty["per_tool"]["C"]["actions_median"] is None
+    assert "C" in ev.format_table(empty)
+
+
+# ------------------------------------- resumable, atomic, error episodes
+
+
+def test_inline_run_records_errors_and_resumes(tmp_path):
+    plan = ev.make_plan(
+        ["I", "T"],
+        targets=[(0.0, 0.7)],
+        no_target_cases=1,
+        seeds=1,
+        first_seed=13,
+    ) + ev.make_plan(["T"], targets=[(0.1, 0.8)], no_target_cases=0, seeds=2)
+    fn = Counting()
+    summary = ev.run_evaluation(
+        plan,
+        tmp_path,
+        engine="inline",
+        episode_fn=fn,
+        progress=False,
+        plots=False,
+        reaches=REACH,
+    )
+    assert len(fn.calls) == len(plan) == 6
+    assert summary["episodes"] == 6
+    assert summary["errors"] == 4  # every seed-13 episode raised
+    assert summary["success_rate"] == pytest.approx(2 / 6)
+    error = json.loads(ev.record_path(tmp_path, plan[0]).read_text())
+    assert error["outcome"] == "error" and error["success"] is False
+    assert error["message"] == "RuntimeError: the simulation diverged"
+    assert error["spec"]["seed"] == 13 and error["worker"]["peak_rss_mb"] > 0
+
+    # Resumed: nothing runs again, the summary is the same.
+    again = ev.run_evaluation(
+        plan,
+        tmp_path,
+        engine="inline",
+        episode_fn=fn,
+        progress=False,
+        plots=False,
+        reaches=REACH,
+    )
+    assert len(fn.calls) == 6
+    assert again["throughput"]["episodes_run"] == 0
+    assert again["throughput"]["episodes_per_minute"] is None
+    assert again["success_rate"] == summary["success_rate"]
+
+    # A half-written record and a record of another spec are not finished.
+    ev.record_path(tmp_path, plan[4]).write_text('{"outcome": "retr')
+    changed = [
+        ev.EpisodeSpec("T", (0.1, 0.8), 1, overrides=(("time_limit_s", 30.0),))
+    ]
+    ev.run_evaluation(
+        plan[:5] + changed,
+        tmp_path,
+        engine="inline",
+        episode_fn=fn,
+        progress=False,
+        plots=False,
+        reaches=REACH,
+    )
+    assert fn.calls[6:] == [plan[4].episode_id, changed[0].episode_id]
+
+    # --retry-errors runs the error episodes again, and the last one whose
+    # file the changed spec took.
+    ev.run_evaluation(
+        plan,
+        tmp_path,
+        engine="inline",
+        episode_fn=fn,
+        progress=False,
+        plots=False,
+        reaches=REACH,
+        retry_errors=True,
+    )
+    assert sorted(fn.calls[8:]) == sorted(
+        [s.episode_id for s in plan if s.seed == 13] + [plan[5].episode_id]
+    )
+    rows = list(csv.DictReader((tmp_path / "summary.csv").open()))
+    assert [r["episode_id"] for r in rows] == [s.episode_id for s in plan]
+    assert rows[-1]["outcome"] == "retrieved" and rows[-1]["success"] == "True"
+    assert not [p for p in tmp_path.rglob(".*")]
+
+
+def test_atomic_write_leaves_the_old_file_whole(tmp_path):
+    path = tmp_path / "record.json"
+    ev.write_json_atomic(path, {"outcome": "retrieved"})
+    with pytest.raises(TypeError):
+        ev.write_json_atomic(path, {"outcome": object()})
+    assert json.loads(path.read_text()) == {"outcome": "retrieved"}
+    assert [p.name for p in tmp_path.iterdir()] == ["record.json"]
+
+
+def test_local_engine_two_workers_resumes_and_plots(tmp_path):
+    plan = ev.make_plan(
+        ["I", "T"], targets=[(0.0, 0.7), (0.2, 0.8)], no_target_cases=1, seeds=1
+    )
+    summary = ev.run_evaluation(
+        plan,
+        tmp_path,
+        workers=2,
+        episode_fn=fake_episode,
+        progress=False,
+        reaches=REACH,
+    )
+    assert summary["episodes"] == 6 and summary["success_rate"] == 1.0
+    assert summary["throughput"]["workers"] == 2
+    assert summary["throughput"]["episodes_per_minute"] > 0
+    records = [
+        json.loads(ev.record_path(tmp_path, s).read_text()) for s in plan
+    ]
+    assert {r["worker"]["pid"] for r in records}.isdisjoint({os.getpid()})
+    assert summary["peak_rss_mb"]["max"] > 10
+    for name in (
+        "summary.json",
+        "summary.csv",
+        "summary.md",
+        "success_per_tool.png",
+        "module_errors_per_tool.png",
+    ):
+        assert (tmp_path / name).stat().st_size > 100
+    again = ev.run_evaluation(
+        plan,
+        tmp_path,
+        workers=2,
+        episode_fn=fake_episode,
+        progress=False,
+        plots=False,
+        reaches=REACH,
+    )
+    assert again["throughput"]["episodes_run"] == 0
+
+
+def test_a_dying_worker_costs_its_episode_only(tmp_path):
+    plan = ev.make_plan(["T"], targets=[(0.0, 0.7)], no_target_cases=0, seeds=3)
+    summary = ev.run_evaluation(
+        plan,
+        tmp_path,
+        workers=2,
+        episode_fn=dying_episode,
+        progress=False,
+        plots=False,
+        reaches=REACH,
+    )
+    outcomes = {
+        s.seed: json.loads(ev.record_path(tmp_path, s).read_text())
+        for s in plan
+    }
+    assert outcomes[1]["outcome"] == "error"
+    assert "worker failed" in outcomes[1]["message"]
+    assert outcomes[0]["outcome"] == outcomes[2]["outcome"] == "retrieved"
+    assert summary["errors"] == 1
+
+
+def test_dask_local_cluster_gives_the_same_records(tmp_path):
+    pytest.importorskip("distributed")
+    plan = ev.make_plan(
+        ["I", "T"],
+        targets=[(0.0, 0.7)],
+        no_target_cases=1,
+        seeds=1,
+        first_seed=12,
+    ) + [ev.EpisodeSpec("T", None, 13)]
+    local = ev.run_evaluation(
+        plan,
+        tmp_path / "local",
+        engine="inline",
+        episode_fn=fake_episode,
+        progress=False,
+        plots=False,
+        reaches=REACH,
+    )
+    dask = ev.run_evaluation(
+        plan,
+        tmp_path / "dask",
+        engine="dask",
+        workers=2,
+        episode_fn=fake_episode,
+        progress=False,
+        plots=False,
+        reaches=REACH,
+    )
+    assert dask["episodes"] == 5 and dask["errors"] == 1
+    for key in ("success_rate", "per_tool", "module_errors_median"):
+        assert dask[key] == local[key]
+    record = json.loads(ev.record_path(tmp_path / "dask", plan[0]).read_text())
+    assert record["worker"]["pid"] != os.getpid()
+
+
+# -------------------------------------------------------- the command
+
+BAD = {
+    "negative targets": (["--targets", "-1"], "must be >= 0"),
+    "zero seeds": (["--seeds", "0"], "must be >= 1"),
+    "zero workers": (["--workers", "0"], "must be >= 1"),
+    "zero time limit": (["--time-limit", "0"], "must be > 0"),
+    "nan time limit": (["--time-limit", "nan"], "must be > 0"),
+    "unknown tool": (["--tools", "I", "spoon"], "unknown tool 'spoon'"),
+    "grid needs two": (["--grid", "2"], "expected 2 arguments"),
+    "grid and targets": (
+        ["--grid", "2", "2", "--targets", "3"],
+        "not allowed with",
+    ),
+    "unknown engine": (["--engine", "ray"], "invalid choice"),
+    "scheduler alone": (["--scheduler", "tcp://x:1"], "needs --engine dask"),
+    "empty plan": (
+        ["--targets", "0", "--no-target-cases", "0", "--mode", "identify"],
+        "the plan is empty",
+    ),
+    "missing memory": (["--memory", "nowhere.json"], "no such file"),
+    "bad scenario": (["--scenario", "nowhere.yaml"], "no such scenario"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_bad_input_is_one_line_exit_2_and_writes_nothing(
+    case, tmp_path, capsys
+):
+    args, expected = BAD[case]
+    out = tmp_path / "evaluation"
+    code = main(["evaluate", *args, "--out", str(out), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert len(err.strip().splitlines()) == 1 and expected in err, err
+    assert "Traceback" not in err
+    assert not out.exists()
+
+
+def test_an_unusable_scheduler_is_bad_input(tmp_path, capsys):
+    pytest.importorskip("distributed")
+    out = tmp_path / "evaluation"
+    code = main(
+        [
+            "evaluate",
+            "--engine",
+            "dask",
+            "--scheduler",
+            "nonsense",
+            "--mode",
+            "identify",
+            "--out",
+            str(out),
+            "--quiet",
+        ]
+    )
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1
+    assert "--scheduler nonsense" in err and not out.exists()
+
+
+def test_real_two_episode_evaluation_with_two_workers(tmp_path, capsys):
+    out = tmp_path / "evaluation"
+    code = main(
+        [
+            "evaluate",
+            "--tools",
+            "I",
+            "T",
+            "--targets",
+            "0",
+            "--no-target-cases",
+            "1",
+            "--mode",
+            "identify",
+            "--workers",
+            "2",
+            "--out",
+            str(out),
+        ]
+    )
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["episodes"] == 2 and summary["errors"] == 0, summary
+    assert summary["throughput"]["workers"] == 2
+    assert set(summary["per_tool"]) == {"I", "T"}
+    for tool in ("I", "T"):
+        record = json.loads(
+            (out / "episodes" / f"{tool}_none_0.json").read_text()
+        )
+        assert record["tool"] == tool and record["spec"]["mode"] == "identify"
+        assert record["worker"]["peak_rss_mb"] < 1500
+    assert summary["success_rate"] == 1.0  # the tool was detected
+    assert summary["module_errors_median"]["inertia_mass_rel"] < 0.2
+    assert "| I |" in captured.out
+    assert (out / "success_per_tool.png").exists()
