@@ -234,6 +234,7 @@ class RetrievalPlanner(LeafSystem):
                 elif self._config.learn_pokes > 0:
                     self._enter(status, t, "learn")
                 else:
+                    status.motion = None  # hold where the swing ended
                     self._enter(status, t, "search")
         elif status.phase in ("search", "retrieve"):
             self._step_task(context, status, t, q)
@@ -318,7 +319,9 @@ class RetrievalPlanner(LeafSystem):
             status.queue = [Motion("check", _hold(
                 release.value(release.end_time())[:, 0], 0.0, 0.5))]
             return
-        if motion is not None and motion.kind == "check":
+        if motion is None or motion.kind == "check":
+            # Before the first action too: a target in plain view within
+            # the bare hand's reach needs no tool.
             seen = self._target_seen(self._observations.Eval(context))
             if seen is not None:
                 self._finish(status, t, "retrieved",
