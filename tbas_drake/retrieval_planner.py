@@ -31,6 +31,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 from pydrake.trajectories import PiecewisePolynomial
+from shapely import affinity
 from shapely.geometry import Point, Polygon
 
 from tbas_drake import motion_planning as mp
@@ -47,7 +48,16 @@ from tbas_drake.swing import Swing
 
 PHASES = ("swing", "assimilate", "search", "retrieve", "learn", "done")
 
-_POKE_GAP_M = 0.05  # a poke starts with the face this far from the target
+_POKE_GAP_M = 0.05  # a poke starts with the face at least this far away
+# A poke is a strike: the face reaches its cruise speed, starts braking
+# (quintic ramp, peak deceleration acceleration_m_s2) just before it meets
+# the target, and meets it at this fraction of the braking ramp (1: braking
+# starts, 0: stopped). There the face moves at h(x) ≈ 0.78 of the cruise
+# speed and decelerates at ≈ 0.8 of the peak (6.4 m/s² ≫ μg ≈ 2.9 m/s²), so
+# the target leaves the face at once and slides on the impulse alone.
+_POKE_BRAKE_FRACTION = 0.66
+_POKE_ACCELERATION_M_S2 = 8.0
+_POKE_CRUISE_M = 0.015  # at cruise speed this long before braking
 
 # The hand itself (link 3's outline in G), used as the "tool" when the
 # robot holds nothing.
@@ -67,6 +77,7 @@ class PlannerConfig:
     not_found_mass: float = 0.05
     concentrated_mass: float = 0.3  # within 5 cm of the peak
     max_actions: int = 16
+    max_sweeps_per_lane: int = 2
     time_limit_s: float = 120.0
     assimilate_timeout_s: float = 3.0
     sweep_speed_rad_s: float = 0.25  # slow: a touch, not a blow
@@ -76,7 +87,9 @@ class PlannerConfig:
     use_localization: bool = True  # False: the innate sweep alone
     identify_only: bool = False  # stop after assimilation
     learn_pokes: int = 0  # > 0: `tbas learn`, poke the visible target
-    poke_speeds_m_s: tuple[float, ...] = (0.08, 0.14, 0.2, 0.26, 0.32)
+    # Cruise speeds of the strikes; the face meets the target at ≈ 0.78 of
+    # them (joint velocity limits may lower them further).
+    poke_speeds_m_s: tuple[float, ...] = (0.25, 0.35, 0.45, 0.55, 0.65)
     settle_s: float = 1.5
     baseline_spacing_m: float = 0.07  # between the baseline's pulls
     face_gap_m: float = 0.012  # face to target when placed behind it
@@ -106,6 +119,7 @@ class PlannerStatus:
     queue: list = field(default_factory=list)  # Motions, relative times
     contacts_seen: int = 0
     lanes_done: int = 0
+    lane_sweeps: dict = field(default_factory=dict)  # hand radius -> count
     retrieve_attempts: int = 0
     target_estimate_W: np.ndarray | None = None
     pull_direction_W: np.ndarray | None = None
@@ -124,6 +138,7 @@ class PlannerStatus:
         clone = copy.copy(self)
         for name in ("queue", "events", "action_log", "pokes"):
             setattr(clone, name, list(getattr(self, name)))
+        clone.lane_sweeps = dict(self.lane_sweeps)
         return clone
     action_log: list = field(default_factory=list)  # (t0, t1, kind, face)
 
@@ -132,6 +147,57 @@ def _hold(q, t: float, duration: float = 0.3) -> PiecewisePolynomial:
     q = np.asarray(q, float)[:, None]
     return PiecewisePolynomial.FirstOrderHold([t, t + duration],
                                               np.hstack([q, q]))
+
+
+_QUINTIC_PEAK = 15.0 / 8.0  # peak/mean speed ratio of a quintic ramp
+
+
+def _strike_lengths(speed: float) -> tuple[float, float]:
+    """(gap, overshoot) of a strike at cruise `speed` (see _POKE_*): the
+    distance the face runs before it meets the target (run-up ramp, cruise,
+    the braking up to the contact; at least _POKE_GAP_M) and the distance
+    it runs on after the contact until it stops."""
+    ramp_s = _QUINTIC_PEAK * speed / _POKE_ACCELERATION_M_S2
+    x = _POKE_BRAKE_FRACTION
+    # s over the last x of a braking ramp: speed·ramp·∫₀ˣ h, h the smoothstep.
+    after = speed * ramp_s * (2.5 * x**4 - 3 * x**5 + x**6)
+    before = speed * ramp_s * 0.5 - after
+    gap = speed * ramp_s * 0.5 + _POKE_CRUISE_M + before
+    return max(gap, _POKE_GAP_M), after
+
+
+def _travel_to_touch(polygon_G, hand_pose, target_W, radius_m, direction,
+                     max_m: float) -> float | None:
+    """How far the tool (polygon in G, the hand at `hand_pose`) moves along
+    `direction` before it first touches the target's disk (to 0.5 mm), or
+    None if not within `max_m`. Any part of the outline may come first, not
+    only the face that was aimed."""
+    c, s = math.cos(hand_pose[2]), math.sin(hand_pose[2])
+    outline = np.asarray(polygon_G, float) @ np.array([[c, s], [-s, c]])
+    tool = Polygon(outline + np.asarray(hand_pose[:2], float))
+    disk = Point(target_W).buffer(radius_m, quad_segs=16)
+    d = np.asarray(direction, float)
+
+    def touches(travel):
+        return tool.intersects(_translated(disk, -travel * d))
+
+    if touches(0.0):
+        return 0.0
+    step = 0.002
+    travel = step
+    while travel <= max_m and not touches(travel):
+        travel += step
+    if travel > max_m:
+        return None
+    low, high = travel - step, travel
+    while high - low > 5e-4:
+        middle = 0.5 * (low + high)
+        low, high = (low, middle) if touches(middle) else (middle, high)
+    return high
+
+
+def _translated(shape, offset):
+    return affinity.translate(shape, float(offset[0]), float(offset[1]))
 
 
 def _shifted(trajectory: PiecewisePolynomial, t0: float):
@@ -380,8 +446,14 @@ class RetrievalPlanner(LeafSystem):
         seen = self._visible_target(context, last)
         if motion is not None and motion.kind == "settle":
             contact = self._contact.Eval(context)
+            felt = contact.contact_count - status.contacts_seen
+            if felt > 1:
+                # The solver keeps the last contact's impulse only: a poke
+                # felt as several contacts has no single impulse to learn.
+                self._say(status, t, f"poke felt as {felt} contacts; "
+                          "not learned")
             if seen is not None and status.poke_start_W is not None and (
-                    contact.contact_count > status.contacts_seen):
+                    felt == 1):
                 status.pokes.append((
                     np.asarray(contact.impulse_W, float).copy(),
                     float(contact.torque_impulse_Nms),
@@ -417,13 +489,22 @@ class RetrievalPlanner(LeafSystem):
         angle = base + 0.5 * ((k % 3) - 1)
         direction = np.array([math.cos(angle), math.sin(angle)])
         speed = config.poke_speeds_m_s[k % len(config.poke_speeds_m_s)]
+        gap, _ = _strike_lengths(speed)
         faces = strategy.face_candidates(polygon, config.target_radius_m,
-                                         gap_m=_POKE_GAP_M, min_enclosure=0.0)
+                                         gap_m=gap, min_enclosure=0.0)
         near = mp.CollisionModel(polygon, [(
             target[0], target[1], config.target_radius_m + 0.02)])
         start = len(faces) and (k // 3) % max(1, len(faces))
         for face in faces[start:] + faces[:start]:
             hand = strategy.hand_pose_for_face(face, target, direction)
+            # The outline may meet the target before the aimed face does:
+            # start far enough back that the first touch is `gap` ahead.
+            travel = _travel_to_touch(polygon, hand, target,
+                                      config.target_radius_m, direction,
+                                      2 * gap)
+            if travel is None:
+                continue
+            hand = hand - np.array([*((gap - travel) * direction), 0.0])
             q_start = mp.solve_ik_nearest(hand, q)
             if q_start is None or not near.is_free(q_start):
                 continue
@@ -431,12 +512,8 @@ class RetrievalPlanner(LeafSystem):
             if path is None:
                 continue
             p0 = mp.tool_point_W(hand, face.target_G)
-            # A strike, not a shove: the face stops 1 cm past where it
-            # meets the target, braking harder than friction slows the
-            # target, so the target slides off on its own impulse.
-            push = mp.cartesian_pull(
-                q_start, face.target_G, p0 + (_POKE_GAP_M + 0.01) * direction,
-                speed_m_s=speed, acceleration_m_s2=8.0, allow_partial=True)
+            push, cruise = self._plan_strike(q_start, face.target_G, p0,
+                                             direction, gap, speed)
             if push is None:
                 continue
             end_q = push.value(push.end_time())[:, 0]
@@ -455,11 +532,38 @@ class RetrievalPlanner(LeafSystem):
             status.queue.append(Motion("settle", _hold(back_q, 0.0,
                                                        config.settle_s)))
             status.actions += 1
-            self._say(status, t, f"poke {k + 1}: {speed:.2f} m/s toward "
+            self._say(status, t, f"poke {k + 1}: {cruise:.2f} m/s toward "
                       f"{math.degrees(angle):.0f}° with face "
                       f"{face.edge_index}")
             return True
         return False
+
+    @staticmethod
+    def _plan_strike(q_start, point_G, p0, direction, gap, speed):
+        """The strike's q(t) and its cruise speed: the face point `point_G`
+        from p0 along `direction`, meeting the target `gap` ahead at the
+        braking fraction _POKE_BRAKE_FRACTION. When the joint velocity
+        limits lower the cruise speed, the stop is placed again for the
+        lower speed. (None, speed) when the line is out of reach."""
+        cruise, push = speed, None
+        for _ in range(3):
+            _, overshoot = _strike_lengths(cruise)
+            length = gap + overshoot
+            push = mp.cartesian_pull(
+                q_start, point_G, p0 + length * direction, speed_m_s=cruise,
+                acceleration_m_s2=_POKE_ACCELERATION_M_S2,
+                sample_period_s=0.01)
+            if push is None:
+                return None, speed
+            # duration = length / v + c·v (c v: the two ramps' extra time).
+            c = _QUINTIC_PEAK / _POKE_ACCELERATION_M_S2
+            duration = push.end_time() - push.start_time()
+            planned = (duration - math.sqrt(max(
+                duration**2 - 4 * c * length, 0.0))) / (2 * c)
+            if planned >= 0.98 * cruise:
+                break
+            cruise = planned
+        return push, cruise
 
     def _target_seen(self, observations: Observations):
         colour = np.asarray(self._config.target_color)
@@ -492,11 +596,22 @@ class RetrievalPlanner(LeafSystem):
             return
         if config.use_localization and likelihood.probability.size:
             cx, cy = _cell_centers(likelihood)
+            # The band with the most mass, a band swept before discounted.
+            sweeps = [status.lane_sweeps.get(round(lane.hand_radius_m, 3), 0)
+                      for lane in lanes]
+            if min(sweeps) >= config.max_sweeps_per_lane:
+                self._finish(status, t, "not_found", "every band swept "
+                             f"{config.max_sweeps_per_lane} times without "
+                             "finding the target", q)
+                return
             masses = [strategy.lane_probability(
-                lane, likelihood.probability, cx, cy) for lane in lanes]
+                lane, likelihood.probability, cx, cy) * 0.5**n
+                for lane, n in zip(lanes, sweeps)]
             lane = lanes[int(np.argmax(masses))]
         else:
             lane = lanes[status.lanes_done % len(lanes)]
+        key = round(lane.hand_radius_m, 3)
+        status.lane_sweeps[key] = status.lane_sweeps.get(key, 0) + 1
         status.lanes_done += 1
         start = np.array([lane.start_q1, lane.q2, lane.q3])
         end = np.array([lane.end_q1, lane.q2, lane.q3])
