@@ -6,12 +6,14 @@ written to a temporary directory beside it and moved into place at the end.
 """
 
 import argparse
+import os
 from pathlib import Path
 import shutil
 import sys
 import tempfile
 
 EXIT_BAD_INPUT = 2
+MAX_POKES = 100
 LEARN_SCENARIO = (Path(__file__).resolve().parent.parent / "models"
                   / "scenarios" / "learn.yaml")
 
@@ -102,8 +104,22 @@ def _check_output_dir(out: Path):
     if out.exists() and not out.is_dir():
         raise BadInput(f"--out {out}: exists and is not a directory")
     parent = out.resolve().parent
-    if not parent.exists():
+    if not parent.is_dir():
         raise BadInput(f"--out {out}: parent directory {parent} is missing")
+    for where in (parent, out) if out.exists() else (parent,):
+        if not os.access(where, os.W_OK | os.X_OK):
+            raise BadInput(f"--out {out}: {where} is not writable")
+
+
+def _check_output_file(out: Path):
+    if out.is_dir():
+        raise BadInput(f"--out {out}: is a directory; give a file name")
+    parent = out.resolve().parent
+    if not parent.is_dir():
+        raise BadInput(f"--out {out}: directory {out.parent} is missing")
+    if not os.access(parent, os.W_OK | os.X_OK) or (
+            out.exists() and not os.access(out, os.W_OK)):
+        raise BadInput(f"--out {out}: not writable")
 
 
 def _staged(out: Path):
@@ -151,8 +167,9 @@ def _run_episode_command(args) -> int:
         shutil.rmtree(staging, ignore_errors=True)
     if say:
         record = result.record
-        say(f"outcome: {record['outcome']} after {record['actions']} "
-            f"actions, {record['sim_time_s']:.1f} s simulated in "
+        what = (f"outcome: {record['outcome']} after {record['actions']} "
+                "actions" if args.command == "run" else "identified")
+        say(f"{what}, {record['sim_time_s']:.1f} s simulated in "
             f"{record['wall_time_s']:.1f} s; wrote {out}/")
     return 0
 
@@ -187,22 +204,21 @@ def _write_figures(result, scenario, staging: Path, command: str,
 def _learn_command(args) -> int:
     from tbas_drake.associative_memory import save_memory
     from tbas_drake.episode import learn_from_episode, run_episode
-    from tbas_drake.scenario import load_scenario
+    from tbas_drake.scenario import load_scenario, validate_scenario
     from tbas_drake.tools import load_tool
 
-    if args.pokes < 3:
-        raise BadInput(f"--pokes {args.pokes}: need at least 3 pokes")
+    if not 3 <= args.pokes <= MAX_POKES:
+        raise BadInput(f"tbas learn: --pokes {args.pokes}: need 3 to "
+                       f"{MAX_POKES} pokes")
     scenario = load_scenario(args.scenario)
     if args.tool is not None:
         scenario.tool = args.tool
     if args.seed is not None:
         scenario.seed = args.seed
+    validate_scenario(scenario, "command line")
     tool = load_tool(scenario.tool)
     out = Path(args.out)
-    if out.is_dir():
-        raise BadInput(f"--out {out}: is a directory; give a file name")
-    if not out.resolve().parent.exists():
-        raise BadInput(f"--out {out}: directory {out.parent} is missing")
+    _check_output_file(out)
     say = None if args.quiet else (lambda line: print(line, flush=True))
     if say:
         say(f"tbas learn: tool {tool.name}, {args.pokes} pokes")

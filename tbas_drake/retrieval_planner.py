@@ -55,8 +55,8 @@ _POKE_GAP_M = 0.05  # a poke starts with the face at least this far away
 # starts, 0: stopped). There the face moves at h(x) ≈ 0.78 of the cruise
 # speed and decelerates at ≈ 0.8 of the peak (6.4 m/s² ≫ μg ≈ 2.9 m/s²), so
 # the target leaves the face at once and slides on the impulse alone.
-_POKE_BRAKE_FRACTION = 0.66
-_POKE_ACCELERATION_M_S2 = 8.0
+_POKE_BRAKE_FRACTION = 0.5
+_POKE_ACCELERATION_M_S2 = 12.0
 _POKE_CRUISE_M = 0.015  # at cruise speed this long before braking
 
 # The hand itself (link 3's outline in G), used as the "tool" when the
@@ -89,7 +89,7 @@ class PlannerConfig:
     learn_pokes: int = 0  # > 0: `tbas learn`, poke the visible target
     # Cruise speeds of the strikes; the face meets the target at ≈ 0.78 of
     # them (joint velocity limits may lower them further).
-    poke_speeds_m_s: tuple[float, ...] = (0.25, 0.35, 0.45, 0.55, 0.65)
+    poke_speeds_m_s: tuple[float, ...] = (0.3, 0.4, 0.5, 0.6, 0.7)
     settle_s: float = 1.5
     baseline_spacing_m: float = 0.07  # between the baseline's pulls
     face_gap_m: float = 0.012  # face to target when placed behind it
@@ -281,6 +281,10 @@ class RetrievalPlanner(LeafSystem):
         q = np.array(x[:NUM_JOINTS])
         result = None
         if status.phase == "swing":
+            if not status.events:
+                self._say(status, t, "phase swing: "
+                          f"{self._config.swing.duration_s:.1f} s of "
+                          "persistently exciting motion")
             if t >= self._config.swing.end_s:
                 self._enter(status, t, "assimilate")
                 status.motion = Motion("hold", _hold(
@@ -494,6 +498,11 @@ class RetrievalPlanner(LeafSystem):
                                          gap_m=gap, min_enclosure=0.0)
         near = mp.CollisionModel(polygon, [(
             target[0], target[1], config.target_radius_m + 0.02)])
+        if not near.is_free(q):
+            # A short poke can leave the target within the margin of where
+            # the arm now is: plan around the target itself.
+            near = mp.CollisionModel(polygon, [(
+                target[0], target[1], config.target_radius_m + 0.004)])
         start = len(faces) and (k // 3) % max(1, len(faces))
         for face in faces[start:] + faces[:start]:
             hand = strategy.hand_pose_for_face(face, target, direction)

@@ -20,7 +20,8 @@ def test_identify_writes_the_record_and_contact_sheet(tmp_path: Path):
     out = tmp_path / "episode"
     done = _tbas("identify", "--tool", "I", "--seed", "3", "--out", str(out))
     assert done.returncode == 0, done.stderr
-    assert "phase = swing" in done.stdout
+    assert "phase swing" in done.stdout
+    assert "phase assimilate" in done.stdout
     record = json.loads((out / "episode.json").read_text())
     assert record["tool"] == "I" and record["seed"] == 3
     assert (out / "camera_contact_sheet.png").stat().st_size > 10_000
@@ -42,7 +43,7 @@ BAD = {
     "unknown option": (["--colour", "red"], "unrecognized arguments"),
     "bad seed": (["--seed", "x"], "invalid int value"),
     "target off table": (["--target", "0.1", "-0.5"], "off the table"),
-    "scenario key": (["--scenario", "SCENARIO"], "unknown to the schema"),
+    "scenario key": (["--scenario", "SCENARIO"], "unknown key 'targt'"),
 }
 
 BAD_FILES = {
@@ -77,3 +78,109 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(case, tmp_path,
     assert expected in lines[0]
     assert "Traceback" not in captured.err
     assert not out.exists()
+
+
+# Command-line values and paths, for each command: (argv, expected piece of
+# the one stderr line). Files named in capitals are made by the test.
+BAD_COMMANDS = {
+    "target nan": (["run", "--target", "nan", "0.7"], "finite numbers"),
+    "target inf": (["run", "--target", "0.1", "inf"], "finite numbers"),
+    "one target value": (["run", "--target", "0.1"], "expected 2 arguments"),
+    "target and no target": (["run", "--no-target", "--target", "0", "0.7"],
+                             "not allowed with"),
+    "negative seed": (["identify", "--seed", "-1"], "seed must be >= 0"),
+    "seed past 32 bits": (["identify", "--seed", "4294967296"],
+                          "seed must be < 2^32"),
+    "out is a file": (["identify", "--out", "AFILE"],
+                      "exists and is not a directory"),
+    "out parent missing": (["identify", "--out", "MISSING/x"],
+                           "parent directory"),
+    "corrupt memory": (["run", "--memory", "CORRUPT"], "corrupt JSON"),
+    "memory is a directory": (["run", "--memory", "TMP"],
+                              "no such memory file"),
+    "scenario is a directory": (["run", "--scenario", "TMP"],
+                                "no such scenario file"),
+    "malformed scenario": (["identify", "--scenario", "MALFORMED_SCENARIO"],
+                           "malformed YAML at line"),
+    "too few pokes": (["learn", "--pokes", "2"], "need 3 to 100 pokes"),
+    "too many pokes": (["learn", "--pokes", "1000"], "need 3 to 100 pokes"),
+    "learn negative seed": (["learn", "--seed", "-2"], "seed must be >= 0"),
+    "learn out is a directory": (["learn", "--out", "TMP"],
+                                 "is a directory"),
+    "learn bad tool": (["learn", "--tool", "BOWTIE"], "self-intersecting"),
+    "evaluate corrupt memory": (["evaluate", "--memory", "CORRUPT"],
+                                "corrupt JSON"),
+    "evaluate unknown tool": (["evaluate", "--tools", "spoon"],
+                              "unknown tool 'spoon'"),
+    "evaluate nan time limit": (["evaluate", "--time-limit", "nan"],
+                                "must be > 0"),
+    "evaluate short time limit": (["evaluate", "--time-limit", "2"],
+                                  "ends before the swing"),
+    "evaluate zero seeds": (["evaluate", "--seeds", "0"], "must be >= 1"),
+    "evaluate huge first seed": (["evaluate", "--first-seed", "4294967296"],
+                                 "seed must be < 2^32"),
+    "unknown command": (["frobnicate"], "invalid choice"),
+}
+
+
+def _files(tmp_path: Path) -> dict:
+    files = {"TMP": str(tmp_path)}
+    for name, text in BAD_FILES.items():
+        files[name] = str(tmp_path / f"{name.lower()}.yaml")
+        Path(files[name]).write_text(text)
+    (tmp_path / "afile").write_text("not a directory\n")
+    files["AFILE"] = str(tmp_path / "afile")
+    files["MISSING/x"] = str(tmp_path / "missing" / "x")
+    (tmp_path / "corrupt.json").write_text('{"a_m_per_N2s2": ')
+    files["CORRUPT"] = str(tmp_path / "corrupt.json")
+    (tmp_path / "malformed.yaml").write_text("target: [oops\n")
+    files["MALFORMED_SCENARIO"] = str(tmp_path / "malformed.yaml")
+    return files
+
+
+@pytest.fixture
+def no_episodes(monkeypatch):
+    """Bad input must be refused before any simulation starts."""
+    import tbas_drake.episode
+    import tbas_drake.evaluation
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("an episode started on bad input")
+
+    monkeypatch.setattr(tbas_drake.episode, "run_episode", refuse)
+    monkeypatch.setattr(tbas_drake.evaluation, "run_evaluation", refuse)
+
+
+@pytest.mark.parametrize("case", sorted(BAD_COMMANDS))
+def test_bad_command_line_is_one_line_exit_2_and_writes_nothing(
+        case, tmp_path, capsys, no_episodes):
+    args, expected = BAD_COMMANDS[case]
+    files = _files(tmp_path)
+    args = [files.get(a, a) for a in args]
+    out = tmp_path / "out"
+    if "--out" not in args and args[0] != "frobnicate":
+        args += ["--out", str(out / "memory.json" if args[0] == "learn"
+                              else out)]
+    before = sorted(p.name for p in tmp_path.iterdir())
+    code = main(args)
+    captured = capsys.readouterr()
+    assert code == 2, captured.err
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1, captured.err
+    assert expected in lines[0]
+    assert "Traceback" not in captured.err
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+
+
+def test_unwritable_out_is_bad_input(tmp_path, capsys, monkeypatch,
+                                     no_episodes):
+    # The tests may run as root, for whom every directory is writable: the
+    # permission answer is the operating system's, faked here.
+    import tbas_drake.cli
+
+    monkeypatch.setattr(tbas_drake.cli.os, "access", lambda *a: False)
+    assert main(["identify", "--out", str(tmp_path / "x")]) == 2
+    assert "is not writable" in capsys.readouterr().err
+    assert main(["learn", "--out", str(tmp_path / "m.json")]) == 2
+    assert "not writable" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
