@@ -41,7 +41,9 @@ class ArmController(LeafSystem):
 
     def __init__(self, arm_model: ArmModel | None = None, *,
                  kp: float = 100.0, kd: float = 20.0,
-                 kp_joint=(60.0, 40.0, 15.0), kd_joint=(6.0, 4.0, 1.5),
+                 # kd·h/I < 2 keeps the joint PD stable at the 1 ms step
+                 # for the bare hand (I ≈ 1e-3 kg·m² about joint 3).
+                 kp_joint=(60.0, 40.0, 25.0), kd_joint=(6.0, 4.0, 1.5),
                  use_body_schema: bool = True):
         super().__init__()
         self._arm = arm_model or ArmModel()
@@ -50,6 +52,11 @@ class ArmController(LeafSystem):
         self._kd_joint = np.asarray(kd_joint, dtype=float)
         self._use_body_schema = use_body_schema
         self._limits = np.asarray(self._arm.parameters.effort_limit_Nm)
+        # Plain floats for the 1 kHz torque calc (numpy's per-call overhead
+        # on 3-vectors is most of its cost).
+        self._kp_joint_list = [float(k) for k in self._kp_joint]
+        self._kd_joint_list = [float(k) for k in self._kd_joint]
+        self._limit_list = [float(x) for x in self._limits]
         self._desired = self.DeclareVectorInputPort(
             "desired_state", DESIRED_STATE_SIZE)
         self._state = self.DeclareVectorInputPort(
@@ -66,16 +73,25 @@ class ArmController(LeafSystem):
         return payload_from_schema(self._schema.Eval(context))
 
     def _calc_torques(self, context, output: BasicVector):
-        desired = self._desired.Eval(context)
-        x = self._state.Eval(context)
+        # Scalar math, in the same order as the vector formula in the class
+        # docstring: it runs at every plant step.
+        desired = self._desired.Eval(context).tolist()
+        x = self._state.Eval(context).tolist()
         n = NUM_JOINTS
         q, v = x[:n], x[n:]
-        q_d, v_d, vdot_d = desired[:n], desired[n:2 * n], desired[2 * n:]
-        e, edot = q_d - q, v_d - v
-        vdot = vdot_d + self._kp * e + self._kd * edot
+        kp, kd = self._kp, self._kd
+        e = [desired[i] - q[i] for i in range(n)]
+        edot = [desired[n + i] - v[i] for i in range(n)]
+        vdot = [desired[2 * n + i] + kp * e[i] + kd * edot[i]
+                for i in range(n)]
         tau = self._arm.inverse_dynamics(q, v, vdot, self.payload(context))
-        tau += self._kp_joint * e + self._kd_joint * edot
-        output.SetFromVector(np.clip(tau, -self._limits, self._limits))
+        kp_joint, kd_joint = self._kp_joint_list, self._kd_joint_list
+        limits = self._limit_list
+        output.SetFromVector([
+            min(max(float(tau[i]) + (kp_joint[i] * e[i]
+                                     + kd_joint[i] * edot[i]), -limits[i]),
+                limits[i])
+            for i in range(n)])
 
 
 def AddArmController(builder, *, desired_state_port, arm_state_port,

@@ -15,7 +15,7 @@ from tbas_drake.tools import load_tool
 def swing_episode(request):
     scenario = load_scenario()
     scenario.tool = request.param
-    return scenario, run_episode(scenario)
+    return scenario, run_episode(scenario, mode="identify")
 
 
 def _arm_and_tool_poses(result):
@@ -72,7 +72,10 @@ def test_record_has_the_design_keys_and_truth(swing_episode):
                 "contacts", "likelihood", "target"):
         assert key in record
     assert record["tool"] == scenario.tool
-    assert record["sim_time_s"] == pytest.approx(result.handles.end_time_s)
+    # Identification ends once the planner has assimilated the tool.
+    assert result.handles.swing.end_s <= record["sim_time_s"] < (
+        result.handles.end_time_s)
+    assert record["outcome"] is None and record["actions"] is None
     truth = load_tool(scenario.tool).mass_properties()
     assert record["inertia"]["truth"]["mass_kg"] == pytest.approx(
         truth.mass_kg)
