@@ -50,11 +50,15 @@ PHASES = ("swing", "assimilate", "search", "retrieve", "learn", "done")
 
 _POKE_GAP_M = 0.05  # a poke starts with the face at least this far away
 # A poke is a strike: the face reaches its cruise speed, starts braking
-# (quintic ramp, peak deceleration acceleration_m_s2) just before it meets
-# the target, and meets it at this fraction of the braking ramp (1: braking
-# starts, 0: stopped). There the face moves at h(x) ≈ 0.78 of the cruise
-# speed and decelerates at ≈ 0.8 of the peak (6.4 m/s² ≫ μg ≈ 2.9 m/s²), so
-# the target leaves the face at once and slides on the impulse alone.
+# (quintic ramp, peak deceleration _POKE_ACCELERATION_M_S2) just before it
+# meets the target, and meets it at this fraction of the braking ramp (1:
+# braking starts, 0: stopped). At 0.5 the face moves at half the cruise
+# speed and decelerates at the peak (12 m/s² ≫ μg ≈ 2.9 m/s²) and stops
+# 0.146·v²/a past the contact, so the target leaves the face at once and
+# slides on the impulse alone, without being caught again (a shove: the
+# impulse then mostly balances friction and says little about the slide).
+# Faster hits (above ≈ 0.35 m/s at contact) rock the target, the contact
+# lasts ~10 ms and the stopping face catches it again.
 _POKE_BRAKE_FRACTION = 0.5
 _POKE_ACCELERATION_M_S2 = 12.0
 _POKE_CRUISE_M = 0.015  # at cruise speed this long before braking
@@ -87,9 +91,9 @@ class PlannerConfig:
     use_localization: bool = True  # False: the innate sweep alone
     identify_only: bool = False  # stop after assimilation
     learn_pokes: int = 0  # > 0: `tbas learn`, poke the visible target
-    # Cruise speeds of the strikes; the face meets the target at ≈ 0.78 of
-    # them (joint velocity limits may lower them further).
-    poke_speeds_m_s: tuple[float, ...] = (0.3, 0.4, 0.5, 0.6, 0.7)
+    # Cruise speeds of the strikes; the face meets the target at about half
+    # of them (joint velocity limits may lower them further).
+    poke_speeds_m_s: tuple[float, ...] = (0.3, 0.38, 0.46, 0.54, 0.62)
     settle_s: float = 1.5
     baseline_spacing_m: float = 0.07  # between the baseline's pulls
     face_gap_m: float = 0.012  # face to target when placed behind it
