@@ -1,5 +1,7 @@
-"""Real-time factor of the swing episode, with the camera rendering at its
-frame rate and with no camera frames taken at all.
+"""Real-time factor of the 5 s swing (plus 0.5 s rest): the world, the
+robot's own controller and the scripted swing, with the camera rendering at
+its frame rate and with no rendering; and the whole TBAS identification
+(perception and inertia estimation on top).
 
     .venv/bin/python benchmarks/sim_speed.py [--repeats N]
 """
@@ -7,39 +9,85 @@ frame rate and with no camera frames taken at all.
 import argparse
 import json
 import statistics
+import time
 
+import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import TrajectorySource
+
+from tbas_drake.arm_controller import AddArmController
 from tbas_drake.episode import run_episode
 from tbas_drake.scenario import load_scenario
+from tbas_drake.swing import Swing
+from tbas_drake.tools import load_tool
+from tbas_drake.world import AddTbasWorld
 
 
-def measure(frame_rate_hz: float, repeats: int) -> dict:
-    factors = []
-    for seed in range(repeats):
-        scenario = load_scenario()
-        scenario.seed = seed
-        result = run_episode(scenario, frame_rate_hz=frame_rate_hz)
-        record = result.record
-        factors.append(record["sim_time_s"] / record["wall_time_s"])
-    return {"frame_rate_hz": frame_rate_hz,
-            "real_time_factor_median": statistics.median(factors),
-            "runs": repeats}
+class FrameGrabber(LeafSystem):
+    """Pulls a camera frame at `rate_hz`, so the camera renders as often as
+    the robot would look."""
+
+    def __init__(self, rate_hz: float):
+        super().__init__()
+        from pydrake.common.value import AbstractValue
+        from pydrake.systems.sensors import ImageRgba8U
+        self._image = self.DeclareAbstractInputPort(
+            "color_image", AbstractValue.Make(ImageRgba8U()))
+        self.DeclarePeriodicPublishEvent(1.0 / rate_hz, 0.0, self._grab)
+
+    def _grab(self, context):
+        self._image.Eval(context)
+
+
+def swing_rtf(camera: bool) -> float:
+    scenario = load_scenario()
+    swing = Swing(rest_s=scenario.swing.rest_s,
+                  duration_s=scenario.swing.duration_s)
+    builder = DiagramBuilder()
+    world = AddTbasWorld(builder, scenario, load_tool("T"),
+                         hand_path=swing.hand_path(),
+                         initial_arm_q=swing.home_q)
+    source = builder.AddSystem(TrajectorySource(swing.trajectory(), 2))
+    AddArmController(builder, desired_state_port=source.get_output_port(),
+                     arm_state_port=world.arm_state,
+                     actuation_port=world.arm_actuation)
+    if camera:
+        grabber = builder.AddSystem(FrameGrabber(scenario.camera.fps))
+        builder.Connect(world.color_image, grabber.get_input_port())
+    simulator = Simulator(builder.Build())
+    simulator.Initialize()
+    start = time.perf_counter()
+    simulator.AdvanceTo(swing.end_s)
+    return swing.end_s / (time.perf_counter() - start)
+
+
+def identify_rtf(seed: int) -> float:
+    scenario = load_scenario()
+    scenario.seed = seed
+    record = run_episode(scenario, mode="identify").record
+    return record["sim_time_s"] / record["wall_time_s"]
 
 
 def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
-    camera_rate = load_scenario().camera.fps
-    on = measure(camera_rate, args.repeats)
-    off = measure(0.0, args.repeats)
-    print(f"swing episode, tool T, {args.repeats} runs each")
-    print(f"  camera on  ({camera_rate:.0f} Hz): real-time factor "
-          f"{on['real_time_factor_median']:.2f}")
-    print(f"  camera off:          real-time factor "
-          f"{off['real_time_factor_median']:.2f}")
-    print(json.dumps({"camera_on_rtf": on["real_time_factor_median"],
-                      "camera_off_rtf": off["real_time_factor_median"]}))
+    fps = load_scenario().camera.fps
+    on = statistics.median(swing_rtf(True) for _ in range(args.repeats))
+    off = statistics.median(swing_rtf(False) for _ in range(args.repeats))
+    tbas = statistics.median(identify_rtf(s) for s in range(args.repeats))
+    print(f"swing (5.5 s sim, tool T), median of {args.repeats}:")
+    print(f"  world + controller, camera on ({fps:.0f} Hz): "
+          f"real-time factor {on:.2f}")
+    print(f"  world + controller, camera off:        real-time factor "
+          f"{off:.2f}")
+    print(f"  full TBAS identification:              real-time factor "
+          f"{tbas:.2f}")
+    print(json.dumps({"camera_on_rtf": on, "camera_off_rtf": off,
+                      "tbas_identify_rtf": tbas}))
 
 
 if __name__ == "__main__":
+    np.set_printoptions(precision=3)
     main()
