@@ -1121,6 +1121,10 @@ def plan_from_args(args) -> list[EpisodeSpec]:
     use_localization = not args.baseline
     if args.memory is not None and not Path(args.memory).is_file():
         raise BadInput(f"tbas evaluate: --memory {args.memory}: no such file")
+    if args.memory is not None:
+        from tbas_drake.associative_memory import load_memory
+
+        load_memory(args.memory)  # a corrupt file fails here, once
     if (
         args.mode == "run"
         and use_localization

@@ -29,6 +29,12 @@ TOOLS_DIR = Path(__file__).resolve().parent.parent / "models" / "tools"
 # Vertices closer than this are one vertex; a grip-point gap below it counts
 # as touching.
 _GEOMETRY_TOLERANCE_M = 1e-6
+# The tool is extruded about the working plane, 0.03 m above the table: a
+# thicker tool would drag on the table. A tool must be big enough for the
+# camera to see (a 128 px image covers ~1.6 m) and small enough to swing.
+MAX_THICKNESS_M = 0.05
+MIN_AREA_M2 = 1e-4
+MAX_REACH_M = 1.0
 
 
 class ToolFileError(ValueError):
@@ -153,6 +159,12 @@ def _validate_part(raw, index: int, source: str) -> np.ndarray:
     edges = np.roll(points, -1, axis=0) - points
     if np.any(np.linalg.norm(edges, axis=1) < _GEOMETRY_TOLERANCE_M):
         _fail(source, f"{where} has repeated vertices")
+    first_edge = points[1] - points[0]
+    offsets = points - points[0]
+    spread = offsets[:, 0] * first_edge[1] - offsets[:, 1] * first_edge[0]
+    if np.abs(spread).max() <= 1e-9 * np.linalg.norm(first_edge) * np.ptp(
+            points, axis=0).max():
+        _fail(source, f"{where} has no area (its vertices are collinear)")
     polygon = Polygon(points)
     if not polygon.is_valid:
         _fail(source, f"{where} is self-intersecting")
@@ -182,6 +194,8 @@ def parse_tool(data, source: str) -> ToolSpec:
     name = data["name"]
     if not isinstance(name, str) or not name.strip():
         _fail(source, "name must be a non-empty string")
+    if not name.isprintable():
+        _fail(source, "name must be one line of printable characters")
     color = data["color"]
     if (not isinstance(color, list) or len(color) != 3
             or not all(0 <= _as_float(c, "color", source) <= 1
@@ -190,6 +204,9 @@ def parse_tool(data, source: str) -> ToolSpec:
     thickness = _as_float(data["thickness"], "thickness", source)
     if thickness <= 0:
         _fail(source, f"thickness must be positive, got {thickness}")
+    if thickness > MAX_THICKNESS_M:
+        _fail(source, f"thickness must be at most {MAX_THICKNESS_M} m (the "
+              f"tool is centred 0.03 m above the table), got {thickness}")
     if ("mass" in data) == ("density" in data):
         _fail(source, "give exactly one of 'mass' and 'density'")
     if not isinstance(data["parts"], list) or not data["parts"]:
@@ -201,6 +218,13 @@ def parse_tool(data, source: str) -> ToolSpec:
         _fail(source, "parts do not form one connected shape")
     if shape.distance(Point(0.0, 0.0)) > _GEOMETRY_TOLERANCE_M:
         _fail(source, "the shape does not reach the grip point (0, 0)")
+    if shape.area < MIN_AREA_M2:
+        _fail(source, f"the shape's area {shape.area:.2e} m^2 is below "
+              f"{MIN_AREA_M2:.0e} m^2 (too small to see)")
+    reach = shapely.hausdorff_distance(Point(0.0, 0.0), shape)
+    if reach > MAX_REACH_M:
+        _fail(source, f"the shape reaches {reach:.2f} m from the grip "
+              f"point; at most {MAX_REACH_M} m")
     if "mass" in data:
         mass = _as_float(data["mass"], "mass", source)
         if mass <= 0:

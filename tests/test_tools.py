@@ -120,6 +120,19 @@ BAD_CASES = {
     "unknown key": _tool([RECTANGLE], colour=[1, 1, 1]),
     "color": _tool([RECTANGLE], color=[2.0, 0.0, 0.0]),
     "at least 3": _tool([[[0, 0], [0.1, 0]]]),
+    "no area": _tool([[[0, 0], [0.1, 0], [0.3, 0]]]),
+    "repeated vertices": _tool([RECTANGLE + [RECTANGLE[0]]]),
+    "thickness must be at most": _tool([RECTANGLE], thickness=0.08),
+    "too small to see": _tool([[[0, -0.002], [0.01, -0.002], [0.01, 0.002],
+                                [0, 0.002]]]),
+    "from the grip point; at most": _tool([[[0, -0.01], [1.5, -0.01],
+                                            [1.5, 0.01], [0, 0.01]]]),
+    "one line of printable": _tool([RECTANGLE], name="two\nlines"),
+    "must be finite": _tool([[[0, -0.01], [float("nan"), -0.01],
+                              [0.3, 0.01], [0, 0.01]]]),
+    "must be a number": _tool([RECTANGLE], mass="heavy"),
+    "non-empty string": _tool([RECTANGLE], name=7),
+    "parts must be a non-empty list": _tool([]),
 }
 
 

@@ -1,0 +1,3 @@
+# Fault: one camera frame in five is lost.
+camera_noise:
+  drop_probability: 0.2
