@@ -87,9 +87,14 @@ class ArmModel:
         return [(joints[i], float(theta[i])) for i in range(NUM_JOINTS)]
 
     def hand_pose(self, q: np.ndarray) -> np.ndarray:
-        """X_WG as (x, y, φ)."""
-        p = self.joint_positions_W(q)[-1]
-        return np.array([p[0], p[1], float(np.sum(q))])
+        """X_WG as (x, y, φ) (scalar math: it runs at the control rate)."""
+        L = self.parameters.link_lengths_m
+        t = x = y = 0.0
+        for i in range(NUM_JOINTS):
+            t += float(q[i])
+            x += L[i] * math.cos(t)
+            y += L[i] * math.sin(t)
+        return np.array([x, y, t])
 
     def hand_jacobian(self, q: np.ndarray) -> np.ndarray:
         """(3, 3) planar Jacobian: (ẋ, ẏ, φ̇) of G = J(q) v."""
@@ -115,16 +120,19 @@ class ArmModel:
 
     def hand_acceleration(self, q: np.ndarray, v: np.ndarray,
                           vdot: np.ndarray) -> np.ndarray:
-        """(ẍ, ÿ, φ̈) of G from joint accelerations."""
+        """(ẍ, ÿ, φ̈) of G from joint accelerations (scalar math: the
+        inertia estimator calls it at the encoder rate)."""
         L = self.parameters.link_lengths_m
-        theta = np.cumsum(q)
-        omega = np.cumsum(v)
-        alpha = np.cumsum(vdot)
-        a = np.zeros(2)
+        t = w = alpha = ax = ay = 0.0
         for i in range(NUM_JOINTS):
-            r = L[i] * _unit(theta[i])
-            a = a + alpha[i] * _rot90(r) - omega[i] ** 2 * r
-        return np.array([a[0], a[1], alpha[-1]])
+            t += float(q[i])
+            w += float(v[i])
+            alpha += float(vdot[i])
+            rx, ry = L[i] * math.cos(t), L[i] * math.sin(t)
+            w2 = w * w
+            ax = ax + alpha * -ry - w2 * rx
+            ay = ay + alpha * rx - w2 * ry
+        return np.array([ax, ay, alpha])
 
     def inverse_dynamics(self, q: np.ndarray, v: np.ndarray,
                          vdot: np.ndarray,
@@ -137,11 +145,13 @@ class ArmModel:
         per-call overhead on 2-vectors would dominate."""
         params = self.parameters
         L = params.link_lengths_m
-        bodies = [[b] for b in params.links]
+        # (mass, com x, com y, izz) of the bodies riding on each link.
+        bodies = [[(b.mass_kg, b.com_L[0], b.com_L[1], b.izz_com_kgm2)]
+                  for b in params.links]
         if payload is not None:
             cx, cy = float(payload.com_L[0]), float(payload.com_L[1])
-            bodies[-1].append(PlanarBody(
-                payload.mass_kg, (L[-1] + cx, cy), payload.izz_com_kgm2))
+            bodies[-1].append((payload.mass_kg, L[-1] + cx, cy,
+                               payload.izz_com_kgm2))
         theta, omega, alpha = [], [], []
         t = w = a = 0.0
         for i in range(NUM_JOINTS):
@@ -171,15 +181,13 @@ class ArmModel:
             n = n_child + lx * fy_child - ly * fx_child
             ax0, ay0 = a_joint[i]
             w2 = omega[i] ** 2
-            for body in bodies[i]:
-                bx, by = body.com_L
+            for m, bx, by, izz in bodies[i]:
                 rx, ry = c * bx - s * by, s * bx + c * by
-                m = body.mass_kg
                 max_ = m * (ax0 - alpha[i] * ry - w2 * rx)
                 may_ = m * (ay0 + alpha[i] * rx - w2 * ry)
                 fx += max_
                 fy += may_
-                n += body.izz_com_kgm2 * alpha[i] + rx * may_ - ry * max_
+                n += izz * alpha[i] + rx * may_ - ry * max_
             tau[i] = n + params.damping_Nms[i] * float(v[i])
             fx_child, fy_child, n_child = fx, fy, n
         return tau

@@ -5,6 +5,7 @@ Frames: W is the world, G the grip frame at the link-3 tip (x along the
 hand), L_i the frame of link i (origin at its joint, x along the link).
 """
 
+import copy
 from dataclasses import dataclass, field, replace
 
 import cv2
@@ -119,6 +120,12 @@ class BodySchemaState:
     polygon_G: np.ndarray | None = None
     next_extract_s: float = 0.0
     schema: BodySchema = field(default_factory=BodySchema)
+
+    def __deepcopy__(self, memo):
+        # Drake copies abstract state twice per update. step() builds a
+        # new state (new arrays, new BodySchema) and never changes one in
+        # place, so a copy may share the values (arrays included).
+        return copy.copy(self)
 
 
 class BodySchemaSystem(LeafSystem):

@@ -6,6 +6,7 @@ Frames: W is the world; image coordinates are (u, v) = (column, row) with
 pixel centres at index + 0.5 (the CameraModel's convention).
 """
 
+import copy
 from dataclasses import dataclass, field, replace
 
 import cv2
@@ -43,6 +44,12 @@ class SegmenterState:
     observations: Observations = field(default_factory=Observations)
     frames_seen: int = 0
 
+    def __deepcopy__(self, memo):
+        # Drake copies abstract state twice per update. segment() builds a
+        # new state (new lists, new arrays) and never changes one in place,
+        # so a copy may share the values (arrays included).
+        return copy.copy(self)
+
 
 def learn_background(
     rgb: np.ndarray, *, min_contrast: float = 25.0, noise_factor: float = 5.0
@@ -73,6 +80,21 @@ def _inside_convex(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
         edge, rel = b - a, points - a
         inside &= edge[0] * rel[..., 1] - edge[1] * rel[..., 0] >= 0
     return inside
+
+
+def _bounding_slices(mask: np.ndarray, margin: int = 0):
+    """Row and column slices of the smallest box holding `mask`'s pixels,
+    grown by `margin` and clipped to the image (None when it is empty).
+    Crops keep the pixels' row-major order, so sums and medians over a
+    crop's pixels equal those over the whole image's."""
+    rows = np.flatnonzero(mask.any(axis=1))
+    if not rows.size:
+        return None
+    cols = np.flatnonzero(mask.any(axis=0))
+    r0, c0 = max(rows[0] - margin, 0), max(cols[0] - margin, 0)
+    r1 = min(rows[-1] + 1 + margin, mask.shape[0])
+    c1 = min(cols[-1] + 1 + margin, mask.shape[1])
+    return slice(r0, r1), slice(c0, c1)
 
 
 def principal_axis_angle(points: np.ndarray, weights: np.ndarray) -> float:
@@ -158,6 +180,10 @@ class CameraSegmenter(LeafSystem):
         self._pixel_W = camera_model.pixel_to_plane(
             np.column_stack([u.ravel(), v.ravel()]), plane_z_W
         ).reshape(camera_model.height, camera_model.width, 2)
+        # The base disc never moves.
+        self._base_mask = np.linalg.norm(self._pixel_W, axis=2) < (
+            base_radius_m
+        )
         self._image = self.DeclareAbstractInputPort(
             "color_image", AbstractValue.Make(ImageRgba8U())
         )
@@ -193,11 +219,23 @@ class CameraSegmenter(LeafSystem):
         pixels whose centres fall inside the link's outline projected with
         the camera model (the renderer's own coverage rule)."""
         masks = []
+        height, width = self._pixel_W.shape[:2]
         for i, outline_W in enumerate(self._arm.link_outlines_W(q)):
-            mask = _inside_convex(self._pixel_W, outline_W)
-            if i == 0:
-                mask |= np.linalg.norm(self._pixel_W, axis=2) < (
-                    self._base_radius
+            # Only the pixels in the outline's bounding box (plus one pixel)
+            # can have their centre inside it: test those alone.
+            uv = self._camera.plane_to_pixel(outline_W, self._plane_z)
+            c0, r0 = np.floor(uv.min(axis=0)).astype(int) - 1
+            c1, r1 = np.ceil(uv.max(axis=0)).astype(int) + 2
+            r0, c0 = max(r0, 0), max(c0, 0)
+            r1, c1 = min(r1, height), min(c1, width)
+            mask = (
+                self._base_mask.copy()
+                if i == 0
+                else np.zeros((height, width), bool)
+            )
+            if r1 > r0 and c1 > c0:
+                mask[r0:r1, c0:c1] |= _inside_convex(
+                    self._pixel_W[r0:r1, c0:c1], outline_W
                 )
             masks.append(mask)
         return masks
@@ -237,7 +275,9 @@ class CameraSegmenter(LeafSystem):
             background = learn_background(rgb)
         pixels = rgb.astype(np.float32)
         difference = pixels - background.color
-        distance = np.linalg.norm(difference, axis=2)
+        # |difference| per pixel, term for term as np.linalg.norm(axis=2).
+        d0, d1, d2 = difference[..., 0], difference[..., 1], difference[..., 2]
+        distance = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
         foreground = distance > background.threshold
 
         link_masks = self.self_masks(q)
@@ -255,33 +295,40 @@ class CameraSegmenter(LeafSystem):
             if arm_color is not None:
                 # The arm's colour, or a blend of it with the table's (edge
                 # pixels and the links' shaded sides).
+                # Only the band's pixels can join the self mask: test those.
                 towards_arm = arm_color - background.color
+                in_band = difference[band]
                 share = np.clip(
-                    difference
+                    in_band
                     @ towards_arm
                     / max(towards_arm @ towards_arm, 1e-9),
                     0.0,
                     1.0,
                 )
-                residual = difference - share[..., None] * towards_arm
-                arm_like = np.linalg.norm(residual, axis=2) < (
+                residual = in_band - share[:, None] * towards_arm
+                arm_like = np.linalg.norm(residual, axis=1) < (
                     self._arm_color_tolerance
                 )
-                self_mask |= band & arm_like
+                self_mask[band] |= arm_like
         candidates = foreground & ~self_mask
 
         objects = []
         track_colors = [c.copy() for c in previous.track_colors]
-        count, labels = cv2.connectedComponents(
+        count, labels, stats, _ = cv2.connectedComponentsWithStats(
             candidates.astype(np.uint8), connectivity=8
         )
         groups: dict[int, list[np.ndarray]] = {}
         group_colors: dict[int, np.ndarray] = {}
         for label in range(1, count):
-            component = labels == label
-            if component.sum() < self._min_area:
+            if stats[label, cv2.CC_STAT_AREA] < self._min_area:
                 continue
-            color = self._robust_color(pixels, distance, component)
+            x, y, w, h = stats[label, :4]
+            box = slice(y, y + h), slice(x, x + w)
+            component = np.zeros(candidates.shape, bool)
+            component[box] = labels[box] == label
+            color = self._robust_color(
+                pixels[box], distance[box], component[box]
+            )
             index = self._match_track(color / 255.0, track_colors)
             groups.setdefault(index, []).append(component)
             group_colors[index] = color
@@ -295,14 +342,17 @@ class CameraSegmenter(LeafSystem):
             if obj is not None:
                 objects.append(obj)
         for i, link_mask in enumerate(link_masks):
-            mask = link_mask & foreground
+            box = _bounding_slices(link_mask)
+            if box is None:
+                continue
+            mask = link_mask[box] & foreground[box]
             if mask.sum() >= self._min_area:
                 weights = mask[mask].astype(float)
-                points = self._pixel_W[mask]
+                points = self._pixel_W[box][mask]
                 objects.append(
                     ObservedObject(
                         id=SELF_ID_BASE + i,
-                        color=tuple(np.median(pixels[mask], 0) / 255.0),
+                        color=tuple(np.median(pixels[box][mask], 0) / 255.0),
                         center_W=weights @ points / weights.sum(),
                         axis_angle_rad=principal_axis_angle(points, weights),
                         contour_W=np.zeros((0, 2)),
@@ -346,6 +396,11 @@ class CameraSegmenter(LeafSystem):
         difference: np.ndarray,
         background: BackgroundModel,
     ) -> ObservedObject | None:
+        # The object's box (one pixel of margin for the outline): the same
+        # pixels, in the same order, as the whole image's.
+        rows, cols = _bounding_slices(mask, margin=1)
+        mask, difference = mask[rows, cols], difference[rows, cols]
+        pixel_W = self._pixel_W[rows, cols]
         # Coverage of each pixel by the object: the projection of its colour
         # change onto the object's own contrast against the table.
         contrast = color - background.color
@@ -356,12 +411,13 @@ class CameraSegmenter(LeafSystem):
         )
         if coverage.sum() <= 0:
             return None
-        points = self._pixel_W[mask]
+        points = pixel_W[mask]
         center = coverage @ points / coverage.sum()
         solid = np.zeros(mask.shape, np.uint8)
         solid[mask] = coverage >= 0.5
         contour = self._contour_W(
-            solid if solid.any() else mask.astype(np.uint8)
+            solid if solid.any() else mask.astype(np.uint8),
+            offset_px=(cols.start, rows.start),
         )
         return ObservedObject(
             id=index,
@@ -372,12 +428,26 @@ class CameraSegmenter(LeafSystem):
             area_m2=float(coverage.sum()) * self._pixel_area(),
         )
 
-    def _contour_W(self, mask: np.ndarray) -> np.ndarray:
+    def _contour_W(self, mask: np.ndarray, offset_px=(0, 0)) -> np.ndarray:
         """The outer outline of the largest piece of `mask`, in W,
-        following the pixel squares' edges (to 1/8 pixel)."""
+        following the pixel squares' edges (to 1/8 pixel); `mask` is the
+        image's crop whose corner is at (column, row) `offset_px`."""
         k = _CONTOUR_UPSAMPLE
+        # The mask's bounding box with a one-pixel margin (the same outline,
+        # shifted, for a fraction of the work).
+        rows = np.flatnonzero(mask.any(axis=1))
+        cols = np.flatnonzero(mask.any(axis=0))
+        if not rows.size:
+            return np.zeros((0, 2))
+        r0, c0 = max(rows[0] - 1, 0), max(cols[0] - 1, 0)
+        r1 = min(rows[-1] + 2, mask.shape[0])
+        c1 = min(cols[-1] + 2, mask.shape[1])
         big = cv2.resize(
-            mask, None, fx=k, fy=k, interpolation=cv2.INTER_NEAREST
+            np.ascontiguousarray(mask[r0:r1, c0:c1]),
+            None,
+            fx=k,
+            fy=k,
+            interpolation=cv2.INTER_NEAREST,
         )
         contours, _ = cv2.findContours(
             big, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE
@@ -385,7 +455,8 @@ class CameraSegmenter(LeafSystem):
         if not contours:
             return np.zeros((0, 2))
         largest = max(contours, key=cv2.contourArea)[:, 0, :]
-        uv = (largest.astype(float) + 0.5) / k
+        uv = (largest.astype(float) + 0.5) / k + (c0, r0)
+        uv = uv + offset_px
         return self._camera.pixel_to_plane(uv, self._plane_z)
 
 

@@ -8,6 +8,7 @@ difference between frames) tells whether the object is held: any point of
 a held object moves as r_a = r_o + R_o l, linear in the hand's motion.
 """
 
+import copy
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -44,13 +45,23 @@ def canonical_correlations(
     # A tiny relative floor keeps R invertible even with ridge = 0.
     floor_x = 1e-12 * max(float(np.sum(Xc**2)), 1e-300)
     floor_y = 1e-12 * max(float(np.sum(Yc**2)), 1e-300)
+    cross = Xc.T @ Yc
+    if ridge > 0.0:
+        # With a ridge the regularised Gram matrices X'X + n·ridge·I are
+        # well conditioned, so their Cholesky factors (L L' = R'R, the
+        # same R up to row signs) serve as well as the QR, for a fraction
+        # of the cost (this runs per object at every camera frame).
+        Lx = np.linalg.cholesky(Xc.T @ Xc + (n * ridge + floor_x) * np.eye(p))
+        Ly = np.linalg.cholesky(Yc.T @ Yc + (n * ridge + floor_y) * np.eye(q))
+        M = np.linalg.solve(Ly, np.linalg.solve(Lx, cross).T).T
+        rho = np.linalg.svd(M, compute_uv=False)[:k]
+        return np.clip(rho, 0.0, 1.0)
     Rx = np.linalg.qr(
         np.vstack([Xc, np.sqrt(n * ridge + floor_x) * np.eye(p)]), mode="r"
     )
     Ry = np.linalg.qr(
         np.vstack([Yc, np.sqrt(n * ridge + floor_y) * np.eye(q)]), mode="r"
     )
-    cross = Xc.T @ Yc
     # M = Rx^-T (X'Y) Ry^-1; the blocks are tiny (3 x 3), so a general
     # solve is as exact as a triangular one and much cheaper here.
     left = np.linalg.solve(Rx.T, cross)
@@ -86,6 +97,12 @@ class CcaState:
     last_hand_pose: np.ndarray  # (M, 3)
     above_since: np.ndarray  # (M,) nan while below the threshold
     contingency: Contingency = field(default_factory=Contingency)
+
+    def __deepcopy__(self, memo):
+        # Drake copies abstract state twice per update. step() copies every
+        # array before it writes and builds a new Contingency, so a copy
+        # may share the values (arrays included) with the original.
+        return copy.copy(self)
 
 
 class CcaContingency(LeafSystem):

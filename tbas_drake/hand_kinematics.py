@@ -1,6 +1,8 @@
 """HandKinematics: the pose, velocity and acceleration of the grip frame G in
 W, from the joint encoders and the bare-arm model only."""
 
+import math
+
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
@@ -35,6 +37,9 @@ class HandKinematics(LeafSystem):
         super().__init__()
         self._arm = arm_model or ArmModel()
         self._period_s = period_s
+        self._link_lengths = [
+            float(x) for x in self._arm.parameters.link_lengths_m
+        ]
         self._arm_state = self.DeclareVectorInputPort(
             "arm_state", 2 * NUM_JOINTS)
         # The hand velocity at the previous encoder sample.
@@ -50,22 +55,39 @@ class HandKinematics(LeafSystem):
     def period_s(self) -> float:
         return self._period_s
 
-    def _hand_velocity(self, context) -> tuple[np.ndarray, np.ndarray]:
-        x = self._arm_state.Eval(context)
-        q, v = x[:NUM_JOINTS], x[NUM_JOINTS:]
-        return q, self._arm.hand_velocity(q, v)
-
     def _store_velocity(self, context, discrete_state):
-        _, V_WG = self._hand_velocity(context)
-        discrete_state.set_value(self._previous_velocity, V_WG)
+        # V_WG alone, in scalar math (the output's cache does not survive
+        # the unrestricted updates that precede this discrete update).
+        x = self._arm_state.Eval(context).tolist()
+        t = w = vx = vy = 0.0
+        for i, length in enumerate(self._link_lengths):
+            t += x[i]
+            w += x[NUM_JOINTS + i]
+            vx -= w * length * math.sin(t)
+            vy += w * length * math.cos(t)
+        discrete_state.set_value(
+            self._previous_velocity, np.array([vx, vy, w]))
 
     def _calc_hand_state(self, context, output: BasicVector):
-        q, V_WG = self._hand_velocity(context)
+        # Pose and velocity in one pass of scalar math (this runs at the
+        # encoder rate); the same formulas as ArmModel.hand_pose and
+        # ArmModel.hand_velocity.
+        x = self._arm_state.Eval(context).tolist()
+        t = w = px = py = vx = vy = 0.0
+        for i, length in enumerate(self._link_lengths):
+            t += x[i]
+            w += x[NUM_JOINTS + i]
+            c, s = math.cos(t), math.sin(t)
+            px += length * c
+            py += length * s
+            vx -= w * length * s
+            vy += w * length * c
         previous = context.get_discrete_state(
-            self._previous_velocity).get_value()
-        A_WG = (V_WG - previous) / self._period_s
-        output.SetFromVector(
-            np.concatenate([self._arm.hand_pose(q), V_WG, A_WG]))
+            self._previous_velocity).get_value().tolist()
+        h = self._period_s
+        output.SetFromVector(np.array([
+            px, py, t, vx, vy, w, (vx - previous[0]) / h,
+            (vy - previous[1]) / h, (w - previous[2]) / h]))
 
 
 def AddHandKinematics(builder, arm_state_port, *, period_s: float = 1e-3,

@@ -53,7 +53,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import EventStatus, LeafSystem
 
 from tbas_drake.arm_model import NUM_JOINTS, ArmModel
 from tbas_drake.messages import HAND_STATE_SIZE, InertiaEstimate
@@ -141,10 +141,13 @@ def step_kinematics(
     discrete plant evaluates the step: configuration and velocity of the
     previous sample, v̇ = (v_now − v_previous)/h."""
     n = NUM_JOINTS
-    q0, v0 = np.asarray(x_previous[:n]), np.asarray(x_previous[n : 2 * n])
-    vdot = (np.asarray(x_now[n : 2 * n]) - v0) / period_s
+    # Plain floats: this runs at the encoder rate during the swing.
+    previous = [float(x) for x in x_previous[: 2 * n]]
+    now = [float(x) for x in x_now[n : 2 * n]]
+    q0, v0 = previous[:n], previous[n:]
+    vdot = [(now[i] - v0[i]) / period_s for i in range(n)]
     a = arm.hand_acceleration(q0, v0, vdot)
-    return float(np.sum(q0)), float(np.sum(v0)), float(a[2]), a[:2]
+    return float(sum(q0)), float(sum(v0)), float(a[2]), a[:2]
 
 
 def hand_state_kinematics(hand_state) -> tuple[float, float, float, np.ndarray]:
@@ -363,6 +366,8 @@ class InertiaEstimator(LeafSystem):
         self._sigma = np.maximum(
             wrench_sigma(force_sigma_N, torque_sigma_Nm), 1e-6
         )
+        self._sigma_column = self._sigma[:, None]
+        self._identity = np.eye(NUM_WRENCH)
         self._bias_model = bias_model
         self._max_condition = float(max_condition_number)
         self._gravity = float(gravity)
@@ -413,6 +418,11 @@ class InertiaEstimator(LeafSystem):
 
     def _update(self, context, discrete_state):
         t = context.get_time()
+        if t > self._end_s + 1.5 * self._period_s:
+            # Past the swing nothing is sampled again. The update just after
+            # end_s still changed the state, so every later evaluation of
+            # `inertia` happens after end_s and reads final = True.
+            return EventStatus.DidNothing()
         previous = context.get_discrete_state(self._previous).get_value()
         sampling = (
             self._start_s <= t <= self._end_s + 1e-9
@@ -424,7 +434,12 @@ class InertiaEstimator(LeafSystem):
             kinematics = self._kinematics(context, previous)
             if kinematics is not None:
                 Y = tool_regressor(*kinematics, gravity=self._gravity)
-                rows = weighted_rows(Y, self._wrench.Eval(context), self._sigma)
+                # weighted_rows(Y, w, σ), filled in place (1 kHz).
+                rows = np.empty((NUM_WRENCH, NUM_UNKNOWNS + 1))
+                rows[:, :NUM_PARAMETERS] = Y
+                rows[:, NUM_PARAMETERS:NUM_UNKNOWNS] = self._identity
+                rows[:, NUM_UNKNOWNS] = self._wrench.Eval(context)
+                rows /= self._sigma_column
                 gram = discrete_state.get_mutable_value(self._gram)
                 gram += (rows.T @ rows).ravel()
                 discrete_state.get_mutable_value(self._count)[0] += 1

@@ -32,6 +32,7 @@ Frames: W is the world; G the grip frame (hand_state gives X_WG as x, y, φ).
 """
 
 from dataclasses import dataclass
+import functools
 import math
 
 import numpy as np
@@ -98,6 +99,17 @@ class GridSpec:
         return (Y > 0.0) & (np.hypot(X, Y) <= self.table_radius_m)
 
 
+@functools.lru_cache(maxsize=16)
+def _cell_geometry(grid: GridSpec):
+    """(X, Y, distance from the base) of the cell centres, read-only and
+    computed once per grid (the updates use them at every event)."""
+    X, Y = grid.centers()
+    R = np.hypot(X, Y)
+    for a in (X, Y, R):
+        a.setflags(write=False)
+    return X, Y, R
+
+
 @dataclass(frozen=True)
 class Occluder:
     """An opaque screen the robot sees in its camera image: a horizontal
@@ -144,18 +156,27 @@ def distance_to_polygon(points: np.ndarray, polygon: np.ndarray):
     polygon = np.asarray(polygon, dtype=float)
     best = np.full(len(points), np.inf)
     nearest = np.zeros_like(points)
-    a_all, b_all = polygon, np.roll(polygon, -1, axis=0)
-    for a, b in zip(a_all, b_all):
-        ab = b - a
-        length2 = float(ab @ ab)
-        if length2 <= 0.0:
-            continue
-        t = np.clip(((points - a) @ ab) / length2, 0.0, 1.0)
-        q = a + t[:, None] * ab
-        d = np.hypot(points[:, 0] - q[:, 0], points[:, 1] - q[:, 1])
-        closer = d < best
-        best[closer] = d[closer]
-        nearest[closer] = q[closer]
+    # All edges at once: (points, edges) arrays; the first nearest edge
+    # wins a tie, as in an edge-by-edge scan.
+    a = polygon
+    ab = np.roll(polygon, -1, axis=0) - a
+    length2 = ab[:, 0] * ab[:, 0] + ab[:, 1] * ab[:, 1]
+    valid = length2 > 0.0
+    if np.any(valid) and len(points):
+        a, ab, length2 = a[valid], ab[valid], length2[valid]
+        px, py = points[:, 0, None], points[:, 1, None]
+        t = np.clip(
+            ((px - a[:, 0]) * ab[:, 0] + (py - a[:, 1]) * ab[:, 1]) / length2,
+            0.0,
+            1.0,
+        )
+        qx = a[:, 0] + t * ab[:, 0]
+        qy = a[:, 1] + t * ab[:, 1]
+        d = np.hypot(px - qx, py - qy)
+        k = np.argmin(d, axis=1)
+        rows = np.arange(len(points))
+        best = d[rows, k]
+        nearest = np.column_stack([qx[rows, k], qy[rows, k]])
     inside = shapely.contains_xy(
         shapely.Polygon(polygon), points[:, 0], points[:, 1]
     )
@@ -241,6 +262,12 @@ def visible_mask(
     return visible.reshape(grid.shape)
 
 
+# Segments per quarter circle of the swept region's rounded corners: the
+# buffered outline then lies within clearance · (1 − cos(π/256)) (2 µm for
+# the default 2.5 cm) inside the exact offset curve.
+_SWEEP_QUAD_SEGMENTS = 64
+
+
 def swept_mask(
     grid: GridSpec,
     polygon_G: np.ndarray,
@@ -249,7 +276,13 @@ def swept_mask(
     clearance_m: float,
 ) -> np.ndarray:
     """Cells within `clearance_m` of (or inside) the tool polygon anywhere
-    along the straight pose interpolation from `pose_from` to `pose_to`."""
+    along the straight pose interpolation from `pose_from` to `pose_to`
+    (poses every half cell of the largest vertex travel).
+
+    The region is the union of the posed polygons grown by the clearance
+    (GEOS buffer, see _SWEEP_QUAD_SEGMENTS), tested at the cell centres of
+    its bounding window; an invalid polygon falls back to the exact
+    point-to-edge distances."""
     mask = np.zeros(grid.shape, dtype=bool)
     pose_from = np.asarray(pose_from, float)[:3]
     pose_to = np.asarray(pose_to, float)[:3]
@@ -257,20 +290,74 @@ def swept_mask(
     end = transform_polygon(polygon_G, pose_to)
     travel = float(np.max(np.hypot(*(end - start).T)))
     steps = max(1, int(math.ceil(travel / (0.5 * grid.cell_m))))
-    X, Y = grid.centers()
-    for k in range(steps + 1):
-        pose = pose_from + (pose_to - pose_from) * k / steps
-        polygon_W = transform_polygon(polygon_G, pose)
-        rows, cols = _bounding_window(grid, polygon_W, clearance_m + 1e-9)
-        if rows.start == rows.stop or cols.start == cols.stop:
-            continue
-        points = np.column_stack([X[rows, cols].ravel(), Y[rows, cols].ravel()])
-        d, _, inside = distance_to_polygon(points, polygon_W)
-        hit = (inside | (d < clearance_m)).reshape(
-            rows.stop - rows.start, cols.stop - cols.start
+    X, Y, _ = _cell_geometry(grid)
+    polygons_W = np.array(
+        [
+            transform_polygon(
+                polygon_G, pose_from + (pose_to - pose_from) * k / steps
+            )
+            for k in range(steps + 1)
+        ]
+    )
+    rows, cols = _bounding_window(
+        grid, polygons_W.reshape(-1, 2), max(clearance_m, 0.0) + 1e-9
+    )
+    if rows.start == rows.stop or cols.start == cols.stop:
+        return mask
+    shapes = shapely.polygons(polygons_W)
+    if np.all(shapely.is_valid(shapes)):
+        region = shapely.union_all(shapes)
+        if clearance_m > 0.0:
+            region = region.buffer(clearance_m, quad_segs=_SWEEP_QUAD_SEGMENTS)
+        shapely.prepare(region)
+        mask[rows, cols] = shapely.contains_xy(
+            region, X[rows, cols], Y[rows, cols]
         )
-        mask[rows, cols] |= hit
+        return mask
+    px = X[rows, cols].ravel()[None, :, None]
+    py = Y[rows, cols].ravel()[None, :, None]
+    hit = np.zeros(px.shape[1], dtype=bool)
+    chunk = max(1, 400_000 // max(px.shape[1] * len(polygon_G), 1))
+    for k0 in range(0, len(polygons_W), chunk):
+        hit |= _near_or_inside(polygons_W[k0 : k0 + chunk], px, py, clearance_m)
+    mask[rows, cols] = hit.reshape(
+        rows.stop - rows.start, cols.stop - cols.start
+    )
     return mask
+
+
+def _near_or_inside(polygons_W, px, py, clearance_m: float) -> np.ndarray:
+    """For points (1, n, 1) and polygons (k, m, 2): whether each point is
+    within `clearance_m` of, or inside, any of the polygons. The distances
+    are distance_to_polygon's, term for term; inside is the even-odd rule,
+    which may differ from shapely's only on the boundary, where the
+    distance (0) already decides when the clearance is positive."""
+    a = polygons_W
+    b = np.roll(polygons_W, -1, axis=1)
+    ab = b - a
+    ax, ay = a[:, None, :, 0], a[:, None, :, 1]
+    bx, by = b[:, None, :, 0], b[:, None, :, 1]
+    abx, aby = ab[:, None, :, 0], ab[:, None, :, 1]
+    length2 = abx * abx + aby * aby
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.clip(((px - ax) * abx + (py - ay) * aby) / length2, 0.0, 1.0)
+        d = np.hypot(px - (ax + t * abx), py - (ay + t * aby))
+        d = np.where(length2 > 0.0, d, np.inf)
+        near = np.any(d < clearance_m, axis=(0, 2))
+        if clearance_m <= 0.0:
+            inside = np.zeros(px.shape[1], dtype=bool)
+            for polygon in polygons_W:
+                inside |= np.asarray(
+                    shapely.contains_xy(
+                        shapely.Polygon(polygon), px.ravel(), py.ravel()
+                    ),
+                    dtype=bool,
+                )
+            return near | inside
+        crosses = (ay > py) != (by > py)
+        x_cross = ax + (py - ay) * (bx - ax) / (by - ay)
+        odd = np.sum(crosses & (px < x_cross), axis=2) % 2 == 1
+    return near | np.any(odd, axis=0)
 
 
 def contact_likelihood(
@@ -295,7 +382,7 @@ def contact_likelihood(
     rows, cols = _window(grid, p, half)
     if rows.start == rows.stop or cols.start == cols.stop:
         return L
-    X, Y = grid.centers()
+    X, Y, _ = _cell_geometry(grid)
     points = np.column_stack([X[rows, cols].ravel(), Y[rows, cols].ravel()])
     if polygon_W is not None:
         d, nearest, inside = distance_to_polygon(points, polygon_W)
@@ -413,7 +500,7 @@ def tool_reach_m(
 def summarize(
     probability: np.ndarray, grid: GridSpec, reach_m: float, time_s: float
 ) -> Likelihood:
-    X, Y = grid.centers()
+    X, Y, R = _cell_geometry(grid)
     i, j = np.unravel_index(int(np.argmax(probability)), probability.shape)
     return Likelihood(
         time_s=time_s,
@@ -422,7 +509,7 @@ def summarize(
         probability=probability.copy(),
         most_likely_W=np.array([X[i, j], Y[i, j]]),
         entropy_bits=entropy_bits(probability),
-        mass_within_reach=float(np.sum(probability[np.hypot(X, Y) <= reach_m])),
+        mass_within_reach=float(np.sum(probability[R <= reach_m])),
     )
 
 
@@ -693,7 +780,7 @@ class VisualHapticMemory(LeafSystem):
                     self._visible, p * params.camera_miss_probability, p
                 )
             else:
-                X, Y = grid.centers()
+                X, Y, _ = _cell_geometry(grid)
                 c = np.asarray(target.center_W, dtype=float)
                 fraction = (
                     min(1.0, target.area_m2 / (math.pi * radius**2))

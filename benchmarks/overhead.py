@@ -1,0 +1,195 @@
+"""The cost of the TBAS systems: a full TBAS episode against the same scene,
+camera and simulated time driven by a scripted swing and Drake's own C++
+controller, with no TBAS system in the diagram, in one process.
+
+    .venv/bin/python benchmarks/overhead.py [--tool T] [--repeats 1]
+
+The bare diagram is tbas_drake.world.AddTbasWorld (plant, scene graph,
+sensors, distractor drive, camera) + a TrajectorySource of the episode's
+swing (held at home once it ends) + an InverseDynamicsController on the
+bare arm's own MultibodyPlant + a ZeroOrderHold that takes the camera's
+colour image at the scenario's frame rate (so the camera renders exactly
+as often as the TBAS segmenter makes it render). Both run to the TBAS
+episode's simulated time.
+
+Wall and process CPU times are both printed: on a shared machine the CPU
+time is the steadier figure. The last line is DESIGN.md's JSON object
+{"tbas_wall_s", "bare_wall_s", "ratio"} (medians over the repeats), with
+extra keys for CPU times and simulated time.
+"""
+
+import argparse
+import json
+from pathlib import Path
+import statistics
+import sys
+import time
+
+import numpy as np
+from pydrake.common import RandomGenerator
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.controllers import InverseDynamicsController
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import TrajectorySource, ZeroOrderHold
+from pydrake.systems.sensors import ImageRgba8U
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from tbas_drake.arm_model import WORKING_PLANE_Z, ArmModel  # noqa: E402
+from tbas_drake.diagram import make_swing  # noqa: E402
+from tbas_drake.episode import run_episode  # noqa: E402
+from tbas_drake.scenario import MODELS_DIR, load_scenario  # noqa: E402
+from tbas_drake.tools import load_tool  # noqa: E402
+from tbas_drake.world import AddTbasWorld  # noqa: E402
+
+
+def _arm_only_plant(time_step: float) -> MultibodyPlant:
+    """The bare arm alone, for the inverse-dynamics controller's model."""
+    plant = MultibodyPlant(time_step)
+    parser = Parser(plant)
+    parser.package_map().Add("tbas_drake", str(MODELS_DIR))
+    (arm,) = parser.AddModelsFromUrl("package://tbas_drake/arm.sdf")
+    plant.WeldFrames(
+        plant.world_frame(),
+        plant.GetFrameByName("base", arm),
+        RigidTransform([0.0, 0.0, WORKING_PLANE_Z]),
+    )
+    plant.Finalize()
+    return plant
+
+
+def run_bare(scenario, tool, sim_time_s: float) -> dict:
+    """The same scene, camera and simulated time without TBAS systems."""
+    builder = DiagramBuilder()
+    swing = make_swing(scenario)
+    arm_model = ArmModel()
+    world = AddTbasWorld(
+        builder,
+        scenario,
+        tool,
+        hand_path=swing.hand_path(arm_model),
+        initial_arm_q=swing.home_q,
+    )
+    source = builder.AddNamedSystem(
+        "swing", TrajectorySource(swing.trajectory(), 1)
+    )
+    controller = builder.AddNamedSystem(
+        "controller",
+        InverseDynamicsController(
+            _arm_only_plant(scenario.plant.time_step),
+            kp=np.full(3, 100.0),
+            ki=np.zeros(3),
+            kd=np.full(3, 20.0),
+            has_reference_acceleration=False,
+        ),
+    )
+    builder.Connect(
+        world.arm_state, controller.get_input_port_estimated_state()
+    )
+    builder.Connect(
+        source.get_output_port(), controller.get_input_port_desired_state()
+    )
+    builder.Connect(controller.get_output_port_control(), world.arm_actuation)
+    camera_hold = builder.AddNamedSystem(
+        "camera_sampler",
+        ZeroOrderHold(
+            1.0 / scenario.camera.fps, AbstractValue.Make(ImageRgba8U())
+        ),
+    )
+    builder.Connect(world.color_image, camera_hold.get_input_port())
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(scenario.simulator, simulator)
+    context = simulator.get_mutable_context()
+    diagram.SetRandomContext(context, RandomGenerator(scenario.seed))
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    simulator.Initialize()
+    simulator.AdvanceTo(sim_time_s)
+    wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+    # Sanity: the arm followed the swing.
+    plant = world.plant
+    q = plant.GetPositions(plant.GetMyContextFromRoot(context), world.arm)
+    return {
+        "wall_s": wall,
+        "cpu_s": cpu,
+        "sim_time_s": sim_time_s,
+        "final_q_error_rad": float(
+            np.max(np.abs(q - np.asarray(swing.home_q)))
+        ),
+    }
+
+
+def run_tbas(scenario, tool) -> dict:
+    cpu0 = time.process_time()
+    result = run_episode(scenario, tool=tool)
+    cpu = time.process_time() - cpu0
+    record = result.record
+    return {
+        "wall_s": record["wall_time_s"],
+        "cpu_s": cpu,
+        "sim_time_s": record["sim_time_s"],
+        "outcome": record["outcome"],
+    }
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--tool",
+        default=None,
+        help="tool name or file (default: the scenario's)",
+    )
+    parser.add_argument("--scenario", default=None)
+    parser.add_argument("--repeats", type=int, default=1)
+    args = parser.parse_args()
+    scenario = (
+        load_scenario(args.scenario) if args.scenario else (load_scenario())
+    )
+    if args.tool:
+        scenario.tool = args.tool
+    tool = load_tool(scenario.tool)
+    tbas_runs, bare_runs = [], []
+    for k in range(args.repeats):
+        tbas = run_tbas(scenario, tool)
+        bare = run_bare(scenario, tool, tbas["sim_time_s"])
+        tbas_runs.append(tbas)
+        bare_runs.append(bare)
+        print(
+            f"run {k}: TBAS {tbas['sim_time_s']:.2f} s simulated "
+            f"({tbas['outcome']}) in {tbas['wall_s']:.2f} s wall, "
+            f"{tbas['cpu_s']:.2f} s CPU (CPU includes building); bare "
+            f"in {bare['wall_s']:.2f} s wall, {bare['cpu_s']:.2f} s CPU "
+            f"(swing tracked to {bare['final_q_error_rad']:.1e} rad)",
+            flush=True,
+        )
+    tbas_wall = statistics.median(r["wall_s"] for r in tbas_runs)
+    bare_wall = statistics.median(r["wall_s"] for r in bare_runs)
+    tbas_cpu = statistics.median(r["cpu_s"] for r in tbas_runs)
+    bare_cpu = statistics.median(r["cpu_s"] for r in bare_runs)
+    sim = statistics.median(r["sim_time_s"] for r in tbas_runs)
+    print(
+        f"sim time {sim:.2f} s: TBAS real-time factor {sim / tbas_wall:.2f}"
+        f", bare {sim / bare_wall:.2f}"
+    )
+    print(
+        json.dumps(
+            {
+                "tbas_wall_s": round(tbas_wall, 3),
+                "bare_wall_s": round(bare_wall, 3),
+                "ratio": round(tbas_wall / bare_wall, 3),
+                "tbas_cpu_s": round(tbas_cpu, 3),
+                "bare_cpu_s": round(bare_cpu, 3),
+                "cpu_ratio": round(tbas_cpu / bare_cpu, 3),
+                "sim_time_s": round(sim, 3),
+                "repeats": args.repeats,
+            }
+        )
+    )
+
+
+if __name__ == "__main__":
+    main()
