@@ -22,6 +22,7 @@ The first half of this file is plain numpy/shapely math (no Drake); the
 LeafSystem at the end holds the per-simulation state and calls it.
 """
 
+import copy
 from dataclasses import dataclass, field, replace
 import math
 
@@ -598,6 +599,12 @@ class _SolverState:
     line_samples: int = 0
     num_candidates: int = 0  # before pruning, at the last update
     num_survivors: int = 0  # after pruning, at the last update
+
+    def __deepcopy__(self, memo):
+        # Drake copies abstract state at every update; step() never changes
+        # a state in place (it builds a new one with replace()), so sharing
+        # the fields is a full copy.
+        return copy.copy(self)
 
 
 class ContactLineSolver(LeafSystem):

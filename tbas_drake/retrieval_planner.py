@@ -127,6 +127,7 @@ class PlannerStatus:
     retrieve_attempts: int = 0
     target_estimate_W: np.ndarray | None = None
     pull_direction_W: np.ndarray | None = None
+    touched_W: np.ndarray | None = None  # felt during a slow swing-in
     face: dict | None = None
     events: list = field(default_factory=list)  # (t, text)
     # `tbas learn`: (impulse_W, torque impulse, displacement_W) per poke,
@@ -363,6 +364,16 @@ class RetrievalPlanner(LeafSystem):
             # The contact under way completes later and raises the count.
             status.contacts_seen = contact.contact_count + int(
                 contact.in_contact)
+            # A touch while creeping in behind the target barely moves it:
+            # it is where the tool felt it, one radius along the force.
+            status.touched_W = None
+            push = (contact.force_W if np.linalg.norm(contact.force_W) > 0
+                    else contact.impulse_W)
+            if (motion.kind == "swing-in" and contact.chosen_W is not None
+                    and np.linalg.norm(push) > 0):
+                status.touched_W = np.asarray(contact.chosen_W) + (
+                    config.target_radius_m * np.asarray(push)
+                    / np.linalg.norm(push))
             return
         if motion is not None and t < motion.end_s:
             return
@@ -418,6 +429,12 @@ class RetrievalPlanner(LeafSystem):
         if not config.use_localization:
             self._plan_baseline_pull(status, t, q, polygon)
             return
+        touched, status.touched_W = status.touched_W, None
+        if touched is not None:
+            self._say(status, t, "felt the target at "
+                      f"{np.round(touched, 3).tolist()}")
+            if self._plan_retrieval(status, t, q, None, polygon, touched):
+                return
         if self._concentrated(likelihood):
             if self._plan_retrieval(status, t, q, likelihood, polygon,
                                     _weighted_peak(likelihood, 0.08)):
