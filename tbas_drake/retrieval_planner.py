@@ -97,6 +97,7 @@ class PlannerConfig:
     settle_s: float = 1.5
     baseline_spacing_m: float = 0.07  # between the baseline's pulls
     face_gap_m: float = 0.012  # face to target when placed behind it
+    face_fit_margin_m: float = 0.012  # error a placement must tolerate
     seed: int = 0
 
 
@@ -696,8 +697,9 @@ class RetrievalPlanner(LeafSystem):
             return False
         inward = -target / radius
         options = []
-        for face in strategy.face_candidates(polygon, config.target_radius_m,
-                                             gap_m=config.face_gap_m):
+        for face in strategy.face_candidates(
+                polygon, config.target_radius_m, gap_m=config.face_gap_m,
+                fit_margin_m=config.face_fit_margin_m):
             for deviation in np.linspace(-1.2, 1.2, 13):
                 c, s = np.cos(deviation), np.sin(deviation)
                 direction = np.array([c * inward[0] - s * inward[1],

@@ -103,10 +103,13 @@ def push_direction(polygon_G: Polygon, center_G: np.ndarray,
 
 def face_candidates(polygon_G: np.ndarray, target_radius_m: float, *,
                     gap_m: float = 0.004, spacing_m: float = 0.015,
-                    min_enclosure: float = 0.3) -> list[FaceCandidate]:
+                    min_enclosure: float = 0.3,
+                    fit_margin_m: float = 0.0) -> list[FaceCandidate]:
     """Points along every edge of the tool polygon where a disk of the
     target's radius fits touching the edge from outside, best-holding
-    first."""
+    first. With `fit_margin_m`, a disk that much larger must also fit
+    (shifted off the face by as much): the place must tolerate a target
+    that is not exactly where it was estimated."""
     polygon = shapely.geometry.polygon.orient(Polygon(polygon_G), 1.0)
     ring = np.asarray(polygon.exterior.coords)
     candidates = []
@@ -125,6 +128,10 @@ def face_candidates(polygon_G: np.ndarray, target_radius_m: float, *,
                                         quad_segs=12)
             if disk.intersects(polygon):
                 continue  # the target would not fit there
+            loose = Point(center + fit_margin_m * normal).buffer(
+                target_radius_m + fit_margin_m, quad_segs=12)
+            if fit_margin_m > 0 and loose.intersects(polygon):
+                continue  # too tight for a target off its estimate
             score = enclosure(polygon, center, target_radius_m)
             if score >= min_enclosure:
                 push = push_direction(polygon, center, target_radius_m)
