@@ -419,14 +419,16 @@ class RetrievalPlanner(LeafSystem):
             return
         likelihood = (self._likelihood.Eval(context)
                       if self._likelihood.HasValue(context) else Likelihood())
-        if (config.use_localization and likelihood.probability.size
-                and likelihood.mass_within_reach < config.not_found_mass):
-            self._finish(status, t, "not_found",
-                         f"mass within reach "
-                         f"{likelihood.mass_within_reach:.3f}", q)
-            return
         schema = self._schema.Eval(context)
         polygon = self._tool_polygon(schema)
+        if config.use_localization and likelihood.probability.size:
+            # The target was hidden under the screen: what counts is the
+            # mass there (and where it may have been pushed) within reach.
+            mass = self._searchable_mass(likelihood, polygon)
+            if mass < config.not_found_mass:
+                self._finish(status, t, "not_found",
+                             f"mass within reach {mass:.3f}", q)
+                return
         if not config.use_localization:
             self._plan_baseline_pull(status, t, q, polygon)
             return
@@ -596,6 +598,19 @@ class RetrievalPlanner(LeafSystem):
             cruise = planned
         return push, cruise
 
+    def _searchable_mass(self, likelihood: Likelihood, polygon) -> float:
+        """The probability mass under the screen (grown by 5 cm, where a
+        push may have moved the target) and within the tool's reach."""
+        config = self._config
+        cx, cy = _cell_centers(likelihood)
+        reach = self._arm.parameters.reach_m + float(np.max(np.hypot(
+            polygon[:, 0], polygon[:, 1])))
+        x0, x1 = config.blinder_x
+        y0, y1 = config.blinder_y
+        inside = ((cx > x0 - 0.05) & (cx < x1 + 0.05) & (cy > y0 - 0.05)
+                  & (cy < y1 + 0.05) & (np.hypot(cx, cy) <= reach))
+        return float(likelihood.probability[inside].sum())
+
     def _target_seen(self, observations: Observations):
         colour = np.asarray(self._config.target_color)
         for obj in observations.objects:
@@ -627,17 +642,21 @@ class RetrievalPlanner(LeafSystem):
             return
         if config.use_localization and likelihood.probability.size:
             cx, cy = _cell_centers(likelihood)
-            # The band with the most mass, a band swept before discounted.
             sweeps = [status.lane_sweeps.get(round(lane.hand_radius_m, 3), 0)
                       for lane in lanes]
-            if min(sweeps) >= config.max_sweeps_per_lane:
-                self._finish(status, t, "not_found", "every band swept "
-                             f"{config.max_sweeps_per_lane} times without "
-                             "finding the target", q)
-                return
             masses = [strategy.lane_probability(
-                lane, likelihood.probability, cx, cy) * 0.5**n
-                for lane, n in zip(lanes, sweeps)]
+                lane, likelihood.probability, cx, cy) for lane in lanes]
+            open_lanes = [n for n, m in zip(sweeps, masses)
+                          if m > config.not_found_mass / 2]
+            if not open_lanes or min(open_lanes) >= (
+                    config.max_sweeps_per_lane):
+                self._finish(status, t, "not_found", "every band that may "
+                             "hold the target swept "
+                             f"{config.max_sweeps_per_lane} times without "
+                             "a touch", q)
+                return
+            # The band with the most mass, a band swept before discounted.
+            masses = [m * 0.5**n for m, n in zip(masses, sweeps)]
             lane = lanes[int(np.argmax(masses))]
         else:
             lane = lanes[status.lanes_done % len(lanes)]

@@ -161,11 +161,24 @@ def test_assimilation_waits_for_the_body_schema_then_times_out():
     assert any("bare arm" in text for _, text in dut.status(context).events)
 
 
+def _grid(region):
+    """A 1 cm likelihood grid over x ∈ [-1, 1], y ∈ [0, 1.1], uniform over
+    the cells whose centres `region(x, y)` accepts."""
+    x = -1.0 + (np.arange(200) + 0.5) * 0.01
+    y = (np.arange(110) + 0.5) * 0.01
+    X, Y = np.meshgrid(x, y)
+    P = region(X, Y).astype(float)
+    return Likelihood(time_s=1.0, origin_W=np.array([-1.0, 0.0]),
+                      cell_m=0.01, probability=P / P.sum(),
+                      most_likely_W=np.array([X[P > 0][0], Y[P > 0][0]]),
+                      mass_within_reach=1.0)
+
+
 def test_not_found_when_no_mass_is_left_within_reach():
     config = PlannerConfig(swing=Swing(rest_s=0.1, duration_s=0.4))
-    empty = Likelihood(time_s=1.0, probability=np.full((10, 10), 0.01),
-                       most_likely_W=np.array([0.0, 0.8]),
-                       mass_within_reach=0.01)
+    # All the mass beside the screen, out of the hook's reach (1.03 m).
+    empty = _grid(lambda X, Y: (np.hypot(X, Y) > 1.05) & (Y > 0.55)
+                  & (np.abs(X) < 0.4))
     dut, simulator, context = _planner_with_inputs(
         config, schema=_assimilated(), likelihood=empty)
     from tbas_drake.messages import ContactEstimate
@@ -181,9 +194,8 @@ def test_time_bound_ends_the_task():
     # episode always closes with an outcome.
     config = PlannerConfig(swing=Swing(rest_s=0.1, duration_s=0.4),
                            time_limit_s=3.0)
-    full = Likelihood(time_s=1.0, probability=np.full((10, 10), 0.01),
-                      most_likely_W=np.array([0.0, 0.8]),
-                      mass_within_reach=1.0)
+    # Spread over the whole screen: a sweep, no concentration.
+    full = _grid(lambda X, Y: (np.abs(X) < 0.35) & (Y > 0.55) & (Y < 0.95))
     dut, simulator, context = _planner_with_inputs(
         config, schema=_assimilated(), likelihood=full)
     from tbas_drake.messages import ContactEstimate
