@@ -103,9 +103,13 @@ def _prepare_scenario(args):
 def _check_output_dir(out: Path):
     if out.exists() and not out.is_dir():
         raise BadInput(f"--out {out}: exists and is not a directory")
+    # The nearest directory that exists must be writable; missing parents
+    # are made when the results are written (out/demo on a fresh clone).
     parent = out.resolve().parent
+    while not parent.exists():
+        parent = parent.parent
     if not parent.is_dir():
-        raise BadInput(f"--out {out}: parent directory {parent} is missing")
+        raise BadInput(f"--out {out}: {parent} is not a directory")
     for where in (parent, out) if out.exists() else (parent,):
         if not os.access(where, os.W_OK | os.X_OK):
             raise BadInput(f"--out {out}: {where} is not writable")
@@ -115,8 +119,10 @@ def _check_output_file(out: Path):
     if out.is_dir():
         raise BadInput(f"--out {out}: is a directory; give a file name")
     parent = out.resolve().parent
+    while not parent.exists():  # missing parents are made on writing
+        parent = parent.parent
     if not parent.is_dir():
-        raise BadInput(f"--out {out}: directory {out.parent} is missing")
+        raise BadInput(f"--out {out}: {parent} is not a directory")
     if not os.access(parent, os.W_OK | os.X_OK) or (
             out.exists() and not os.access(out, os.W_OK)):
         raise BadInput(f"--out {out}: not writable")
@@ -125,6 +131,7 @@ def _check_output_file(out: Path):
 def _staged(out: Path):
     """A temporary directory beside `out`; its files move into `out` only
     when the command succeeds."""
+    out.resolve().parent.mkdir(parents=True, exist_ok=True)
     return Path(tempfile.mkdtemp(prefix=".tbas-", dir=out.resolve().parent))
 
 

@@ -93,8 +93,10 @@ BAD_COMMANDS = {
                           "seed must be < 2^32"),
     "out is a file": (["identify", "--out", "AFILE"],
                       "exists and is not a directory"),
-    "out parent missing": (["identify", "--out", "MISSING/x"],
-                           "parent directory"),
+    # A missing parent is made (out/demo on a fresh clone); a file where a
+    # parent directory should be is bad input.
+    "out parent is a file": (["identify", "--out", "AFILE_CHILD"],
+                             "is not a directory"),
     "corrupt memory": (["run", "--memory", "CORRUPT"], "corrupt JSON"),
     "memory is a directory": (["run", "--memory", "TMP"],
                               "no such memory file"),
@@ -130,6 +132,7 @@ def _files(tmp_path: Path) -> dict:
         Path(files[name]).write_text(text)
     (tmp_path / "afile").write_text("not a directory\n")
     files["AFILE"] = str(tmp_path / "afile")
+    files["AFILE_CHILD"] = str(tmp_path / "afile" / "x")
     files["MISSING/x"] = str(tmp_path / "missing" / "x")
     (tmp_path / "corrupt.json").write_text('{"a_m_per_N2s2": ')
     files["CORRUPT"] = str(tmp_path / "corrupt.json")
