@@ -405,9 +405,9 @@ class RetrievalPlanner(LeafSystem):
             status.queue = [Motion("check", _hold(
                 release.value(release.end_time())[:, 0], 0.0, 0.5))]
             return
-        if motion is None or motion.kind == "check":
-            # Before the first action too: a target in plain view within
-            # the bare hand's reach needs no tool.
+        if motion is None or motion.kind not in ("retreat", "release"):
+            # After any action, and before the first: a target in plain
+            # view within the bare hand's reach is retrieved.
             seen = self._target_seen(self._observations.Eval(context))
             if seen is not None:
                 self._finish(status, t, "retrieved",
