@@ -650,10 +650,12 @@ class RetrievalPlanner(LeafSystem):
                           if m > config.not_found_mass / 2]
             if not open_lanes or min(open_lanes) >= (
                     config.max_sweeps_per_lane):
+                why = ("touched it, but no face of the tool can get behind "
+                       "it from there: out of reach" if status.contacts_seen
+                       else "no touch")
                 self._finish(status, t, "not_found", "every band that may "
                              "hold the target swept "
-                             f"{config.max_sweeps_per_lane} times without "
-                             "a touch", q)
+                             f"{config.max_sweeps_per_lane} times: {why}", q)
                 return
             # The band with the most mass, a band swept before discounted.
             masses = [m * 0.5**n for m, n in zip(masses, sweeps)]
