@@ -144,7 +144,8 @@ def _publish(staging: Path, out: Path):
 def _run_episode_command(args) -> int:
     from tbas_drake.associative_memory import load_memory
     from tbas_drake.diagram import DEFAULT_MEMORY
-    from tbas_drake.episode import run_episode, write_json_atomic
+    from tbas_drake.episode import run_episode
+    from tbas_drake.files import write_json_atomic
 
     scenario, tool = _prepare_scenario(args)
     out = Path(args.out)

@@ -2,10 +2,6 @@
 (DESIGN.md, "The episode record")."""
 
 from dataclasses import dataclass
-import json
-import os
-from pathlib import Path
-import tempfile
 import time
 
 import numpy as np
@@ -234,27 +230,3 @@ def learn_from_episode(result: EpisodeResult):
     return learn_memory(
         status.pokes, tool=result.record["tool"] or "bare hand",
         target_radius_m=float(np.sqrt(area / np.pi)), target_color=color)
-
-
-def write_json_atomic(path: Path, data: dict):
-    """Writes `data` as JSON to `path` through a temporary file and a
-    rename, so a reader never sees half a file."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(data, f, indent=2, default=_json_default)
-            f.write("\n")
-        os.chmod(tmp, 0o644)  # mkstemp makes it private
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def _json_default(value):
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    raise TypeError(f"cannot write {type(value).__name__} to JSON")

@@ -50,6 +50,12 @@ from typing import Callable
 
 import numpy as np
 
+from tbas_drake.files import (
+    file_mode,
+    write_json_atomic,
+    write_text_atomic,
+)
+
 BUILTIN_TOOLS = ("I", "T", "F", "branch", "cloud")
 BARE_REACH_M = 0.65
 # Random and grid targets lie in this region, under the blinder.
@@ -317,42 +323,6 @@ def _hostname() -> str:
 
 
 # -------------------------------------------------------- parent side
-
-
-def _file_mode() -> int:
-    """What open() would give a new file (mkstemp's files are 0600)."""
-    umask = os.umask(0)
-    os.umask(umask)
-    return 0o666 & ~umask
-
-
-def write_text_atomic(path: Path, text: str):
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    try:
-        with os.fdopen(fd, "w", newline="") as f:
-            f.write(text)
-        os.chmod(tmp, _file_mode())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def _json_default(value):
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    raise TypeError(f"cannot write {type(value).__name__} to JSON")
-
-
-def write_json_atomic(path: Path, data):
-    """JSON through a temporary file and a rename: a reader (or a resumed
-    evaluation) never sees half a record."""
-    write_text_atomic(
-        path, json.dumps(data, indent=2, default=_json_default) + "\n"
-    )
 
 
 def record_path(out: Path, spec: EpisodeSpec) -> Path:
@@ -861,7 +831,7 @@ def _save_figure(fig, path: Path):
     os.close(fd)
     try:
         fig.savefig(tmp, format="png", dpi=110)
-        os.chmod(tmp, _file_mode())
+        os.chmod(tmp, file_mode())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
