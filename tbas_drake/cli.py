@@ -152,7 +152,7 @@ def _run_episode_command(args) -> int:
     _check_output_dir(out)
     memory = None
     baseline = getattr(args, "baseline", False)
-    if args.command == "run" and not baseline:
+    if args.command == "run":
         memory = load_memory(args.memory or DEFAULT_MEMORY)
     say = None if args.quiet else (lambda line: print(line, flush=True))
     if say:

@@ -111,7 +111,9 @@ def build_tbas_diagram(scenario: Scenario, tool: ToolSpec | None = None, *,
         raise ValueError(f"unknown mode {mode!r}")
     if tool is None and not empty_hand:
         tool = load_tool(scenario.tool)
-    if memory is None and mode == "run" and use_localization:
+    if memory is None and mode == "run":
+        # The baseline does not use the memory's map, but it too knows the
+        # target only as `tbas learn` saw it (its radius and colour).
         memory = load_memory(memory_path or DEFAULT_MEMORY)
     replace = replace or {}
     builder = DiagramBuilder()
