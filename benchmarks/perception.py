@@ -19,12 +19,12 @@ import sys
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from tbas_drake.perception import (  # noqa: E402
+from tbas_drake.episode import run_perception_swing  # noqa: E402
+from tbas_drake.scenario import MODELS_DIR, load_scenario  # noqa: E402
+from tbas_drake.scoring import (  # noqa: E402
     polygon_iou,
-    run_perception_swing,
     summarize_contingency,
 )
-from tbas_drake.scenario import MODELS_DIR, load_scenario  # noqa: E402
 from tbas_drake.tools import builtin_tool_names, load_tool, parse_tool  # noqa: E402,E501
 
 UNSEEN_TOOLS = {

@@ -35,6 +35,7 @@ from tbas_drake.messages import (
     Contingency,
     InertiaEstimate,
     Likelihood,
+    Observations,
 )
 from tbas_drake.perception import AddPerception
 from tbas_drake.retrieval_planner import (
@@ -215,6 +216,7 @@ def _add_memory(builder, ports):
 
 
 _MONITORED = {
+    "observations": ("segmenter", "observations", Observations()),
     "contingency": ("contingency", "contingency", Contingency()),
     "body_schema": ("body_schema", "body_schema", BodySchema()),
     "inertia": ("inertia", "inertia", InertiaEstimate()),

@@ -11,12 +11,11 @@ from pydrake.systems.analysis import (
     Simulator,
     SimulatorStatus,
 )
-from shapely.geometry import Polygon
 
 from tbas_drake.diagram import TbasDiagram, build_tbas_diagram
 from tbas_drake.episode_monitor import EpisodeLog
-from tbas_drake.perception import summarize_contingency
 from tbas_drake.scenario import Scenario
+from tbas_drake.scoring import polygon_iou, summarize_contingency
 from tbas_drake.tools import ToolSpec, load_tool
 
 _TERMINATED = SimulatorStatus.ReturnReason.kReachedTerminationCondition
@@ -64,12 +63,7 @@ def _body_schema_record(log: EpisodeLog, tool: ToolSpec | None) -> dict:
     if schema is None or schema.tool_polygon_G is None:
         return {"polygon_G": None, "iou_truth": None}
     polygon = np.asarray(schema.tool_polygon_G)
-    iou = None
-    if tool is not None:
-        learned = Polygon(polygon).buffer(0)
-        truth = tool.shape_G
-        union = learned.union(truth).area
-        iou = float(learned.intersection(truth).area / union) if union else 0
+    iou = None if tool is None else polygon_iou(polygon, tool.shape_G)
     return {"polygon_G": polygon.tolist(), "iou_truth": iou}
 
 
@@ -210,7 +204,10 @@ def run_episode(scenario: Scenario, *, tool: ToolSpec | None = None,
     except RuntimeError as e:
         outcome, message = "error", str(e).strip().splitlines()[0]
     wall = time.perf_counter() - wall_start
-    log = handles.monitor.log(handles.monitor.GetMyContextFromRoot(context))
+    monitor_context = handles.monitor.GetMyContextFromRoot(context)
+    if outcome != "error":
+        handles.monitor.sample_now(monitor_context)
+    log = handles.monitor.log(monitor_context)
     log.planner_status = planner.status(planner_context)
     record = make_record(scenario, handles, log, outcome=outcome,
                          sim_time_s=float(context.get_time()),
@@ -230,3 +227,31 @@ def learn_from_episode(result: EpisodeResult):
     return learn_memory(
         status.pokes, tool=result.record["tool"] or "bare hand",
         target_radius_m=float(np.sqrt(area / np.pi)), target_color=color)
+
+
+@dataclass
+class PerceptionRun:
+    """A swing-and-assimilation run seen from perception: the sampled
+    contingency (t, Contingency), the final body schema, the episode."""
+
+    swing: object
+    log: EpisodeLog
+    contingency: list
+    body_schema: object
+    wall_time_s: float
+    result: EpisodeResult
+
+
+def run_perception_swing(scenario: Scenario, tool: ToolSpec | None = None,
+                         *, empty_hand: bool = False) -> PerceptionRun:
+    """`tbas identify` of the tool (the scenario's unless given; none with
+    `empty_hand`), for the perception tests and benchmark."""
+    result = run_episode(scenario, tool=tool, empty_hand=empty_hand,
+                         mode="identify", frame_rate_hz=0.0)
+    log = result.log
+    schema = _last(log, "body_schema")
+    return PerceptionRun(
+        swing=result.handles.swing, log=log,
+        contingency=list(log.tbas_values.get("contingency", [])),
+        body_schema=schema, wall_time_s=result.record["wall_time_s"],
+        result=result)

@@ -108,6 +108,11 @@ class EpisodeMonitor(LeafSystem):
                 period_sec=1.0 / frame_rate_hz, offset_sec=0.0,
                 publish=self._sample_frame)
 
+    def sample_now(self, context):
+        """One more sample at the context's time (an episode's last state,
+        when the planner ended it between two periodic samples)."""
+        self._sample(context)
+
     def log(self, context) -> EpisodeLog:
         return context.get_abstract_state(self._log_index).get_value()
 
