@@ -7,10 +7,10 @@ controller, with no TBAS system in the diagram, in one process.
 The bare diagram is tbas_drake.world.AddTbasWorld (plant, scene graph,
 sensors, distractor drive, camera) + a TrajectorySource of the episode's
 swing (held at home once it ends) + an InverseDynamicsController on the
-bare arm's own MultibodyPlant + a ZeroOrderHold that takes the camera's
-colour image at the scenario's frame rate (so the camera renders exactly
-as often as the TBAS segmenter makes it render). Both run to the TBAS
-episode's simulated time.
+bare arm's own MultibodyPlant + a FrameSampler that takes the camera's
+colour image when the TBAS segmenter does: every frame of the swing, then
+at tbas_drake.diagram.WATCH_RATE_HZ (so the camera renders exactly as often
+in both). Both run to the TBAS episode's simulated time.
 
 Wall and process CPU times are both printed: on a shared machine the CPU
 time is the steadier figure. The last line is DESIGN.md's JSON object
@@ -33,14 +33,14 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.controllers import InverseDynamicsController
-from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import TrajectorySource, ZeroOrderHold
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import TrajectorySource
 from pydrake.systems.sensors import ImageRgba8U
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from tbas_drake.arm_model import WORKING_PLANE_Z, ArmModel  # noqa: E402
-from tbas_drake.diagram import make_swing  # noqa: E402
+from tbas_drake.diagram import WATCH_RATE_HZ, make_swing  # noqa: E402
 from tbas_drake.episode import run_episode  # noqa: E402
 from tbas_drake.scenario import MODELS_DIR, load_scenario  # noqa: E402
 from tbas_drake.tools import load_tool  # noqa: E402
@@ -60,6 +60,26 @@ def _arm_only_plant(time_step: float) -> MultibodyPlant:
     )
     plant.Finalize()
     return plant
+
+
+class FrameSampler(LeafSystem):
+    """Renders the camera's image (and does nothing with it) at the frame
+    rate until `watch_from_s`, then every `watch_period_s`: the TBAS
+    segmenter's schedule."""
+
+    def __init__(self, frame_period_s, watch_from_s, watch_period_s):
+        super().__init__()
+        self._image = self.DeclareAbstractInputPort(
+            "color_image", AbstractValue.Make(ImageRgba8U()))
+        self._frames = round(watch_period_s / frame_period_s)
+        self._first_watch = int(np.ceil(watch_from_s / frame_period_s))
+        self._period = frame_period_s
+        self.DeclarePeriodicPublishEvent(frame_period_s, 0.0, self._look)
+
+    def _look(self, context):
+        k = round(context.get_time() / self._period)
+        if k < self._first_watch or (k - self._first_watch) % self._frames == 0:
+            self._image.Eval(context)
 
 
 def run_bare(scenario, tool, sim_time_s: float) -> dict:
@@ -94,13 +114,12 @@ def run_bare(scenario, tool, sim_time_s: float) -> dict:
         source.get_output_port(), controller.get_input_port_desired_state()
     )
     builder.Connect(controller.get_output_port_control(), world.arm_actuation)
-    camera_hold = builder.AddNamedSystem(
+    camera_sampler = builder.AddNamedSystem(
         "camera_sampler",
-        ZeroOrderHold(
-            1.0 / scenario.camera.fps, AbstractValue.Make(ImageRgba8U())
-        ),
+        FrameSampler(1.0 / scenario.camera.fps, swing.end_s,
+                     1.0 / WATCH_RATE_HZ),
     )
-    builder.Connect(world.color_image, camera_hold.get_input_port())
+    builder.Connect(world.color_image, camera_sampler.get_input_port())
     diagram = builder.Build()
     simulator = Simulator(diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)

@@ -17,7 +17,7 @@ from pydrake.systems.sensors import ImageRgba8U
 
 from tbas_drake.arm_model import NUM_JOINTS, WORKING_PLANE_Z, ArmModel
 from tbas_drake.camera_model import CameraModel
-from tbas_drake.messages import Observations, ObservedObject
+from tbas_drake.messages import BodySchema, Observations, ObservedObject
 
 # Ids of the arm's own links (is_self objects); tracked objects count up
 # from 0 and never reach them.
@@ -137,6 +137,11 @@ class CameraSegmenter(LeafSystem):
     `plane_z_W`), principal-axis angle in W from second moments, area, and
     the outline in W (the pixels covered at least half).
 
+    Attention: with `watch_period_s` set and `body_schema` connected, once
+    the body schema has assimilated the tool the segmenter looks only every
+    `watch_period_s` (watching for a target coming out from under the
+    screen needs no 30 Hz); a frame it does not look at is never rendered.
+
     .. pydrake_system::
 
         name: CameraSegmenter
@@ -144,6 +149,7 @@ class CameraSegmenter(LeafSystem):
         - color_image
         - arm_state
         - frame_dropped (optional)
+        - body_schema (optional)
         output_ports:
         - observations
     """
@@ -161,9 +167,11 @@ class CameraSegmenter(LeafSystem):
         self_band_px: int = 2,
         arm_color_tolerance: float = 30.0,
         offset_s: float = 0.0,
+        watch_period_s: float | None = None,
     ):
         super().__init__()
         self._camera = camera_model
+        self._watch_period_s = watch_period_s
         self._arm = arm_model or ArmModel()
         self._plane_z = plane_z_W
         self._base_radius = base_radius_m
@@ -191,6 +199,9 @@ class CameraSegmenter(LeafSystem):
             "arm_state", 2 * NUM_JOINTS
         )
         self._dropped = self.DeclareVectorInputPort("frame_dropped", 1)
+        self._schema = self.DeclareAbstractInputPort(
+            "body_schema", AbstractValue.Make(BodySchema())
+        )
         self._state = self.DeclareAbstractState(
             AbstractValue.Make(SegmenterState())
         )
@@ -242,9 +253,24 @@ class CameraSegmenter(LeafSystem):
 
     # --- the update ------------------------------------------------------
 
+    def _watching(self, context, previous: SegmenterState, t: float):
+        """Whether this frame is skipped: once the tool is in the body
+        schema, the camera is only watched every `watch_period_s` (a frame
+        not looked at is never rendered)."""
+        if self._watch_period_s is None or not self._schema.HasValue(context):
+            return False
+        last = previous.observations.time_s
+        return (
+            self._schema.Eval(context).assimilated
+            and last >= 0.0
+            and t - last < self._watch_period_s - 0.5 * self._period_s
+        )
+
     def _update(self, context, state):
         previous = context.get_abstract_state(self._state).get_value()
         t = context.get_time()
+        if self._watching(context, previous, t):
+            return EventStatus.DidNothing()
         dropped = (
             self._dropped.HasValue(context)
             and self._dropped.Eval(context)[0] > 0.5
@@ -470,11 +496,15 @@ def AddCameraSegmenter(
     frame_dropped_port=None,
     arm_model: ArmModel | None = None,
     name: str = "camera_segmenter",
+    watch_rate_hz: float | None = None,
 ) -> CameraSegmenter:
     system = builder.AddNamedSystem(
         name,
         CameraSegmenter(
-            camera_model, period_s=1.0 / rate_hz, arm_model=arm_model
+            camera_model,
+            period_s=1.0 / rate_hz,
+            arm_model=arm_model,
+            watch_period_s=None if watch_rate_hz is None else 1 / watch_rate_hz,
         ),
     )
     builder.Connect(color_image_port, system.GetInputPort("color_image"))

@@ -53,6 +53,9 @@ from tbas_drake.visual_haptic_memory import (
 from tbas_drake.world import AddTbasWorld, World
 
 DEFAULT_MEMORY = MODELS_DIR / "memory" / "default_memory.json"
+# Once the tool is assimilated the robot only watches for the target coming
+# out from under the screen: 10 frames a second serve (DESIGN: 10–30 Hz).
+WATCH_RATE_HZ = 10.0
 
 
 @dataclass
@@ -102,12 +105,16 @@ def build_tbas_diagram(scenario: Scenario, tool: ToolSpec | None = None, *,
                        use_localization: bool = True,
                        replace: dict | None = None,
                        learn_pokes: int = 16,
-                       frame_rate_hz: float = 2.0) -> TbasDiagram:
+                       frame_rate_hz: float = 2.0,
+                       watch_rate_hz: float | None = WATCH_RATE_HZ
+                       ) -> TbasDiagram:
     """The episode's diagram. `mode` is "run" (the whole task) or
     "identify" (swing and assimilation only) or "learn" (pokes on a visible
     target, for `tbas learn`; no memory needed). `memory` (or the file at
     `memory_path`, default models/memory/default_memory.json) is the
-    visual-haptic associative memory learned by `tbas learn`."""
+    visual-haptic associative memory learned by `tbas learn`.
+    `watch_rate_hz` is the camera's rate in `run` once the tool is
+    assimilated (None: the scenario's fps throughout)."""
     if mode not in ("run", "identify", "learn"):
         raise ValueError(f"unknown mode {mode!r}")
     if tool is None and not empty_hand:
@@ -145,7 +152,8 @@ def build_tbas_diagram(scenario: Scenario, tool: ToolSpec | None = None, *,
     perception = AddPerception(
         builder, world, hand, scenario=scenario,
         assimilate_at_s=swing.end_s,
-        inertia_port=inertia.GetOutputPort("inertia"), arm_model=arm_model)
+        inertia_port=inertia.GetOutputPort("inertia"), arm_model=arm_model,
+        watch_rate_hz=watch_rate_hz if mode == "run" else None)
     systems.update(camera_noise=perception.camera_noise,
                    segmenter=perception.segmenter,
                    contingency=perception.contingency,

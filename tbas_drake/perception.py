@@ -44,10 +44,12 @@ def AddPerception(
     inertia_port=None,
     arm_model: ArmModel | None = None,
     contingency_parameters: dict | None = None,
+    watch_rate_hz: float | None = None,
 ) -> Perception:
     """Adds and wires the perception systems. `rate_hz` defaults to the
     scenario's camera fps; `assimilate_at_s` is when the body schema
-    freezes (None: only its `assimilate` input freezes it)."""
+    freezes (None: only its `assimilate` input freezes it); `watch_rate_hz`
+    the segmenter's rate once the tool is assimilated (None: unchanged)."""
     rate_hz = rate_hz or scenario.camera.fps
     noise = AddCameraNoise(
         builder,
@@ -64,6 +66,7 @@ def AddPerception(
         rate_hz=rate_hz,
         frame_dropped_port=noise.GetOutputPort("frame_dropped"),
         arm_model=arm_model,
+        watch_rate_hz=watch_rate_hz,
     )
     hand_state = hand_kinematics.GetOutputPort("hand_state")
     contingency = AddCcaContingency(
@@ -82,6 +85,11 @@ def AddPerception(
         assimilate_at_s=assimilate_at_s,
         inertia_port=inertia_port,
     )
+    if watch_rate_hz is not None:
+        builder.Connect(
+            body_schema.GetOutputPort("body_schema"),
+            segmenter.GetInputPort("body_schema"),
+        )
     return Perception(
         camera_noise=noise,
         segmenter=segmenter,

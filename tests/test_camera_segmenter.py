@@ -13,6 +13,7 @@ import pytest
 from tbas_drake.arm_model import WORKING_PLANE_Z, ArmModel
 from tbas_drake.camera_model import CameraModel
 from tbas_drake.camera_segmenter import SELF_ID_BASE, CameraSegmenter
+from tbas_drake.messages import BodySchema
 from tbas_drake.scenario import load_scenario
 from tbas_drake.tools import load_tool
 from tbas_drake.world import AddTbasWorld
@@ -54,12 +55,16 @@ def fill(image, camera, polygon_W, color):
     image[inside.reshape(128, 128)] = color
 
 
-def run(dut, frames, q=Q_AWAY, dropped=None):
+def run(dut, frames, q=Q_AWAY, dropped=None, schema=None):
     """Feeds frames (list of images) at the segmenter's period; returns the
     observations after each."""
     context = dut.CreateDefaultContext()
     simulator = Simulator(dut, context)
     dut.GetInputPort("arm_state").FixValue(context, np.r_[q, np.zeros(3)])
+    if schema is not None:
+        dut.GetInputPort("body_schema").FixValue(
+            context, AbstractValue.Make(schema)
+        )
     out = []
     for k, rgb in enumerate(frames):
         image = ImageRgba8U(128, 128)
@@ -161,6 +166,22 @@ def test_a_dropped_frame_is_flagged_and_keeps_the_tracks(camera):
     assert [o.id for o in first.objects if not o.is_self] == [
         o.id for o in third.objects if not o.is_self
     ]
+
+
+@pytest.mark.parametrize("assimilated", [False, True])
+def test_once_the_tool_is_assimilated_it_looks_at_the_watch_rate(
+    camera, assimilated
+):
+    image = blank()
+    draw_box(
+        image, camera, np.array([0.2, 0.4]), 0.0, (0.1, 0.04), (240, 80, 80)
+    )
+    dut = CameraSegmenter(camera, period_s=1 / 30, watch_period_s=0.1)
+    out = run(dut, [image] * 9, schema=BodySchema(assimilated=assimilated))
+    looked = sorted({round(o.time_s * 30) for o in out})
+    # Every frame before, every third frame after (10 Hz of 30 Hz).
+    assert looked == (list(range(9)) if not assimilated else [0, 3, 6])
+    assert all(o.objects for o in out)
 
 
 def test_pixel_noise_does_not_create_objects(camera):
