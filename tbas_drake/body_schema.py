@@ -226,6 +226,8 @@ class BodySchemaSystem(LeafSystem):
 
     def _update(self, context, state):
         s = context.get_abstract_state(self._state).get_value()
+        if s.schema.assimilated and s.schema.inertia is not None:
+            return EventStatus.DidNothing()  # final: nothing more to read
         t = context.get_time()
         freeze = (
             self._assimilate_at_s is not None
