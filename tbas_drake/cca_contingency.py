@@ -20,6 +20,8 @@ from tbas_drake.messages import HAND_STATE_SIZE, Contingency, Observations
 # Nominal scales of (ẋ, ẏ, φ̇) in m/s, m/s, rad/s: channels are divided by
 # them before the ridge is added, so the ridge means the same for both.
 _VELOCITY_SCALE = np.array([0.1, 0.1, 1.0])
+# The same for a sample (hand and object velocities).
+_SAMPLE_SCALE = np.tile(_VELOCITY_SCALE, 2)
 
 
 def canonical_correlations(
@@ -300,9 +302,10 @@ class CcaContingency(LeafSystem):
                     / gap
                 )
                 i = s.head[k]
-                s.samples[k, i] = np.concatenate(
-                    [hand_velocity, object_velocity]
-                ) / np.tile(_VELOCITY_SCALE, 2)
+                s.samples[k, i] = (
+                    np.concatenate([hand_velocity, object_velocity])
+                    / _SAMPLE_SCALE
+                )
                 s.sample_times[k, i] = t
                 s.head[k] = (i + 1) % self._capacity
             s.last_time[k] = t

@@ -22,8 +22,8 @@ The first half of this file is plain numpy/shapely math (no Drake); the
 LeafSystem at the end holds the per-simulation state and calls it.
 """
 
-import copy
 from dataclasses import dataclass, field, replace
+import functools
 import math
 
 import numpy as np
@@ -89,13 +89,37 @@ class ToolInertia:
         )
 
 
+def _predicted_wrench(
+    mass, cx, cy, izz, phi, omega, alpha, ax_W, ay_W, gravity=GRAVITY_M_S2
+) -> tuple[float, float, float, float, float, float]:
+    """predicted_tool_wrench_G in plain floats, without the offset (the
+    step runs at 1 kHz, and numpy costs more than this math on 2-vectors;
+    the two agree to rounding, numpy's matrix product fusing some
+    multiply-adds)."""
+    c, s = math.cos(phi), math.sin(phi)
+    # a_Go in G: R_GW a_WGo_W.
+    a_x = c * ax_W + s * ay_W
+    a_y = -s * ax_W + c * ay_W
+    # Acceleration of the centre of mass, in G (c fixed in G): a_Go +
+    # α ẑ × c − ω² c.
+    w2 = omega * omega
+    f_x = mass * (a_x - alpha * cy - w2 * cx)
+    f_y = mass * (a_y + alpha * cx - w2 * cy)
+    tau_z = izz * alpha + (cx * f_y - cy * f_x)
+    weight = mass * gravity
+    # Moment of the hand's vertical support about Go: c × (0, 0, m g).
+    return (cy * weight, -cx * weight, tau_z, f_x, f_y, weight)
+
+
 def predicted_tool_wrench_G(
     inertia: ToolInertia, hand_state: np.ndarray, gravity: float = GRAVITY_M_S2
 ) -> np.ndarray:
     """The wrench [τx τy τz fx fy fz] the hand must apply on the tool at Go,
     in G, to move it as `hand_state` says with nothing touching it: the
     tool's inertial wrench minus its weight (a flat tool symmetric about G's
-    xy plane, so its products of inertia Ixz, Iyz vanish)."""
+    xy plane, so its products of inertia Ixz, Iyz vanish). The solver's
+    step uses _predicted_wrench, the same formulas in plain floats (equal
+    to rounding)."""
     x = np.asarray(hand_state, dtype=float)
     phi, omega, alpha = x[2], x[5], x[8]
     R_GW = _rotation(phi).T
@@ -171,6 +195,102 @@ def edge_outward_normals(vertices_G: np.ndarray) -> np.ndarray:
     return np.column_stack([edges[:, 1], -edges[:, 0]]) / lengths[:, None]
 
 
+class _PolygonGeometry:
+    """What the solver derives from one polygon, built on first use: the
+    same shapely objects and arrays the functions below would build from
+    `vertices` at every call (in contact every solve_period_s), computed
+    once per polygon. Arrays are read-only: they are shared."""
+
+    def __init__(self, vertices: np.ndarray):
+        self.vertices = vertices
+        self._ccw = None
+        self._ring = None
+        self._polygon = None
+        self._normals = None
+        self._edges = None
+        self._shrunk = {}
+        self._with_hand = {}
+
+    @property
+    def ccw(self) -> np.ndarray:
+        if self._ccw is None:
+            self._ccw = _read_only(as_ccw_polygon(self.vertices))
+        return self._ccw
+
+    @property
+    def ring(self):
+        if self._ring is None:
+            self._ring = shapely.LinearRing(self.vertices)
+        return self._ring
+
+    @property
+    def polygon(self) -> Polygon:
+        if self._polygon is None:
+            self._polygon = Polygon(self.vertices)
+        return self._polygon
+
+    @property
+    def normals(self) -> np.ndarray:
+        if self._normals is None:
+            self._normals = _read_only(edge_outward_normals(self.vertices))
+        return self._normals
+
+    @property
+    def edges(self) -> tuple[np.ndarray, np.ndarray]:
+        """(edge vectors d (n, 2), their squared lengths floored)."""
+        if self._edges is None:
+            d = np.roll(self.vertices, -1, axis=0) - self.vertices
+            length2 = np.maximum(np.einsum("ij,ij->i", d, d), 1e-18)
+            self._edges = (_read_only(d), _read_only(length2))
+        return self._edges
+
+    def shrunk(self, margin_m: float):
+        """The polygon buffered by −margin_m, prepared (None if empty)."""
+        if margin_m not in self._shrunk:
+            shape = self.polygon.buffer(-margin_m)
+            if shape.is_empty:
+                shape = None
+            else:
+                shapely.prepare(shape)
+            self._shrunk[margin_m] = shape
+        return self._shrunk[margin_m]
+
+    def with_hand(self, hand_G: np.ndarray | None):
+        """The polygon united with the hand's (prepared)."""
+        key = None if hand_G is None else _array_key(hand_G)
+        if key not in self._with_hand:
+            shape = self.polygon
+            if hand_G is not None:
+                shape = shape.union(Polygon(hand_G))
+            shapely.prepare(shape)
+            self._with_hand[key] = shape
+        return self._with_hand[key]
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, dtype=float)
+    a.setflags(write=False)
+    return a
+
+
+def _array_key(a) -> tuple:
+    a = np.ascontiguousarray(a, dtype=float)
+    return a.shape, a.tobytes()
+
+
+@functools.lru_cache(maxsize=64)
+def _geometry_of_key(key: tuple) -> _PolygonGeometry:
+    shape, data = key
+    return _PolygonGeometry(
+        _read_only(np.frombuffer(data, dtype=float).reshape(shape))
+    )
+
+
+def _geometry(vertices_G) -> _PolygonGeometry:
+    """The cached _PolygonGeometry of these exact vertices."""
+    return _geometry_of_key(_array_key(vertices_G))
+
+
 def line_polygon_candidates(
     vertices_G: np.ndarray,
     line_point: np.ndarray,
@@ -182,8 +302,9 @@ def line_polygon_candidates(
     each with the edge it lies on (the nearest one; at a vertex the first
     of the two). A stretch of the line lying along an edge counts as one
     candidate at the stretch's midpoint."""
-    vertices_G = as_ccw_polygon(vertices_G)
-    ring = shapely.LinearRing(vertices_G)
+    geometry_G = _geometry(_geometry(vertices_G).ccw)
+    vertices_G = geometry_G.vertices
+    ring = geometry_G.ring
     line = LineString(
         [
             line_point - half_length_m * line_direction,
@@ -204,13 +325,12 @@ def line_polygon_candidates(
     points = np.array(points)
     # Distance of every point to every edge.
     a = vertices_G
-    d = np.roll(vertices_G, -1, axis=0) - a
-    length2 = np.maximum(np.einsum("ij,ij->i", d, d), 1e-18)
+    d, length2 = geometry_G.edges
     rel = points[:, None, :] - a[None, :, :]
     t = np.clip(np.einsum("pij,ij->pi", rel, d) / length2, 0.0, 1.0)
     gap = rel - t[:, :, None] * d[None, :, :]
     distances = np.einsum("pij,pij->pi", gap, gap)
-    normals = edge_outward_normals(vertices_G)
+    normals = geometry_G.normals
     candidates = []
     for p, row in zip(points, distances):
         if any(
@@ -336,8 +456,8 @@ def occupied_before(
     of the past hand poses (k, 3): then no fixed object can be there."""
     if len(past_poses_W) == 0:
         return False
-    shrunk = Polygon(vertices_G).buffer(-margin_m)
-    if shrunk.is_empty:
+    shrunk = _geometry(vertices_G).shrunk(margin_m)
+    if shrunk is None:
         return False
     d = point_W[None, :] - past_poses_W[:, :2]
     c, s = np.cos(past_poses_W[:, 2]), np.sin(past_poses_W[:, 2])
@@ -399,7 +519,8 @@ def prune_candidates(
     remaining candidate is skipped. The chosen one is the survivor nearest
     `previous_G`; else the exposed one (the last crossing along the force)
     if it survived, then the one best aligned with its face normal."""
-    vertices_G = as_ccw_polygon(vertices_G)
+    geometry_G = _geometry(_geometry(vertices_G).ccw)
+    vertices_G = geometry_G.vertices
     survivors = list(candidates)
 
     def keep(test):
@@ -409,12 +530,10 @@ def prune_candidates(
             survivors = passed
 
     if config.clearance_m > 0:
-        shape = Polygon(vertices_G)
-        if hand_G is not None:
-            shape = shape.union(Polygon(hand_G))
+        shape = geometry_G.with_hand(hand_G)
         keep(lambda c: has_clearance(shape, c, config.clearance_m))
-    normals = edge_outward_normals(vertices_G)
-    ring = shapely.LinearRing(vertices_G)
+    normals = geometry_G.normals
+    ring = geometry_G.ring
     direction = force_G / max(np.linalg.norm(force_G), 1e-12)
     smoothed = {
         id(c): smoothed_normal(ring, c.point_G, config.normal_arc_m)
@@ -491,6 +610,33 @@ class DetectorState:
     below_since_s: float | None = None
 
 
+def _filtered(
+    state: DetectorState,
+    force_x: float,
+    force_y: float,
+    torque: float,
+    dt: float,
+    config: DetectionConfig,
+) -> tuple[float, float, float, float]:
+    """The detector's first-order filter on the residual, in plain floats:
+    (filtered f_x, f_y, τ, |filtered f|)."""
+    a = min(1.0, dt / max(config.filter_time_constant_s, 1e-12))
+    previous_x, previous_y = state.filtered_force.tolist()
+    fx = (1 - a) * previous_x + a * force_x
+    fy = (1 - a) * previous_y + a * force_y
+    filtered_torque = (1 - a) * state.filtered_torque + a * torque
+    return fx, fy, filtered_torque, math.sqrt(fx * fx + fy * fy)
+
+
+def _copy_with(obj, **changes):
+    """dataclasses.replace for the plain dataclasses here (no __post_init__,
+    no init=False fields), without re-running __init__: a shallow copy."""
+    new = object.__new__(type(obj))
+    new.__dict__.update(obj.__dict__)
+    new.__dict__.update(changes)
+    return new
+
+
 def update_detector(
     state: DetectorState,
     force: np.ndarray,
@@ -502,13 +648,14 @@ def update_detector(
     """One step of the hysteresis detector on the residual. Returns the new
     state and an event: "onset", "release", "rising" (the force first rose
     above the release level), or ""."""
-    a = min(1.0, dt / max(config.filter_time_constant_s, 1e-12))
-    filtered_force = (1 - a) * state.filtered_force + a * np.asarray(force)
-    filtered_torque = (1 - a) * state.filtered_torque + a * torque
-    s = replace(
-        state, filtered_force=filtered_force, filtered_torque=filtered_torque
+    fx, fy, filtered_torque, magnitude = _filtered(
+        state, float(force[0]), float(force[1]), float(torque), dt, config
     )
-    magnitude = float(np.linalg.norm(filtered_force))
+    s = _copy_with(
+        state,
+        filtered_force=np.array((fx, fy)),
+        filtered_torque=filtered_torque,
+    )
     eps = 1e-9
     event = ""
     if not s.in_contact:
@@ -594,17 +741,18 @@ class _SolverState:
     last_solve_s: float = -math.inf
     candidates_G: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     face_index: int = -1
-    previous_velocity: np.ndarray | None = None
+    previous_velocity: tuple[float, float, float] | None = None  # V_WG
     estimate: ContactEstimate = field(default_factory=ContactEstimate)
     line_samples: int = 0
     num_candidates: int = 0  # before pruning, at the last update
     num_survivors: int = 0  # after pruning, at the last update
 
     def __deepcopy__(self, memo):
-        # Drake copies abstract state at every update; step() never changes
-        # a state in place (it builds a new one with replace()), so sharing
-        # the fields is a full copy.
-        return copy.copy(self)
+        # Drake copies abstract state twice per update (1 kHz). A state is
+        # a value: step() builds a new one (_copy_with, then new fields and
+        # new arrays) and never changes a state, or an array in it, once
+        # made; so the state itself serves as its copy.
+        return self
 
 
 class ContactLineSolver(LeafSystem):
@@ -651,6 +799,10 @@ class ContactLineSolver(LeafSystem):
         output_ports:
         - contact
     """
+
+    # step()'s shortcut for free motion (tests turn it off to compare it
+    # with the general path).
+    _free_motion_shortcut = True
 
     def __init__(
         self,
@@ -731,29 +883,107 @@ class ContactLineSolver(LeafSystem):
         """One update, as a pure function of the old state and inputs."""
         cfg = self._config
         dt = cfg.period_s
-        hand_state = np.array(hand_state, dtype=float)
+        # Plain floats up to the residual: this runs at 1 kHz, and in free
+        # motion (most of the time) nothing more is needed.
+        x = np.asarray(hand_state, dtype=float).tolist()
+        velocity = (x[3], x[4], x[5])
         if cfg.differentiate_velocity:
-            velocity = hand_state[3:6].copy()
             previous = old.previous_velocity
-            hand_state[6:9] = (
-                0.0 if previous is None else (velocity - previous) / dt
+            if previous is None:
+                x[6] = x[7] = x[8] = 0.0
+            else:
+                x[6] = (x[3] - previous[0]) / dt
+                x[7] = (x[4] - previous[1]) / dt
+                x[8] = (x[5] - previous[2]) / dt
+
+        estimate_in = schema.inertia
+        have_inertia = estimate_in is not None and estimate_in.valid
+        if have_inertia:
+            cx, cy = np.asarray(estimate_in.com_G, dtype=float)[:2].tolist()
+            predicted = _predicted_wrench(
+                float(estimate_in.mass_kg),
+                cx,
+                cy,
+                float(estimate_in.izz_com_kgm2),
+                x[2],
+                x[5],
+                x[8],
+                x[6],
+                x[7],
             )
+            w = np.asarray(wrench_G, dtype=float).tolist()
+            offset = getattr(estimate_in, "wrench_bias", None)
+            if offset is None:
+                force_x = w[3] - predicted[3]
+                force_y = w[4] - predicted[4]
+                torque = w[2] - predicted[2]
+            else:
+                offset = np.asarray(offset, dtype=float).reshape(6).tolist()
+                force_x = w[3] - (predicted[3] + offset[3])
+                force_y = w[4] - (predicted[4] + offset[4])
+                torque = w[2] - (predicted[2] + offset[2])
+        else:
+            force_x = force_y = torque = 0.0
+
+        detector = old.detector
+        if (
+            self._free_motion_shortcut
+            and not detector.in_contact
+            and detector.above_since_s is None
+            and detector.onset_candidate_s is None
+            and old.rising_s is None
+            and not old.arm_in_contact
+        ):
+            # Free motion so far: if the residual stays low and the skin
+            # feels nothing, only the filter, the history and the time
+            # move (the general path below would do exactly this).
+            if have_inertia:
+                fx, fy, filtered_torque, magnitude = _filtered(
+                    detector, force_x, force_y, torque, dt, cfg.detection
+                )
+                quiet = (
+                    magnitude <= cfg.detection.release_N
+                    and magnitude <= cfg.detection.onset_N
+                )
+            else:
+                quiet = True
+            threshold = cfg.tactile_threshold_N
+            if quiet and not any(
+                f > threshold for f in tactile.normal_forces_N
+            ):
+                return self._free_motion_step(
+                    old,
+                    time_s,
+                    x,
+                    velocity,
+                    DetectorState(
+                        np.array((fx, fy)),
+                        filtered_torque,
+                        False,
+                        None,
+                        None,
+                        detector.below_since_s,
+                    )
+                    if have_inertia
+                    else DetectorState(),
+                )
+
+        hand_state = np.array(x)
         pose_W = hand_state[:3]
         R_WG = _rotation(pose_W[2])
-        s = replace(old)
+        s = _copy_with(old)
         if not old.detector.in_contact and old.rising_s is None:
             # Where the tool has been before the contact (frozen during it).
-            s.history = _append_history(old.history, time_s, pose_W, cfg)
-        s.previous_velocity = hand_state[3:6].copy()
+            s.history = _append_history(old.history, time_s, x[:3], cfg)
+        s.previous_velocity = velocity
 
-        inertia = ToolInertia.from_estimate(schema.inertia)
         polygon = schema.tool_polygon_G  # made counter-clockwise on use
         if polygon is not None and len(polygon) < 3:
             polygon = None
 
         tool_event = ""
-        if inertia is not None:
-            force_G, torque = residual_wrench_G(wrench_G, inertia, hand_state)
+        if have_inertia:
+            force_G = np.array((force_x, force_y))
             s.detector, tool_event = update_detector(
                 old.detector, force_G, torque, time_s, dt, cfg.detection
             )
@@ -826,7 +1056,7 @@ class ContactLineSolver(LeafSystem):
             s.last_release_s = time_s
             s.previous_G = None
             s.rising_s = None
-            estimate = replace(
+            estimate = _copy_with(
                 old.estimate,
                 time_s=time_s,
                 in_contact=False,
@@ -836,7 +1066,7 @@ class ContactLineSolver(LeafSystem):
             )
         elif old.estimate.onset_s is not None and not old.arm_in_contact:
             # Keep the last completed contact visible.
-            estimate = replace(old.estimate, time_s=time_s, in_contact=False)
+            estimate = _copy_with(old.estimate, time_s=time_s, in_contact=False)
 
         # Contacts on the bare arm, felt by the skin.
         s.arm_in_contact = False
@@ -867,7 +1097,7 @@ class ContactLineSolver(LeafSystem):
             elif old.arm_in_contact:
                 s.contact_count = old.contact_count + 1
                 s.last_release_s = time_s
-                estimate = replace(
+                estimate = _copy_with(
                     old.estimate,
                     time_s=time_s,
                     in_contact=False,
@@ -876,12 +1106,34 @@ class ContactLineSolver(LeafSystem):
         s.estimate = estimate
         return s
 
+    def _free_motion_step(
+        self,
+        old: _SolverState,
+        time_s: float,
+        x: list,
+        velocity: tuple,
+        detector: DetectorState,
+    ) -> _SolverState:
+        """step() with no contact before or now (no event, nothing felt):
+        the same new state, without numpy on 2-vectors."""
+        s = _copy_with(old, previous_velocity=velocity, detector=detector)
+        s.history = _append_history(old.history, time_s, x[:3], self._config)
+        e = old.estimate
+        if e.onset_s is not None:
+            # Keep the last completed contact visible.
+            s.estimate = _copy_with(e, time_s=time_s, in_contact=False)
+        else:
+            s.estimate = ContactEstimate(
+                time_s=time_s, contact_count=old.contact_count
+            )
+        return s
+
     def _choose(
         self, s: _SolverState, polygon, point_G, direction_G, hand_state, pose_W
     ):
         """Candidates on the reference line, pruned; updates `s`."""
         cfg = self._config
-        polygon = as_ccw_polygon(polygon)
+        polygon = _geometry(polygon).ccw
         candidates = line_polygon_candidates(polygon, point_G, direction_G)
         s.num_candidates = len(candidates)
         s.candidates_G = np.array([c.point_G for c in candidates]).reshape(

@@ -3,6 +3,7 @@ ground truth (the plant's state, Drake's ContactResults, the tool file) and
 only to score the episode; nothing it computes flows back into the robot."""
 
 import copy
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -40,11 +41,45 @@ class EpisodeLog:
     likelihood_snapshots: list = field(default_factory=list)
     last_snapshot_s: float = -1e9
     planner_status: object = None  # the planner's last PlannerStatus
+    # By port name: (the port's value object at the last sample, its copy
+    # in the log). A port whose value is the same object as at the last
+    # sample (its system's state has not changed) logs that copy again.
+    last_tbas_samples: dict = field(default_factory=dict)
 
     def __deepcopy__(self, memo):
         # Context clones copy abstract state; a log is per-simulation, and a
         # clone starts a fresh one.
         return EpisodeLog()
+
+
+_SCALARS = (bool, int, float, str, type(None), np.generic)
+
+
+def _snapshot(value):
+    """copy.deepcopy(value), faster for the small message dataclasses: a
+    dataclass whose fields are scalars, numpy arrays, lists or tuples of
+    scalars, or such dataclasses is copied field by field; anything else
+    goes to copy.deepcopy."""
+    if (not dataclasses.is_dataclass(value) or isinstance(value, type)
+            or not hasattr(value, "__dict__")
+            or "__deepcopy__" in type(value).__dict__):
+        return copy.deepcopy(value)
+    copied = copy.copy(value)
+    for name, field_value in vars(value).items():
+        if isinstance(field_value, _SCALARS):
+            continue
+        if isinstance(field_value, np.ndarray) and field_value.dtype != object:
+            field_value = field_value.copy()
+        elif isinstance(field_value, (list, tuple)) and all(
+                isinstance(v, _SCALARS) for v in field_value):
+            field_value = type(field_value)(field_value)
+        elif dataclasses.is_dataclass(field_value):
+            field_value = _snapshot(field_value)
+        else:
+            field_value = copy.deepcopy(field_value)
+        # (object.__setattr__: frozen dataclasses too.)
+        object.__setattr__(copied, name, field_value)
+    return copied
 
 
 class EpisodeMonitor(LeafSystem):
@@ -136,8 +171,13 @@ class EpisodeMonitor(LeafSystem):
                      None if value.motion is None else value.motion.kind))
                 log.planner_status = value
             else:
-                log.tbas_values.setdefault(name, []).append(
-                    (t, copy.deepcopy(value)))
+                last = log.last_tbas_samples.get(name)
+                if last is not None and last[0] is value:
+                    snapshot = last[1]
+                else:
+                    snapshot = _snapshot(value)
+                    log.last_tbas_samples[name] = (value, snapshot)
+                log.tbas_values.setdefault(name, []).append((t, snapshot))
         if self._end_time_s is not None and t >= self._end_time_s:
             return EventStatus.ReachedTermination(self, "episode time bound")
         return EventStatus.Succeeded()
@@ -174,7 +214,7 @@ class EpisodeMonitor(LeafSystem):
             estimate = port.Eval(context)
             if estimate.in_contact:
                 log.contact_estimates.append(
-                    (context.get_time(), copy.deepcopy(estimate)))
+                    (context.get_time(), _snapshot(estimate)))
         results = self._contact_results.Eval(context)
         for k in range(results.num_point_pair_contacts()):
             info = results.point_pair_contact_info(k)

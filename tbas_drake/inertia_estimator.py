@@ -49,7 +49,10 @@ State: the augmented normal matrix [A w]ᵀ[A w] of the weighted rows (11×11),
 the previous encoder sample and a sample count; never the history.
 """
 
+import copy
 from dataclasses import dataclass
+import functools
+import math
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -281,6 +284,27 @@ def make_estimate(
     return estimate, reason
 
 
+@functools.lru_cache(maxsize=4)
+def _cached_estimate(
+    gram_bytes: bytes,
+    num_samples: int,
+    bias_model: str,
+    max_condition_number: float,
+    final: bool,
+) -> tuple[InertiaEstimate, str | None]:
+    """make_estimate memoised on the normal equations' bytes (the caller
+    copies the estimate it returns)."""
+    gram = np.frombuffer(gram_bytes, dtype=float)
+    size = int(round(math.sqrt(gram.size)))
+    return make_estimate(
+        gram.reshape(size, size).copy(),
+        num_samples,
+        bias_model=bias_model,
+        max_condition_number=max_condition_number,
+        final=final,
+    )
+
+
 def relative_errors(
     estimate: InertiaEstimate, mass_kg: float, com_G, izz_com_kgm2: float
 ) -> dict:
@@ -403,16 +427,14 @@ class InertiaEstimator(LeafSystem):
     def bias_model(self) -> str:
         return self._bias_model
 
-    def _kinematics(self, context, previous):
-        """(φ, ω, α, a_WGo_W) paired with the wrench read now, or None."""
-        if self._arm_state.HasValue(context):
+    def _kinematics(self, context, previous, arm_state):
+        """(φ, ω, α, a_WGo_W) paired with the wrench read now, or None.
+        `arm_state` is the encoders' reading (None when not connected)."""
+        if arm_state is not None:
             if not np.isfinite(previous[0]):
                 return None
             return step_kinematics(
-                self._arm,
-                previous[1:],
-                self._arm_state.Eval(context),
-                self._period_s,
+                self._arm, previous[1:], arm_state, self._period_s
             )
         return hand_state_kinematics(self._hand_state.Eval(context))
 
@@ -424,6 +446,11 @@ class InertiaEstimator(LeafSystem):
             # `inertia` happens after end_s and reads final = True.
             return EventStatus.DidNothing()
         previous = context.get_discrete_state(self._previous).get_value()
+        arm_state = (
+            self._arm_state.Eval(context)
+            if self._arm_state.HasValue(context)
+            else None
+        )
         sampling = (
             self._start_s <= t <= self._end_s + 1e-9
             # The sampled reaction port reads zero before the first
@@ -431,7 +458,7 @@ class InertiaEstimator(LeafSystem):
             and t - previous[0] > 0.5 * self._period_s
         )
         if sampling:
-            kinematics = self._kinematics(context, previous)
+            kinematics = self._kinematics(context, previous, arm_state)
             if kinematics is not None:
                 Y = tool_regressor(*kinematics, gravity=self._gravity)
                 # weighted_rows(Y, w, σ), filled in place (1 kHz).
@@ -443,13 +470,10 @@ class InertiaEstimator(LeafSystem):
                 gram = discrete_state.get_mutable_value(self._gram)
                 gram += (rows.T @ rows).ravel()
                 discrete_state.get_mutable_value(self._count)[0] += 1
-        if self._arm_state.HasValue(context):
-            discrete_state.set_value(
-                self._previous,
-                np.concatenate([[t], self._arm_state.Eval(context)]),
-            )
-        else:
-            discrete_state.get_mutable_value(self._previous)[0] = t
+        stored = discrete_state.get_mutable_value(self._previous)
+        stored[0] = t
+        if arm_state is not None:
+            stored[1:] = arm_state
 
     def normal_equations(self, context) -> tuple[np.ndarray, int]:
         """The accumulated [A w]ᵀ[A w] (11, 11) and the sample count."""
@@ -460,14 +484,19 @@ class InertiaEstimator(LeafSystem):
 
     def estimate(self, context) -> tuple[InertiaEstimate, str | None]:
         """The current estimate and why it is invalid (None if valid)."""
-        gram, count = self.normal_equations(context)
-        return make_estimate(
-            gram,
-            count,
-            bias_model=self._bias_model,
-            max_condition_number=self._max_condition,
-            final=context.get_time() > self._end_s,
+        gram = context.get_discrete_state(self._gram).get_value()
+        count = context.get_discrete_state(self._count).get_value()[0]
+        # The output is evaluated at the camera rate while the state changes
+        # at 1 kHz (and, past the swing, not at all): the two least-squares
+        # solves run once per distinct set of normal equations.
+        estimate, reason = _cached_estimate(
+            gram.tobytes(),
+            int(count),
+            self._bias_model,
+            self._max_condition,
+            context.get_time() > self._end_s,
         )
+        return copy.deepcopy(estimate), reason
 
     def solution(self, context) -> Solution | None:
         """The least-squares solution behind the estimate (which bias model

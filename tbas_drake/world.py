@@ -103,15 +103,18 @@ class WristWrenchSensor(LeafSystem):
     def __init__(self, weld_index: int | None):
         super().__init__()
         self._weld_index = weld_index
-        self.DeclareAbstractInputPort(
+        self._reaction_forces = self.DeclareAbstractInputPort(
             "reaction_forces", Value[list[SpatialForce]]([]))
         self.DeclareVectorOutputPort("wrench", 6, self._calc_wrench)
 
     def _calc_wrench(self, context, output: BasicVector):
+        # The one Python step of the sensor (noise and bias are Drake
+        # primitives): pick the weld's entry. Most of its cost is pydrake
+        # converting the plant's std::vector<SpatialForce> into a list.
         if self._weld_index is None:
             output.SetZero()
             return
-        forces = self.get_input_port().Eval(context)
+        forces = self._reaction_forces.Eval(context)
         output.SetFromVector(forces[self._weld_index].get_coeffs())
 
 
@@ -133,7 +136,7 @@ class TactileSkin(LeafSystem):
         super().__init__()
         self._link_of_body = {
             body.index(): i for i, body in enumerate(link_bodies)}
-        self.DeclareAbstractInputPort(
+        self._contact_results = self.DeclareAbstractInputPort(
             "contact_results", AbstractValue.Make(ContactResults()))
         self.DeclareAbstractOutputPort(
             "tactile_contacts", lambda: AbstractValue.Make(TactileContacts()),
@@ -141,19 +144,26 @@ class TactileSkin(LeafSystem):
         self._plant = plant
 
     def _calc_contacts(self, context, output):
-        results = self.get_input_port().Eval(context)
+        # This runs at every plant step: most contacts are not on the arm
+        # (the target's and the distractor's feet on the table), so each
+        # costs only its two body lookups.
+        results = self._contact_results.Eval(context)
         touched = TactileContacts(time_s=context.get_time())
+        links = self._link_of_body
         for k in range(results.num_point_pair_contacts()):
             info = results.point_pair_contact_info(k)
-            for body_index in (info.bodyA_index(), info.bodyB_index()):
-                link = self._link_of_body.get(body_index)
-                if link is None:
-                    continue
-                touched.link_indices.append(link)
-                touched.points_W.append(np.array(info.contact_point()[:2]))
-                normal = info.point_pair().nhat_BA_W
-                touched.normal_forces_N.append(
-                    float(abs(np.dot(info.contact_force(), normal))))
+            link_a = links.get(info.bodyA_index())
+            link_b = links.get(info.bodyB_index())
+            if link_a is None and link_b is None:
+                continue
+            point = np.array(info.contact_point()[:2])
+            force = float(abs(np.dot(info.contact_force(),
+                                     info.point_pair().nhat_BA_W)))
+            for link in (link_a, link_b):
+                if link is not None:
+                    touched.link_indices.append(link)
+                    touched.points_W.append(point.copy())
+                    touched.normal_forces_N.append(force)
         output.set_value(touched)
 
 

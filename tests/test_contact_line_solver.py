@@ -421,3 +421,130 @@ def test_poke_against_post_scored_by_contact_results(name):
     assert np.median(errors) < 0.003
     assert result.estimates[-1].contact_count >= 1
     assert not detected[-100:].any()
+
+
+def test_float_prediction_agrees_with_the_numpy_formula():
+    """The step's plain-float predicted wrench (with and without a sensor
+    offset) is predicted_tool_wrench_G to rounding."""
+    from tbas_drake.contact_line_solver import _predicted_wrench
+
+    rng = np.random.default_rng(7)
+    inertia = _inertia(load_tool("F"))
+    for offset in (None, rng.normal(size=6) * 0.1):
+        inertia = ToolInertia(
+            inertia.mass_kg, inertia.com_G, inertia.izz_com_kgm2, offset
+        )
+        for _ in range(200):
+            hs = rng.normal(size=9) * [0.3, 0.3, 3, 0.5, 0.5, 2, 5, 5, 20]
+            fast = np.array(
+                _predicted_wrench(
+                    inertia.mass_kg,
+                    *inertia.com_G,
+                    inertia.izz_com_kgm2,
+                    hs[2],
+                    hs[5],
+                    hs[8],
+                    hs[6],
+                    hs[7],
+                )
+            )
+            if offset is not None:
+                fast = fast + offset
+            np.testing.assert_allclose(
+                fast,
+                predicted_tool_wrench_G(inertia, hs),
+                rtol=0,
+                atol=1e-12,
+            )
+
+
+def _solver_sequence(tool, rng):
+    """Inputs for 1.2 s: free motion with sensor noise, a 60 ms push on
+    the tool, free motion, a touch on the arm, free motion; the schema's
+    inertia appears after 0.1 s."""
+    polygon = polygon_from_shape(tool.shape_G)
+    normals = edge_outward_normals(polygon)
+    k = int(np.argmax(normals[:, 0]))
+    p_G = (polygon[k] + polygon[(k + 1) % len(polygon)]) / 2
+    schema, bare = _schema(tool), BodySchema()
+    touch = TactileContacts(
+        link_indices=[1],
+        points_W=[np.array([0.1, 0.3])],
+        normal_forces_N=[0.8],
+    )
+    for i in range(1200):
+        t = i * 1e-3
+        phase = 0.8 * t
+        pose = [0.1 + 0.05 * math.sin(phase), 0.5, 0.3 + 0.2 * phase]
+        hand_state = np.array(
+            [*pose, 0.04 * math.cos(phase), 0.0, 0.16, 0, 0, 0]
+        )
+        force_G = np.array([1.5, 0.1]) if 300 <= i < 360 else np.zeros(2)
+        wrench = _measured(tool, hand_state, p_G, force_G)
+        wrench += rng.normal(size=6) * ([0.005] * 3 + [0.05] * 3)
+        tactile = touch if 700 <= i < 740 else TactileContacts()
+        yield t, wrench, hand_state, schema if i >= 100 else bare, tactile
+
+
+def test_free_motion_shortcut_is_the_general_path():
+    """step()'s shortcut for free motion gives the very states the general
+    path gives, through a push, a touch on the arm and free motion."""
+    import dataclasses
+
+    from tbas_drake.contact_line_solver import _SolverState
+
+    tool = load_tool("T")
+    fast, general = ContactLineSolver(), ContactLineSolver()
+    general._free_motion_shortcut = False
+    shortcuts = []
+    shortcut = fast._free_motion_step
+    fast._free_motion_step = lambda *args: (
+        shortcuts.append(1) or shortcut(*args)
+    )
+    a, b = _SolverState(), _SolverState()
+    events = set()
+    for inputs in _solver_sequence(tool, np.random.default_rng(8)):
+        a, b = fast.step(a, *inputs), general.step(b, *inputs)
+        events.add((a.estimate.in_contact, a.estimate.on_arm))
+        for f in dataclasses.fields(a):
+            x, y = getattr(a, f.name), getattr(b, f.name)
+            if dataclasses.is_dataclass(x):
+                x, y = dataclasses.asdict(x), dataclasses.asdict(y)
+                for key in x:
+                    np.testing.assert_array_equal(x[key], y[key], key)
+            else:
+                np.testing.assert_array_equal(x, y, f.name)
+    assert {(False, False), (True, False), (True, True)} <= events
+    assert a.contact_count == 2
+    assert 900 < len(shortcuts) < 1200
+
+
+def test_polygon_geometry_is_computed_once_and_read_only():
+    """The cached shapely objects and arrays behind the pruning are those a
+    fresh computation gives, and cannot be changed by a caller."""
+    from tbas_drake.contact_line_solver import _geometry, occupied_before
+
+    polygon = polygon_from_shape(load_tool("F").shape_G)
+    geometry = _geometry(polygon)
+    assert _geometry(polygon.copy()) is geometry
+    np.testing.assert_array_equal(
+        geometry.normals, edge_outward_normals(polygon)
+    )
+    with pytest.raises(ValueError):
+        geometry.normals[0, 0] = 1.0
+    assert geometry.shrunk(0.004).equals(Polygon(polygon).buffer(-0.004))
+    rng = np.random.default_rng(9)
+    poses = np.column_stack(
+        [
+            rng.uniform(-0.1, 0.1, 40),
+            rng.uniform(-0.1, 0.1, 40),
+            rng.uniform(-3, 3, 40),
+        ]
+    )
+    shrunk = Polygon(polygon).buffer(-0.004)
+    for point_W in rng.uniform(-0.3, 0.3, size=(50, 2)):
+        expected = any(
+            shrunk.contains(Point(*(_rot(pose[2]).T @ (point_W - pose[:2]))))
+            for pose in poses
+        )
+        assert occupied_before(polygon, point_W, poses, 0.004) == expected

@@ -270,3 +270,37 @@ def test_extended_model_tracks_better_with_the_identified_tool():
     )
     ratio = extended.tracking_rms_rad / bare.tracking_rms_rad
     assert np.all(ratio < 0.1)
+
+
+def test_estimate_is_solved_from_the_state_and_returned_as_a_copy():
+    """The output's least squares are memoised on the normal equations: the
+    same state gives make_estimate's answer every time, each a fresh value
+    (a caller changing one does not change the next), and new samples give
+    a new answer."""
+    rng = np.random.default_rng(5)
+    swing = random_hand_states(rng, 120)
+    wrenches = [
+        drake_wrench_G(
+            TOOL["mass"], TOOL["com"], TOOL["izz"], h[2], h[5], h[8], h[6:8]
+        )
+        for h in swing
+    ]
+    dut = InertiaEstimator(end_s=1.0)
+    context = dut.CreateDefaultContext()
+    feed(dut, context, swing[:100], wrenches[:100])
+    gram, count = dut.normal_equations(context)
+    expected, _ = make_estimate(gram, count)
+    first, reason = dut.estimate(context)
+    assert reason is None and first.valid
+    first.com_G[:] = 0.0
+    first.mass_kg = -1.0
+    second, _ = dut.estimate(context)
+    assert second is not first
+    assert second.mass_kg == expected.mass_kg
+    np.testing.assert_array_equal(second.com_G, expected.com_G)
+    np.testing.assert_array_equal(second.covariance, expected.covariance)
+    feed(dut, context, swing[100:], wrenches[100:], t0=0.1)
+    third, _ = dut.estimate(context)
+    assert third.num_samples == 120
+    gram, count = dut.normal_equations(context)
+    assert third.izz_com_kgm2 == make_estimate(gram, count)[0].izz_com_kgm2

@@ -135,3 +135,53 @@ def test_empty_hand_world_has_no_tool_and_zero_wrench():
     assert world.tool_body is None
     np.testing.assert_array_equal(
         _eval(world.wrist_wrench_noise_free, context), np.zeros(6))
+
+
+def test_tactile_skin_reports_drakes_contacts_on_the_links():
+    """Oracle: Drake's ContactResults. A post pressed into link 2 (the
+    target's feet on the table are contacts too, not on the arm): the skin
+    reports exactly the link contacts, with their points and normal
+    forces, and nothing once the post is gone."""
+    from tbas_drake.arm_model import ArmParameters
+    arm = ArmParameters()
+    theta1 = HOME_Q[0]
+    theta2 = HOME_Q[0] + HOME_Q[1]
+    elbow = arm.link_lengths_m[0] * np.array(
+        [np.cos(theta1), np.sin(theta1)])
+    along = np.array([np.cos(theta2), np.sin(theta2)])
+    normal = np.array([-along[1], along[0]])
+    scenario = load_scenario()
+    scenario.post.present = True
+    # The post's side 5 mm into link 2's side, at the link's middle (read
+    # after 3 ms, before the post has pushed the arm clear).
+    offset = arm.link_half_widths_m[1] + scenario.post.radius_m - 0.005
+    scenario.post.position_W = list(
+        elbow + 0.5 * arm.link_lengths_m[1] * along + offset * normal)
+    world, diagram, context = _held_still(scenario, None, seconds=0.003)
+    skin = diagram.GetSubsystemByName("tactile_skin")
+    touched = _eval(skin.get_output_port(), context)
+    results = _eval(world.plant.get_contact_results_output_port(), context)
+    link2 = world.plant.GetBodyByName("link2", world.arm).index()
+    expected = []
+    others = 0
+    for k in range(results.num_point_pair_contacts()):
+        info = results.point_pair_contact_info(k)
+        if link2 in (info.bodyA_index(), info.bodyB_index()):
+            expected.append((
+                info.contact_point()[:2],
+                abs(info.contact_force() @ info.point_pair().nhat_BA_W)))
+        else:
+            others += 1
+    assert expected and others > 0
+    assert touched.link_indices == [1] * len(expected)
+    for (point, force), got_point, got_force in zip(
+            expected, touched.points_W, touched.normal_forces_N):
+        np.testing.assert_allclose(got_point, point, atol=1e-12)
+        assert got_force == pytest.approx(force, rel=1e-12)
+    assert touched.time_s == pytest.approx(context.get_time())
+
+    scenario.post.present = False
+    _, diagram, context = _held_still(scenario, None, seconds=0.003)
+    skin = diagram.GetSubsystemByName("tactile_skin")
+    touched = _eval(skin.get_output_port(), context)
+    assert touched.link_indices == [] and touched.normal_forces_N == []

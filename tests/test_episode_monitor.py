@@ -1,0 +1,139 @@
+"""EpisodeMonitor: its log holds copies of the TBAS values it samples, equal
+to copy.deepcopy's (the oracle) and independent of the systems' values."""
+
+import copy
+import dataclasses
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.multibody.plant import ContactResults
+from pydrake.systems.sensors import ImageRgba8U
+
+from tbas_drake.episode_monitor import EpisodeMonitor, _snapshot
+from tbas_drake.messages import (
+    BodySchema,
+    ContactEstimate,
+    Contingency,
+    InertiaEstimate,
+    TactileContacts,
+)
+
+
+def _assert_same(a, b):
+    assert type(a) is type(b)
+    if dataclasses.is_dataclass(a):
+        for field in dataclasses.fields(a):
+            _assert_same(getattr(a, field.name), getattr(b, field.name))
+    elif isinstance(a, (list, tuple)):
+        assert len(a) == len(b)
+        for x, y in zip(a, b):
+            _assert_same(x, y)
+    elif isinstance(a, dict):
+        assert a.keys() == b.keys()
+        for key in a:
+            _assert_same(a[key], b[key])
+    elif isinstance(a, (np.ndarray, float)):
+        np.testing.assert_array_equal(a, b)  # nan equal to nan
+    else:
+        assert a == b
+
+
+@dataclasses.dataclass(frozen=True)
+class _Frozen:
+    values: np.ndarray
+    label: str = "x"
+
+
+def _messages():
+    return [
+        ContactEstimate(
+            time_s=1.0,
+            in_contact=True,
+            force_W=np.array([1.0, 2.0]),
+            line_point_W=np.array([0.1, 0.2]),
+            candidates_W=np.arange(6.0).reshape(3, 2),
+            onset_s=0.5,
+        ),
+        Contingency(
+            time_s=2.0,
+            object_ids=[1, 4],
+            correlations=[0.2, 0.95],
+            tool_id=4,
+            detected_at_s=1.5,
+        ),
+        BodySchema(
+            link_polygons_L=[np.eye(2), np.ones((4, 2))],
+            tool_polygon_G=np.arange(8.0).reshape(4, 2),
+            tool_id=4,
+            inertia=InertiaEstimate(valid=True, mass_kg=0.3),
+            assimilated=True,
+        ),
+        TactileContacts(
+            time_s=0.1,
+            link_indices=[1],
+            points_W=[np.array([0.1, 0.2])],
+            normal_forces_N=[0.4],
+        ),
+        _Frozen(np.arange(3.0)),
+        {"a": np.zeros(2)},
+    ]
+
+
+def test_snapshot_equals_deepcopy_and_shares_nothing_mutable():
+    for value in _messages():
+        snapshot = _snapshot(value)
+        _assert_same(snapshot, copy.deepcopy(value))
+        assert snapshot is not value
+        for name in getattr(value, "__dict__", {}):
+            original = getattr(value, name)
+            if isinstance(original, (np.ndarray, list, dict)):
+                assert getattr(snapshot, name) is not original
+
+
+def _monitor_context():
+    dut = EpisodeMonitor(
+        num_positions=2,
+        frame_rate_hz=0.0,
+        tbas_ports={"contingency": Contingency()},
+    )
+    context = dut.CreateDefaultContext()
+    dut.GetInputPort("plant_state").FixValue(context, np.zeros(2))
+    dut.GetInputPort("contact_results").FixValue(
+        context, AbstractValue.Make(ContactResults())
+    )
+    dut.GetInputPort("color_image").FixValue(
+        context, AbstractValue.Make(ImageRgba8U())
+    )
+    dut.GetInputPort("hand_state").FixValue(context, np.zeros(9))
+    dut.GetInputPort("wrist_wrench").FixValue(context, np.zeros(6))
+    return dut, context
+
+
+def test_samples_are_copies_reused_while_the_value_is_unchanged():
+    dut, context = _monitor_context()
+    port = dut.GetInputPort("contingency")
+    first = Contingency(time_s=1.0, object_ids=[3], correlations=[0.5])
+    port.FixValue(context, AbstractValue.Make(first))
+    value = port.Eval(context)
+    dut.sample_now(context)
+    context.SetTime(0.1)
+    dut.sample_now(context)
+    # The system under observation builds a new value when it changes.
+    port.FixValue(
+        context,
+        AbstractValue.Make(
+            Contingency(
+                time_s=2.0, object_ids=[3], correlations=[0.97], tool_id=3
+            )
+        ),
+    )
+    context.SetTime(0.2)
+    dut.sample_now(context)
+    samples = dut.log(context).tbas_values["contingency"]
+    assert [t for t, _ in samples] == [0.0, 0.1, 0.2]
+    (_, a), (_, b), (_, c) = samples
+    assert a is b and a is not value
+    _assert_same(a, first)
+    value.correlations.append(1.0)  # the original may change; the log not
+    assert a.correlations == [0.5]
+    assert c.tool_id == 3 and c.correlations == [0.97]
