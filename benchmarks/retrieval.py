@@ -1,6 +1,12 @@
 """Blind retrieval per tool, with TBAS and with the baseline (the innate
 sweep alone: no contact localisation, no memory), plus tool files the code
-has never seen at targets under the blinder, and the no-target case.
+has never seen at targets under the blinder, far targets near the edge of
+each tool's pull reach, and the no-target case.
+
+A far target is reachable when some face of the tool (its true outline, an
+oracle here) can pull it in from where it is
+(retrieval_strategy.inward_reach_m); each far line says which outcome that
+predicts.
 
     .venv/bin/python benchmarks/retrieval.py [--workers 2] [--quick]
 
@@ -37,6 +43,27 @@ parts:
 }
 
 
+FAR_TARGETS = ((-0.138, 0.844), (-0.275, 0.874))  # r 0.855 m, 0.916 m
+
+
+def pull_reach_m(tool_ref) -> float:
+    """The oracle: how far from the base the tool's true outline can still
+    pull a target in."""
+    import numpy as np
+
+    from tbas_drake import motion_planning as mp
+    from tbas_drake import retrieval_strategy as strategy
+    from tbas_drake.retrieval_planner import PlannerConfig
+    from tbas_drake.tools import load_tool
+
+    outline = np.asarray(load_tool(tool_ref).shape_G.exterior.coords)[:-1]
+    config = PlannerConfig()
+    return strategy.inward_reach_m(
+        outline, config.target_radius_m, reachable=mp.reachable,
+        gap_m=config.face_gap_m, min_enclosure=config.drag_min_enclosure,
+        min_gain_m=config.min_drag_gain_m)
+
+
 def run_one(spec):
     from tbas_drake.episode import run_episode
     from tbas_drake.scenario import load_scenario
@@ -52,10 +79,18 @@ def run_one(spec):
     result = run_episode(scenario, tool=load_tool(tool_ref),
                          use_localization=not baseline)
     r = result.record
-    return {"label": label, "tool": r["tool"], "target": target,
-            "mode": "baseline" if baseline else "tbas",
-            "outcome": r["outcome"], "actions": r["actions"],
-            "sim_time_s": r["sim_time_s"], "wall_time_s": r["wall_time_s"]}
+    row = {"label": label, "tool": r["tool"], "target": target,
+           "mode": "baseline" if baseline else "tbas",
+           "outcome": r["outcome"], "actions": r["actions"],
+           "sim_time_s": r["sim_time_s"], "wall_time_s": r["wall_time_s"]}
+    if label == "far":
+        import math
+
+        reach = pull_reach_m(tool_ref)
+        row["pull_reach_m"] = reach
+        row["expected"] = ("retrieved" if math.hypot(*target) <= reach
+                           else "not_found")
+    return row
 
 
 def main():
@@ -78,6 +113,8 @@ def main():
         specs += [(files["hook"], (-0.2, 0.7), False, "unseen"),
                   (files["rake"], (0.2, 0.85), False, "unseen"),
                   ("T", None, False, "no target")]
+        specs += [(t, far, False, "far") for far in FAR_TARGETS
+                  for t in ("T", "F", "branch", "cloud")]
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(args.workers, mp_context=context) as pool:
         results = []
@@ -85,7 +122,10 @@ def main():
             print(f"{row['tool']:>7} {row['mode']:>8} {row['label']:>9} "
                   f"target {row['target']}: {row['outcome']}, "
                   f"{row['actions']} actions, {row['sim_time_s']:.1f} s sim, "
-                  f"{row['wall_time_s']:.0f} s wall", flush=True)
+                  f"{row['wall_time_s']:.0f} s wall"
+                  + (f" (pull reach {row['pull_reach_m']:.3f} m: expected "
+                     f"{row['expected']})" if "expected" in row else ""),
+                  flush=True)
             results.append(row)
     out = Path(__file__).resolve().parent / "out"
     out.mkdir(exist_ok=True)

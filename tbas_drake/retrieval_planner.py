@@ -13,10 +13,19 @@ swing → assimilate → search → retrieve → done (Sec. III-A, III-D, IV).
   whether the arm can put it behind the likely target; RRT-Connect takes the
   tool round the likely target to a pre-pose beside it, joint 1 swings the
   face in behind, and a straight Cartesian pull brings it toward the base.
+  A target too far out for any face to get behind it with the margin a
+  retrieval keeps is first dragged: a face that fits behind it pushes it
+  in (up to 80° off the line to the base) as far as the arm reaches, and
+  the next pull starts from where the tool let go of it (felt at the end of
+  the pull), where the camera sees it, or where the likelihood puts it.
+  After a pull the tool lets go by a move that never presses the target
+  (out through a pocket's opening); a target let go near the arm but not
+  seen is looked for again with the arm moved off.
 - done: `retrieved` when the camera sees the target out from under the
   blinder within the bare hand's reach; `not_found` when the probability
-  mass within the tool's reach falls below a threshold or the time bound
-  or action budget is spent.
+  mass within the tool's pull reach (retrieval_strategy.inward_reach_m:
+  beyond it a face can touch the target but none can pull it in) falls
+  below a threshold or the time bound or action budget is spent.
 
 Inputs are the robot's own: likelihood, body schema, contact estimate,
 camera observations and encoders; it plans with the bare-arm model plus the
@@ -25,6 +34,7 @@ assimilated polygon (tbas_drake.motion_planning).
 
 import copy
 from dataclasses import dataclass, field
+import functools
 import math
 
 import numpy as np
@@ -98,6 +108,11 @@ class PlannerConfig:
     baseline_spacing_m: float = 0.07  # between the baseline's pulls
     face_gap_m: float = 0.012  # face to target when placed behind it
     face_fit_margin_m: float = 0.012  # error a placement must tolerate
+    # A drag (a target no holding face gets behind) may use a face that
+    # holds it this little, and must bring it this much closer.
+    drag_min_enclosure: float = 0.15
+    min_drag_gain_m: float = 0.04
+    reach_margin_m: float = 0.02  # beyond the pull reach, for the estimate
     seed: int = 0
 
 
@@ -129,6 +144,7 @@ class PlannerStatus:
     target_estimate_W: np.ndarray | None = None
     pull_direction_W: np.ndarray | None = None
     touched_W: np.ndarray | None = None  # felt during a slow swing-in
+    released_W: np.ndarray | None = None  # where the last pull let go
     face: dict | None = None
     events: list = field(default_factory=list)  # (t, text)
     # `tbas learn`: (impulse_W, torque impulse, displacement_W) per poke,
@@ -359,8 +375,21 @@ class RetrievalPlanner(LeafSystem):
             # came from there), then hold while the likelihood settles.
             back = np.asarray(motion.trajectory.value(
                 max(motion.trajectory.start_time(), t - 0.4))[:, 0])
-            status.motion = Motion("retreat", mp.time_parameterize(
-                [q, back], start_time_s=t))
+            retreat = mp.time_parameterize([q, back], start_time_s=t)
+            hand = self._arm.hand_pose(q)
+            force = np.asarray(contact.force_W, float)
+            if np.linalg.norm(self._arm.hand_pose(back)[:2] - hand[:2]) < (
+                    0.01) and np.linalg.norm(force) > 0:
+                # Stopped as soon as it started (the tool rests against the
+                # target): back away from the touch instead.
+                away = mp.cartesian_pull(
+                    q, [0.0, 0.0], hand[:2] - 0.04 * force / np.linalg.norm(
+                        force), speed_m_s=config.pull_speed_m_s,
+                    start_time_s=t, allow_partial=True)
+                if away is not None:
+                    retreat = away
+                    back = away.value(away.end_time())[:, 0]
+            status.motion = Motion("retreat", retreat)
             status.queue = [Motion("hold", _hold(back, 0.0, 0.4))]
             # The contact under way completes later and raises the count.
             status.contacts_seen = contact.contact_count + int(
@@ -392,11 +421,25 @@ class RetrievalPlanner(LeafSystem):
             # Let go of the target (back off against the pull) so the
             # camera sees it apart from the tool, then look.
             release = None
+            status.released_W = None
+            if contact.in_contact and contact.chosen_W is not None and (
+                    np.linalg.norm(contact.force_W) > 0):
+                # Still pressing on it at the end of the pull: the target is
+                # where the tool feels it, one radius along the force.
+                status.released_W = np.asarray(contact.chosen_W) + (
+                    config.target_radius_m * np.asarray(contact.force_W)
+                    / np.linalg.norm(contact.force_W))
             if status.pull_direction_W is not None:
                 hand = self._arm.hand_pose(q)
+                away = -np.asarray(status.pull_direction_W, float)
+                move = (away, 0.05)
+                if status.face is not None:
+                    held = mp.tool_point_W(hand, status.face["target_G"])
+                    move = strategy.release_motion(
+                        self._tool_polygon(self._schema.Eval(context)), hand,
+                        held, config.target_radius_m, away) or move
                 release = mp.cartesian_pull(
-                    q, [0.0, 0.0], hand[:2] - 0.05 * np.asarray(
-                        status.pull_direction_W),
+                    q, [0.0, 0.0], hand[:2] + max(0.05, move[1]) * move[0],
                     speed_m_s=config.pull_speed_m_s, start_time_s=t,
                     allow_partial=True)
             if release is None:
@@ -421,22 +464,47 @@ class RetrievalPlanner(LeafSystem):
                       if self._likelihood.HasValue(context) else Likelihood())
         schema = self._schema.Eval(context)
         polygon = self._tool_polygon(schema)
+        if config.use_localization and (motion is None or motion.kind not in (
+                "retreat", "release")):
+            # A drag (or a pull that lost it) may leave the target in view
+            # but beyond the bare hand: the camera says where to go next.
+            seen = self._target_seen(self._observations.Eval(context),
+                                     max_radius_m=math.inf)
+            if seen is not None:
+                self._say(status, t, "target seen at "
+                          f"{np.round(seen, 3).tolist()}, beyond the bare "
+                          "hand's reach")
+                if self._plan_retrieval(status, t, q, None, polygon, seen):
+                    return
         if config.use_localization and likelihood.probability.size:
             # The target was hidden under the screen: what counts is the
             # mass there (and where it may have been pushed) within reach.
             mass = self._searchable_mass(likelihood, polygon)
             if mass < config.not_found_mass:
                 self._finish(status, t, "not_found",
-                             f"mass within reach {mass:.3f}", q)
+                             f"mass within reach {mass:.3f} (where a face "
+                             "of the tool can pull the target in: r ≤ "
+                             f"{self._pull_reach(polygon):.3f} m)", q)
                 return
         if not config.use_localization:
             self._plan_baseline_pull(status, t, q, polygon)
             return
         touched, status.touched_W = status.touched_W, None
+        if touched is None and motion is not None and (
+                motion.kind == "check"):
+            touched = status.released_W
         if touched is not None:
+            if self._concentrated(likelihood):
+                # The likelihood holds the touch too, and the push the
+                # touch gave the target (a slow swing-in can still shove it
+                # several cm): it knows better where the target went.
+                touched = _weighted_peak(likelihood, 0.08)
             self._say(status, t, "felt the target at "
                       f"{np.round(touched, 3).tolist()}")
             if self._plan_retrieval(status, t, q, None, polygon, touched):
+                return
+            if np.linalg.norm(touched) <= config.retrieved_radius_m + 0.03 and (
+                    self._plan_look(status, t, q, polygon, touched)):
                 return
         if self._concentrated(likelihood):
             if self._plan_retrieval(status, t, q, likelihood, polygon,
@@ -598,28 +666,49 @@ class RetrievalPlanner(LeafSystem):
             cruise = planned
         return push, cruise
 
+    def _pull_reach(self, polygon) -> float:
+        """How far from the base the tool can still pull a target in
+        (strategy.inward_reach_m of the assimilated polygon), with a margin
+        for the estimate's error; the outline's reach for a tool (or bare
+        hand) that pulls nothing in beyond the bare hand's reach."""
+        config = self._config
+        touch = self._arm.parameters.reach_m + float(np.max(np.hypot(
+            polygon[:, 0], polygon[:, 1])))
+        pull = _inward_reach(np.asarray(polygon, float).tobytes(),
+                             config.target_radius_m, config.face_gap_m,
+                             config.drag_min_enclosure,
+                             config.min_drag_gain_m)
+        if pull <= config.bare_reach_m:
+            return touch
+        return min(touch, pull + config.reach_margin_m)
+
     def _searchable_mass(self, likelihood: Likelihood, polygon) -> float:
         """The probability mass under the screen (grown by 5 cm, where a
-        push may have moved the target) and within the tool's reach."""
+        push may have moved the target) and within the reach where the tool
+        can still pull it in."""
         config = self._config
         cx, cy = _cell_centers(likelihood)
-        reach = self._arm.parameters.reach_m + float(np.max(np.hypot(
-            polygon[:, 0], polygon[:, 1])))
+        reach = self._pull_reach(polygon)
         x0, x1 = config.blinder_x
         y0, y1 = config.blinder_y
         inside = ((cx > x0 - 0.05) & (cx < x1 + 0.05) & (cy > y0 - 0.05)
                   & (cy < y1 + 0.05) & (np.hypot(cx, cy) <= reach))
         return float(likelihood.probability[inside].sum())
 
-    def _target_seen(self, observations: Observations):
+    def _target_seen(self, observations: Observations,
+                     max_radius_m: float | None = None):
+        """The centre of the target the camera sees within `max_radius_m`
+        of the base (default: the bare hand's reach), or None."""
         colour = np.asarray(self._config.target_color)
+        if max_radius_m is None:
+            max_radius_m = self._config.bare_reach_m
         for obj in observations.objects:
             if obj.is_self:
                 continue
             if np.max(np.abs(np.asarray(obj.color) - colour)) > 0.25:
                 continue
             center = np.asarray(obj.center_W)
-            if np.linalg.norm(center) <= self._config.bare_reach_m:
+            if np.linalg.norm(center) <= max_radius_m:
                 return center
         return None
 
@@ -673,9 +762,23 @@ class RetrievalPlanner(LeafSystem):
         model = mp.CollisionModel(polygon, obstacles)
         path = mp.plan_joint_path(model, q, start, seed=config.seed
                                   + status.actions)
+        limits = None
+        if path is None and not model.is_free(q):
+            # The arm is in the region (after a pull): go round where the
+            # target most likely is, and where the pull let go of it, rather
+            # than straight through it, and not at full speed.
+            around = [p for p in (likelihood.most_likely_W,
+                                  status.released_W) if p is not None]
+            model = mp.CollisionModel(polygon, [
+                (p[0], p[1], config.target_radius_m + 0.02) for p in around])
+            path = mp.plan_joint_path(model, q, start, seed=config.seed
+                                      + status.actions)
+            limits = 0.5 * np.asarray(
+                self._arm.parameters.velocity_limit_rad_s)
         if path is None:
             path = [q, start]  # the start is clear of the region
-        transit = mp.time_parameterize(path, start_time_s=t)
+        transit = mp.time_parameterize(path, start_time_s=t,
+                                       velocity_limits=limits)
         duration = abs(end[0] - start[0]) / config.sweep_speed_rad_s
         sweep = _smooth_segment(start, end, duration)
         status.motion = Motion("transit", transit)
@@ -705,29 +808,67 @@ class RetrievalPlanner(LeafSystem):
                 return
         self._finish(status, t, "not_found", "every baseline pull done", q)
 
-    def _plan_retrieval(self, status, t, q, likelihood, polygon,
-                        target) -> bool:
-        """Checks every face of the tool (and pull directions up to 70°
-        off the straight line to the base) for how well it holds the
-        target and whether the arm can put it behind the target and pull;
-        plans the best that can."""
+    def _plan_look(self, status, t, q, polygon, target) -> bool:
+        """The target was let go within the bare hand's reach but the
+        camera does not see it apart from the arm: take the arm home, round
+        the target, and look again (no action: the target is not touched)."""
+        model = mp.CollisionModel(polygon, [(
+            target[0], target[1], self._config.target_radius_m + 0.03)])
+        # From beside the target it let go of, the arm plans round the
+        # target itself.
+        planning = model if model.is_free(q) else mp.CollisionModel(
+            polygon, [(target[0], target[1],
+                       self._config.target_radius_m - 0.008)])
+        looks = [np.asarray(self._config.swing.home_q, float)] + [
+            np.asarray(q, float) + np.array([delta, 0.0, 0.0])
+            for delta in (1.0, -1.0, 0.6, -0.6)]
+        for look in looks:
+            if np.allclose(q, look, atol=0.05) or not model.is_free(look):
+                continue
+            path = mp.plan_joint_path(planning, q, look,
+                                      seed=self._config.seed)
+            if path is None:
+                continue
+            status.motion = Motion("look", mp.time_parameterize(
+                path, start_time_s=t))
+            status.queue = [Motion("check", _hold(look, 0.0, 0.5))]
+            self._say(status, t, "the arm moves off to look for the target "
+                      f"near {np.round(target, 3).tolist()}")
+            return True
+        return False
+
+    def _placements(self, polygon, target, *, drag: bool) -> list:
+        """(score, face, direction, hand, length) for every face of the tool
+        and pull direction off the straight line to the base whose hand
+        pose the arm reaches, best first. A retrieval needs a face that
+        holds the target (enclosure, a margin for the estimate's error) and
+        a line that brings it within the bare hand's reach; a drag, for a
+        target no such face gets behind, takes any face that fits behind it
+        and pushes it inward at all (up to 80° off the line to the base),
+        as far as the arm can."""
         config = self._config
-        target = np.asarray(target, float)
         radius = float(np.linalg.norm(target))
-        if radius <= config.retrieved_radius_m:
-            return False
         inward = -target / radius
-        options = []
-        for face in strategy.face_candidates(
+        if drag:
+            faces = strategy.face_candidates(
                 polygon, config.target_radius_m, gap_m=config.face_gap_m,
-                fit_margin_m=config.face_fit_margin_m):
-            for deviation in np.linspace(-1.2, 1.2, 13):
+                min_enclosure=config.drag_min_enclosure)
+            deviations = np.linspace(-1.4, 1.4, 15)
+            acceptable = math.inf
+        else:
+            faces = strategy.face_candidates(
+                polygon, config.target_radius_m, gap_m=config.face_gap_m,
+                fit_margin_m=config.face_fit_margin_m)
+            deviations = np.linspace(-1.2, 1.2, 13)
+            acceptable = config.bare_reach_m - 0.07
+        options = []
+        for face in faces:
+            for deviation in deviations:
                 c, s = np.cos(deviation), np.sin(deviation)
                 direction = np.array([c * inward[0] - s * inward[1],
                                       s * inward[0] + c * inward[1]])
                 length = _pull_length(target, direction,
-                                      config.retrieved_radius_m,
-                                      config.bare_reach_m - 0.07)
+                                      config.retrieved_radius_m, acceptable)
                 if length is None:
                     continue
                 hand = strategy.hand_pose_for_face(face, target, direction)
@@ -736,6 +877,21 @@ class RetrievalPlanner(LeafSystem):
                 score = face.enclosure - 0.15 * abs(deviation)
                 options.append((score, face, direction, hand, length))
         options.sort(key=lambda option: -option[0])
+        return options
+
+    def _plan_retrieval(self, status, t, q, likelihood, polygon,
+                        target) -> bool:
+        """Checks every face of the tool (and pull directions up to 70°
+        off the straight line to the base) for how well it holds the
+        target and whether the arm can put it behind the target and pull;
+        plans the best that can. When none can, a drag: a face that fits
+        behind the target pushes it inward as far as the arm reaches, and
+        the next retrieval starts from where the contact leaves it."""
+        config = self._config
+        target = np.asarray(target, float)
+        radius = float(np.linalg.norm(target))
+        if radius <= config.retrieved_radius_m:
+            return False
         # Far from the target the tool keeps a margin for the estimate's
         # error; the last swing-in only has to miss the target itself (the
         # checker pads obstacles by its own padding).
@@ -747,63 +903,108 @@ class RetrievalPlanner(LeafSystem):
             target[0], target[1], config.target_radius_m - 0.008)])
         shape = Polygon(polygon)
         target_disk = _disk(target, config.target_radius_m)
-        for score, face, direction, hand, length in options[:40]:
-            q_behind = mp.solve_ik_nearest(hand, q)
-            if q_behind is None or strategy.polygon_in_W(
-                    shape, hand).distance(target_disk) < 0.002:
-                continue
-            approach = self._approach(far, near, q, q_behind)
-            if approach is None:
-                continue
-            pull = mp.cartesian_pull(
-                q_behind, face.target_G, target + length * direction,
-                speed_m_s=config.pull_speed_m_s, allow_partial=True)
-            if pull is None:
-                continue
-            status.target_estimate_W = target
-            status.pull_direction_W = direction
-            status.face = {"edge": face.edge_index,
-                           "target_G": face.target_G.tolist(),
-                           "enclosure": face.enclosure}
-            # Round the target at full speed, then in behind it slowly, so
-            # that touching it where the estimate was wrong barely moves it.
-            transit = mp.time_parameterize(approach[:-1], start_time_s=t)
-            limits = config.swing_in_speed_scale * np.asarray(
-                self._arm.parameters.velocity_limit_rad_s)
-            swing_in = mp.time_parameterize(approach[-2:],
-                                            velocity_limits=limits)
-            status.motion = Motion("approach", transit, stop_on_contact=True)
-            status.queue = [Motion("swing-in", swing_in,
-                                   stop_on_contact=True),
-                            Motion("pull", pull)]
-            status.actions += 1
-            status.retrieve_attempts += 1
-            status.action_log.append((t, "retrieve", face.edge_index))
-            if status.phase != "retrieve":
-                self._enter(status, t, "retrieve")
-            self._say(status, t, f"action {status.actions}: retrieve from "
-                      f"{np.round(target, 3).tolist()} with face "
-                      f"{face.edge_index} at {np.round(face.target_G, 3)} "
-                      f"(enclosure {face.enclosure:.2f})")
-            return True
+        close = None  # built when the arm starts within far's margin
+        counts = []
+        for drag in (False, True):
+            options = self._placements(polygon, target, drag=drag)
+            counts.append(len(options))
+            for score, face, direction, hand, length in options[:40]:
+                q_behind = mp.solve_ik_nearest(hand, q)
+                if q_behind is None or strategy.polygon_in_W(
+                        shape, hand).distance(target_disk) < 0.002:
+                    continue
+                pull = mp.cartesian_pull(
+                    q_behind, face.target_G, target + length * direction,
+                    speed_m_s=config.pull_speed_m_s, allow_partial=True)
+                if pull is None:
+                    continue
+                end = mp.tool_point_W(self._arm.hand_pose(
+                    pull.value(pull.end_time())[:, 0]), face.target_G)
+                if drag and np.linalg.norm(end) > (
+                        radius - config.min_drag_gain_m):
+                    continue  # the arm cannot bring it meaningfully closer
+                if close is None and not far.is_free(q):
+                    close = mp.CollisionModel(polygon, [(
+                        target[0], target[1], config.target_radius_m + 0.01)])
+                approach = self._approach(far, near, q, q_behind,
+                                          () if close is None else (close,))
+                if approach is None:
+                    continue
+                self._start_pull(status, t, target, face, direction,
+                                 approach, pull, "drag" if drag
+                                 else "retrieve", end)
+                return True
         self._say(status, t, "no face can reach behind the likely target "
-                  f"({len(options)} reachable placements)")
+                  f"at {np.round(target, 3).tolist()} (r {radius:.3f} m; "
+                  f"{counts[0]} reachable placements, {counts[1]} for a "
+                  "drag)")
         return False
 
-    def _approach(self, far, near, q, q_behind):
+    def _start_pull(self, status, t, target, face, direction, approach,
+                    pull, kind, end):
+        config = self._config
+        status.target_estimate_W = target
+        status.pull_direction_W = direction
+        status.face = {"edge": face.edge_index,
+                       "target_G": face.target_G.tolist(),
+                       "enclosure": face.enclosure}
+        # Round the target at full speed, then in behind it slowly, so
+        # that touching it where the estimate was wrong barely moves it.
+        transit = mp.time_parameterize(approach[:-1], start_time_s=t)
+        limits = config.swing_in_speed_scale * np.asarray(
+            self._arm.parameters.velocity_limit_rad_s)
+        swing_in = mp.time_parameterize(approach[-2:],
+                                        velocity_limits=limits)
+        status.motion = Motion("approach", transit, stop_on_contact=True)
+        status.queue = [Motion("swing-in", swing_in, stop_on_contact=True),
+                        Motion("pull", pull)]
+        status.actions += 1
+        status.retrieve_attempts += 1
+        status.action_log.append((t, kind, face.edge_index))
+        # A pull moves the target (or loses it): every band may be swept
+        # again (the time bound and the action budget still end the task).
+        status.lane_sweeps = {}
+        if status.phase != "retrieve":
+            self._enter(status, t, "retrieve")
+        what = ("drag inward" if kind == "drag" else "retrieve")
+        self._say(status, t, f"action {status.actions}: {what} from "
+                  f"{np.round(target, 3).tolist()} to "
+                  f"{np.round(end, 3).tolist()} with face "
+                  f"{face.edge_index} at {np.round(face.target_G, 3)} "
+                  f"(enclosure {face.enclosure:.2f})")
+
+    def _approach(self, far, near, q, q_behind, start_models=()):
         """A path round the likely target to a pre-pose beside it, then
         joint 1 swings the face in behind it."""
         if not near.is_free(q_behind):
             return None
+        # Just after a pull the tool is within the margin of the target it
+        # let go of: leave it with a smaller margin, or round the target
+        # itself.
+        model = next((m for m in (far, *start_models, near)
+                      if m.is_free(q)), near)
         for delta in (0.3, -0.3, 0.5, -0.5):
             q_pre = q_behind + np.array([delta, 0.0, 0.0])
             if not (far.is_free(q_pre) and near.is_edge_free(q_pre,
                                                              q_behind)):
                 continue
-            path = mp.plan_joint_path(far, q, q_pre, seed=self._config.seed)
+            path = mp.plan_joint_path(model, q, q_pre,
+                                      seed=self._config.seed)
             if path is not None:
                 return path + [q_behind]
         return None
+
+
+@functools.lru_cache(maxsize=16)
+def _inward_reach(polygon_bytes: bytes, target_radius_m: float,
+                  gap_m: float, min_enclosure: float,
+                  min_gain_m: float) -> float:
+    """strategy.inward_reach_m with the arm's IK, memoised (a pure function
+    of the polygon: the body schema's polygon changes rarely)."""
+    polygon = np.frombuffer(polygon_bytes, dtype=float).reshape(-1, 2)
+    return strategy.inward_reach_m(
+        polygon, target_radius_m, reachable=mp.reachable, gap_m=gap_m,
+        min_enclosure=min_enclosure, min_gain_m=min_gain_m)
 
 
 def _pull_length(target, direction, radius, acceptable) -> float | None:

@@ -235,3 +235,105 @@ def lane_probability(lane: SweepLane, likelihood_probability: np.ndarray,
     radius = np.hypot(centers_x, centers_y)
     band = (radius >= lane.inner_m) & (radius <= lane.outer_m)
     return float(likelihood_probability[band].sum())
+
+
+def inward_reach_m(polygon_G: np.ndarray, target_radius_m: float, *,
+                   reachable, gap_m: float = 0.012,
+                   min_enclosure: float = 0.15,
+                   max_deviation_rad: float = 1.4,
+                   min_gain_m: float = 0.04,
+                   bare_reach_m: float = 0.65,
+                   step_m: float = 0.005) -> float:
+    """The farthest distance from the base at which a target's centre can
+    still be brought closer: some face of the tool fits behind it (a disk
+    of `target_radius_m` touching the face, holding it at least
+    `min_enclosure`) and pushes it within `max_deviation_rad` of the line
+    to the base, with the hand at a pose `reachable(pose)` accepts, and
+    moving the tool straight along the push while the hand stays reachable
+    brings the target at least `min_gain_m` closer to the base. Beyond
+    it the tool can touch the target, or push it sideways or away, but no
+    face of it can pull the target in: the target is out of reach.
+    Searched along the +y axis (the arm's reach is the same all round,
+    joint limits apart) from the outline's farthest point in; 0 when no
+    face can pull at all."""
+    faces = face_candidates(polygon_G, target_radius_m, gap_m=gap_m,
+                            min_enclosure=min_enclosure)
+    if not faces:
+        return 0.0
+    deviations = np.linspace(-max_deviation_rad, max_deviation_rad, 15)
+    outline = np.asarray(polygon_G, float)
+    radius = bare_reach_m + float(np.max(np.hypot(outline[:, 0],
+                                                  outline[:, 1])))
+    while radius > target_radius_m:
+        target = np.array([0.0, radius])
+        for face in faces:
+            if bare_reach_m + float(np.linalg.norm(face.target_G)) < radius:
+                continue  # that face never gets this far
+            for deviation in deviations:
+                direction = _rotation(deviation) @ np.array([0.0, -1.0])
+                hand = hand_pose_for_face(face, target, direction)
+                if _push_gain(hand, target, direction, reachable,
+                              min_gain_m) >= min_gain_m:
+                    return float(radius)
+        radius -= step_m
+    return 0.0
+
+
+def _push_gain(hand, target, direction, reachable, enough_m: float,
+               step_m: float = 0.01, max_m: float = 0.4) -> float:
+    """How much closer to the base the target comes when the tool, the hand
+    at `hand` and the target against it, moves straight along `direction`
+    while `reachable` accepts the hand's pose (0 if it cannot start);
+    stops counting at `enough_m`."""
+    if not reachable(hand):
+        return 0.0
+    start = float(np.linalg.norm(target))
+    closest = start
+    travel = step_m
+    while travel <= max_m and start - closest < enough_m:
+        moved = np.asarray(hand, float).copy()
+        moved[:2] += travel * np.asarray(direction)
+        if not reachable(moved):
+            break
+        closest = min(closest, float(np.linalg.norm(
+            np.asarray(target) + travel * np.asarray(direction))))
+        travel += step_m
+    return start - closest
+
+
+def release_motion(polygon_G: np.ndarray, hand_pose, held_W,
+                   target_radius_m: float, preferred_W, *,
+                   clearance_m: float = 0.02, longest_m: float = 0.15,
+                   step_m: float = 0.005, directions: int = 24):
+    """How to let go of a target held at `held_W` against the tool (hand
+    at `hand_pose`): the straight move of the tool (direction in W, length)
+    that ends `clearance_m` clear of the target's disk without the tool
+    ever pressing into it on the way (a pocket's walls reach past the
+    target; backing straight off could drag it back), the shortest first,
+    ties to the direction nearest `preferred_W`; None if no move up to
+    `longest_m` lets go."""
+    shape = polygon_in_W(Polygon(polygon_G), hand_pose)
+    disk = Point(float(held_W[0]), float(held_W[1])).buffer(
+        target_radius_m - 0.002, quad_segs=16)
+    preferred = np.asarray(preferred_W, float)
+    preferred = preferred / max(float(np.linalg.norm(preferred)), 1e-12)
+    best = None
+    for k in range(directions):
+        angle = 2 * math.pi * k / directions
+        u = np.array([math.cos(angle), math.sin(angle)])
+        travel = 0.0
+        while travel <= longest_m:
+            moved = affinity.translate(shape, *(travel * u))
+            gap = moved.distance(disk)
+            if gap <= 0.0:
+                travel = math.inf  # it presses into the target
+                break
+            if gap >= clearance_m:
+                break
+            travel += step_m
+        if travel > longest_m:
+            continue
+        key = (round(travel / step_m), -float(u @ preferred))
+        if best is None or key < best[0]:
+            best = (key, u, travel)
+    return None if best is None else (best[1], best[2])

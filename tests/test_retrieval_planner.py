@@ -206,3 +206,193 @@ def test_time_bound_ends_the_task():
     simulator.AdvanceTo(2.1)
     status = dut.status(context)
     assert status.phase == "done" and status.reason == "time bound"
+
+
+
+# A cup opening toward +y around a target at the origin: bottom wall at
+# y ∈ [-0.045, -0.035], side walls at |x| ∈ [0.035, 0.045] up to y = 0.05.
+CUP = np.array([[-0.045, -0.045], [0.045, -0.045], [0.045, 0.05],
+                [0.035, 0.05], [0.035, -0.035], [-0.035, -0.035],
+                [-0.035, 0.05], [-0.045, 0.05]])
+# A fork like the F tool: a bar and two prongs on its +y side, 8 cm apart:
+# a target fits between them only without the placement's fit margin.
+FORK = np.array([[0.31, -0.012], [0.0, -0.012], [0.0, 0.012], [0.17, 0.012],
+                 [0.17, 0.1], [0.2, 0.1], [0.2, 0.012], [0.28, 0.012],
+                 [0.28, 0.13], [0.31, 0.13], [0.31, 0.012]])
+
+
+def test_inward_reach_of_a_t_by_hand():
+    # The hand anywhere within 0.5 m of the base, at any angle, and the
+    # target pulled straight at the base (no deviation): a face point p_G
+    # pushing along n_G puts the hand at target − R p_G with R n_G = −ŷ for
+    # a target at (0, r); |hand| ≤ 0.5 gives r ≤ p·(−n) + √(0.25 − p⊥²),
+    # p⊥ the part of p_G across n_G.
+    tee = np.array([[0.0, -0.01], [0.30, -0.01], [0.30, -0.10],
+                    [0.32, -0.10], [0.32, 0.10], [0.30, 0.10],
+                    [0.30, 0.01], [0.0, 0.01]])
+
+    def within(pose):
+        return math.hypot(pose[0], pose[1]) <= 0.5
+
+    reach = strategy.inward_reach_m(tee, 0.03, reachable=within, gap_m=0.004,
+                                    max_deviation_rad=0.0, bare_reach_m=0.5)
+    best = 0.0
+    for face in strategy.face_candidates(tee, 0.03, gap_m=0.004,
+                                         min_enclosure=0.15):
+        p, n = face.target_G, face.normal_G
+        along = -float(p @ n)
+        across = float(p[0] * n[1] - p[1] * n[0])
+        if along > 0 and across**2 < 0.25:
+            best = max(best, along + math.sqrt(0.25 - across**2))
+    # The cross piece's inner face holds the target 0.30 − 0.034 from G.
+    assert 0.5 + 0.25 < best < 0.5 + 0.30
+    assert best - 0.005 - 1e-9 <= reach <= best + 1e-9
+    # Out of reach: a hand confined closer in pulls nothing that far.
+    assert strategy.inward_reach_m(
+        tee, 0.03, reachable=lambda pose: math.hypot(*pose[:2]) <= 0.3,
+        gap_m=0.004, max_deviation_rad=0.0, bare_reach_m=0.3) < best - 0.19
+
+
+def test_release_leaves_a_pocket_through_its_opening():
+    # Held in the cup, a target is let go by moving the cup down (−y) until
+    # its walls' tops are 2 cm below the disk; backing off sideways, as
+    # asked, would drag the target with a wall.
+    move = strategy.release_motion(CUP, (0.0, 0.0, 0.0), (0.0, 0.0), 0.03,
+                                   (1.0, 0.0))
+    assert move is not None
+    direction, length = move
+    np.testing.assert_allclose(direction, [0.0, -1.0], atol=1e-9)
+    # The walls' top corners (±0.035, 0.05) must end 2 cm from the disk:
+    # 0.05 − d ≤ −√((0.03 + 0.02)² − 0.035²) at the latest.
+    needed = 0.05 + math.sqrt(0.05**2 - 0.035**2)
+    assert needed - 0.005 <= length <= needed + 0.005
+    disk = Point(0.0, 0.0).buffer(0.0299)
+    for d in np.linspace(0.0, length, 30):
+        cup = strategy.polygon_in_W(Polygon(CUP), (0.0, -d, 0.0))
+        assert not cup.intersects(disk)
+    # A flat face lets go straight back, as preferred.
+    direction, length = strategy.release_motion(
+        BAR, (0.0, 0.0, 0.0), (0.15, 0.045), 0.03, (0.0, -1.0))
+    np.testing.assert_allclose(direction, [0.0, -1.0], atol=1e-9)
+
+
+def _plan_retrieval_at(polygon, target):
+    from tbas_drake.retrieval_planner import PlannerStatus
+    dut = RetrievalPlanner()
+    status = PlannerStatus(phase="search")
+    planned = dut._plan_retrieval(status, 0.0,
+                                  np.asarray(dut.config.swing.home_q),
+                                  None, polygon, np.asarray(target))
+    return dut, status, planned
+
+
+def test_a_target_no_holding_face_gets_behind_is_dragged_in():
+    # At 0.86 m no face of the fork gets behind the target with the margin
+    # a retrieval keeps; the pocket between the prongs still fits it, and a
+    # drag pulls it in as far as the arm can.
+    from tbas_drake import motion_planning as mp
+    from tbas_drake.arm_model import ArmModel
+    target = np.array([0.05, 0.86])
+    config = PlannerConfig()
+    assert not RetrievalPlanner()._placements(FORK, target, drag=False)
+    dut, status, planned = _plan_retrieval_at(FORK, target)
+    assert planned
+    assert status.action_log[-1][1] == "drag"
+    assert [m.kind for m in status.queue] == ["swing-in", "pull"]
+    pull = status.queue[-1].trajectory
+    q_end = pull.value(pull.end_time())[:, 0]
+    held = mp.tool_point_W(ArmModel().hand_pose(q_end),
+                           status.face["target_G"])
+    assert np.linalg.norm(held) <= np.linalg.norm(target) - (
+        config.min_drag_gain_m)
+    # The face sits behind the target: its push points toward the base.
+    assert float(status.pull_direction_W @ target) < 0
+    # Beyond the fork's pull reach nothing is planned, and the planner says
+    # so.
+    reach = strategy.inward_reach_m(FORK, 0.03, reachable=mp.reachable,
+                                    gap_m=config.face_gap_m)
+    assert 0.86 < reach < 0.95
+    _, status, planned = _plan_retrieval_at(FORK, [0.0, reach + 0.03])
+    assert not planned and status.actions == 0
+    assert "no face can reach behind" in status.events[-1][1]
+
+
+def test_not_found_when_the_mass_left_is_beyond_the_pull_reach():
+    # The hook can touch a target up to 1.03 m from the base but pull one
+    # in only from about 0.96 m: mass between the two does not count.
+    from tbas_drake import motion_planning as mp
+    pull = strategy.inward_reach_m(HOOK, 0.03, reachable=mp.reachable,
+                                   gap_m=PlannerConfig().face_gap_m)
+    touch = 0.65 + float(np.max(np.hypot(HOOK[:, 0], HOOK[:, 1])))
+    assert pull + 0.04 < touch - 0.01
+    config = PlannerConfig(swing=Swing(rest_s=0.1, duration_s=0.4))
+    beyond = _grid(lambda X, Y: (np.hypot(X, Y) > pull + 0.04)
+                   & (np.hypot(X, Y) < touch - 0.01) & (Y > 0.55)
+                   & (np.abs(X) < 0.35))
+    dut, simulator, context = _planner_with_inputs(
+        config, schema=_assimilated(), likelihood=beyond)
+    from tbas_drake.messages import ContactEstimate
+    dut.GetInputPort("contact").FixValue(context, ContactEstimate())
+    simulator.AdvanceTo(1.0)
+    status = dut.status(context)
+    assert status.phase == "done" and status.outcome == "not_found"
+    assert "can pull the target in" in status.reason
+
+
+def test_a_target_seen_beyond_the_bare_hand_is_retrieved_from_there():
+    # A drag can leave the target in view beside the screen but out of the
+    # bare hand's reach: the planner plans the retrieval from where the
+    # camera sees it, with no sweep.
+    from tbas_drake.messages import (
+        ContactEstimate,
+        Observations,
+        ObservedObject,
+    )
+    config = PlannerConfig(swing=Swing(rest_s=0.1, duration_s=0.4))
+    dut, simulator, context = _planner_with_inputs(
+        config, schema=_assimilated())
+    dut.GetInputPort("contact").FixValue(context, ContactEstimate())
+    seen = np.array([0.45, 0.6])  # beside the screen, 0.75 m from the base
+    disk = np.array([seen + 0.03 * np.array([math.cos(a), math.sin(a)])
+                     for a in np.linspace(0, 2 * math.pi, 16)])
+    dut.GetInputPort("observations").FixValue(context, Observations(
+        time_s=0.5, objects=[ObservedObject(
+            id=7, color=config.target_color, center_W=seen,
+            axis_angle_rad=0.0, contour_W=disk, area_m2=math.pi * 0.03**2)]))
+    simulator.AdvanceTo(1.0)
+    status = dut.status(context)
+    assert status.phase == "retrieve"
+    assert status.action_log and status.action_log[0][1] == "retrieve"
+    np.testing.assert_allclose(status.target_estimate_W, seen)
+    texts = [text for _, text in status.events]
+    assert any("beyond the bare hand's reach" in text for text in texts)
+    assert not any("sweep" in text for text in texts)
+
+
+def test_looking_for_a_target_let_go_beside_the_arm_moves_the_arm_off():
+    # Pulled in close to the base, the target may hide in the arm's
+    # outline in the camera's view: the arm moves off (round the target,
+    # no action counted) and looks again.
+    from tbas_drake import motion_planning as mp
+    from tbas_drake.retrieval_planner import PlannerStatus
+    dut = RetrievalPlanner()
+    target = np.array([0.1, 0.45])
+    # The hook's corner just behind the target, as at the end of a pull
+    # (0.5 rad off the line to the base).
+    inward = -target / np.linalg.norm(target)
+    c, s = math.cos(0.5), math.sin(0.5)
+    q = mp.solve_ik_nearest(strategy.hand_pose_for_face(
+        strategy.face_candidates(HOOK, 0.03)[0], target,
+        np.array([c * inward[0] - s * inward[1],
+                  s * inward[0] + c * inward[1]])), dut.config.swing.home_q)
+    assert q is not None
+    status = PlannerStatus(phase="retrieve", actions=3)
+    assert dut._plan_look(status, 10.0, q, HOOK, target)
+    assert status.motion.kind == "look" and status.actions == 3
+    assert [m.kind for m in status.queue] == ["check"]
+    trajectory = status.motion.trajectory
+    look = trajectory.value(trajectory.end_time())[:, 0]
+    # Where it looks from, the arm and tool keep clear of the target.
+    clear = mp.CollisionModel(HOOK, [(target[0], target[1], 0.05)],
+                              padding_m=0.0)
+    assert clear.is_free(look)
