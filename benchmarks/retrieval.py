@@ -48,20 +48,11 @@ FAR_TARGETS = ((-0.138, 0.844), (-0.275, 0.874))  # r 0.855 m, 0.916 m
 
 def pull_reach_m(tool_ref) -> float:
     """The oracle: how far from the base the tool's true outline can still
-    pull a target in."""
-    import numpy as np
-
-    from tbas_drake import motion_planning as mp
-    from tbas_drake import retrieval_strategy as strategy
-    from tbas_drake.retrieval_planner import PlannerConfig
+    pull a target in (the evaluation's)."""
+    from tbas_drake.evaluation import tool_pull_reach_m
     from tbas_drake.tools import load_tool
 
-    outline = np.asarray(load_tool(tool_ref).shape_G.exterior.coords)[:-1]
-    config = PlannerConfig()
-    return strategy.inward_reach_m(
-        outline, config.target_radius_m, reachable=mp.reachable,
-        gap_m=config.face_gap_m, min_enclosure=config.drag_min_enclosure,
-        min_gain_m=config.min_drag_gain_m)
+    return tool_pull_reach_m(load_tool(tool_ref))
 
 
 def run_one(spec):

@@ -14,8 +14,11 @@ At the end OUT/summary.json, OUT/summary.csv and the plots are written.
     summary = run_evaluation(plan, "out/evaluation", workers=2)
 
 An episode's right outcome is "retrieved" when its target lies within the
-tool's reach (the bare hand's 0.65 m plus the tool polygon's farthest point
-from the grip), "not_found" when there is no target or it is out of reach.
+tool's pull reach (tool_pull_reach_m: the farthest a face of the tool's
+true outline can still get behind a target and bring it closer),
+"not_found" when there is no target or it is out of reach. Between the pull
+reach and the touch reach (tool_reach_m: the bare hand's 0.65 m plus the
+outline's farthest point) the tool can touch the target but not pull it in.
 In `identify` mode (no retrieval) an episode succeeds when the tool was
 detected. An episode whose function raises is recorded with outcome "error"
 and its message, and the evaluation goes on.
@@ -226,6 +229,23 @@ def tool_reach_m(tool) -> float:
     return BARE_REACH_M + float(np.max(np.hypot(coords[:, 0], coords[:, 1])))
 
 
+def tool_pull_reach_m(tool) -> float:
+    """The oracle for "within reach": how far from the base a face of the
+    tool's true outline can still pull a target in
+    (retrieval_strategy.inward_reach_m, with the planner's target radius,
+    face gap and enclosure)."""
+    from tbas_drake import motion_planning, retrieval_strategy
+    from tbas_drake.retrieval_planner import PlannerConfig
+
+    outline = np.asarray(tool.shape_G.exterior.coords)[:-1]
+    config = PlannerConfig()
+    return retrieval_strategy.inward_reach_m(
+        outline, config.target_radius_m,
+        reachable=motion_planning.reachable, gap_m=config.face_gap_m,
+        min_enclosure=config.drag_min_enclosure,
+        min_gain_m=config.min_drag_gain_m, bare_reach_m=BARE_REACH_M)
+
+
 def expected_outcome(spec: EpisodeSpec, reach_m: float) -> str | None:
     if spec.mode != "run":
         return None
@@ -344,7 +364,8 @@ def load_finished(out: Path, spec: EpisodeSpec) -> dict | None:
     return record
 
 
-def _score(record: dict, spec: EpisodeSpec, reach_m: float) -> dict:
+def _score(record: dict, spec: EpisodeSpec, reach_m: float,
+           touch_reach_m: float | None = None) -> dict:
     expected = expected_outcome(spec, reach_m)
     outcome = record.get("outcome")
     if outcome == "error":
@@ -355,7 +376,8 @@ def _score(record: dict, spec: EpisodeSpec, reach_m: float) -> dict:
         detected = (record.get("contingency") or {}).get("tool_detected")
         success = bool(detected)
     record["expected_outcome"] = expected
-    record["tool_reach_m"] = reach_m
+    record["pull_reach_m"] = reach_m
+    record["tool_reach_m"] = touch_reach_m
     record["success"] = success
     return record
 
@@ -507,7 +529,20 @@ def _reaches(plan) -> dict:
     reaches = {}
     for spec in plan:
         if spec.tool not in reaches:
-            reaches[spec.tool] = tool_reach_m(load_tool(spec.tool))
+            reaches[spec.tool] = tool_pull_reach_m(load_tool(spec.tool))
+    return reaches
+
+
+def _touch_reaches(plan) -> dict:
+    """tool_reach_m per tool, for the records (None if not a tool file)."""
+    from tbas_drake.tools import load_tool
+
+    reaches = {}
+    for tool in {spec.tool for spec in plan}:
+        try:
+            reaches[tool] = tool_reach_m(load_tool(tool))
+        except ValueError:
+            reaches[tool] = None
     return reaches
 
 
@@ -529,13 +564,15 @@ def run_evaluation(
 
     `episode_fn(spec) -> record` replaces the real episode (it must be
     importable by the workers, i.e. a module-level function). `reaches`
-    maps each spec.tool to its reach in m (default: from the tool files)."""
+    maps each spec.tool to its pull reach in m (default: tool_pull_reach_m
+    of the tool files)."""
     from tqdm import tqdm
 
     out = Path(out)
     (out / "episodes").mkdir(parents=True, exist_ok=True)
     workers = workers or os.cpu_count() or 1
     reaches = reaches if reaches is not None else _reaches(plan)
+    touch_reaches = _touch_reaches(plan)
     records, todo = {}, []
     for spec in plan:
         record = load_finished(out, spec)
@@ -560,7 +597,8 @@ def run_evaluation(
     if todo:
         runner = make_engine(engine, min(workers, len(todo)), scheduler)
         for spec, record in runner.run(todo, episode_fn):
-            record = _score(record, spec, reaches[spec.tool])
+            record = _score(record, spec, reaches[spec.tool],
+                            touch_reaches.get(spec.tool))
             write_json_atomic(record_path(out, spec), record)
             records[spec.episode_id] = record
             _postfix(bar, records)

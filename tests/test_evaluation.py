@@ -118,6 +118,19 @@ def test_reach_and_expected_outcome():
     assert ev.expected_outcome(identify, reach) is None
 
 
+def test_between_the_pull_and_the_touch_reach_is_out_of_reach():
+    tool = load_tool("T")
+    touch, pull = ev.tool_reach_m(tool), ev.tool_pull_reach_m(tool)
+    # To pull, the cross piece (its near face at x = 0.26 m in G, 0.2 m
+    # wide) must get behind the target (r 3 cm): the target's centre is then
+    # within hypot(0.26 - 0.03, 0.1) of G, and G within 0.65 m of the base.
+    assert 0.75 < pull <= 0.65 + math.hypot(0.26 - 0.03, 0.1) < touch
+    between = ev.EpisodeSpec("T", (0.0, (pull + touch) / 2), 0)
+    assert ev.expected_outcome(between, pull) == "not_found"
+    inside = ev.EpisodeSpec("T", (0.0, pull - 0.01), 0)
+    assert ev.expected_outcome(inside, pull) == "retrieved"
+
+
 def test_overrides_reach_the_scenario():
     spec = ev.EpisodeSpec(
         "T",
