@@ -116,6 +116,18 @@ class PlannerConfig:
     seed: int = 0
 
 
+# Swing-ins stopped by the target, with a face at one place on the tool
+# (within _MISS_RADIUS_M), before faces elsewhere are tried first.
+_MAX_SWING_IN_MISSES = 2
+_MISS_RADIUS_M = 0.02
+
+
+def _misses_near(misses: list, target_G) -> int:
+    return sum(1 for p in misses if np.hypot(p[0] - target_G[0],
+                                             p[1] - target_G[1])
+               < _MISS_RADIUS_M)
+
+
 @dataclass
 class Motion:
     kind: str  # hold, transit, sweep, approach, pull, check
@@ -146,6 +158,8 @@ class PlannerStatus:
     touched_W: np.ndarray | None = None  # felt during a slow swing-in
     released_W: np.ndarray | None = None  # where the last pull let go
     face: dict | None = None
+    # Where on the tool (target_G) swing-ins were stopped by a touch.
+    swing_in_misses: list = field(default_factory=list)
     events: list = field(default_factory=list)  # (t, text)
     # `tbas learn`: (impulse_W, torque impulse, displacement_W) per poke,
     # and what the robot saw of the target (centre, colour, area).
@@ -158,7 +172,8 @@ class PlannerStatus:
         # items in the lists are never changed once made (a motion that runs
         # is a shifted copy), so a copy of the lists is a full copy.
         clone = copy.copy(self)
-        for name in ("queue", "events", "action_log", "pokes"):
+        for name in ("queue", "events", "action_log", "pokes",
+                     "swing_in_misses"):
             setattr(clone, name, list(getattr(self, name)))
         clone.lane_sweeps = dict(self.lane_sweeps)
         return clone
@@ -371,6 +386,9 @@ class RetrievalPlanner(LeafSystem):
                 and t < motion.end_s):
             self._say(status, t, f"contact during {motion.kind}: stop and "
                       "back off")
+            if motion.kind == "swing-in" and status.face is not None:
+                status.swing_in_misses.append(
+                    tuple(status.face["target_G"]))
             # Back to where the tool was a moment ago (free space: it just
             # came from there), then hold while the likelihood settles.
             back = np.asarray(motion.trajectory.value(
@@ -416,6 +434,8 @@ class RetrievalPlanner(LeafSystem):
                                    following.stop_on_contact)
             if following.kind in ("sweep", "pull"):
                 self._say(status, t, f"{following.kind} starts")
+            if following.kind == "pull":
+                status.swing_in_misses = []  # the target moves from here
             return
         if motion is not None and motion.kind == "pull":
             # Let go of the target (back off against the pull) so the
@@ -908,6 +928,11 @@ class RetrievalPlanner(LeafSystem):
         for drag in (False, True):
             options = self._placements(polygon, target, drag=drag)
             counts.append(len(options))
+            # A place on the tool whose swing-in the target stopped twice
+            # goes last: the same placement would meet it again.
+            options.sort(key=lambda option: _misses_near(
+                status.swing_in_misses, option[1].target_G)
+                >= _MAX_SWING_IN_MISSES)
             for score, face, direction, hand, length in options[:40]:
                 q_behind = mp.solve_ik_nearest(hand, q)
                 if q_behind is None or strategy.polygon_in_W(

@@ -396,3 +396,27 @@ def test_looking_for_a_target_let_go_beside_the_arm_moves_the_arm_off():
     clear = mp.CollisionModel(HOOK, [(target[0], target[1], 0.05)],
                               padding_m=0.0)
     assert clear.is_free(look)
+
+
+def test_a_place_on_the_tool_the_target_stopped_twice_is_tried_last():
+    from tbas_drake.retrieval_planner import PlannerStatus
+    # A T: the cross piece holds the target on either side of the shaft.
+    tee = np.asarray(Polygon([(0.0, -0.012), (0.26, -0.012), (0.26, -0.1),
+                              (0.29, -0.1), (0.29, 0.1), (0.26, 0.1),
+                              (0.26, 0.012), (0.0, 0.012)]).exterior.coords
+                     )[:-1]
+    target = np.array([0.05, 0.7])
+    dut, first, planned = _plan_retrieval_at(tee, target)
+    assert planned
+    missed = tuple(first.face["target_G"])
+    # One stopped swing-in there: the same place is still the best.
+    status = PlannerStatus(phase="retrieve", swing_in_misses=[missed])
+    assert dut._plan_retrieval(status, 0.0, np.asarray(
+        dut.config.swing.home_q), None, tee, target)
+    assert tuple(status.face["target_G"]) == missed
+    # Two: a face at another place on the tool (> 2 cm away) goes first.
+    status = PlannerStatus(phase="retrieve", swing_in_misses=[missed] * 2)
+    assert dut._plan_retrieval(status, 0.0, np.asarray(
+        dut.config.swing.home_q), None, tee, target)
+    assert np.hypot(*(np.asarray(status.face["target_G"])
+                      - missed)) >= 0.02
