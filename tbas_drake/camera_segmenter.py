@@ -14,10 +14,15 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import EventStatus, LeafSystem
 from pydrake.systems.sensors import ImageRgba8U
+from scipy.cluster.vq import kmeans2
 
 from tbas_drake.arm_model import NUM_JOINTS, WORKING_PLANE_Z, ArmModel
 from tbas_drake.camera_model import CameraModel
 from tbas_drake.messages import BodySchema, Observations, ObservedObject
+
+# Touching objects whose colours lie this far apart (seen from the table's
+# colour) are split (a red target against a brown branch: about 30°).
+_SPLIT_ANGLE_RAD = np.radians(15.0)
 
 # Ids of the arm's own links (is_self objects); tracked objects count up
 # from 0 and never reach them.
@@ -350,14 +355,15 @@ class CameraSegmenter(LeafSystem):
                 continue
             x, y, w, h = stats[label, :4]
             box = slice(y, y + h), slice(x, x + w)
-            component = np.zeros(candidates.shape, bool)
-            component[box] = labels[box] == label
-            color = self._robust_color(
-                pixels[box], distance[box], component[box]
-            )
-            index = self._match_track(color / 255.0, track_colors)
-            groups.setdefault(index, []).append(component)
-            group_colors[index] = color
+            for part in self._split_by_colour(
+                difference[box], distance[box], labels[box] == label
+            ):
+                component = np.zeros(candidates.shape, bool)
+                component[box] = part
+                color = self._robust_color(pixels[box], distance[box], part)
+                index = self._match_track(color / 255.0, track_colors)
+                groups.setdefault(index, []).append(component)
+                group_colors[index] = color
         for index, components in sorted(groups.items()):
             mask = np.logical_or.reduce(components)
             color = group_colors[index]
@@ -396,6 +402,31 @@ class CameraSegmenter(LeafSystem):
 
     def _pixel_area(self) -> float:
         return self._camera.meters_per_pixel(self._plane_z) ** 2
+
+    def _split_by_colour(self, difference, distance, component) -> list:
+        """The component as one mask per colour in it: two objects of
+        different colours that touch (a target against the tool) make one
+        connected component. A pixel's colour is a blend of an object's and
+        the table's, so its direction away from the table's colour is the
+        object's whatever the blend: the directions of the component's more
+        contrasted half are split in two by k-means, and when the two differ
+        by more than `_SPLIT_ANGLE_RAD` each pixel goes to the nearer."""
+        solid = component & (distance >= np.median(distance[component]))
+        if solid.sum() < 2 * self._min_area:
+            return [component]
+        directions = difference / np.maximum(distance, 1e-9)[..., None]
+        samples = directions[solid].astype(float)
+        if samples.std(axis=0).max() < 0.5 * np.sin(_SPLIT_ANGLE_RAD):
+            return [component]
+        centers, _ = kmeans2(samples, 2, minit="++", seed=0)
+        centers /= np.linalg.norm(centers, axis=1, keepdims=True)
+        if centers[0] @ centers[1] > np.cos(_SPLIT_ANGLE_RAD):
+            return [component]
+        near_first = directions @ centers[0] >= directions @ centers[1]
+        parts = [component & near_first, component & ~near_first]
+        if min(part.sum() for part in parts) < self._min_area:
+            return [component]
+        return parts
 
     @staticmethod
     def _robust_color(pixels, distance, component) -> np.ndarray:

@@ -184,6 +184,30 @@ def test_once_the_tool_is_assimilated_it_looks_at_the_watch_rate(
     assert all(o.objects for o in out)
 
 
+def test_touching_objects_of_different_colours_are_two(camera):
+    # A red disc (the target) against a brown bar (a branch): one connected
+    # component, two objects, each at its own centre.
+    image = blank()
+    draw_box(
+        image, camera, np.array([0.2, 0.4]), 0.0, (0.2, 0.03), (178, 107, 51)
+    )
+    disc = np.array([0.2, 0.4 + 0.015 + 0.03])
+    angles = np.linspace(0, 2 * np.pi, 48, endpoint=False)
+    fill(image, camera,
+         disc + 0.03 * np.column_stack([np.cos(angles), np.sin(angles)]),
+         (230, 25, 25))
+    dut = CameraSegmenter(camera, period_s=0.1)
+    (observations,) = run(dut, [image])
+    objects = [o for o in observations.objects if not o.is_self]
+    assert len(objects) == 2
+    red = min(objects, key=lambda o: np.linalg.norm(
+        np.array(o.color) - (0.9, 0.1, 0.1)))
+    brown = next(o for o in objects if o is not red)
+    assert np.linalg.norm(red.center_W - disc) < 0.01
+    assert np.linalg.norm(brown.center_W - [0.2, 0.4]) < 0.01
+    assert red.area_m2 == pytest.approx(np.pi * 0.03**2, rel=0.3)
+
+
 def test_pixel_noise_does_not_create_objects(camera):
     rng = np.random.default_rng(0)
     image = blank().astype(float) + rng.normal(0, 8, (128, 128, 3))
