@@ -411,13 +411,15 @@ class CameraSegmenter(LeafSystem):
         object's whatever the blend: the directions of the component's more
         contrasted half are split in two by k-means, and when the two differ
         by more than `_SPLIT_ANGLE_RAD` each pixel goes to the nearer."""
-        solid = component & (distance >= np.median(distance[component]))
+        d = distance[component]
+        solid = component & (distance >= np.median(d))
         if solid.sum() < 2 * self._min_area:
             return [component]
-        directions = difference / np.maximum(distance, 1e-9)[..., None]
-        samples = directions[solid].astype(float)
+        samples = difference[solid] / distance[solid][:, None]
         if samples.std(axis=0).max() < 0.5 * np.sin(_SPLIT_ANGLE_RAD):
             return [component]
+        samples = samples.astype(float)
+        directions = difference / np.maximum(distance, 1e-9)[..., None]
         centers, _ = kmeans2(samples, 2, minit="++", seed=0)
         centers /= np.linalg.norm(centers, axis=1, keepdims=True)
         if centers[0] @ centers[1] > np.cos(_SPLIT_ANGLE_RAD):
