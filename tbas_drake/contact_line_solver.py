@@ -203,46 +203,31 @@ class _PolygonGeometry:
 
     def __init__(self, vertices: np.ndarray):
         self.vertices = vertices
-        self._ccw = None
-        self._ring = None
-        self._polygon = None
-        self._normals = None
-        self._edges = None
         self._shrunk = {}
         self._with_hand = {}
 
-    @property
+    @functools.cached_property
     def ccw(self) -> np.ndarray:
-        if self._ccw is None:
-            self._ccw = _read_only(as_ccw_polygon(self.vertices))
-        return self._ccw
+        return _read_only(as_ccw_polygon(self.vertices))
 
-    @property
+    @functools.cached_property
     def ring(self):
-        if self._ring is None:
-            self._ring = shapely.LinearRing(self.vertices)
-        return self._ring
+        return shapely.LinearRing(self.vertices)
 
-    @property
+    @functools.cached_property
     def polygon(self) -> Polygon:
-        if self._polygon is None:
-            self._polygon = Polygon(self.vertices)
-        return self._polygon
+        return Polygon(self.vertices)
 
-    @property
+    @functools.cached_property
     def normals(self) -> np.ndarray:
-        if self._normals is None:
-            self._normals = _read_only(edge_outward_normals(self.vertices))
-        return self._normals
+        return _read_only(edge_outward_normals(self.vertices))
 
-    @property
+    @functools.cached_property
     def edges(self) -> tuple[np.ndarray, np.ndarray]:
         """(edge vectors d (n, 2), their squared lengths floored)."""
-        if self._edges is None:
-            d = np.roll(self.vertices, -1, axis=0) - self.vertices
-            length2 = np.maximum(np.einsum("ij,ij->i", d, d), 1e-18)
-            self._edges = (_read_only(d), _read_only(length2))
-        return self._edges
+        d = np.roll(self.vertices, -1, axis=0) - self.vertices
+        length2 = np.maximum(np.einsum("ij,ij->i", d, d), 1e-18)
+        return _read_only(d), _read_only(length2)
 
     def shrunk(self, margin_m: float):
         """The polygon buffered by −margin_m, prepared (None if empty)."""
