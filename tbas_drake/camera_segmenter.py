@@ -135,9 +135,10 @@ class CameraSegmenter(LeafSystem):
     as tool candidates.
 
     Objects: 8-connected components of the remaining foreground (at least
-    `min_area_px`), tracked by colour: a component takes the id of the track
-    of the nearest colour within `color_tolerance`, else a new id;
-    components of one colour are one object. Per object: its colour, the
+    `min_area_px`; one that holds two colours, such as a target against the
+    tool, is split in two), tracked by colour: a component takes the id of
+    the track of the nearest colour within `color_tolerance`, else a new
+    id; components of one colour are one object. Per object: its colour, the
     centre in W (coverage-weighted centroid mapped to the plane z =
     `plane_z_W`), principal-axis angle in W from second moments, area, and
     the outline in W (the pixels covered at least half).
