@@ -155,7 +155,7 @@ class PlannerStatus:
     retrieve_attempts: int = 0
     target_estimate_W: np.ndarray | None = None
     pull_direction_W: np.ndarray | None = None
-    touched_W: np.ndarray | None = None  # felt during a slow swing-in
+    touched_W: np.ndarray | None = None  # felt on the way in behind it
     released_W: np.ndarray | None = None  # where the last pull let go
     face: dict | None = None
     # Where on the tool (target_G) swing-ins were stopped by a touch.
@@ -417,7 +417,8 @@ class RetrievalPlanner(LeafSystem):
             status.touched_W = None
             push = (contact.force_W if np.linalg.norm(contact.force_W) > 0
                     else contact.impulse_W)
-            if (motion.kind == "swing-in" and contact.chosen_W is not None
+            if (motion.kind in ("swing-in", "approach")
+                    and contact.chosen_W is not None
                     and np.linalg.norm(push) > 0):
                 status.touched_W = np.asarray(contact.chosen_W) + (
                     config.target_radius_m * np.asarray(push)
@@ -468,10 +469,16 @@ class RetrievalPlanner(LeafSystem):
             status.queue = [Motion("check", _hold(
                 release.value(release.end_time())[:, 0], 0.0, 0.5))]
             return
+        observations = self._observations.Eval(context)
+        if (motion is not None and motion.kind == "check"
+                and observations.frame_dropped):
+            # The frame the check looks at was lost: look at the next one.
+            status.motion = Motion("check", _hold(q, t, 0.1))
+            return
         if motion is None or motion.kind not in ("retreat", "release"):
             # After any action, and before the first: a target in plain
             # view within the bare hand's reach is retrieved.
-            seen = self._target_seen(self._observations.Eval(context))
+            seen = self._target_seen(observations)
             if seen is not None:
                 self._finish(status, t, "retrieved",
                              f"target seen at {np.round(seen, 3).tolist()}",
@@ -496,9 +503,11 @@ class RetrievalPlanner(LeafSystem):
                           "hand's reach")
                 if self._plan_retrieval(status, t, q, None, polygon, seen):
                     return
-        if config.use_localization and likelihood.probability.size:
+        if (config.use_localization and likelihood.probability.size
+                and status.touched_W is None):
             # The target was hidden under the screen: what counts is the
-            # mass there (and where it may have been pushed) within reach.
+            # mass there (and where it may have been pushed) within reach
+            # (unless the tool has just felt it).
             mass = self._searchable_mass(likelihood, polygon)
             if mass < config.not_found_mass:
                 self._finish(status, t, "not_found",
@@ -514,11 +523,13 @@ class RetrievalPlanner(LeafSystem):
                 motion.kind == "check"):
             touched = status.released_W
         if touched is not None:
-            if self._concentrated(likelihood):
+            peak = (_weighted_peak(likelihood, 0.08)
+                    if self._concentrated(likelihood) else None)
+            if peak is not None and np.linalg.norm(peak - touched) < 0.1:
                 # The likelihood holds the touch too, and the push the
                 # touch gave the target (a slow swing-in can still shove it
                 # several cm): it knows better where the target went.
-                touched = _weighted_peak(likelihood, 0.08)
+                touched = peak
             self._say(status, t, "felt the target at "
                       f"{np.round(touched, 3).tolist()}")
             if self._plan_retrieval(status, t, q, None, polygon, touched):

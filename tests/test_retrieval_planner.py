@@ -420,3 +420,31 @@ def test_a_place_on_the_tool_the_target_stopped_twice_is_tried_last():
         dut.config.swing.home_q), None, tee, target)
     assert np.hypot(*(np.asarray(status.face["target_G"])
                       - missed)) >= 0.02
+
+
+def test_a_check_on_a_lost_frame_looks_at_the_next_one():
+    from tbas_drake.messages import Observations, ObservedObject
+    from tbas_drake.retrieval_planner import Motion, PlannerStatus, _hold
+    config = PlannerConfig()
+    dut, simulator, context = _planner_with_inputs(
+        config, schema=_assimilated(), likelihood=Likelihood())
+    q = np.asarray(config.swing.home_q)
+    context.get_mutable_abstract_state(0).set_value(PlannerStatus(
+        phase="retrieve", actions=2, motion=Motion("check", _hold(q, 0.0,
+                                                                  0.01))))
+    observations = dut.GetInputPort("observations")
+    observations.FixValue(context, Observations(time_s=0.0, objects=[],
+                                                frame_dropped=True))
+    simulator.AdvanceTo(0.06)
+    status = dut.status(context)
+    assert status.phase == "retrieve" and status.motion.kind == "check"
+    # The next frame shows the target out in the open: retrieved.
+    target = ObservedObject(id=3, color=tuple(config.target_color),
+                            center_W=np.array([0.05, 0.45]),
+                            axis_angle_rad=0.0, contour_W=np.zeros((0, 2)),
+                            area_m2=0.003)
+    observations.FixValue(context, Observations(time_s=0.1,
+                                                objects=[target]))
+    simulator.AdvanceTo(0.25)
+    status = dut.status(context)
+    assert status.phase == "done" and status.outcome == "retrieved"
