@@ -713,6 +713,15 @@ class RetrievalPlanner(LeafSystem):
             return touch
         return min(touch, pull + config.reach_margin_m)
 
+    def _out_from_under(self, point, margin_m: float = 0.01) -> bool:
+        """Whether a target centred at `point` lies wholly clear of the
+        screen (by `margin_m`), where the camera can see all of it."""
+        config = self._config
+        clear = config.target_radius_m + margin_m
+        (x0, x1), (y0, y1) = config.blinder_x, config.blinder_y
+        return bool(point[0] <= x0 - clear or point[0] >= x1 + clear
+                    or point[1] <= y0 - clear or point[1] >= y1 + clear)
+
     def _searchable_mass(self, likelihood: Likelihood, polygon) -> float:
         """The probability mass under the screen (grown by 5 cm, where a
         push may have moved the target) and within the reach where the tool
@@ -900,7 +909,8 @@ class RetrievalPlanner(LeafSystem):
                                       s * inward[0] + c * inward[1]])
                 length = _pull_length(target, direction,
                                       config.retrieved_radius_m, acceptable)
-                if length is None:
+                if length is None or not (drag or self._out_from_under(
+                        target + length * direction)):
                     continue
                 hand = strategy.hand_pose_for_face(face, target, direction)
                 if not mp.reachable(hand):
@@ -959,6 +969,8 @@ class RetrievalPlanner(LeafSystem):
                 if drag and np.linalg.norm(end) > (
                         radius - config.min_drag_gain_m):
                     continue  # the arm cannot bring it meaningfully closer
+                if not drag and not self._out_from_under(end):
+                    continue  # the arm stops short: left under the screen
                 if close is None and not far.is_free(q):
                     close = mp.CollisionModel(polygon, [(
                         target[0], target[1], config.target_radius_m + 0.01)])
