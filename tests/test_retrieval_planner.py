@@ -448,3 +448,27 @@ def test_a_check_on_a_lost_frame_looks_at_the_next_one():
     simulator.AdvanceTo(0.25)
     status = dut.status(context)
     assert status.phase == "done" and status.outcome == "retrieved"
+
+
+def test_a_retrieval_leaves_the_target_wholly_clear_of_the_screen():
+    # Screen x in [-0.35, 0.35], y in [0.55, 0.95]; the target's radius
+    # 3 cm and a 1 cm margin: its centre must be 4 cm beyond an edge.
+    dut = RetrievalPlanner()
+    assert dut._out_from_under([0.0, 0.50])
+    assert not dut._out_from_under([0.0, 0.52])
+    assert dut._out_from_under([-0.40, 0.70])
+    assert not dut._out_from_under([-0.37, 0.70])
+    # A pull the arm cannot finish past the edge is not a retrieval: the
+    # T's retrievals from just inside the screen's near edge all end clear.
+    tee = np.asarray(Polygon([(0.0, -0.012), (0.26, -0.012), (0.26, -0.1),
+                              (0.29, -0.1), (0.29, 0.1), (0.26, 0.1),
+                              (0.26, 0.012), (0.0, 0.012)]).exterior.coords
+                     )[:-1]
+    _, status, planned = _plan_retrieval_at(tee, [-0.18, 0.57])
+    assert planned and status.action_log[-1][1] == "retrieve"
+    pull = status.queue[-1].trajectory
+    from tbas_drake import motion_planning as mp
+    from tbas_drake.arm_model import ArmModel
+    end = mp.tool_point_W(ArmModel().hand_pose(
+        pull.value(pull.end_time())[:, 0]), status.face["target_G"])
+    assert dut._out_from_under(end)
