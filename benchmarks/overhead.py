@@ -28,8 +28,6 @@ import time
 import numpy as np
 from pydrake.common import RandomGenerator
 from pydrake.common.value import AbstractValue
-from pydrake.math import RigidTransform
-from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.controllers import InverseDynamicsController
@@ -39,25 +37,18 @@ from pydrake.systems.sensors import ImageRgba8U
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from tbas_drake.arm_model import WORKING_PLANE_Z, ArmModel  # noqa: E402
+from tbas_drake.arm_model import ArmModel  # noqa: E402
 from tbas_drake.diagram import WATCH_RATE_HZ, make_swing  # noqa: E402
 from tbas_drake.episode import run_episode  # noqa: E402
-from tbas_drake.scenario import MODELS_DIR, load_scenario  # noqa: E402
+from tbas_drake.scenario import load_scenario  # noqa: E402
 from tbas_drake.tools import load_tool  # noqa: E402
-from tbas_drake.world import AddTbasWorld  # noqa: E402
+from tbas_drake.world import AddArm, AddTbasWorld  # noqa: E402
 
 
 def _arm_only_plant(time_step: float) -> MultibodyPlant:
     """The bare arm alone, for the inverse-dynamics controller's model."""
     plant = MultibodyPlant(time_step)
-    parser = Parser(plant)
-    parser.package_map().Add("tbas_drake", str(MODELS_DIR))
-    (arm,) = parser.AddModelsFromUrl("package://tbas_drake/arm.sdf")
-    plant.WeldFrames(
-        plant.world_frame(),
-        plant.GetFrameByName("base", arm),
-        RigidTransform([0.0, 0.0, WORKING_PLANE_Z]),
-    )
+    AddArm(plant)
     plant.Finalize()
     return plant
 

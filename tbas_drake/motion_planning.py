@@ -45,7 +45,7 @@ from tbas_drake.arm_model import (
     ArmModel,
     ArmParameters,
 )
-from tbas_drake.scenario import MODELS_DIR
+from tbas_drake.world import AddArm
 
 ARM_LINK_NAMES = ("link1", "link2", "link3")
 DEFAULT_ACCELERATION_LIMITS_RAD_S2 = (6.0, 8.0, 10.0)
@@ -307,14 +307,7 @@ class CollisionModel:
 
         builder = RobotDiagramBuilder(time_step=0.0)
         plant = builder.plant()
-        parser = builder.parser()
-        parser.package_map().Add("tbas_drake", str(MODELS_DIR))
-        (arm,) = parser.AddModelsFromUrl("package://tbas_drake/arm.sdf")
-        plant.WeldFrames(
-            plant.world_frame(),
-            plant.GetFrameByName("base", arm),
-            RigidTransform([0.0, 0.0, WORKING_PLANE_Z]),
-        )
+        arm = AddArm(plant, builder.parser())
         robot_bodies = [plant.GetBodyByName(n, arm) for n in ARM_LINK_NAMES]
         robot_instances = [arm]
         if self.tool_pieces_G:

@@ -217,6 +217,18 @@ def distractor_trajectory(scenario: Scenario,
     return PiecewisePolynomial.CubicShapePreserving(times, samples, True)
 
 
+def AddArm(plant: MultibodyPlant, parser: Parser | None = None):
+    """Adds models/arm.sdf to `plant` with its base welded to the world at
+    the working plane; returns the arm's model instance."""
+    parser = parser or Parser(plant)
+    if not parser.package_map().Contains("tbas_drake"):
+        parser.package_map().Add("tbas_drake", str(MODELS_DIR))
+    (arm,) = parser.AddModelsFromUrl("package://tbas_drake/arm.sdf")
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base", arm),
+                     RigidTransform([0.0, 0.0, WORKING_PLANE_Z]))
+    return arm
+
+
 def AddTbasWorld(builder: DiagramBuilder, scenario: Scenario,
                  tool: ToolSpec | None, *, hand_path=None,
                  initial_arm_q=None) -> World:
@@ -225,10 +237,7 @@ def AddTbasWorld(builder: DiagramBuilder, scenario: Scenario,
     has the arm at `initial_arm_q` and the distractor at its path's start."""
     plant, scene_graph = AddMultibodyPlant(scenario.plant, builder)
     parser = Parser(plant)
-    parser.package_map().Add("tbas_drake", str(MODELS_DIR))
-    (arm,) = parser.AddModelsFromUrl("package://tbas_drake/arm.sdf")
-    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base", arm),
-                     RigidTransform([0.0, 0.0, WORKING_PLANE_Z]))
+    arm = AddArm(plant, parser)
     parser.AddModelsFromUrl("package://tbas_drake/table.sdf")
     table = plant.GetModelInstanceByName("table")
     plant.WeldFrames(plant.world_frame(),
@@ -394,5 +403,5 @@ def _add_camera(builder: DiagramBuilder, scene_graph, scenario: Scenario):
     return CameraModel.from_config(config), sensor.color_image_output_port()
 
 
-__all__ = ["AddTbasWorld", "World", "WORKING_PLANE_Z", "NUM_JOINTS",
+__all__ = ["AddArm", "AddTbasWorld", "World", "WORKING_PLANE_Z", "NUM_JOINTS",
            "ARM_LINK_NAMES", "distractor_trajectory"]

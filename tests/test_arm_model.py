@@ -5,7 +5,6 @@ mass matrix, with and without a payload welded at G."""
 
 import numpy as np
 from pydrake.math import RigidTransform
-from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import (
     JacobianWrtVariable,
@@ -15,22 +14,15 @@ from pydrake.multibody.tree import (
 )
 import pytest
 
-from tbas_drake.arm_model import WORKING_PLANE_Z, ArmModel, PlanarBody
-from tbas_drake.scenario import MODELS_DIR
+from tbas_drake.arm_model import ArmModel, PlanarBody
+from tbas_drake.world import AddArm
 
 PAYLOAD = PlanarBody(0.7, (0.12, -0.03), 0.0045)
 
 
 def make_plant(payload: PlanarBody | None):
     plant = MultibodyPlant(time_step=0.0)
-    parser = Parser(plant)
-    parser.package_map().Add("tbas_drake", str(MODELS_DIR))
-    (arm,) = parser.AddModelsFromUrl("package://tbas_drake/arm.sdf")
-    plant.WeldFrames(
-        plant.world_frame(),
-        plant.GetFrameByName("base", arm),
-        RigidTransform([0.0, 0.0, WORKING_PLANE_Z]),
-    )
+    arm = AddArm(plant)
     if payload is not None:
         inertia = SpatialInertia.MakeFromCentralInertia(
             payload.mass_kg,

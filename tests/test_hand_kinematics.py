@@ -1,25 +1,18 @@
 """HandKinematics against the plant's own frame kinematics."""
 
 import numpy as np
-from pydrake.math import RigidTransform
-from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.analysis import Simulator
 import pytest
 
-from tbas_drake.arm_model import WORKING_PLANE_Z
 from tbas_drake.hand_kinematics import HandKinematics
-from tbas_drake.scenario import MODELS_DIR
+from tbas_drake.world import AddArm
 
 
 @pytest.fixture(scope="module")
 def arm_plant():
     plant = MultibodyPlant(0.0)
-    parser = Parser(plant)
-    parser.package_map().Add("tbas_drake", str(MODELS_DIR))
-    (arm,) = parser.AddModelsFromUrl("package://tbas_drake/arm.sdf")
-    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base", arm),
-                     RigidTransform([0, 0, WORKING_PLANE_Z]))
+    arm = AddArm(plant)
     plant.Finalize()
     return plant, plant.GetFrameByName("grip", arm)
 
