@@ -280,7 +280,9 @@ def run_poke(
     schema = schema or true_schema(tool)
     builder = DiagramBuilder()
     world = AddTbasWorld(builder, scenario, tool, initial_arm_q=plan.q[:, 0])
-    hand = AddHandKinematics(builder, world.arm_state)
+    sensor_period_s = 1.0 / scenario.wrist_sensor.rate_hz
+    hand = AddHandKinematics(
+        builder, world.arm_state, period_s=sensor_period_s)
     schema_source = builder.AddSystem(
         ConstantValueSource(AbstractValue.Make(schema))
     )
@@ -302,6 +304,7 @@ def run_poke(
         body_schema_port=schema_source.get_output_port(),
         tactile_port=world.tactile_contacts,
         config=config,
+        period_s=sensor_period_s,
     )
     diagram = builder.Build()
     simulator = Simulator(diagram)

@@ -135,19 +135,25 @@ def build_tbas_diagram(scenario: Scenario, tool: ToolSpec | None = None, *,
     else:
         end_time_s = scenario.time_limit_s
     systems = {}
+    # Kinematics and haptics run at the wrist sensor's report rate.
+    sensor = scenario.wrist_sensor
+    sensor_period_s = 1.0 / sensor.rate_hz
     hand = AddHandKinematics(
-        builder, world.arm_state,
-        period_s=1.0 / scenario.wrist_sensor.rate_hz, arm_model=arm_model)
+        builder, world.arm_state, period_s=sensor_period_s,
+        arm_model=arm_model)
     systems["hand_kinematics"] = hand
     hand_state = hand.GetOutputPort("hand_state")
 
+    samples = sensor.samples_per_report(scenario.plant.time_step)
+    force_sigma_N, torque_sigma_Nm = sensor.report_sigma(
+        scenario.plant.time_step)
     inertia = AddInertiaEstimator(
         builder, wrist_wrench_port=world.wrist_wrench,
         hand_state_port=hand_state, arm_state_port=world.arm_state,
-        arm_model=arm_model, period_s=1.0 / scenario.wrist_sensor.rate_hz,
+        arm_model=arm_model, period_s=sensor_period_s,
+        samples_per_period=samples,
         start_s=0.0, end_s=swing.end_s,
-        force_sigma_N=scenario.wrist_sensor.force_sigma_N,
-        torque_sigma_Nm=scenario.wrist_sensor.torque_sigma_Nm)
+        force_sigma_N=force_sigma_N, torque_sigma_Nm=torque_sigma_Nm)
     systems["inertia"] = inertia
     perception = AddPerception(
         builder, world, hand, scenario=scenario,
@@ -164,7 +170,8 @@ def build_tbas_diagram(scenario: Scenario, tool: ToolSpec | None = None, *,
     planner_ports = {}
     if mode == "learn" or (mode == "run" and use_localization):
         contact = replace.get("contact", _add_contact)(builder, dict(
-            world=world, hand_state=hand_state, body_schema=body_schema))
+            world=world, hand_state=hand_state, body_schema=body_schema,
+            period_s=sensor_period_s))
         systems["contact"] = contact
         planner_ports["contact_port"] = contact.GetOutputPort("contact")
     if mode == "run" and use_localization:
@@ -209,7 +216,7 @@ def _add_contact(builder, ports):
         builder, wrist_wrench_port=world.wrist_wrench,
         hand_state_port=ports["hand_state"],
         body_schema_port=ports["body_schema"],
-        tactile_port=world.tactile_contacts)
+        tactile_port=world.tactile_contacts, period_s=ports["period_s"])
 
 
 def _add_memory(builder, ports):

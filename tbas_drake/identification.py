@@ -8,6 +8,7 @@ body-schema extension of control buys in joint tracking.
 """
 
 from dataclasses import dataclass, field
+import math
 
 import numpy as np
 from pydrake.common import RandomGenerator
@@ -25,7 +26,7 @@ from tbas_drake.arm_model import NUM_JOINTS, ArmModel
 from tbas_drake.hand_kinematics import AddHandKinematics
 from tbas_drake.inertia_estimator import AddInertiaEstimator, InertiaEstimator
 from tbas_drake.messages import BodySchema, InertiaEstimate
-from tbas_drake.scenario import Scenario
+from tbas_drake.scenario import Scenario, WristSensorConfig
 from tbas_drake.swing import Swing
 from tbas_drake.tools import ToolSpec
 from tbas_drake.world import AddTbasWorld
@@ -97,6 +98,11 @@ def run_identification_swing(
         arm_model=arm_model,
     )
     sensor = scenario.wrist_sensor
+    time_step = scenario.plant.time_step
+    root = math.sqrt(sensor.samples_per_report(time_step))
+    default = WristSensorConfig()
+    force_sigma_N = (sensor.force_sigma_N or default.force_sigma_N) / root
+    torque_sigma_Nm = (sensor.torque_sigma_Nm or default.torque_sigma_Nm) / root
     estimator = AddInertiaEstimator(
         builder,
         wrist_wrench_port=world.wrist_wrench,
@@ -104,10 +110,12 @@ def run_identification_swing(
         arm_state_port=world.arm_state if use_encoders else None,
         arm_model=arm_model,
         period_s=period_s,
+        samples_per_period=sensor.samples_per_report(time_step),
         end_s=swing.end_s,
-        # The datasheet σ (the scenario's, or the default when noise is off).
-        force_sigma_N=sensor.force_sigma_N or 0.05,
-        torque_sigma_Nm=sensor.torque_sigma_Nm or 0.005,
+        # The datasheet σ of one reading (the scenario's, or the default's
+        # when noise is off).
+        force_sigma_N=force_sigma_N,
+        torque_sigma_Nm=torque_sigma_Nm,
         bias_model=bias_model,
     )
     logger = builder.AddNamedSystem(

@@ -138,17 +138,25 @@ def tool_regressor(
 
 
 def step_kinematics(
-    arm: ArmModel, x_previous, x_now, period_s: float
+    arm: ArmModel, x_previous, x_now, period_s: float, samples: int = 1
 ) -> tuple[float, float, float, np.ndarray]:
-    """(φ, ω, α, a_WGo_W) of G over the encoder step previous → now, as the
-    discrete plant evaluates the step: configuration and velocity of the
-    previous sample, v̇ = (v_now − v_previous)/h."""
+    """(φ, ω, α, a_WGo_W) of G over the sensor period previous → now, paired
+    with the wrench averaged over its `samples` plant steps. The discrete
+    plant evaluates each step at the configuration and velocity where the
+    step starts, with v̇ = Δv/h; over the period, v̇ = (v_now −
+    v_previous)/period, and the steps' start states average to the
+    previous sample moved (samples − 1)/(2 samples) of the way to now
+    (exactly the previous sample for one step)."""
     n = NUM_JOINTS
-    # Plain floats: this runs at the encoder rate during the swing.
+    # Plain floats: this runs at the sensor rate during the swing.
     previous = [float(x) for x in x_previous[: 2 * n]]
-    now = [float(x) for x in x_now[n : 2 * n]]
-    q0, v0 = previous[:n], previous[n:]
-    vdot = [(now[i] - v0[i]) / period_s for i in range(n)]
+    now_x = [float(x) for x in x_now[: 2 * n]]
+    now = now_x[n:]
+    v_previous = previous[n:]
+    w = (samples - 1) / (2.0 * samples)
+    start = [p + w * (c - p) for p, c in zip(previous, now_x)]
+    q0, v0 = start[:n], start[n:]
+    vdot = [(now[i] - v_previous[i]) / period_s for i in range(n)]
     a = arm.hand_acceleration(q0, v0, vdot)
     return float(sum(q0)), float(sum(v0)), float(a[2]), a[:2]
 
@@ -354,8 +362,9 @@ class InertiaEstimator(LeafSystem):
     Every `period_s` between `start_s` and `end_s` it adds one sample (six
     weighted rows) to the normal equations in its discrete state; after
     `end_s` the estimate is frozen and marked final. With `arm_state`
-    connected the kinematics are rebuilt from the encoders exactly as the
-    discrete plant steps; otherwise they come from `hand_state`.
+    connected the kinematics are rebuilt from the encoders as the discrete
+    plant steps, over the `samples_per_period` plant steps whose wrenches
+    the wrist sensor averages; otherwise they come from `hand_state`.
 
     .. pydrake_system::
 
@@ -373,6 +382,7 @@ class InertiaEstimator(LeafSystem):
         arm_model: ArmModel | None = None,
         *,
         period_s: float = 1e-3,
+        samples_per_period: int = 1,
         start_s: float = 0.0,
         end_s: float = float("inf"),
         force_sigma_N: float = 0.05,
@@ -385,6 +395,7 @@ class InertiaEstimator(LeafSystem):
         active_unknowns(bias_model)  # validates
         self._arm = arm_model or ArmModel()
         self._period_s = float(period_s)
+        self._samples = int(samples_per_period)
         self._start_s, self._end_s = float(start_s), float(end_s)
         # A sensor σ of 0 (noise off) still needs a finite weight.
         self._sigma = np.maximum(
@@ -434,7 +445,8 @@ class InertiaEstimator(LeafSystem):
             if not np.isfinite(previous[0]):
                 return None
             return step_kinematics(
-                self._arm, previous[1:], arm_state, self._period_s
+                self._arm, previous[1:], arm_state, self._period_s,
+                self._samples,
             )
         return hand_state_kinematics(self._hand_state.Eval(context))
 
@@ -519,7 +531,8 @@ def AddInertiaEstimator(
 ) -> InertiaEstimator:
     """Adds an InertiaEstimator fed by the wrist sensor and hand kinematics
     (and the encoders, if `arm_state_port` is given). `options` go to the
-    constructor: period_s, start_s, end_s, force_sigma_N, torque_sigma_Nm,
+    constructor: period_s, samples_per_period (plant steps the wrist sensor
+    averages into one reading), start_s, end_s, force_sigma_N, torque_sigma_Nm,
     bias_model, max_condition_number."""
     estimator = builder.AddSystem(InertiaEstimator(arm_model, **options))
     estimator.set_name("inertia_estimator")

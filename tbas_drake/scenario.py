@@ -5,6 +5,7 @@ file on top of it, so a scenario file overrides only what it names.
 """
 
 import dataclasses as dc
+import math
 from pathlib import Path
 
 import numpy as np
@@ -69,11 +70,25 @@ class PostConfig:
 
 @dc.dataclass
 class WristSensorConfig:
+    """The wrist force/torque sensor samples the wrench at every plant step,
+    with white noise of σ per sample, and reports the mean of its samples
+    over each report period 1 / rate_hz (its anti-aliasing filter), plus a
+    constant bias."""
+
     force_sigma_N: float = 0.05
     torque_sigma_Nm: float = 0.005
     # Constant bias [τx, τy, τz, fx, fy, fz].
     bias: list[float] = dc.field(default_factory=lambda: [0.0] * 6)
-    rate_hz: float = 1000.0
+    rate_hz: float = 200.0  # reports per second
+
+    def samples_per_report(self, time_step: float) -> int:
+        """Plant steps averaged into one report."""
+        return max(1, round(1.0 / (self.rate_hz * time_step)))
+
+    def report_sigma(self, time_step: float) -> tuple[float, float]:
+        """(force σ, torque σ) of one report: the mean of N samples."""
+        root = math.sqrt(self.samples_per_report(time_step))
+        return self.force_sigma_N / root, self.torque_sigma_Nm / root
 
 
 @dc.dataclass
@@ -243,6 +258,11 @@ def validate_scenario(s: Scenario, source: str = "scenario") -> Scenario:
            f"{source}: wrist_sensor.rate_hz {s.wrist_sensor.rate_hz} is "
            f"faster than the plant's steps (1/time_step = "
            f"{1 / s.plant.time_step:g} Hz)")
+    steps = 1.0 / (s.wrist_sensor.rate_hz * s.plant.time_step)
+    _check(abs(steps - round(steps)) < 1e-6,
+           f"{source}: wrist_sensor.rate_hz {s.wrist_sensor.rate_hz} must "
+           f"divide the plant's {1 / s.plant.time_step:g} Hz (the sensor "
+           "reports the mean of a whole number of plant steps)")
     _check(_finite_numbers([s.camera_noise.pixel_sigma]),
            f"{source}: camera_noise.pixel_sigma must be finite")
     _check(s.wrist_sensor.force_sigma_N >= 0

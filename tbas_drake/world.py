@@ -43,6 +43,7 @@ from pydrake.systems.primitives import (
     Adder,
     ConstantVectorSource,
     Gain,
+    LinearSystem,
     RandomSource,
     TrajectorySource,
 )
@@ -79,7 +80,8 @@ class World:
     # What the robot senses and commands:
     arm_state: OutputPort  # encoders [q, v]
     arm_actuation: InputPort  # joint torques
-    wrist_wrench: OutputPort  # noisy [τ, f] in G
+    # [τ, f] in G, the mean of each report period, noisy and noise-free.
+    wrist_wrench: OutputPort
     wrist_wrench_noise_free: OutputPort
     tactile_contacts: OutputPort
     color_image: OutputPort
@@ -167,26 +169,59 @@ class TactileSkin(LeafSystem):
         output.set_value(touched)
 
 
+def _window_mean(size: int, samples: int, time_step: float) -> LinearSystem:
+    """A discrete LinearSystem whose output, at every plant step, is the
+    mean of its input's last `samples` values, the current one included:
+    its state holds the previous samples − 1, shifted each step. The
+    plant's reaction force at a step is the one of the step that led to
+    it, so the mean covers the last `samples` steps, those that the
+    encoders' change of velocity since `samples` steps ago spans."""
+    stored = size * (samples - 1)
+    A = np.zeros((stored, stored))
+    A[size:, :-size] = np.eye(stored - size)
+    B = np.zeros((stored, size))
+    B[:size] = np.eye(size)
+    C = np.tile(np.eye(size), (1, samples - 1)) / samples
+    D = np.eye(size) / samples
+    return LinearSystem(A, B, C, D, time_period=time_step)
+
+
 def _add_wrist_sensor(builder: DiagramBuilder, plant: MultibodyPlant,
                       weld_index: int | None, scenario: Scenario):
-    """The ideal wrench plus seeded white noise and a constant bias."""
+    """The wrench sampled at every plant step with seeded white noise,
+    reported as the mean of the last report period, plus a constant bias.
+    Returns (the mean of the ideal samples, the sensor's report)."""
     config = scenario.wrist_sensor
+    time_step = scenario.plant.time_step
+    samples = config.samples_per_report(time_step)
     ideal = builder.AddNamedSystem(
         "wrist_wrench_sensor", WristWrenchSensor(weld_index))
     builder.Connect(plant.get_reaction_forces_output_port(),
                     ideal.get_input_port())
     noise = builder.AddNamedSystem("wrist_noise", RandomSource(
-        RandomDistribution.kGaussian, 6, 1.0 / config.rate_hz))
+        RandomDistribution.kGaussian, 6, time_step))
     sigma = np.array([config.torque_sigma_Nm] * 3 + [config.force_sigma_N] * 3)
     scale = builder.AddNamedSystem("wrist_noise_sigma", Gain(sigma))
+    builder.Connect(noise.get_output_port(), scale.get_input_port())
+    ideal_port, noise_port = ideal.get_output_port(), scale.get_output_port()
+    if samples > 1:
+        # The ideal and the noise part are averaged apart, so that the
+        # noise-free port is the same filter without the noise.
+        ideal_mean = builder.AddNamedSystem(
+            "wrist_mean", _window_mean(6, samples, time_step))
+        noise_mean = builder.AddNamedSystem(
+            "wrist_noise_mean", _window_mean(6, samples, time_step))
+        builder.Connect(ideal_port, ideal_mean.get_input_port())
+        builder.Connect(noise_port, noise_mean.get_input_port())
+        ideal_port = ideal_mean.get_output_port()
+        noise_port = noise_mean.get_output_port()
     bias = builder.AddNamedSystem(
         "wrist_bias", ConstantVectorSource(np.asarray(config.bias, float)))
     total = builder.AddNamedSystem("wrist_wrench", Adder(3, 6))
-    builder.Connect(noise.get_output_port(), scale.get_input_port())
-    builder.Connect(ideal.get_output_port(), total.get_input_port(0))
-    builder.Connect(scale.get_output_port(), total.get_input_port(1))
+    builder.Connect(ideal_port, total.get_input_port(0))
+    builder.Connect(noise_port, total.get_input_port(1))
     builder.Connect(bias.get_output_port(), total.get_input_port(2))
-    return ideal.get_output_port(), total.get_output_port()
+    return ideal_port, total.get_output_port()
 
 
 def distractor_trajectory(scenario: Scenario,

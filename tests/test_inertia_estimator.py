@@ -213,9 +213,23 @@ def test_full_swing_meets_the_targets(name):
     assert errors["izz"] < 0.02
 
 
-def test_noise_free_swing_is_exact():
-    result = run_identification_swing(_scenario(noise=0.0), load_tool("branch"))
+def test_noise_free_swing_is_exact_when_the_sensor_reports_every_step():
+    scenario = _scenario(noise=0.0)
+    scenario.wrist_sensor.rate_hz = 1.0 / scenario.plant.time_step
+    result = run_identification_swing(scenario, load_tool("branch"))
     assert max(result.rel_error.values()) < 1e-6
+
+
+def test_noise_free_swing_through_the_sensors_mean_is_nearly_exact():
+    # The default sensor reports the mean of 5 steps; the regressor's
+    # nonlinear terms (ω², the rotation into G) are taken at the steps'
+    # mean state, which is exact to second order in ω·T (about 1e-4 at
+    # the swing's rates and T = 5 ms).
+    scenario = _scenario(noise=0.0)
+    assert scenario.wrist_sensor.samples_per_report(
+        scenario.plant.time_step) == 5
+    result = run_identification_swing(scenario, load_tool("branch"))
+    assert max(result.rel_error.values()) < 2e-4
 
 
 def test_sensor_bias_is_estimated():

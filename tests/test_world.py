@@ -63,16 +63,25 @@ def test_wrist_noise_is_seeded_white_and_of_stated_size():
     tool = load_tool("I")
     world, diagram, context = _held_still(scenario, tool, seconds=0.01)
     simulator = Simulator(diagram, context)
+    # One reading per report period: the mean of 5 samples of σ each.
+    period = 1.0 / scenario.wrist_sensor.rate_hz
+    samples = scenario.wrist_sensor.samples_per_report(
+        scenario.plant.time_step)
+    assert samples == 5
     readings = []
     for k in range(400):
-        simulator.AdvanceTo(0.01 + 1e-3 * (k + 1))
+        simulator.AdvanceTo(0.01 + period * (k + 1))
         readings.append(_eval(world.wrist_wrench, context)
                         - _eval(world.wrist_wrench_noise_free, context))
     noise = np.array(readings)
-    np.testing.assert_allclose(noise[:, 3:].std(0), 0.05, rtol=0.2)
-    np.testing.assert_allclose(noise[:, :3].std(0), 0.005, rtol=0.2)
+    np.testing.assert_allclose(noise[:, 3:].std(0), 0.05 / np.sqrt(5),
+                               rtol=0.2)
+    np.testing.assert_allclose(noise[:, :3].std(0), 0.005 / np.sqrt(5),
+                               rtol=0.2)
+    assert scenario.wrist_sensor.report_sigma(scenario.plant.time_step) == (
+        pytest.approx(0.05 / np.sqrt(5)), pytest.approx(0.005 / np.sqrt(5)))
     lag1 = np.corrcoef(noise[:-1, 3], noise[1:, 3])[0, 1]
-    assert abs(lag1) < 0.2  # white, not held for many samples
+    assert abs(lag1) < 0.2  # readings do not share samples
     # Same seed, same noise.
     first = _held_still(scenario, tool, seconds=0.05)
     second = _held_still(scenario, tool, seconds=0.05)
@@ -185,3 +194,20 @@ def test_tactile_skin_reports_drakes_contacts_on_the_links():
     skin = diagram.GetSubsystemByName("tactile_skin")
     touched = _eval(skin.get_output_port(), context)
     assert touched.link_indices == [] and touched.normal_forces_N == []
+
+
+def test_wrist_sensor_reports_the_mean_of_the_last_window_of_samples():
+    from tbas_drake.world import _window_mean
+    mean = _window_mean(6, 5, 1e-3)
+    context = mean.CreateDefaultContext()
+    rng = np.random.default_rng(0)
+    samples = rng.normal(size=(12, 6))
+    for k, u in enumerate(samples):
+        mean.get_input_port().FixValue(context, u)
+        window = samples[max(0, k - 4):k + 1]
+        # Before five samples exist the missing ones count as zero.
+        expected = window.sum(axis=0) / 5
+        np.testing.assert_allclose(
+            mean.get_output_port().Eval(context), expected, atol=1e-12)
+        next_state = mean.EvalUniquePeriodicDiscreteUpdate(context)
+        context.SetDiscreteState(next_state.value())

@@ -26,11 +26,13 @@ camera:
   X_PB:
     translation: [0.0, 0.35, 2.0]
     rotation: !Rpy {deg: [180.0, 0.0, 0.0]}
+# The wrist sensor samples at every plant step (σ per sample) and reports
+# the mean of each 1/rate_hz window.
 wrist_sensor:
   force_sigma_N: 0.05
   torque_sigma_Nm: 0.005
   bias: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
-  rate_hz: 1000.0
+  rate_hz: 200.0
 camera_noise:
   pixel_sigma: 0.0
   drop_probability: 0.0
