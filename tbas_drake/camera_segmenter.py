@@ -8,6 +8,8 @@ pixel centres at index + 0.5 (the CameraModel's convention).
 
 import copy
 from dataclasses import dataclass, field, replace
+import functools
+import math
 
 import cv2
 import numpy as np
@@ -48,6 +50,11 @@ class SegmenterState:
     track_colors: list[np.ndarray] = field(default_factory=list)  # 0..1
     observations: Observations = field(default_factory=Observations)
     frames_seen: int = 0
+    # The last frame's results per component and per object, keyed by
+    # everything they are computed from (the pixels included): a still
+    # object (the screen, a resting target) is described once, not at
+    # every frame. Only the last frame's entries are kept.
+    results: dict = field(default_factory=dict)
 
     def __deepcopy__(self, memo):
         # Drake copies abstract state twice per update. segment() builds a
@@ -77,14 +84,42 @@ def learn_background(
     return BackgroundModel(color=center, sigma=sigma, threshold=threshold)
 
 
-def _inside_convex(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
-    """Which of `points` (..., 2) lie inside the counter-clockwise convex
-    `polygon` (n, 2)."""
-    inside = np.ones(points.shape[:-1], bool)
-    for a, b in zip(polygon, np.roll(polygon, -1, axis=0)):
-        edge, rel = b - a, points - a
-        inside &= edge[0] * rel[..., 1] - edge[1] * rel[..., 0] >= 0
-    return inside
+def _inside_convex(x: np.ndarray, y: np.ndarray, polygon: np.ndarray):
+    """Which of the points (x, y) (two arrays of one shape) lie inside the
+    counter-clockwise convex `polygon` (n, 2)."""
+    # All edges at once (edges first, so the reduction runs over whole
+    # planes), each cross product term for term as an edge loop's.
+    a = polygon[:, :, None, None]
+    edge = np.concatenate([polygon[1:], polygon[:1]])[:, :, None, None] - a
+    cross = edge[:, 0] * (y - a[:, 1]) - edge[:, 1] * (x - a[:, 0])
+    return np.logical_and.reduce(cross >= 0, axis=0)
+
+
+def _median(values: np.ndarray):
+    """np.median(values, axis=0), bit for bit, for a non-empty array
+    without NaNs, at a fraction of its overhead (it runs several times per
+    object and frame): the middle value, or the mean of the two middle
+    values in the array's own precision, as np.median takes it."""
+    half = len(values) // 2
+    if len(values) % 2:
+        return np.partition(values, half, axis=0)[half]
+    part = np.partition(values, (half - 1, half), axis=0)
+    return (part[half - 1] + part[half]) / 2
+
+
+def _masked(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """values[mask] for (h, w, k) values and an (h, w) mask, several times
+    faster than numpy's boolean index over trailing channels."""
+    flat = values.reshape(-1, values.shape[-1])
+    return np.take(flat, np.flatnonzero(mask), axis=0)
+
+
+def _union_box(a, b):
+    """The smallest (r0, r1, c0, c1) box holding boxes a and b (None for
+    an empty box)."""
+    if a is None or b is None:
+        return a if b is None else b
+    return min(a[0], b[0]), max(a[1], b[1]), min(a[2], b[2]), max(a[3], b[3])
 
 
 def _bounding_slices(mask: np.ndarray, margin: int = 0):
@@ -198,6 +233,20 @@ class CameraSegmenter(LeafSystem):
         self._base_mask = np.linalg.norm(self._pixel_W, axis=2) < (
             base_radius_m
         )
+        base = _bounding_slices(self._base_mask)
+        self._base_box = (
+            None
+            if base is None
+            else (base[0].start, base[0].stop, base[1].start, base[1].stop)
+        )
+        # The same, as contiguous x and y planes.
+        self._pixel_x = np.ascontiguousarray(self._pixel_W[..., 0])
+        self._pixel_y = np.ascontiguousarray(self._pixel_W[..., 1])
+        # W to C, for the pixel boxes of the links' outlines.
+        X_CW = camera_model.X_WC.inverse()
+        self._R_CW = X_CW.rotation().matrix()
+        self._p_CW = X_CW.translation()
+        self._pixel_area_m2 = camera_model.meters_per_pixel(plane_z_W) ** 2
         self._image = self.DeclareAbstractInputPort(
             "color_image", AbstractValue.Make(ImageRgba8U())
         )
@@ -235,26 +284,45 @@ class CameraSegmenter(LeafSystem):
         """One boolean mask per link (the base disc joins link 1): the
         pixels whose centres fall inside the link's outline projected with
         the camera model (the renderer's own coverage rule)."""
+        return [mask for mask, _ in self._link_masks(q)]
+
+    def _link_masks(self, q: np.ndarray) -> list:
+        """self_masks with, per mask, a box (r0, r1, c0, c1) holding all of
+        its pixels (None when it has none)."""
         masks = []
         height, width = self._pixel_W.shape[:2]
-        for i, outline_W in enumerate(self._arm.link_outlines_W(q)):
-            # Only the pixels in the outline's bounding box (plus one pixel)
-            # can have their centre inside it: test those alone.
-            uv = self._camera.plane_to_pixel(outline_W, self._plane_z)
-            c0, r0 = np.floor(uv.min(axis=0)).astype(int) - 1
-            c1, r1 = np.ceil(uv.max(axis=0)).astype(int) + 2
-            r0, c0 = max(r0, 0), max(c0, 0)
-            r1, c1 = min(r1, height), min(c1, width)
+        outlines_W = self._arm.link_outlines_W(q)
+        # Only the pixels in an outline's bounding box (plus one pixel) can
+        # have their centre inside it: test those alone. (The box only
+        # bounds the test, so the projection, all outlines at once, need
+        # not be the camera model's to the last bit.)
+        p_C = np.concatenate(outlines_W) @ self._R_CW[:, :2].T + (
+            self._plane_z * self._R_CW[:, 2] + self._p_CW
+        )
+        u = self._camera.focal_x * p_C[:, 0] / p_C[:, 2] + self._camera.center_x
+        v = self._camera.focal_y * p_C[:, 1] / p_C[:, 2] + self._camera.center_y
+        first = 0
+        for i, outline_W in enumerate(outlines_W):
+            corners = slice(first, first + len(outline_W))
+            first += len(outline_W)
+            c0 = max(math.floor(u[corners].min()) - 1, 0)
+            r0 = max(math.floor(v[corners].min()) - 1, 0)
+            c1 = min(math.ceil(u[corners].max()) + 2, width)
+            r1 = min(math.ceil(v[corners].max()) + 2, height)
             mask = (
                 self._base_mask.copy()
                 if i == 0
                 else np.zeros((height, width), bool)
             )
+            box = self._base_box if i == 0 else None
             if r1 > r0 and c1 > c0:
                 mask[r0:r1, c0:c1] |= _inside_convex(
-                    self._pixel_W[r0:r1, c0:c1], outline_W
+                    self._pixel_x[r0:r1, c0:c1],
+                    self._pixel_y[r0:r1, c0:c1],
+                    outline_W,
                 )
-            masks.append(mask)
+                box = _union_box(box, (r0, r1, c0, c1))
+            masks.append((mask, box))
         return masks
 
     # --- the update ------------------------------------------------------
@@ -305,15 +373,20 @@ class CameraSegmenter(LeafSystem):
         background = previous.background
         if background is None:
             background = learn_background(rgb)
+        height, width = rgb.shape[:2]
         pixels = rgb.astype(np.float32)
-        difference = pixels - background.color
+        # pixels - colour, broadcast along whole rows (a 3-channel inner
+        # loop costs several times more for the same values).
+        difference = (
+            pixels.reshape(height, -1) - np.tile(background.color, width)
+        ).reshape(pixels.shape)
         # |difference| per pixel, term for term as np.linalg.norm(axis=2).
-        d0, d1, d2 = difference[..., 0], difference[..., 1], difference[..., 2]
-        distance = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        squares = difference * difference
+        distance = np.sqrt(squares[..., 0] + squares[..., 1] + squares[..., 2])
         foreground = distance > background.threshold
 
-        link_masks = self.self_masks(q)
-        core = np.logical_or.reduce(link_masks)
+        links = self._link_masks(q)
+        core = np.logical_or.reduce([mask for mask, _ in links])
         arm_color = previous.arm_color
         if arm_color is None:
             inner = cv2.erode(core.astype(np.uint8), np.ones((3, 3))) > 0
@@ -329,7 +402,9 @@ class CameraSegmenter(LeafSystem):
                 # pixels and the links' shaded sides).
                 # Only the band's pixels can join the self mask: test those.
                 towards_arm = arm_color - background.color
-                in_band = difference[band]
+                # (np.take: a boolean index of the whole image is slow.)
+                band_index = np.flatnonzero(band)
+                in_band = np.take(difference.reshape(-1, 3), band_index, axis=0)
                 share = np.clip(
                     in_band
                     @ towards_arm
@@ -338,58 +413,95 @@ class CameraSegmenter(LeafSystem):
                     1.0,
                 )
                 residual = in_band - share[:, None] * towards_arm
-                arm_like = np.linalg.norm(residual, axis=1) < (
-                    self._arm_color_tolerance
-                )
-                self_mask[band] |= arm_like
+                # |residual| per pixel, term for term as np.linalg.norm.
+                squares = residual * residual
+                arm_like = np.sqrt(
+                    squares[:, 0] + squares[:, 1] + squares[:, 2]
+                ) < (self._arm_color_tolerance)
+                self_mask.reshape(-1)[band_index] |= arm_like
         candidates = foreground & ~self_mask
 
         objects = []
         track_colors = [c.copy() for c in previous.track_colors]
+        # 16-bit labels when they cannot overflow (the same labels, three
+        # times faster than OpenCV's 32-bit path).
+        max_labels = ((height + 1) // 2) * ((width + 1) // 2) + 1
         count, labels, stats, _ = cv2.connectedComponentsWithStats(
-            candidates.astype(np.uint8), connectivity=8
+            candidates.astype(np.uint8),
+            connectivity=8,
+            ltype=cv2.CV_16U if max_labels <= 0xFFFF else cv2.CV_32S,
         )
-        groups: dict[int, list[np.ndarray]] = {}
+        last_results, results = previous.results, {}
+        table_key = background.color.tobytes()
+        # By track: the components' parts, each as its label's box (r0,
+        # r1, c0, c1) and its mask in that box (no full-image masks).
+        groups: dict[int, list] = {}
         group_colors: dict[int, np.ndarray] = {}
         for label in range(1, count):
-            if stats[label, cv2.CC_STAT_AREA] < self._min_area:
+            x, y, w, h, area = stats[label, :5]
+            if area < self._min_area:
                 continue
-            x, y, w, h = stats[label, :4]
             box = slice(y, y + h), slice(x, x + w)
-            for part in self._split_by_colour(
-                difference[box], distance[box], labels[box] == label
-            ):
-                component = np.zeros(candidates.shape, bool)
-                component[box] = part
-                color = self._robust_color(pixels[box], distance[box], part)
+            component = labels[box] == label
+            key = (table_key, y, x, h, w, component.tobytes())
+            key += (rgb[box].tobytes(),)
+            colored_parts = last_results.get(key)
+            if colored_parts is None:
+                colored_parts = self._colored_parts(
+                    pixels[box], difference[box], distance[box], component
+                )
+            results[key] = colored_parts
+            for part, color in colored_parts:
                 index = self._match_track(color / 255.0, track_colors)
-                groups.setdefault(index, []).append(component)
+                groups.setdefault(index, []).append(
+                    ((y, y + h, x, x + w), part)
+                )
                 group_colors[index] = color
-        for index, components in sorted(groups.items()):
-            mask = np.logical_or.reduce(components)
+        for index, parts in sorted(groups.items()):
             color = group_colors[index]
             track_colors[index] = (
                 0.9 * track_colors[index] + 0.1 * color / 255.0
             )
-            obj = self._describe(index, mask, color, difference, background)
+            rows, cols, mask = self._object_crop(parts, (height, width))
+            key = (table_key, rows.start, rows.stop, cols.start, cols.stop)
+            key += (mask.tobytes(), color.tobytes(), rgb[rows, cols].tobytes())
+            obj = last_results.get(key, False)
+            if obj is False:
+                obj = self._describe(
+                    index, rows, cols, mask, color, difference, background
+                )
+            results[key] = obj
             if obj is not None:
-                objects.append(obj)
-        for i, link_mask in enumerate(link_masks):
-            box = _bounding_slices(link_mask)
+                # (Fresh arrays: no two frames share an object's.)
+                objects.append(
+                    replace(
+                        obj,
+                        id=index,
+                        center_W=obj.center_W.copy(),
+                        contour_W=obj.contour_W.copy(),
+                    )
+                )
+        for i, (link_mask, box) in enumerate(links):
             if box is None:
                 continue
+            # The box holds all of the link's pixels, in row-major order:
+            # sums and medians over them are the whole image's.
+            box = slice(box[0], box[1]), slice(box[2], box[3])
             mask = link_mask[box] & foreground[box]
-            if mask.sum() >= self._min_area:
-                weights = mask[mask].astype(float)
-                points = self._pixel_W[box][mask]
+            area = int(np.count_nonzero(mask))
+            if area >= self._min_area:
+                weights = np.ones(area)
+                points = _masked(self._pixel_W[box], mask)
                 objects.append(
                     ObservedObject(
                         id=SELF_ID_BASE + i,
-                        color=tuple(np.median(pixels[box][mask], 0) / 255.0),
+                        color=tuple(
+                            _median(_masked(pixels[box], mask)) / 255.0
+                        ),
                         center_W=weights @ points / weights.sum(),
                         axis_angle_rad=principal_axis_angle(points, weights),
                         contour_W=np.zeros((0, 2)),
-                        area_m2=float(mask.sum()) * self._pixel_area(),
+                        area_m2=float(area) * self._pixel_area_m2,
                         is_self=True,
                     )
                 )
@@ -399,25 +511,58 @@ class CameraSegmenter(LeafSystem):
             track_colors=track_colors,
             observations=Observations(time_s=t, objects=objects),
             frames_seen=previous.frames_seen + 1,
+            results=results,
         )
 
     def _pixel_area(self) -> float:
-        return self._camera.meters_per_pixel(self._plane_z) ** 2
+        return self._pixel_area_m2
 
-    def _split_by_colour(self, difference, distance, component) -> list:
+    def _colored_parts(self, pixels, difference, distance, component) -> list:
+        """The component split by colour (see _split_by_colour), as (part,
+        colour) pairs: the colour of a part is the median of its more
+        contrasted half (edge pixels blend with the table)."""
+        solid = self._solid_half(distance, component)
+        parts = self._split_by_colour(difference, distance, component, solid)
+        colored = []
+        for part in parts:
+            if part is not component:
+                solid = self._solid_half(distance, part)
+            colored.append((part, _median(_masked(pixels, solid))))
+        return colored
+
+    @staticmethod
+    def _solid_half(distance, component) -> np.ndarray:
+        """The component's more contrasted half: its pixels at least as far
+        from the table's colour as their median."""
+        return component & (distance >= _median(distance[component]))
+
+    def _split_by_colour(self, difference, distance, component, solid) -> list:
         """The component as one mask per colour in it: two objects of
         different colours that touch (a target against the tool) make one
         connected component. A pixel's colour is a blend of an object's and
         the table's, so its direction away from the table's colour is the
         object's whatever the blend: the directions of the component's more
-        contrasted half are split in two by k-means, and when the two differ
-        by more than `_SPLIT_ANGLE_RAD` each pixel goes to the nearer."""
-        d = distance[component]
-        solid = component & (distance >= np.median(d))
-        if solid.sum() < 2 * self._min_area:
+        contrasted half (`solid`, see _solid_half) are split in two by
+        k-means, and when the two differ by more than `_SPLIT_ANGLE_RAD`
+        each pixel goes to the nearer. Unsplit, the list holds `component`
+        itself."""
+        if np.count_nonzero(solid) < 2 * self._min_area:
             return [component]
-        samples = difference[solid] / distance[solid][:, None]
-        if samples.std(axis=0).max() < 0.5 * np.sin(_SPLIT_ANGLE_RAD):
+        # The directions channel by channel (reductions over a trailing
+        # axis of 3 are slow).
+        solid_distance = distance[solid]
+        channels = [
+            difference[..., c][solid] / solid_distance for c in range(3)
+        ]
+        spread = 0.5 * np.sin(_SPLIT_ANGLE_RAD)
+        # A standard deviation is at most half the range (Popoviciu), so a
+        # range well below twice the spread settles the test for a
+        # fraction of np.std's cost.
+        half_range = max(0.5 * (c.max() - c.min()) for c in channels)
+        if half_range < (1 - 1e-3) * spread:
+            return [component]
+        samples = np.column_stack(channels)
+        if samples.std(axis=0).max() < spread:
             return [component]
         samples = samples.astype(float)
         directions = difference / np.maximum(distance, 1e-9)[..., None]
@@ -431,14 +576,6 @@ class CameraSegmenter(LeafSystem):
             return [component]
         return parts
 
-    @staticmethod
-    def _robust_color(pixels, distance, component) -> np.ndarray:
-        """The object's own colour: the median of its more contrasted half
-        (edge pixels blend with the table)."""
-        d = distance[component]
-        solid = d >= np.median(d)
-        return np.median(pixels[component][solid], axis=0)
-
     def _match_track(self, color: np.ndarray, track_colors: list) -> int:
         if track_colors:
             distances = [np.linalg.norm(color - c) for c in track_colors]
@@ -448,30 +585,47 @@ class CameraSegmenter(LeafSystem):
         track_colors.append(color.copy())
         return len(track_colors) - 1
 
+    @staticmethod
+    def _object_crop(parts: list, image_shape: tuple[int, int]):
+        """The rows and columns of the image holding the object made of
+        `parts` ((r0, r1, c0, c1) box, mask in it), with one pixel of
+        margin for the outline, and its mask there."""
+        r0, r1, c0, c1 = functools.reduce(_union_box, [b for b, _ in parts])
+        r0, c0 = max(r0 - 1, 0), max(c0 - 1, 0)
+        r1, c1 = min(r1 + 1, image_shape[0]), min(c1 + 1, image_shape[1])
+        mask = np.zeros((r1 - r0, c1 - c0), bool)
+        for (p0, p1, q0, q1), part in parts:
+            mask[p0 - r0 : p1 - r0, q0 - c0 : q1 - c0] |= part
+        return slice(r0, r1), slice(c0, c1), mask
+
     def _describe(
         self,
         index: int,
+        rows: slice,
+        cols: slice,
         mask: np.ndarray,
         color: np.ndarray,
         difference: np.ndarray,
         background: BackgroundModel,
     ) -> ObservedObject | None:
-        # The object's box (one pixel of margin for the outline): the same
-        # pixels, in the same order, as the whole image's.
-        rows, cols = _bounding_slices(mask, margin=1)
-        mask, difference = mask[rows, cols], difference[rows, cols]
+        """The object whose pixels are `mask` in the image's crop `rows`,
+        `cols` (the same pixels, in the same order, as the whole
+        image's)."""
+        difference = difference[rows, cols]
         pixel_W = self._pixel_W[rows, cols]
         # Coverage of each pixel by the object: the projection of its colour
         # change onto the object's own contrast against the table.
         contrast = color - background.color
         coverage = np.clip(
-            difference[mask] @ contrast / max(contrast @ contrast, 1e-9),
+            _masked(difference, mask)
+            @ contrast
+            / max(contrast @ contrast, 1e-9),
             0.0,
             1.0,
         )
         if coverage.sum() <= 0:
             return None
-        points = pixel_W[mask]
+        points = _masked(pixel_W, mask)
         center = coverage @ points / coverage.sum()
         solid = np.zeros(mask.shape, np.uint8)
         solid[mask] = coverage >= 0.5
@@ -485,7 +639,7 @@ class CameraSegmenter(LeafSystem):
             center_W=center,
             axis_angle_rad=principal_axis_angle(points, coverage),
             contour_W=contour,
-            area_m2=float(coverage.sum()) * self._pixel_area(),
+            area_m2=float(coverage.sum()) * self._pixel_area_m2,
         )
 
     def _contour_W(self, mask: np.ndarray, offset_px=(0, 0)) -> np.ndarray:
@@ -495,13 +649,12 @@ class CameraSegmenter(LeafSystem):
         k = _CONTOUR_UPSAMPLE
         # The mask's bounding box with a one-pixel margin (the same outline,
         # shifted, for a fraction of the work).
-        rows = np.flatnonzero(mask.any(axis=1))
-        cols = np.flatnonzero(mask.any(axis=0))
-        if not rows.size:
+        x, y, w, h = cv2.boundingRect(mask)
+        if not w:
             return np.zeros((0, 2))
-        r0, c0 = max(rows[0] - 1, 0), max(cols[0] - 1, 0)
-        r1 = min(rows[-1] + 2, mask.shape[0])
-        c1 = min(cols[-1] + 2, mask.shape[1])
+        r0, c0 = max(y - 1, 0), max(x - 1, 0)
+        r1 = min(y + h + 1, mask.shape[0])
+        c1 = min(x + w + 1, mask.shape[1])
         big = cv2.resize(
             np.ascontiguousarray(mask[r0:r1, c0:c1]),
             None,

@@ -42,22 +42,9 @@ def canonical_correlations(
     k = min(p, q)
     if n < 2:
         return np.zeros(k)
-    Xc = X - X.mean(axis=0)
-    Yc = Y - Y.mean(axis=0)
-    # A tiny relative floor keeps R invertible even with ridge = 0.
-    floor_x = 1e-12 * max(float(np.sum(Xc**2)), 1e-300)
-    floor_y = 1e-12 * max(float(np.sum(Yc**2)), 1e-300)
-    cross = Xc.T @ Yc
     if ridge > 0.0:
-        # With a ridge the regularised Gram matrices X'X + n·ridge·I are
-        # well conditioned, so their Cholesky factors (L L' = R'R, the
-        # same R up to row signs) serve as well as the QR, for a fraction
-        # of the cost (this runs per object at every camera frame).
-        Lx = np.linalg.cholesky(Xc.T @ Xc + (n * ridge + floor_x) * np.eye(p))
-        Ly = np.linalg.cholesky(Yc.T @ Yc + (n * ridge + floor_y) * np.eye(q))
-        M = np.linalg.solve(Ly, np.linalg.solve(Lx, cross).T).T
-        rho = np.linalg.svd(M, compute_uv=False)[:k]
-        return np.clip(rho, 0.0, 1.0)
+        return ridge_canonical_correlations([(X, Y)], ridge=ridge)[0]
+    Xc, Yc, floor_x, floor_y, cross = _centred(X, Y)
     Rx = np.linalg.qr(
         np.vstack([Xc, np.sqrt(n * ridge + floor_x) * np.eye(p)]), mode="r"
     )
@@ -70,6 +57,47 @@ def canonical_correlations(
     M = np.linalg.solve(Ry.T, left.T).T
     rho = np.linalg.svd(M, compute_uv=False)[:k]
     return np.clip(rho, 0.0, 1.0)
+
+
+def _centred(X: np.ndarray, Y: np.ndarray):
+    """The centred blocks, their floors and X'Y (see
+    canonical_correlations)."""
+    Xc = X - X.mean(axis=0)
+    Yc = Y - Y.mean(axis=0)
+    # A tiny relative floor keeps R invertible even with ridge = 0.
+    floor_x = 1e-12 * max(float(np.sum(Xc**2)), 1e-300)
+    floor_y = 1e-12 * max(float(np.sum(Yc**2)), 1e-300)
+    return Xc, Yc, floor_x, floor_y, Xc.T @ Yc
+
+
+def ridge_canonical_correlations(
+    pairs: list, *, ridge: float
+) -> list[np.ndarray]:
+    """canonical_correlations(X, Y, ridge=ridge) with ridge > 0 for each
+    (X, Y) of `pairs` (float arrays, n >= 2 rows; the blocks' shapes the
+    same in every pair), with one stacked call of each linear-algebra
+    routine for all of them (the same routine, matrix by matrix, so the
+    same values as one call per pair).
+
+    With a ridge the regularised Gram matrices X'X + n·ridge·I are well
+    conditioned, so their Cholesky factors (L L' = R'R, the same R up to
+    row signs) serve as well as the QR, for a fraction of the cost (this
+    runs per object at every camera frame)."""
+    gram_x, gram_y, crosses = [], [], []
+    for X, Y in pairs:
+        n, p = X.shape
+        q = Y.shape[1]
+        Xc, Yc, floor_x, floor_y, cross = _centred(X, Y)
+        gram_x.append(Xc.T @ Xc + (n * ridge + floor_x) * np.eye(p))
+        gram_y.append(Yc.T @ Yc + (n * ridge + floor_y) * np.eye(q))
+        crosses.append(cross)
+    Lx = np.linalg.cholesky(np.array(gram_x))
+    Ly = np.linalg.cholesky(np.array(gram_y))
+    left = np.linalg.solve(Lx, np.array(crosses)).transpose(0, 2, 1)
+    M = np.linalg.solve(Ly, left).transpose(0, 2, 1)
+    k = min(M.shape[1:])
+    rho = np.linalg.svd(M, compute_uv=False)[:, :k]
+    return list(np.clip(rho, 0.0, 1.0))
 
 
 def _wrap_half_turn(angle):
@@ -316,10 +344,21 @@ class CcaContingency(LeafSystem):
     def correlation(self, s: CcaState, k: int, t: float) -> float:
         """The first canonical correlation of object slot k's window: of
         the velocity increments over `increment_s` (see the class doc)."""
+        increments = self._increments(s, k, t)
+        if increments is None:
+            return 0.0
+        rho = canonical_correlations(
+            increments[:, :3], increments[:, 3:], ridge=self._ridge
+        )
+        return float(rho[0])
+
+    def _increments(self, s: CcaState, k: int, t: float):
+        """Slot k's velocity increments over `increment_s` in the window,
+        or None when there are too few for a correlation (it reads 0)."""
         times = s.sample_times[k]
         recent = np.flatnonzero(times >= t - self._window_s - 1e-9)
         if recent.size < self._min_samples:
-            return 0.0
+            return None
         recent = recent[np.argsort(times[recent])]
         window, times = s.samples[k][recent], times[recent]
         lag = self._increment_frames
@@ -327,17 +366,31 @@ class CcaContingency(LeafSystem):
         usable = np.abs(spans - lag * self._period_s) < 0.5 * self._period_s
         increments = (window[lag:] - window[:-lag])[usable]
         if len(increments) < self._min_samples:
-            return 0.0
-        rho = canonical_correlations(
-            increments[:, :3], increments[:, 3:], ridge=self._ridge
-        )
-        return float(rho[0])
+            return None
+        return increments
+
+    def _correlations(self, s: CcaState, slots, t: float) -> list[float]:
+        """correlation(s, k, t) for each slot k, the CCAs all at once."""
+        increments = [self._increments(s, k, t) for k in slots]
+        windows = [i for i in increments if i is not None]
+        if self._ridge > 0.0 and windows:
+            first = iter(
+                ridge_canonical_correlations(
+                    [(i[:, :3], i[:, 3:]) for i in windows], ridge=self._ridge
+                )
+            )
+        else:
+            first = (
+                canonical_correlations(i[:, :3], i[:, 3:], ridge=self._ridge)
+                for i in windows
+            )
+        return [0.0 if i is None else float(next(first)[0]) for i in increments]
 
     def _judge(self, s: CcaState, t: float) -> CcaState:
         previous = s.contingency
         ids, correlations = [], []
-        for k in np.flatnonzero(s.slot_ids >= 0):
-            rho = self.correlation(s, k, t)
+        slots = np.flatnonzero(s.slot_ids >= 0)
+        for k, rho in zip(slots, self._correlations(s, slots, t)):
             ids.append(int(s.slot_ids[k]))
             correlations.append(rho)
             if rho >= self._threshold and not s.slot_is_self[k]:

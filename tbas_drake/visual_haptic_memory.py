@@ -291,13 +291,19 @@ def swept_mask(
     travel = float(np.max(np.hypot(*(end - start).T)))
     steps = max(1, int(math.ceil(travel / (0.5 * grid.cell_m))))
     X, Y, _ = _cell_geometry(grid)
-    polygons_W = np.array(
+    # transform_polygon at every pose, all at once (the same operations,
+    # term for term; math.cos and math.sin as transform_polygon's).
+    P = np.asarray(polygon_G, dtype=float)
+    k = np.arange(steps + 1)[:, None]
+    poses = pose_from + (pose_to - pose_from) * k / steps
+    c = np.array([math.cos(phi) for phi in poses[:, 2].tolist()])[:, None]
+    s = np.array([math.sin(phi) for phi in poses[:, 2].tolist()])[:, None]
+    polygons_W = np.stack(
         [
-            transform_polygon(
-                polygon_G, pose_from + (pose_to - pose_from) * k / steps
-            )
-            for k in range(steps + 1)
-        ]
+            c * P[:, 0] - s * P[:, 1] + poses[:, 0, None],
+            s * P[:, 0] + c * P[:, 1] + poses[:, 1, None],
+        ],
+        axis=-1,
     )
     rows, cols = _bounding_window(
         grid, polygons_W.reshape(-1, 2), max(clearance_m, 0.0) + 1e-9
@@ -520,11 +526,24 @@ def mass_within(likelihood: Likelihood, point_W, radius_m: float) -> float:
     ny, nx = P.shape
     x0, y0 = likelihood.origin_W
     c = likelihood.cell_m
-    X, Y = np.meshgrid(
-        x0 + (np.arange(nx) + 0.5) * c, y0 + (np.arange(ny) + 0.5) * c
+    xs = x0 + (np.arange(nx) + 0.5) * c
+    ys = y0 + (np.arange(ny) + 0.5) * c
+    # Only the cells within the radius along each axis can be near (a
+    # hypotenuse is never shorter than a side): the same cells, in the
+    # same order, as a test of the whole grid.
+    columns = np.flatnonzero(np.abs(xs - point_W[0]) <= radius_m)
+    rows = np.flatnonzero(np.abs(ys - point_W[1]) <= radius_m)
+    if not columns.size or not rows.size:
+        return 0.0
+    window = (
+        slice(rows[0], rows[-1] + 1),
+        slice(columns[0], columns[-1] + 1),
     )
-    near = np.hypot(X - point_W[0], Y - point_W[1]) <= radius_m
-    return float(np.sum(P[near]))
+    near = (
+        np.hypot(xs[window[1]] - point_W[0], ys[window[0], None] - point_W[1])
+        <= radius_m
+    )
+    return float(np.sum(P[window][near]))
 
 
 # Layout of the bookkeeping discrete state.
@@ -575,6 +594,7 @@ class VisualHapticMemory(LeafSystem):
         self._bare_reach_m = bare_reach_m
         self._radius_m = memory.target_radius_m
         self._support = grid.support()
+        self._outside = ~self._support
         self._visible = visible_mask(
             grid, tuple(occluders), camera_model, parameters.target_top_z_m
         )
@@ -640,10 +660,13 @@ class VisualHapticMemory(LeafSystem):
         if not math.isfinite(total) or total <= 0.0:
             p = self._support.astype(float)
             total = float(p.sum())
-        p = p / total
-        floor = self._parameters.floor
-        p = np.where(self._support, np.maximum(p, floor), 0.0)
-        return p / p.sum()
+        # In place on the fresh array: the same values as
+        # where(support, maximum(p / total, floor), 0) / sum.
+        p /= total
+        np.maximum(p, self._parameters.floor, out=p)
+        p[self._outside] = 0.0
+        p /= p.sum()
+        return p
 
     def _push_direction(self, contact: ContactEstimate, polygon_W, point):
         J = np.asarray(contact.impulse_W, dtype=float)

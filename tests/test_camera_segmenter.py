@@ -1,6 +1,8 @@
 """CameraSegmenter on synthetic images drawn with OpenCV (known centres,
 angles, colours) and on a frame rendered from the world."""
 
+from dataclasses import replace
+
 import cv2
 from matplotlib.path import Path
 import numpy as np
@@ -12,7 +14,11 @@ import pytest
 
 from tbas_drake.arm_model import WORKING_PLANE_Z, ArmModel
 from tbas_drake.camera_model import CameraModel
-from tbas_drake.camera_segmenter import SELF_ID_BASE, CameraSegmenter
+from tbas_drake.camera_segmenter import (
+    SELF_ID_BASE,
+    CameraSegmenter,
+    SegmenterState,
+)
 from tbas_drake.messages import BodySchema
 from tbas_drake.scenario import load_scenario
 from tbas_drake.tools import load_tool
@@ -258,3 +264,31 @@ def test_a_rendered_frame_from_the_world():
     )
     assert np.linalg.norm(distractor.center_W - box[:2]) < 0.01
     assert sum(o.is_self for o in observations.objects) == 3
+
+
+def test_a_still_object_is_described_as_if_seen_afresh(camera):
+    # The second frame is the first again: its objects come from the last
+    # frame's results, and must equal those of a segmenter that has none.
+    image = blank()
+    draw_box(image, camera, np.array([0.2, 0.4]), 0.3, (0.2, 0.03),
+             (178, 107, 51))
+    draw_box(image, camera, np.array([-0.3, 0.6]), -0.2, (0.1, 0.08),
+             (40, 160, 60))
+    dut = CameraSegmenter(camera, period_s=0.1)
+    first = dut.segment(image, Q_AWAY, SegmenterState(), 0.0)
+    assert first.results
+    remembered = dut.segment(image, Q_AWAY, first, 0.1)
+    afresh = dut.segment(image, Q_AWAY, replace(first, results={}), 0.1)
+    assert len(remembered.observations.objects) == len(
+        afresh.observations.objects) >= 2
+    for a, b, last in zip(remembered.observations.objects,
+                          afresh.observations.objects,
+                          first.observations.objects):
+        assert (a.id, a.color, a.axis_angle_rad, a.area_m2, a.is_self) == (
+            b.id, b.color, b.axis_angle_rad, b.area_m2, b.is_self)
+        np.testing.assert_array_equal(a.center_W, b.center_W)
+        np.testing.assert_array_equal(a.contour_W, b.contour_W)
+        # (No array shared with the last frame's object.)
+        assert a.center_W is not last.center_W
+    np.testing.assert_array_equal(remembered.track_colors,
+                                  afresh.track_colors)

@@ -7,7 +7,11 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.analysis import Simulator
 import scipy.linalg
 
-from tbas_drake.cca_contingency import CcaContingency, canonical_correlations
+from tbas_drake.cca_contingency import (
+    CcaContingency,
+    canonical_correlations,
+    ridge_canonical_correlations,
+)
 from tbas_drake.messages import Observations, ObservedObject
 
 
@@ -248,3 +252,16 @@ def test_windows_are_fixed_size_arrays():
     state = dut._initial_state()
     assert state.samples.shape == (12, 22, 6)
     assert np.isnan(state.above_since).all()
+
+
+def test_stacked_ridge_correlations_are_each_pairs_own():
+    # One stacked call for all objects gives, bit for bit, what one call
+    # per object gives.
+    rng = np.random.default_rng(7)
+    pairs = [(rng.standard_normal((n, 3)), rng.standard_normal((n, 3)))
+             for n in (8, 20, 57)]
+    pairs.append((pairs[0][0], pairs[0][0] @ rng.standard_normal((3, 3))))
+    stacked = ridge_canonical_correlations(pairs, ridge=0.02)
+    for (X, Y), rho in zip(pairs, stacked):
+        np.testing.assert_array_equal(
+            rho, canonical_correlations(X, Y, ridge=0.02))

@@ -419,3 +419,19 @@ def test_push_follows_the_impulse_without_a_tool_polygon():
     p = rig.step()
     expected = np.array([0.305, 0.705 - RADIUS - 0.08])
     np.testing.assert_allclose(mean_position(rig, p), expected, atol=0.003)
+
+
+def test_mass_within_counts_the_cells_whose_centres_are_near():
+    # Against the whole grid's test, cell by cell (the function only looks
+    # at a window around the point).
+    rng = np.random.default_rng(5)
+    grid = GridSpec()
+    probability = rng.random(grid.shape)
+    likelihood = Likelihood(origin_W=grid.origin_W, cell_m=grid.cell_m,
+                            probability=probability)
+    X, Y = grid.centers()
+    for point, radius in (((0.1, 0.5), 0.05), ((-0.995, 0.003), 0.1),
+                          ((0.333, 0.777), 0.0051), ((3.0, 3.0), 0.05)):
+        near = np.hypot(X - point[0], Y - point[1]) <= radius
+        assert mass_within(likelihood, point, radius) == float(
+            np.sum(probability[near]))
