@@ -509,6 +509,15 @@ class RetrievalPlanner(LeafSystem):
             # mass there (and where it may have been pushed) within reach
             # (unless the tool has just felt it).
             mass = self._searchable_mass(likelihood, polygon)
+            released = status.released_W
+            if mass < config.not_found_mass and released is not None and (
+                    not self._under_screen(released)):
+                # The last pull let go of the target out from under the
+                # screen, where the likelihood says nothing; the camera
+                # has not seen it yet (the arm may hide it): look first.
+                status.released_W = None
+                if self._plan_look(status, t, q, polygon, released):
+                    return
             if mass < config.not_found_mass:
                 self._finish(status, t, "not_found",
                              f"mass within reach {mass:.3f} (where a face "
@@ -751,6 +760,10 @@ class RetrievalPlanner(LeafSystem):
             if np.linalg.norm(center) <= max_radius_m:
                 return center
         return None
+
+    def _under_screen(self, point_W) -> bool:
+        (x0, x1), (y0, y1) = self._config.blinder_x, self._config.blinder_y
+        return bool(x0 <= point_W[0] <= x1 and y0 <= point_W[1] <= y1)
 
     def _concentrated(self, likelihood: Likelihood) -> bool:
         if likelihood.most_likely_W is None or not likelihood.probability.size:

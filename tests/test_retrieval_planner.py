@@ -189,6 +189,31 @@ def test_not_found_when_no_mass_is_left_within_reach():
     assert "mass within reach" in status.reason
 
 
+def test_a_target_let_go_beside_the_screen_is_looked_for_before_not_found():
+    # The mass under the screen is gone (the target was pulled out), but
+    # the last pull let go of it at (-0.53, 0.17), out in the open where
+    # the camera has not seen it yet: the arm moves off to look, and only
+    # when the camera still sees nothing is it not found.
+    from tbas_drake.messages import ContactEstimate
+    from tbas_drake.retrieval_planner import PlannerStatus
+    config = PlannerConfig(swing=Swing(rest_s=0.1, duration_s=0.4))
+    empty = _grid(lambda X, Y: (np.hypot(X, Y) > 1.05) & (Y > 0.55)
+                  & (np.abs(X) < 0.4))
+    dut, simulator, context = _planner_with_inputs(
+        config, schema=_assimilated(), likelihood=empty)
+    dut.GetInputPort("contact").FixValue(context, ContactEstimate())
+    released = np.array([-0.53, 0.17])
+    context.get_mutable_abstract_state(0).set_value(PlannerStatus(
+        phase="retrieve", actions=3, released_W=released))
+    simulator.AdvanceTo(0.06)
+    status = dut.status(context)
+    assert status.phase == "retrieve" and status.motion.kind == "look"
+    assert any("look for the target" in text for _, text in status.events)
+    simulator.AdvanceTo(status.motion.end_s + 1.0)
+    status = dut.status(context)
+    assert status.phase == "done" and status.outcome == "not_found"
+
+
 def test_time_bound_ends_the_task():
     # The planner ends the task 1 s before the episode's time bound, so the
     # episode always closes with an outcome.
