@@ -305,6 +305,8 @@ def run_poke(
         tactile_port=world.tactile_contacts,
         config=config,
         period_s=sensor_period_s,
+        samples_per_period=scenario.wrist_sensor.samples_per_report(
+            scenario.plant.time_step),
     )
     diagram = builder.Build()
     simulator = Simulator(diagram)

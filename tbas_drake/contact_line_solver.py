@@ -93,8 +93,8 @@ def _predicted_wrench(
     mass, cx, cy, izz, phi, omega, alpha, ax_W, ay_W, gravity=GRAVITY_M_S2
 ) -> tuple[float, float, float, float, float, float]:
     """predicted_tool_wrench_G in plain floats, without the offset (the
-    step runs at 1 kHz, and numpy costs more than this math on 2-vectors;
-    the two agree to rounding, numpy's matrix product fusing some
+    step runs at the sensor rate, and numpy costs more than this math on
+    2-vectors; the two agree to rounding, numpy's matrix product fusing some
     multiply-adds)."""
     c, s = math.cos(phi), math.sin(phi)
     # a_Go in G: R_GW a_WGo_W.
@@ -704,6 +704,9 @@ class ContactLineSolverConfig:
     # see the report on HandKinematics, whose acceleration reads zero when
     # its update and the plant's step coincide).
     differentiate_velocity: bool = True
+    # Plant steps the wrist sensor averages into one reading: the tool's
+    # predicted wrench is taken at the steps' mean pose and rate.
+    samples_per_period: int = 1
 
 
 @dataclass
@@ -733,7 +736,7 @@ class _SolverState:
     num_survivors: int = 0  # after pruning, at the last update
 
     def __deepcopy__(self, memo):
-        # Drake copies abstract state twice per update (1 kHz). A state is
+        # Drake copies abstract state twice per update (200 Hz). A state is
         # a value: step() builds a new one (_copy_with, then new fields and
         # new arrays) and never changes a state, or an array in it, once
         # made; so the state itself serves as its copy.
@@ -794,11 +797,14 @@ class ContactLineSolver(LeafSystem):
         config: ContactLineSolverConfig | None = None,
         *,
         period_s: float | None = None,
+        samples_per_period: int | None = None,
     ):
         super().__init__()
         config = config or ContactLineSolverConfig()
         if period_s is not None:
             config = replace(config, period_s=period_s)
+        if samples_per_period is not None:
+            config = replace(config, samples_per_period=samples_per_period)
         self._config = config
         # The hand (the last link) in G, from the robot's own arm model.
         arm = ArmParameters()
@@ -868,7 +874,7 @@ class ContactLineSolver(LeafSystem):
         """One update, as a pure function of the old state and inputs."""
         cfg = self._config
         dt = cfg.period_s
-        # Plain floats up to the residual: this runs at 1 kHz, and in free
+        # Plain floats up to the residual: this runs at 200 Hz, and in free
         # motion (most of the time) nothing more is needed.
         x = np.asarray(hand_state, dtype=float).tolist()
         velocity = (x[3], x[4], x[5])
@@ -885,13 +891,23 @@ class ContactLineSolver(LeafSystem):
         have_inertia = estimate_in is not None and estimate_in.valid
         if have_inertia:
             cx, cy = np.asarray(estimate_in.com_G, dtype=float)[:2].tolist()
+            phi, omega = x[2], x[5]
+            previous = old.previous_velocity
+            if cfg.differentiate_velocity and previous is not None:
+                # The steps the wrench averages start, on average, this far
+                # from the previous reading toward now (0 for one step).
+                n = cfg.samples_per_period
+                w = (n - 1) / (2.0 * n)
+                phi_previous = phi - 0.5 * dt * (previous[2] + omega)
+                phi = phi_previous + w * (phi - phi_previous)
+                omega = previous[2] + w * (omega - previous[2])
             predicted = _predicted_wrench(
                 float(estimate_in.mass_kg),
                 cx,
                 cy,
                 float(estimate_in.izz_com_kgm2),
-                x[2],
-                x[5],
+                phi,
+                omega,
                 x[8],
                 x[6],
                 x[7],
@@ -1184,10 +1200,12 @@ def AddContactLineSolver(
     tactile_port=None,
     config: ContactLineSolverConfig | None = None,
     period_s: float | None = None,
+    samples_per_period: int | None = None,
     name: str = "contact_line_solver",
 ) -> ContactLineSolver:
     """Adds a ContactLineSolver to `builder` and connects the given ports."""
-    solver = builder.AddSystem(ContactLineSolver(config, period_s=period_s))
+    solver = builder.AddSystem(ContactLineSolver(
+        config, period_s=period_s, samples_per_period=samples_per_period))
     solver.set_name(name)
     builder.Connect(wrist_wrench_port, solver.GetInputPort("wrist_wrench"))
     builder.Connect(hand_state_port, solver.GetInputPort("hand_state"))

@@ -171,7 +171,7 @@ def build_tbas_diagram(scenario: Scenario, tool: ToolSpec | None = None, *,
     if mode == "learn" or (mode == "run" and use_localization):
         contact = replace.get("contact", _add_contact)(builder, dict(
             world=world, hand_state=hand_state, body_schema=body_schema,
-            period_s=sensor_period_s))
+            period_s=sensor_period_s, samples_per_period=samples))
         systems["contact"] = contact
         planner_ports["contact_port"] = contact.GetOutputPort("contact")
     if mode == "run" and use_localization:
@@ -216,7 +216,8 @@ def _add_contact(builder, ports):
         builder, wrist_wrench_port=world.wrist_wrench,
         hand_state_port=ports["hand_state"],
         body_schema_port=ports["body_schema"],
-        tactile_port=world.tactile_contacts, period_s=ports["period_s"])
+        tactile_port=world.tactile_contacts, period_s=ports["period_s"],
+        samples_per_period=ports["samples_per_period"])
 
 
 def _add_memory(builder, ports):

@@ -420,9 +420,15 @@ class InertiaEstimator(LeafSystem):
         previous = np.concatenate([[-np.inf], np.zeros(2 * NUM_JOINTS)])
         self._previous = self.DeclareDiscreteState(previous)
         self._count = self.DeclareDiscreteState(1)
-        self.DeclarePeriodicDiscreteUpdateEvent(
+        # Unrestricted, so that it reads the encoders and the wrist sensor
+        # before the plant's step, like the other haptic modules: the
+        # sensor's window then ends with the step that led to the state.
+        self.DeclarePeriodicUnrestrictedUpdateEvent(
             period_sec=self._period_s, offset_sec=0.0, update=self._update
         )
+        # The same update on demand (ExecuteForcedEvents), for tests that
+        # feed samples by hand.
+        self.DeclareForcedUnrestrictedUpdateEvent(self._update)
         self.DeclareAbstractOutputPort(
             "inertia",
             lambda: AbstractValue.Make(InertiaEstimate()),
@@ -450,7 +456,8 @@ class InertiaEstimator(LeafSystem):
             )
         return hand_state_kinematics(self._hand_state.Eval(context))
 
-    def _update(self, context, discrete_state):
+    def _update(self, context, state):
+        discrete_state = state.get_mutable_discrete_state()
         t = context.get_time()
         if t > self._end_s + 1.5 * self._period_s:
             # Past the swing nothing is sampled again. The update just after

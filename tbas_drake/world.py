@@ -170,19 +170,19 @@ class TactileSkin(LeafSystem):
 
 
 def _window_mean(size: int, samples: int, time_step: float) -> LinearSystem:
-    """A discrete LinearSystem whose output, at every plant step, is the
-    mean of its input's last `samples` values, the current one included:
-    its state holds the previous samples − 1, shifted each step. The
-    plant's reaction force at a step is the one of the step that led to
-    it, so the mean covers the last `samples` steps, those that the
-    encoders' change of velocity since `samples` steps ago spans."""
-    stored = size * (samples - 1)
+    """A discrete LinearSystem whose output is the mean of the last
+    `samples` values its input had at the plant's steps: its state holds
+    them, shifted each step. Read before the next step (an unrestricted
+    update or a publish event), the window ends with the reaction of the
+    step that produced the current state: it spans the same steps as the
+    encoders' change since `samples` steps ago."""
+    stored = size * samples
     A = np.zeros((stored, stored))
     A[size:, :-size] = np.eye(stored - size)
     B = np.zeros((stored, size))
     B[:size] = np.eye(size)
-    C = np.tile(np.eye(size), (1, samples - 1)) / samples
-    D = np.eye(size) / samples
+    C = np.tile(np.eye(size), (1, samples)) / samples
+    D = np.zeros((size, size))
     return LinearSystem(A, B, C, D, time_period=time_step)
 
 
@@ -203,18 +203,16 @@ def _add_wrist_sensor(builder: DiagramBuilder, plant: MultibodyPlant,
     sigma = np.array([config.torque_sigma_Nm] * 3 + [config.force_sigma_N] * 3)
     scale = builder.AddNamedSystem("wrist_noise_sigma", Gain(sigma))
     builder.Connect(noise.get_output_port(), scale.get_input_port())
-    ideal_port, noise_port = ideal.get_output_port(), scale.get_output_port()
-    if samples > 1:
-        # The ideal and the noise part are averaged apart, so that the
-        # noise-free port is the same filter without the noise.
-        ideal_mean = builder.AddNamedSystem(
-            "wrist_mean", _window_mean(6, samples, time_step))
-        noise_mean = builder.AddNamedSystem(
-            "wrist_noise_mean", _window_mean(6, samples, time_step))
-        builder.Connect(ideal_port, ideal_mean.get_input_port())
-        builder.Connect(noise_port, noise_mean.get_input_port())
-        ideal_port = ideal_mean.get_output_port()
-        noise_port = noise_mean.get_output_port()
+    # The ideal and the noise part are averaged apart, so that the
+    # noise-free port is the same filter without the noise.
+    ideal_mean = builder.AddNamedSystem(
+        "wrist_mean", _window_mean(6, samples, time_step))
+    noise_mean = builder.AddNamedSystem(
+        "wrist_noise_mean", _window_mean(6, samples, time_step))
+    builder.Connect(ideal.get_output_port(), ideal_mean.get_input_port())
+    builder.Connect(scale.get_output_port(), noise_mean.get_input_port())
+    ideal_port = ideal_mean.get_output_port()
+    noise_port = noise_mean.get_output_port()
     bias = builder.AddNamedSystem(
         "wrist_bias", ConstantVectorSource(np.asarray(config.bias, float)))
     total = builder.AddNamedSystem("wrist_wrench", Adder(3, 6))

@@ -66,7 +66,7 @@ def feed(dut, context, hand_states, wrenches, t0=0.0, period=1e-3):
         context.SetTime(t0 + (k + 1) * period)
         dut.GetInputPort("hand_state").FixValue(context, h)
         dut.GetInputPort("wrist_wrench").FixValue(context, w)
-        context.SetDiscreteState(dut.EvalUniquePeriodicDiscreteUpdate(context))
+        dut.ExecuteForcedEvents(context, publish=False)
 
 
 def test_regressor_matches_drake_spatial_algebra():

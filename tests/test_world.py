@@ -197,6 +197,8 @@ def test_tactile_skin_reports_drakes_contacts_on_the_links():
 
 
 def test_wrist_sensor_reports_the_mean_of_the_last_window_of_samples():
+    # Read between steps, the mean covers the inputs of the last five
+    # steps: the step that produced the current state and four before it.
     from tbas_drake.world import _window_mean
     mean = _window_mean(6, 5, 1e-3)
     context = mean.CreateDefaultContext()
@@ -204,10 +206,9 @@ def test_wrist_sensor_reports_the_mean_of_the_last_window_of_samples():
     samples = rng.normal(size=(12, 6))
     for k, u in enumerate(samples):
         mean.get_input_port().FixValue(context, u)
-        window = samples[max(0, k - 4):k + 1]
+        context.SetDiscreteState(
+            mean.EvalUniquePeriodicDiscreteUpdate(context).value())
         # Before five samples exist the missing ones count as zero.
-        expected = window.sum(axis=0) / 5
+        expected = samples[max(0, k - 4):k + 1].sum(axis=0) / 5
         np.testing.assert_allclose(
             mean.get_output_port().Eval(context), expected, atol=1e-12)
-        next_state = mean.EvalUniquePeriodicDiscreteUpdate(context)
-        context.SetDiscreteState(next_state.value())
