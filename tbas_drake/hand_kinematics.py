@@ -15,13 +15,14 @@ class HandKinematics(LeafSystem):
 
     The encoders give q and v but no acceleration: A_WG is the backward
     difference of V_WG over one encoder period, (V(t) − V(t − h)) / h, with
-    V(t − h) stored by this system's own update. It is meaningful when read
-    from another system's periodic *discrete* update at the encoder rate
-    (there the plant has already stepped); an unrestricted update or a
-    publish event at the same instant sees the stored sample equal to the
-    current one and reads zero. The ContactLineSolver and InertiaEstimator
-    therefore difference the velocity (or the encoders) themselves, in step
-    with the wrench.
+    V(t − h) stored by this system's own update (h its period). It is
+    meaningful when read from another system's periodic *discrete* update
+    at this rate (there the plant has already stepped); an unrestricted
+    update or a publish event at the same instant sees the velocity before
+    the step against a sample stored after one, a difference over one plant
+    step less than h (zero when h is one step). The ContactLineSolver and
+    InertiaEstimator, unrestricted updates, therefore difference the
+    velocity (or the encoders) themselves, in step with the wrench.
 
     .. pydrake_system::
 
