@@ -296,7 +296,6 @@ def run_poke(
         arm_state_port=world.arm_state,
         actuation_port=world.arm_actuation,
         body_schema_port=schema_source.get_output_port(),
-        period_s=sensor_period_s,
     )
     solver = AddContactLineSolver(
         builder,

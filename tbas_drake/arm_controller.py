@@ -3,9 +3,7 @@ model, extended with the tool once the body schema holds its inertia."""
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.controllers import PidController
-from pydrake.systems.framework import LeafSystem
-from pydrake.systems.primitives import Adder, Saturation
+from pydrake.systems.framework import BasicVector, LeafSystem
 
 from tbas_drake.arm_model import NUM_JOINTS, ArmModel, PlanarBody
 from tbas_drake.messages import DESIRED_STATE_SIZE, BodySchema
@@ -23,18 +21,12 @@ def payload_from_schema(schema: BodySchema) -> PlanarBody | None:
 
 
 class ArmController(LeafSystem):
-    """The model-based part of the arm's control. Every `period_s` it
-    samples q_d, v_d, v̇_d and the encoders and holds
-
-        τ_ff = ID(q, v, v̇_d + Kp e + Kd ė),  e = q_d − q,
-
-    the inverse dynamics of the robot's model, which is the bare arm until
-    `body_schema` carries the tool's inertia and then the arm with the tool
-    at G (the body-schema extension of control); and the joint setpoint
-    [q_d, v_d] of the middle of the period. AddArmController adds under it,
-    in C++ at every plant step, the joint PD Kp_joint e + Kd_joint ė on
-    that setpoint (it keeps the arm stable while the model misses the
-    tool) and the clip of the sum to the joint effort limits.
+    """τ = ID(q, v, v̇_d + Kp e + Kd ė) + Kp_joint e + Kd_joint ė, with
+    e = q_d − q: computed torque from the robot's model, which is the bare
+    arm until `body_schema` carries the tool's inertia and then the arm with
+    the tool at G (the body-schema extension of control), plus a joint-level
+    PD that keeps the arm stable while the model misses the tool. Torques are
+    clipped to the joint effort limits.
 
     .. pydrake_system::
 
@@ -45,33 +37,34 @@ class ArmController(LeafSystem):
         - body_schema
         output_ports:
         - joint_torques
-        - setpoint
     """
 
     def __init__(self, arm_model: ArmModel | None = None, *,
                  kp: float = 100.0, kd: float = 20.0,
-                 period_s: float = 0.005, use_body_schema: bool = True):
+                 # kd·h/I < 2 keeps the joint PD stable at the 1 ms step
+                 # for the bare hand (I ≈ 1e-3 kg·m² about joint 3).
+                 kp_joint=(60.0, 40.0, 25.0), kd_joint=(6.0, 4.0, 1.5),
+                 use_body_schema: bool = True):
         super().__init__()
         self._arm = arm_model or ArmModel()
         self._kp, self._kd = kp, kd
-        self._period_s = period_s
+        self._kp_joint = np.asarray(kp_joint, dtype=float)
+        self._kd_joint = np.asarray(kd_joint, dtype=float)
         self._use_body_schema = use_body_schema
+        self._limits = np.asarray(self._arm.parameters.effort_limit_Nm)
+        # Plain floats for the 1 kHz torque calc (numpy's per-call overhead
+        # on 3-vectors is most of its cost).
+        self._kp_joint_list = [float(k) for k in self._kp_joint]
+        self._kd_joint_list = [float(k) for k in self._kd_joint]
+        self._limit_list = [float(x) for x in self._limits]
         self._desired = self.DeclareVectorInputPort(
             "desired_state", DESIRED_STATE_SIZE)
         self._state = self.DeclareVectorInputPort(
             "arm_state", 2 * NUM_JOINTS)
         self._schema = self.DeclareAbstractInputPort(
             "body_schema", AbstractValue.Make(BodySchema()))
-        # Held between samples; the outputs are the state itself (C++ calcs:
-        # the plant's step reads them every millisecond).
-        n = NUM_JOINTS
-        self._torques = self.DeclareDiscreteState(n)  # τ_ff
-        self._setpoint = self.DeclareDiscreteState(2 * n)  # [q_d, v_d]
-        self.DeclarePeriodicDiscreteUpdateEvent(
-            period_sec=period_s, offset_sec=0.0, update=self._sample)
-        self.DeclareInitializationDiscreteUpdateEvent(update=self._sample)
-        self.DeclareStateOutputPort("joint_torques", self._torques)
-        self.DeclareStateOutputPort("setpoint", self._setpoint)
+        self.DeclareVectorOutputPort(
+            "joint_torques", NUM_JOINTS, self._calc_torques)
 
     def payload(self, context) -> PlanarBody | None:
         """The tool model the controller is using in `context`."""
@@ -79,42 +72,33 @@ class ArmController(LeafSystem):
             return None
         return payload_from_schema(self._schema.Eval(context))
 
-    def _sample(self, context, discrete_state):
-        # Scalar math, in the same order as the formula in the docstring.
+    def _calc_torques(self, context, output: BasicVector):
+        # Scalar math, in the same order as the vector formula in the class
+        # docstring: it runs at every plant step.
         desired = self._desired.Eval(context).tolist()
         x = self._state.Eval(context).tolist()
         n = NUM_JOINTS
         q, v = x[:n], x[n:]
         kp, kd = self._kp, self._kd
-        vdot = [desired[2 * n + i] + kp * (desired[i] - q[i])
-                + kd * (desired[n + i] - v[i]) for i in range(n)]
+        e = [desired[i] - q[i] for i in range(n)]
+        edot = [desired[n + i] - v[i] for i in range(n)]
+        vdot = [desired[2 * n + i] + kp * e[i] + kd * edot[i]
+                for i in range(n)]
         tau = self._arm.inverse_dynamics(q, v, vdot, self.payload(context))
-        discrete_state.set_value(self._torques, [float(x) for x in tau])
-        # The setpoint of the middle of the period, so that the joint PD's
-        # error is centred on the trajectory, not behind it.
-        h = 0.5 * self._period_s
-        discrete_state.set_value(self._setpoint, [
-            desired[i] + h * desired[n + i] + 0.5 * h * h * desired[2 * n + i]
-            for i in range(n)] + [
-            desired[n + i] + h * desired[2 * n + i] for i in range(n)])
-
-
-# Joint PD gains; kd·h/I < 2 keeps the explicit PD stable at the 1 ms step
-# for the bare hand (I ≈ 1e-3 kg·m² about joint 3).
-JOINT_KP = (60.0, 40.0, 25.0)
-JOINT_KD = (6.0, 4.0, 1.5)
+        kp_joint, kd_joint = self._kp_joint_list, self._kd_joint_list
+        limits = self._limit_list
+        output.SetFromVector([
+            min(max(float(tau[i]) + (kp_joint[i] * e[i]
+                                     + kd_joint[i] * edot[i]), -limits[i]),
+                limits[i])
+            for i in range(n)])
 
 
 def AddArmController(builder, *, desired_state_port, arm_state_port,
                      actuation_port, body_schema_port=None,
                      arm_model: ArmModel | None = None,
-                     kp_joint=JOINT_KP, kd_joint=JOINT_KD,
-                     **options) -> ArmController:
-    """Adds the ArmController and, in C++ at every plant step, the joint PD
-    on its setpoint (Drake's PidController) and the clip of τ_ff + PD to
-    the effort limits (Saturation), feeding `actuation_port`."""
-    arm_model = arm_model or ArmModel()
-    controller = builder.AddSystem(ArmController(arm_model, **options))
+                     **gains) -> ArmController:
+    controller = builder.AddSystem(ArmController(arm_model, **gains))
     controller.set_name("arm_controller")
     builder.Connect(desired_state_port,
                     controller.GetInputPort("desired_state"))
@@ -122,21 +106,5 @@ def AddArmController(builder, *, desired_state_port, arm_state_port,
     if body_schema_port is not None:
         builder.Connect(body_schema_port,
                         controller.GetInputPort("body_schema"))
-    n = NUM_JOINTS
-    joint_pd = builder.AddNamedSystem("joint_pd", PidController(
-        kp=np.asarray(kp_joint, float), ki=np.zeros(n),
-        kd=np.asarray(kd_joint, float)))
-    builder.Connect(arm_state_port, joint_pd.get_input_port_estimated_state())
-    builder.Connect(controller.GetOutputPort("setpoint"),
-                    joint_pd.get_input_port_desired_state())
-    total = builder.AddNamedSystem("joint_torque_sum", Adder(2, n))
-    builder.Connect(controller.GetOutputPort("joint_torques"),
-                    total.get_input_port(0))
-    builder.Connect(joint_pd.get_output_port_control(),
-                    total.get_input_port(1))
-    limits = np.asarray(arm_model.parameters.effort_limit_Nm, float)
-    clip = builder.AddNamedSystem("joint_torque_limits",
-                                  Saturation(-limits, limits))
-    builder.Connect(total.get_output_port(), clip.get_input_port())
-    builder.Connect(clip.get_output_port(), actuation_port)
+    builder.Connect(controller.GetOutputPort("joint_torques"), actuation_port)
     return controller

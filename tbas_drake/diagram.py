@@ -56,9 +56,6 @@ DEFAULT_MEMORY = MODELS_DIR / "memory" / "default_memory.json"
 # Once the tool is assimilated the robot only watches for the target coming
 # out from under the screen: 10 frames a second serve (DESIGN: 10–30 Hz).
 WATCH_RATE_HZ = 10.0
-# The model-based controller's sample period (the joint PD under it runs at
-# every plant step, in C++).
-CONTROL_PERIOD_S = 0.005
 
 
 @dataclass
@@ -199,8 +196,7 @@ def build_tbas_diagram(scenario: Scenario, tool: ToolSpec | None = None, *,
     controller = AddArmController(
         builder, desired_state_port=planner.GetOutputPort("desired_state"),
         arm_state_port=world.arm_state, actuation_port=world.arm_actuation,
-        body_schema_port=body_schema, arm_model=arm_model,
-        period_s=CONTROL_PERIOD_S)
+        body_schema_port=body_schema, arm_model=arm_model)
     systems["controller"] = controller
 
     monitor = _add_monitor(builder, world, hand, systems,

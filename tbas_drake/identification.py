@@ -96,7 +96,6 @@ def run_identification_swing(
         actuation_port=world.arm_actuation,
         body_schema_port=schema_port,
         arm_model=arm_model,
-        period_s=period_s,
     )
     sensor = scenario.wrist_sensor
     time_step = scenario.plant.time_step

@@ -450,6 +450,15 @@ class RetrievalPlanner(LeafSystem):
                 status.released_W = np.asarray(contact.chosen_W) + (
                     config.target_radius_m * np.asarray(contact.force_W)
                     / np.linalg.norm(contact.force_W))
+            elif (contact.chosen_W is not None and contact.onset_s is not None
+                  and contact.onset_s >= motion.trajectory.start_time()
+                  and np.linalg.norm(contact.impulse_W) > 0):
+                # The target slipped off the face during the pull: it lies
+                # about where the tool last felt it, one radius along the
+                # push it was given.
+                status.released_W = np.asarray(contact.chosen_W) + (
+                    config.target_radius_m * np.asarray(contact.impulse_W)
+                    / np.linalg.norm(contact.impulse_W))
             if status.pull_direction_W is not None:
                 hand = self._arm.hand_pose(q)
                 away = -np.asarray(status.pull_direction_W, float)

@@ -214,6 +214,31 @@ def test_a_target_let_go_beside_the_screen_is_looked_for_before_not_found():
     assert status.phase == "done" and status.outcome == "not_found"
 
 
+def test_a_target_that_slipped_off_during_a_pull_is_where_it_was_last_felt():
+    # The pull ended without the tool touching the target any more, but
+    # it felt it during the pull at (0.02, 0.70), pushed toward -y: the
+    # target is one radius beyond that point along the push, and the arm
+    # lets go and looks there.
+    from tbas_drake.messages import ContactEstimate
+    from tbas_drake.retrieval_planner import Motion, PlannerStatus, _hold
+    config = PlannerConfig(swing=Swing(rest_s=0.1, duration_s=0.4))
+    dut, simulator, context = _planner_with_inputs(
+        config, schema=_assimilated(), likelihood=Likelihood())
+    q = np.asarray(config.swing.home_q)
+    context.get_mutable_abstract_state(0).set_value(PlannerStatus(
+        phase="retrieve", actions=2, contacts_seen=1,
+        motion=Motion("pull", _hold(q, 0.0, 0.01)),
+        pull_direction_W=np.array([0.0, -1.0])))
+    dut.GetInputPort("contact").FixValue(context, ContactEstimate(
+        time_s=0.04, in_contact=False, chosen_W=np.array([0.02, 0.70]),
+        impulse_W=np.array([0.0, -0.3]), onset_s=0.004, contact_count=1))
+    simulator.AdvanceTo(0.06)
+    status = dut.status(context)
+    assert status.motion.kind == "release"
+    np.testing.assert_allclose(
+        status.released_W, [0.02, 0.70 - config.target_radius_m])
+
+
 def test_time_bound_ends_the_task():
     # The planner ends the task 1 s before the episode's time bound, so the
     # episode always closes with an outcome.
