@@ -512,11 +512,14 @@ class RetrievalPlanner(LeafSystem):
                           "hand's reach")
                 if self._plan_retrieval(status, t, q, None, polygon, seen):
                     return
+        felt_in_last_pull = (motion is not None and motion.kind == "check"
+                             and status.released_W is not None)
         if (config.use_localization and likelihood.probability.size
-                and status.touched_W is None):
+                and status.touched_W is None and not felt_in_last_pull):
             # The target was hidden under the screen: what counts is the
             # mass there (and where it may have been pushed) within reach
-            # (unless the tool has just felt it).
+            # (unless the tool has just felt it, on the way in or in the
+            # last pull).
             mass = self._searchable_mass(likelihood, polygon)
             released = status.released_W
             if mass < config.not_found_mass and released is not None and (

@@ -239,6 +239,29 @@ def test_a_target_that_slipped_off_during_a_pull_is_where_it_was_last_felt():
         status.released_W, [0.02, 0.70 - config.target_radius_m])
 
 
+def test_a_target_felt_in_the_last_pull_is_not_given_up():
+    # The likelihood has no mass left within reach, but the last pull felt
+    # the target (released_W, under the screen): the check after it plans
+    # from there instead of ending not_found.
+    from tbas_drake.messages import ContactEstimate
+    from tbas_drake.retrieval_planner import Motion, PlannerStatus, _hold
+    config = PlannerConfig(swing=Swing(rest_s=0.1, duration_s=0.4))
+    empty = _grid(lambda X, Y: (np.hypot(X, Y) > 1.05) & (Y > 0.55)
+                  & (np.abs(X) < 0.4))
+    dut, simulator, context = _planner_with_inputs(
+        config, schema=_assimilated(), likelihood=empty)
+    dut.GetInputPort("contact").FixValue(context, ContactEstimate())
+    q = np.asarray(config.swing.home_q)
+    context.get_mutable_abstract_state(0).set_value(PlannerStatus(
+        phase="retrieve", actions=2, released_W=np.array([0.0, 0.75]),
+        motion=Motion("check", _hold(q, 0.0, 0.01))))
+    simulator.AdvanceTo(0.06)
+    status = dut.status(context)
+    assert status.phase == "retrieve" and status.outcome is None
+    assert any("felt the target at [0.0, 0.75]" in text
+               for _, text in status.events)
+
+
 def test_time_bound_ends_the_task():
     # The planner ends the task 1 s before the episode's time bound, so the
     # episode always closes with an outcome.
