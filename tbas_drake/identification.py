@@ -7,8 +7,7 @@ body schema (the tool's inertia already assimilated), to measure what the
 body-schema extension of control buys in joint tracking.
 """
 
-from dataclasses import dataclass, field
-import math
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from pydrake.common import RandomGenerator
@@ -99,10 +98,11 @@ def run_identification_swing(
     )
     sensor = scenario.wrist_sensor
     time_step = scenario.plant.time_step
-    root = math.sqrt(sensor.samples_per_report(time_step))
     default = WristSensorConfig()
-    force_sigma_N = (sensor.force_sigma_N or default.force_sigma_N) / root
-    torque_sigma_Nm = (sensor.torque_sigma_Nm or default.torque_sigma_Nm) / root
+    force_sigma_N, torque_sigma_Nm = replace(
+        sensor, force_sigma_N=sensor.force_sigma_N or default.force_sigma_N,
+        torque_sigma_Nm=sensor.torque_sigma_Nm or default.torque_sigma_Nm,
+    ).report_sigma(time_step)
     estimator = AddInertiaEstimator(
         builder,
         wrist_wrench_port=world.wrist_wrench,

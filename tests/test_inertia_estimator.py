@@ -60,6 +60,16 @@ def random_hand_states(rng, n):
 TOOL = dict(mass=0.3, com=np.array([0.18, -0.02]), izz=0.0031)
 
 
+def tool_wrenches(hand_states):
+    """TOOL's wrench at each of `hand_states`, from Drake's algebra."""
+    return [
+        drake_wrench_G(
+            TOOL["mass"], TOOL["com"], TOOL["izz"], h[2], h[5], h[8], h[6:8]
+        )
+        for h in hand_states
+    ]
+
+
 def feed(dut, context, hand_states, wrenches, t0=0.0, period=1e-3):
     """Drives dut's periodic update with the given samples."""
     for k, (h, w) in enumerate(zip(hand_states, wrenches)):
@@ -145,12 +155,7 @@ def test_rest_alone_is_not_an_estimate_and_freezes_after_end():
 
     rng = np.random.default_rng(4)
     swing = random_hand_states(rng, 300)
-    wrenches = [
-        drake_wrench_G(
-            TOOL["mass"], TOOL["com"], TOOL["izz"], h[2], h[5], h[8], h[6:8]
-        )
-        for h in swing
-    ]
+    wrenches = tool_wrenches(swing)
     feed(dut, context, swing, wrenches, t0=0.05)
     estimate = dut.GetOutputPort("inertia").Eval(context)
     assert estimate.valid and estimate.final
@@ -293,12 +298,7 @@ def test_estimate_is_solved_from_the_state_and_returned_as_a_copy():
     a new answer."""
     rng = np.random.default_rng(5)
     swing = random_hand_states(rng, 120)
-    wrenches = [
-        drake_wrench_G(
-            TOOL["mass"], TOOL["com"], TOOL["izz"], h[2], h[5], h[8], h[6:8]
-        )
-        for h in swing
-    ]
+    wrenches = tool_wrenches(swing)
     dut = InertiaEstimator(end_s=1.0)
     context = dut.CreateDefaultContext()
     feed(dut, context, swing[:100], wrenches[:100])

@@ -174,15 +174,22 @@ def _grid(region):
                       mass_within_reach=1.0)
 
 
-def test_not_found_when_no_mass_is_left_within_reach():
+def _planner_with_no_mass_in_reach():
+    """A planner with the hook assimilated whose likelihood holds all its
+    mass beside the screen, out of the hook's reach (1.03 m), and no
+    contact."""
+    from tbas_drake.messages import ContactEstimate
     config = PlannerConfig(swing=Swing(rest_s=0.1, duration_s=0.4))
-    # All the mass beside the screen, out of the hook's reach (1.03 m).
     empty = _grid(lambda X, Y: (np.hypot(X, Y) > 1.05) & (Y > 0.55)
                   & (np.abs(X) < 0.4))
     dut, simulator, context = _planner_with_inputs(
         config, schema=_assimilated(), likelihood=empty)
-    from tbas_drake.messages import ContactEstimate
     dut.GetInputPort("contact").FixValue(context, ContactEstimate())
+    return config, dut, simulator, context
+
+
+def test_not_found_when_no_mass_is_left_within_reach():
+    _, dut, simulator, context = _planner_with_no_mass_in_reach()
     simulator.AdvanceTo(1.0)
     status = dut.status(context)
     assert status.phase == "done" and status.outcome == "not_found"
@@ -194,14 +201,8 @@ def test_a_target_let_go_beside_the_screen_is_looked_for_before_not_found():
     # the last pull let go of it at (-0.53, 0.17), out in the open where
     # the camera has not seen it yet: the arm moves off to look, and only
     # when the camera still sees nothing is it not found.
-    from tbas_drake.messages import ContactEstimate
     from tbas_drake.retrieval_planner import PlannerStatus
-    config = PlannerConfig(swing=Swing(rest_s=0.1, duration_s=0.4))
-    empty = _grid(lambda X, Y: (np.hypot(X, Y) > 1.05) & (Y > 0.55)
-                  & (np.abs(X) < 0.4))
-    dut, simulator, context = _planner_with_inputs(
-        config, schema=_assimilated(), likelihood=empty)
-    dut.GetInputPort("contact").FixValue(context, ContactEstimate())
+    config, dut, simulator, context = _planner_with_no_mass_in_reach()
     released = np.array([-0.53, 0.17])
     context.get_mutable_abstract_state(0).set_value(PlannerStatus(
         phase="retrieve", actions=3, released_W=released))
@@ -243,14 +244,8 @@ def test_a_target_felt_in_the_last_pull_is_not_given_up():
     # The likelihood has no mass left within reach, but the last pull felt
     # the target (released_W, under the screen): the check after it plans
     # from there instead of ending not_found.
-    from tbas_drake.messages import ContactEstimate
     from tbas_drake.retrieval_planner import Motion, PlannerStatus, _hold
-    config = PlannerConfig(swing=Swing(rest_s=0.1, duration_s=0.4))
-    empty = _grid(lambda X, Y: (np.hypot(X, Y) > 1.05) & (Y > 0.55)
-                  & (np.abs(X) < 0.4))
-    dut, simulator, context = _planner_with_inputs(
-        config, schema=_assimilated(), likelihood=empty)
-    dut.GetInputPort("contact").FixValue(context, ContactEstimate())
+    config, dut, simulator, context = _planner_with_no_mass_in_reach()
     q = np.asarray(config.swing.home_q)
     context.get_mutable_abstract_state(0).set_value(PlannerStatus(
         phase="retrieve", actions=2, released_W=np.array([0.0, 0.75]),
