@@ -57,6 +57,7 @@ class ArmController(LeafSystem):
         self._kp_joint_list = [float(k) for k in self._kp_joint]
         self._kd_joint_list = [float(k) for k in self._kd_joint]
         self._limit_list = [float(x) for x in self._limits]
+        self._payload_memo = (None, None)
         self._desired = self.DeclareVectorInputPort(
             "desired_state", DESIRED_STATE_SIZE)
         self._state = self.DeclareVectorInputPort(
@@ -70,7 +71,13 @@ class ArmController(LeafSystem):
         """The tool model the controller is using in `context`."""
         if not self._use_body_schema or not self._schema.HasValue(context):
             return None
-        return payload_from_schema(self._schema.Eval(context))
+        schema = self._schema.Eval(context)
+        if self._payload_memo[0] is not schema:
+            # A memo of the pure function, keyed by the value's identity:
+            # the schema changes a few times an episode, the torque is
+            # needed at every step.
+            self._payload_memo = (schema, payload_from_schema(schema))
+        return self._payload_memo[1]
 
     def _calc_torques(self, context, output: BasicVector):
         # Scalar math, in the same order as the vector formula in the class

@@ -17,6 +17,7 @@ hand. A planar pose is (x, y, φ) with φ = q1 + q2 + q3. `point_G` is a
 point of the tool in G; `normal_G` a unit direction in G.
 """
 
+import bisect
 from dataclasses import dataclass
 import logging
 import time
@@ -675,6 +676,50 @@ def desired_state(trajectory: PiecewisePolynomial, t: float) -> np.ndarray:
             trajectory.EvalDerivative(t, 2)[:, 0],
         ]
     )
+
+
+
+class StateEvaluator:
+    """desired_state(trajectory, ·) for one trajectory, at the control rate:
+    each segment's polynomials (and their first two derivatives) as plain
+    coefficient lists, evaluated by Horner's rule. Drake's value and
+    EvalDerivative allocate three arrays per call, most of the planner's
+    cost at 1 kHz; this agrees with them to rounding."""
+
+    def __init__(self, trajectory: PiecewisePolynomial):
+        self._breaks = list(trajectory.get_segment_times())
+        self._rows = trajectory.rows()
+        self._segments = []
+        for k in range(trajectory.get_number_of_segments()):
+            rows = []
+            for r in range(self._rows):
+                c = [float(a) for a in
+                     trajectory.getPolynomial(k, r, 0).GetCoefficients()]
+                d1 = [i * c[i] for i in range(1, len(c))]
+                d2 = [i * d1[i] for i in range(1, len(d1))]
+                rows.append((c[::-1], d1[::-1], d2[::-1]))  # highest first
+            self._segments.append(rows)
+        self._start, self._end = self._breaks[0], self._breaks[-1]
+        self._at_start = desired_state(trajectory, self._start).tolist()
+        self._at_end = desired_state(trajectory, self._end).tolist()
+
+    def __call__(self, t: float) -> list[float]:
+        """[q_d, v_d, v̇_d] at time t, as desired_state."""
+        if t <= self._start:
+            return self._at_start
+        if t >= self._end:
+            return self._at_end
+        k = bisect.bisect_right(self._breaks, t) - 1
+        x = t - self._breaks[k]
+        n = self._rows
+        out = [0.0] * (3 * n)
+        for r, polynomials in enumerate(self._segments[k]):
+            for order, coefficients in enumerate(polynomials):
+                value = 0.0
+                for a in coefficients:
+                    value = value * x + a
+                out[order * n + r] = value
+        return out
 
 
 # --------------------------------------------------------------------------

@@ -138,6 +138,12 @@ class Motion:
     def end_s(self) -> float:
         return self.trajectory.end_time()
 
+    @functools.cached_property
+    def desired_state(self) -> mp.StateEvaluator:
+        """The trajectory's [q_d, v_d, v̇_d] as a function of time (made on
+        first use: queued motions run as shifted copies)."""
+        return mp.StateEvaluator(self.trajectory)
+
 
 @dataclass
 class PlannerStatus:
@@ -265,7 +271,8 @@ class RetrievalPlanner(LeafSystem):
         super().__init__()
         self._config = config or PlannerConfig()
         self._arm = arm_model or ArmModel()
-        self._swing_trajectory = self._config.swing.trajectory()
+        self._swing_desired_state = mp.StateEvaluator(
+            self._config.swing.trajectory())
         self._arm_state = self.DeclareVectorInputPort(
             "arm_state", 2 * NUM_JOINTS)
         self._likelihood = self.DeclareAbstractInputPort(
@@ -302,9 +309,9 @@ class RetrievalPlanner(LeafSystem):
     def _calc_desired(self, context, output: BasicVector):
         status = self.status(context)
         t = context.get_time()
-        trajectory = (self._swing_trajectory if status.motion is None
-                      else status.motion.trajectory)
-        output.SetFromVector(mp.desired_state(trajectory, t))
+        evaluate = (self._swing_desired_state if status.motion is None
+                    else status.motion.desired_state)
+        output.SetFromVector(evaluate(t))
 
     def _calc_phase(self, context, output):
         output.set_value(self.status(context))

@@ -8,12 +8,14 @@ import time
 import numpy as np
 import pytest
 import shapely
+from pydrake.trajectories import PiecewisePolynomial
 from shapely.geometry import Point, Polygon
 
 from tbas_drake.arm_model import ArmModel, ArmParameters
 from tbas_drake.motion_planning import (
     CollisionModel,
     CylinderObstacle,
+    StateEvaluator,
     cartesian_pull,
     convex_decomposition,
     desired_state,
@@ -338,6 +340,31 @@ def test_single_point_path_holds():
     np.testing.assert_allclose(
         desired_state(dut, 0.01), np.concatenate([q, np.zeros(6)])
     )
+
+
+@pytest.mark.parametrize("kind", ["quintic_path", "cubic_hermite"])
+def test_state_evaluator_agrees_with_drake(kind):
+    """The control-rate evaluator gives Drake's value and first two
+    derivatives, inside segments, at the breaks and beyond both ends."""
+    if kind == "quintic_path":
+        trajectory = time_parameterize(
+            [np.array([0.1, 0.2, 0.3]), np.array([1.0, -0.5, 0.2]),
+             np.array([0.4, 0.9, -1.0])], start_time_s=2.0)
+    else:
+        times = np.linspace(0.5, 1.5, 11)
+        trajectory = PiecewisePolynomial.CubicHermite(
+            times, np.vstack([np.sin(times), np.cos(2 * times), times**2]),
+            np.vstack([np.cos(times), -2 * np.sin(2 * times), 2 * times]))
+    dut = StateEvaluator(trajectory)
+    breaks = trajectory.get_segment_times()
+    start, end = trajectory.start_time(), trajectory.end_time()
+    times = np.concatenate([np.linspace(start - 0.5, end + 0.5, 997),
+                            breaks])
+    for t in times:
+        expected = desired_state(trajectory, float(t))
+        np.testing.assert_allclose(dut(float(t)), expected, rtol=1e-9,
+                                   atol=1e-9)
+    assert dut(end + 1.0)[3:] == [0.0] * 6
 
 
 # ---------------------------------------------------------------- pulls
