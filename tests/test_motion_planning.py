@@ -6,9 +6,9 @@ the time parameterisations against the joint limits."""
 import time
 
 import numpy as np
+from pydrake.trajectories import PiecewisePolynomial
 import pytest
 import shapely
-from pydrake.trajectories import PiecewisePolynomial
 from shapely.geometry import Point, Polygon
 
 from tbas_drake.arm_model import ArmModel, ArmParameters
