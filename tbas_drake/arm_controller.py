@@ -91,13 +91,13 @@ class ArmController(LeafSystem):
         edot = [desired[n + i] - v[i] for i in range(n)]
         vdot = [desired[2 * n + i] + kp * e[i] + kd * edot[i]
                 for i in range(n)]
-        tau = self._arm.inverse_dynamics(q, v, vdot, self.payload(context))
+        tau = self._arm.inverse_dynamics_list(q, v, vdot,
+                                              self.payload(context))
         kp_joint, kd_joint = self._kp_joint_list, self._kd_joint_list
         limits = self._limit_list
         output.SetFromVector([
-            min(max(float(tau[i]) + (kp_joint[i] * e[i]
-                                     + kd_joint[i] * edot[i]), -limits[i]),
-                limits[i])
+            min(max(tau[i] + (kp_joint[i] * e[i] + kd_joint[i] * edot[i]),
+                    -limits[i]), limits[i])
             for i in range(n)])
 
 

@@ -139,58 +139,77 @@ class ArmModel:
                          payload: PlanarBody | None = None) -> np.ndarray:
         """Joint torques for the accelerations `vdot` (recursive
         Newton–Euler in the plane; gravity acts along the joint axes and so
-        needs no torque). `payload`'s com_L is its centre of mass in G.
+        needs no torque). `payload`'s com_L is its centre of mass in G."""
+        return np.array(self.inverse_dynamics_list(
+            [float(x) for x in q], [float(x) for x in v],
+            [float(x) for x in vdot], payload))
 
-        Written with scalar math: it runs at the control rate, where numpy's
-        per-call overhead on 2-vectors would dominate."""
-        params = self.parameters
-        L = params.link_lengths_m
+    def inverse_dynamics_list(self, q: list, v: list, vdot: list,
+                              payload: PlanarBody | None = None
+                              ) -> list[float]:
+        """inverse_dynamics on lists of floats, in scalar math: the
+        controller calls it at every plant step, where numpy's per-call
+        overhead on 2-vectors would dominate."""
+        L = self.parameters.link_lengths_m
+        damping = self.parameters.damping_Nms
         # (mass, com x, com y, izz) of the bodies riding on each link.
-        bodies = [[(b.mass_kg, b.com_L[0], b.com_L[1], b.izz_com_kgm2)]
-                  for b in params.links]
+        bodies = self._link_bodies
         if payload is not None:
-            cx, cy = float(payload.com_L[0]), float(payload.com_L[1])
-            bodies[-1].append((payload.mass_kg, L[-1] + cx, cy,
-                               payload.izz_com_kgm2))
-        theta, omega, alpha = [], [], []
+            bodies = bodies[:-1] + (bodies[-1] + ((
+                payload.mass_kg, L[-1] + float(payload.com_L[0]),
+                float(payload.com_L[1]), payload.izz_com_kgm2),),)
+        n = len(L)
+        cos_t, sin_t, omega, alpha = [], [], [], []
         t = w = a = 0.0
-        for i in range(NUM_JOINTS):
-            t += float(q[i])
-            w += float(v[i])
-            a += float(vdot[i])
-            theta.append(t)
+        for i in range(n):
+            t += q[i]
+            w += v[i]
+            a += vdot[i]
+            cos_t.append(math.cos(t))
+            sin_t.append(math.sin(t))
             omega.append(w)
             alpha.append(a)
-        cos_t = [math.cos(x) for x in theta]
-        sin_t = [math.sin(x) for x in theta]
         # Forward pass: acceleration of each joint origin.
         a_joint = [(0.0, 0.0)]
-        for i in range(NUM_JOINTS - 1):
+        ax = ay = 0.0
+        for i in range(n - 1):
             rx, ry = L[i] * cos_t[i], L[i] * sin_t[i]
-            ax, ay = a_joint[-1]
-            a_joint.append((ax - alpha[i] * ry - omega[i] ** 2 * rx,
-                            ay + alpha[i] * rx - omega[i] ** 2 * ry))
+            w2 = omega[i] ** 2
+            ax, ay = ax - alpha[i] * ry - w2 * rx, ay + alpha[i] * rx - w2 * ry
+            a_joint.append((ax, ay))
         # Backward pass: force (fx, fy) on link i from link i-1 at joint i,
         # and the moment n about joint i.
-        tau = np.zeros(NUM_JOINTS)
+        tau = [0.0] * n
         fx_child = fy_child = n_child = 0.0
-        for i in reversed(range(NUM_JOINTS)):
+        for i in range(n - 1, -1, -1):
             c, s = cos_t[i], sin_t[i]
-            lx, ly = L[i] * c, L[i] * s
             fx, fy = fx_child, fy_child
-            n = n_child + lx * fy_child - ly * fx_child
+            lx, ly = L[i] * c, L[i] * s
+            moment = n_child + lx * fy_child - ly * fx_child
             ax0, ay0 = a_joint[i]
             w2 = omega[i] ** 2
+            alpha_i = alpha[i]
             for m, bx, by, izz in bodies[i]:
                 rx, ry = c * bx - s * by, s * bx + c * by
-                max_ = m * (ax0 - alpha[i] * ry - w2 * rx)
-                may_ = m * (ay0 + alpha[i] * rx - w2 * ry)
+                max_ = m * (ax0 - alpha_i * ry - w2 * rx)
+                may_ = m * (ay0 + alpha_i * rx - w2 * ry)
                 fx += max_
                 fy += may_
-                n += izz * alpha[i] + rx * may_ - ry * max_
-            tau[i] = n + params.damping_Nms[i] * float(v[i])
-            fx_child, fy_child, n_child = fx, fy, n
+                moment += izz * alpha_i + rx * may_ - ry * max_
+            tau[i] = moment + damping[i] * v[i]
+            fx_child, fy_child, n_child = fx, fy, moment
         return tau
+
+    @property
+    def _link_bodies(self) -> tuple:
+        key = self.parameters
+        cached = self.__dict__.get("_link_bodies_cache")
+        if cached is None or cached[0] is not key:
+            cached = (key, tuple(
+                ((b.mass_kg, b.com_L[0], b.com_L[1], b.izz_com_kgm2),)
+                for b in key.links))
+            self.__dict__["_link_bodies_cache"] = cached
+        return cached[1]
 
     def mass_matrix(self, q: np.ndarray,
                     payload: PlanarBody | None = None) -> np.ndarray:
