@@ -736,7 +736,7 @@ class _SolverState:
     num_survivors: int = 0  # after pruning, at the last update
 
     def __deepcopy__(self, memo):
-        # Drake copies abstract state twice per update (200 Hz). A state is
+        # Drake copies abstract state twice per update (100 Hz). A state is
         # a value: step() builds a new one (_copy_with, then new fields and
         # new arrays) and never changes a state, or an array in it, once
         # made; so the state itself serves as its copy.
@@ -874,7 +874,7 @@ class ContactLineSolver(LeafSystem):
         """One update, as a pure function of the old state and inputs."""
         cfg = self._config
         dt = cfg.period_s
-        # Plain floats up to the residual: this runs at 200 Hz, and in free
+        # Plain floats up to the residual: this runs at 100 Hz, and in free
         # motion (most of the time) nothing more is needed.
         x = np.asarray(hand_state, dtype=float).tolist()
         velocity = (x[3], x[4], x[5])

@@ -225,16 +225,20 @@ def test_noise_free_swing_is_exact_when_the_sensor_reports_every_step():
     assert max(result.rel_error.values()) < 1e-6
 
 
-def test_noise_free_swing_through_the_sensors_mean_is_nearly_exact():
-    # The default sensor reports the mean of 5 steps; the regressor's
-    # nonlinear terms (ω², the rotation into G) are taken at the steps'
-    # mean state, which is exact to second order in ω·T (about 1e-4 at
-    # the swing's rates and T = 5 ms).
+@pytest.mark.parametrize("rate_hz", [200.0, 100.0])
+def test_noise_free_swing_through_the_sensors_mean_is_nearly_exact(rate_hz):
+    # The sensor reports the mean of the steps in its period T; the
+    # regressor's nonlinear terms (ω², the rotation into G) are taken at the
+    # steps' mean state, which is exact to second order in ω·T: about 1e-4
+    # at the swing's rates and T = 5 ms, four times that at 10 ms (the
+    # default).
     scenario = _scenario(noise=0.0)
+    scenario.wrist_sensor.rate_hz = rate_hz
+    period = 1.0 / rate_hz
     assert scenario.wrist_sensor.samples_per_report(
-        scenario.plant.time_step) == 5
+        scenario.plant.time_step) == round(period / scenario.plant.time_step)
     result = run_identification_swing(scenario, load_tool("branch"))
-    assert max(result.rel_error.values()) < 2e-4
+    assert max(result.rel_error.values()) < 2e-4 * (period / 5e-3) ** 2
 
 
 def test_sensor_bias_is_estimated():

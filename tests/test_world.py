@@ -63,23 +63,23 @@ def test_wrist_noise_is_seeded_white_and_of_stated_size():
     tool = load_tool("I")
     world, diagram, context = _held_still(scenario, tool, seconds=0.01)
     simulator = Simulator(diagram, context)
-    # One reading per report period: the mean of 5 samples of σ each.
+    # One reading per report period: the mean of 10 samples of σ each.
     period = 1.0 / scenario.wrist_sensor.rate_hz
     samples = scenario.wrist_sensor.samples_per_report(
         scenario.plant.time_step)
-    assert samples == 5
+    assert samples == 10
     readings = []
     for k in range(400):
         simulator.AdvanceTo(0.01 + period * (k + 1))
         readings.append(_eval(world.wrist_wrench, context)
                         - _eval(world.wrist_wrench_noise_free, context))
     noise = np.array(readings)
-    np.testing.assert_allclose(noise[:, 3:].std(0), 0.05 / np.sqrt(5),
+    np.testing.assert_allclose(noise[:, 3:].std(0), 0.05 / np.sqrt(10),
                                rtol=0.2)
-    np.testing.assert_allclose(noise[:, :3].std(0), 0.005 / np.sqrt(5),
+    np.testing.assert_allclose(noise[:, :3].std(0), 0.005 / np.sqrt(10),
                                rtol=0.2)
     assert scenario.wrist_sensor.report_sigma(scenario.plant.time_step) == (
-        pytest.approx(0.05 / np.sqrt(5)), pytest.approx(0.005 / np.sqrt(5)))
+        pytest.approx(0.05 / np.sqrt(10)), pytest.approx(0.005 / np.sqrt(10)))
     lag1 = np.corrcoef(noise[:-1, 3], noise[1:, 3])[0, 1]
     assert abs(lag1) < 0.2  # readings do not share samples
     # Same seed, same noise.

@@ -32,7 +32,7 @@ wrist_sensor:
   force_sigma_N: 0.05
   torque_sigma_Nm: 0.005
   bias: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
-  rate_hz: 200.0
+  rate_hz: 100.0
 camera_noise:
   pixel_sigma: 0.0
   drop_probability: 0.0
