@@ -10,6 +10,7 @@ a held object moves as r_a = r_o + R_o l, linear in the hand's motion.
 
 import copy
 from dataclasses import dataclass, field, replace
+import math
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -127,6 +128,7 @@ class CcaState:
     last_hand_pose: np.ndarray  # (M, 3)
     above_since: np.ndarray  # (M,) nan while below the threshold
     contingency: Contingency = field(default_factory=Contingency)
+    last_frame_s: float = -math.inf  # the last frame whose samples were added
 
     def __deepcopy__(self, memo):
         # Drake copies abstract state twice per update. step() copies every
@@ -256,6 +258,17 @@ class CcaContingency(LeafSystem):
         hand_pose: np.ndarray,
         t: float,
     ) -> CcaState:
+        t_obs = observations.time_s
+        fresh = (t_obs >= 0 and not observations.frame_dropped
+                 and t_obs != s.last_frame_s)
+        if not fresh and s.contingency.tool_id >= 0:
+            # Once the tool is found the correlations change only with new
+            # frames (at the watch rate, a third of the updates): remember
+            # the hand and keep the judgement.
+            s = replace(s, hand_times=np.copy(s.hand_times),
+                        hand_poses=np.copy(s.hand_poses))
+            self._remember_hand(s, hand_pose, t)
+            return s
         s = replace(
             s,
             **{
@@ -276,16 +289,21 @@ class CcaContingency(LeafSystem):
                 )
             },
         )
-        # Remember the hand at this frame's time.
-        oldest = int(np.argmin(np.nan_to_num(s.hand_times, nan=-np.inf)))
-        s.hand_times[oldest] = t
-        s.hand_poses[oldest] = hand_pose
-        t_obs = observations.time_s
+        self._remember_hand(s, hand_pose, t)
         if t_obs >= 0 and not observations.frame_dropped:
             match = np.flatnonzero(np.abs(s.hand_times - t_obs) < 1e-6)
             if match.size:
                 self._add_samples(s, observations, s.hand_poses[match[0]])
+                s.last_frame_s = t_obs
         return self._judge(s, t)
+
+    @staticmethod
+    def _remember_hand(s: CcaState, hand_pose: np.ndarray, t: float):
+        """The hand at this update's time, over the oldest entry (in place:
+        the caller has copied the arrays)."""
+        oldest = int(np.argmin(np.nan_to_num(s.hand_times, nan=-np.inf)))
+        s.hand_times[oldest] = t
+        s.hand_poses[oldest] = hand_pose
 
     def _slot(self, s: CcaState, obj_id: int, is_self: bool) -> int | None:
         found = np.flatnonzero(s.slot_ids == obj_id)

@@ -279,21 +279,23 @@ def swept_mask(
     along the straight pose interpolation from `pose_from` to `pose_to`
     (poses every half cell of the largest vertex travel).
 
-    The region is the union of the posed polygons grown by the clearance
-    (GEOS buffer, see _SWEEP_QUAD_SEGMENTS), tested at the cell centres of
-    its bounding window; an invalid polygon falls back to the exact
+    The polygon grown by the clearance (GEOS buffer, see
+    _SWEEP_QUAD_SEGMENTS) is made and prepared once per polygon, in G; the
+    cell centres of the sweep's bounding window are taken into G at each
+    pose and tested against it (growing each pose's polygon and uniting is
+    growing their union). An invalid polygon falls back to the exact
     point-to-edge distances."""
     mask = np.zeros(grid.shape, dtype=bool)
     pose_from = np.asarray(pose_from, float)[:3]
     pose_to = np.asarray(pose_to, float)[:3]
-    start = transform_polygon(polygon_G, pose_from)
-    end = transform_polygon(polygon_G, pose_to)
+    P = np.ascontiguousarray(polygon_G, dtype=float)
+    start = transform_polygon(P, pose_from)
+    end = transform_polygon(P, pose_to)
     travel = float(np.max(np.hypot(*(end - start).T)))
     steps = max(1, int(math.ceil(travel / (0.5 * grid.cell_m))))
     X, Y, _ = _cell_geometry(grid)
     # transform_polygon at every pose, all at once (the same operations,
     # term for term; math.cos and math.sin as transform_polygon's).
-    P = np.asarray(polygon_G, dtype=float)
     k = np.arange(steps + 1)[:, None]
     poses = pose_from + (pose_to - pose_from) * k / steps
     c = np.array([math.cos(phi) for phi in poses[:, 2].tolist()])[:, None]
@@ -310,18 +312,23 @@ def swept_mask(
     )
     if rows.start == rows.stop or cols.start == cols.stop:
         return mask
-    shapes = shapely.polygons(polygons_W)
-    if np.all(shapely.is_valid(shapes)):
-        region = shapely.union_all(shapes)
-        if clearance_m > 0.0:
-            region = region.buffer(clearance_m, quad_segs=_SWEEP_QUAD_SEGMENTS)
-        shapely.prepare(region)
-        mask[rows, cols] = shapely.contains_xy(
-            region, X[rows, cols], Y[rows, cols]
+    grown = _grown_polygon(P.shape, P.tobytes(), float(clearance_m))
+    px = X[rows, cols].ravel()
+    py = Y[rows, cols].ravel()
+    if grown is not None:
+        hit = np.zeros(px.shape, dtype=bool)
+        for (x, y, _), cos_phi, sin_phi in zip(poses, c[:, 0], s[:, 0]):
+            todo = np.flatnonzero(~hit)
+            dx, dy = px[todo] - x, py[todo] - y
+            hit[todo] = shapely.contains_xy(
+                grown, cos_phi * dx + sin_phi * dy, cos_phi * dy - sin_phi * dx
+            )
+        mask[rows, cols] = hit.reshape(
+            rows.stop - rows.start, cols.stop - cols.start
         )
         return mask
-    px = X[rows, cols].ravel()[None, :, None]
-    py = Y[rows, cols].ravel()[None, :, None]
+    px = px[None, :, None]
+    py = py[None, :, None]
     hit = np.zeros(px.shape[1], dtype=bool)
     chunk = max(1, 400_000 // max(px.shape[1] * len(polygon_G), 1))
     for k0 in range(0, len(polygons_W), chunk):
@@ -330,6 +337,19 @@ def swept_mask(
         rows.stop - rows.start, cols.stop - cols.start
     )
     return mask
+
+
+@functools.lru_cache(maxsize=32)
+def _grown_polygon(shape: tuple, data: bytes, clearance_m: float):
+    """The polygon `data` (in G) grown by `clearance_m` (as it is for a
+    clearance ≤ 0), prepared; None if the polygon is not valid."""
+    polygon = shapely.Polygon(np.frombuffer(data, dtype=float).reshape(shape))
+    if not polygon.is_valid:
+        return None
+    if clearance_m > 0.0:
+        polygon = polygon.buffer(clearance_m, quad_segs=_SWEEP_QUAD_SEGMENTS)
+    shapely.prepare(polygon)
+    return polygon
 
 
 def _near_or_inside(polygons_W, px, py, clearance_m: float) -> np.ndarray:

@@ -191,6 +191,38 @@ def test_the_held_object_is_the_tool_not_the_circling_or_still_one():
     assert all(c.tool_id == -1 for c in samples if c.time_s < 0.5)
 
 
+def test_once_the_tool_is_found_only_new_frames_change_the_judgement():
+    rng = np.random.default_rng(5)
+    dut = CcaContingency(period_s=1 / RATE_HZ)
+    state = dut.CreateDefaultContext().get_abstract_state(0).get_value()
+    frame_times = np.arange(0.0, 3.0, 1 / RATE_HZ)
+    for k, t in enumerate(frame_times[1:], start=1):
+        seen = frame_times[k - 1]
+        state = dut.step(
+            state,
+            Observations(time_s=seen,
+                         objects=[observed(2, held(seen), rng)]),
+            hand_pose(t), t)
+    assert state.contingency.tool_id == 2
+    judged = state.contingency
+    # An update with the same (already used) frame: the hand is remembered,
+    # the judgement kept.
+    t = frame_times[-1] + 1 / RATE_HZ
+    stale = Observations(time_s=frame_times[-2],
+                         objects=[observed(2, held(frame_times[-2]), rng)])
+    after = dut.step(state, stale, hand_pose(t), t)
+    assert after.contingency is judged
+    assert t in after.hand_times and t not in state.hand_times
+    # The next frame is judged again.
+    fresh = Observations(time_s=frame_times[-1],
+                         objects=[observed(2, held(frame_times[-1]), rng)])
+    t_next = t + 1 / RATE_HZ
+    judged_again = dut.step(after, fresh, hand_pose(t_next), t_next)
+    assert judged_again.contingency.time_s == t_next
+    assert judged_again.contingency.tool_id == 2
+    assert correlation_of(judged_again.contingency, 2) > 0.9
+
+
 def test_in_step_then_not_is_rejected():
     """A box that copies the hand's motion until 2 s, then circles: while
     both qualify no tool is named; then the held object is."""

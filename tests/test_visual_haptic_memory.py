@@ -9,6 +9,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
 import pytest
+import shapely
 
 from tbas_drake.associative_memory import AssociativeMemory
 from tbas_drake.camera_model import CameraModel
@@ -28,6 +29,8 @@ from tbas_drake.visual_haptic_memory import (
     mass_within,
     occluders_from_blinder,
     push_convolve,
+    swept_mask,
+    transform_polygon,
 )
 
 RED = (0.9, 0.1, 0.1)
@@ -435,3 +438,37 @@ def test_mass_within_counts_the_cells_whose_centres_are_near():
         near = np.hypot(X - point[0], Y - point[1]) <= radius
         assert mass_within(likelihood, point, radius) == float(
             np.sum(probability[near]))
+
+
+@pytest.mark.parametrize("clearance_m", [0.0, 0.015])
+def test_swept_mask_is_the_cells_near_the_tool_along_the_move(clearance_m):
+    """Against distances to the posed polygons (shapely, brute force over
+    the grid): only cells within a micrometre of the clearance's edge may
+    differ (the grown outline is a polygon)."""
+    grid = GridSpec()
+    X, Y = grid.centers()
+    points = shapely.points(X.ravel(), Y.ravel())
+    # A hook with a pocket: a concave outline.
+    polygon_G = np.array([[0.0, -0.01], [0.25, -0.01], [0.25, 0.08],
+                          [0.20, 0.08], [0.20, 0.01], [0.0, 0.01]])
+    rng = np.random.default_rng(3)
+    for _ in range(6):
+        pose_from = np.array([rng.uniform(-0.3, 0.3), rng.uniform(0.4, 0.8),
+                              rng.uniform(-3, 3)])
+        pose_to = pose_from + np.array([rng.uniform(-0.06, 0.06),
+                                        rng.uniform(-0.06, 0.06),
+                                        rng.uniform(-0.4, 0.4)])
+        mask = swept_mask(grid, polygon_G, pose_from, pose_to, clearance_m)
+        start = transform_polygon(polygon_G, pose_from)
+        end = transform_polygon(polygon_G, pose_to)
+        steps = max(1, math.ceil(np.max(np.hypot(*(end - start).T))
+                                 / (0.5 * grid.cell_m)))
+        swept = shapely.union_all([
+            shapely.Polygon(transform_polygon(
+                polygon_G, pose_from + (pose_to - pose_from) * k / steps))
+            for k in range(steps + 1)])
+        distance = shapely.distance(swept, points).reshape(X.shape)
+        expected = distance <= clearance_m
+        assert expected.sum() > 20
+        differ = mask != expected
+        assert np.all(np.abs(distance[differ] - clearance_m) < 1e-6)
