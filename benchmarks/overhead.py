@@ -2,7 +2,7 @@
 camera and simulated time driven by a scripted swing and Drake's own C++
 controller, with no TBAS system in the diagram, in one process.
 
-    .venv/bin/python benchmarks/overhead.py [--tool T] [--repeats 1]
+    .venv/bin/python benchmarks/overhead.py [--tool T] [--repeats 5]
 
 The bare diagram is tbas_drake.world.AddTbasWorld (plant, scene graph,
 sensors, distractor drive, camera) + a TrajectorySource of the episode's
@@ -15,7 +15,8 @@ in both). Both run to the TBAS episode's simulated time.
 Wall and process CPU times are both printed: on a shared machine the CPU
 time is the steadier figure. The last line is DESIGN.md's JSON object
 {"tbas_wall_s", "bare_wall_s", "ratio"} (medians over the repeats), with
-extra keys for CPU times and simulated time.
+extra keys for CPU times, simulated time and the median of the repeats'
+own ratios (TBAS and bare run back to back).
 """
 
 import argparse
@@ -154,7 +155,7 @@ def main():
         help="tool name or file (default: the scenario's)",
     )
     parser.add_argument("--scenario", default=None)
-    parser.add_argument("--repeats", type=int, default=1)
+    parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args()
     scenario = (
         load_scenario(args.scenario) if args.scenario else (load_scenario())
@@ -169,7 +170,7 @@ def main():
         tbas_runs.append(tbas)
         bare_runs.append(bare)
         print(
-            f"run {k}: TBAS {tbas['sim_time_s']:.2f} s simulated "
+            f"run {k}: ratio {tbas['wall_s'] / bare['wall_s']:.2f}; TBAS {tbas['sim_time_s']:.2f} s simulated "
             f"({tbas['outcome']}) in {tbas['wall_s']:.2f} s wall, "
             f"{tbas['cpu_s']:.2f} s CPU (CPU includes building); bare "
             f"in {bare['wall_s']:.2f} s wall, {bare['cpu_s']:.2f} s CPU "
@@ -181,6 +182,10 @@ def main():
     tbas_cpu = statistics.median(r["cpu_s"] for r in tbas_runs)
     bare_cpu = statistics.median(r["cpu_s"] for r in bare_runs)
     sim = statistics.median(r["sim_time_s"] for r in tbas_runs)
+    # Each repeat runs the two back to back: their ratio is the steadier
+    # figure on a machine whose speed drifts between repeats.
+    paired = statistics.median(t["wall_s"] / b["wall_s"]
+                               for t, b in zip(tbas_runs, bare_runs))
     print(
         f"sim time {sim:.2f} s: TBAS real-time factor {sim / tbas_wall:.2f}"
         f", bare {sim / bare_wall:.2f}"
@@ -194,6 +199,7 @@ def main():
                 "tbas_cpu_s": round(tbas_cpu, 3),
                 "bare_cpu_s": round(bare_cpu, 3),
                 "cpu_ratio": round(tbas_cpu / bare_cpu, 3),
+                "paired_ratio_median": round(paired, 3),
                 "sim_time_s": round(sim, 3),
                 "repeats": args.repeats,
             }
