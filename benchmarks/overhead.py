@@ -170,7 +170,8 @@ def main():
         tbas_runs.append(tbas)
         bare_runs.append(bare)
         print(
-            f"run {k}: ratio {tbas['wall_s'] / bare['wall_s']:.2f}; TBAS {tbas['sim_time_s']:.2f} s simulated "
+            f"run {k}: ratio {tbas['wall_s'] / bare['wall_s']:.2f}; "
+            f"TBAS {tbas['sim_time_s']:.2f} s simulated "
             f"({tbas['outcome']}) in {tbas['wall_s']:.2f} s wall, "
             f"{tbas['cpu_s']:.2f} s CPU (CPU includes building); bare "
             f"in {bare['wall_s']:.2f} s wall, {bare['cpu_s']:.2f} s CPU "

@@ -119,6 +119,9 @@ class PlannerConfig:
 # Swing-ins stopped by the target, with a face at one place on the tool
 # (within _MISS_RADIUS_M), before faces elsewhere are tried first.
 _MAX_SWING_IN_MISSES = 2
+# The extra error a placement must tolerate per touch on the way in.
+_EXTRA_FIT_PER_MISS_M = 0.008
+_MAX_EXTRA_FIT_M = 0.024
 _MISS_RADIUS_M = 0.02
 
 
@@ -909,7 +912,8 @@ class RetrievalPlanner(LeafSystem):
             return True
         return False
 
-    def _placements(self, polygon, target, *, drag: bool) -> list:
+    def _placements(self, polygon, target, *, drag: bool,
+                    fit_margin_m: float | None = None) -> list:
         """(score, face, direction, hand, length) for every face of the tool
         and pull direction off the straight line to the base whose hand
         pose the arm reaches, best first. A retrieval needs a face that
@@ -930,7 +934,8 @@ class RetrievalPlanner(LeafSystem):
         else:
             faces = strategy.face_candidates(
                 polygon, config.target_radius_m, gap_m=config.face_gap_m,
-                fit_margin_m=config.face_fit_margin_m)
+                fit_margin_m=(config.face_fit_margin_m if fit_margin_m is None
+                              else fit_margin_m))
             deviations = np.linspace(-1.2, 1.2, 13)
             acceptable = config.bare_reach_m - 0.07
         options = []
@@ -978,8 +983,20 @@ class RetrievalPlanner(LeafSystem):
         target_disk = _disk(target, config.target_radius_m)
         close = None  # built when the arm starts within far's margin
         counts = []
+        # Each touch on the way in since the last pull says the target is
+        # not quite where the tool expected it: ask the place on the tool
+        # to tolerate more (a roomier pocket or a flatter face), as long as
+        # some place does.
+        roomy = config.face_fit_margin_m + min(
+            _MAX_EXTRA_FIT_M, _EXTRA_FIT_PER_MISS_M * len(
+                status.swing_in_misses))
         for drag in (False, True):
-            options = self._placements(polygon, target, drag=drag)
+            options = []
+            if not drag and roomy > config.face_fit_margin_m:
+                options = self._placements(polygon, target, drag=False,
+                                           fit_margin_m=roomy)
+            if not options:
+                options = self._placements(polygon, target, drag=drag)
             counts.append(len(options))
             # A place on the tool whose swing-in the target stopped twice
             # goes last: the same placement would meet it again.
@@ -1007,7 +1024,8 @@ class RetrievalPlanner(LeafSystem):
                     close = mp.CollisionModel(polygon, [(
                         target[0], target[1], config.target_radius_m + 0.01)])
                 approach = self._approach(far, near, q, q_behind,
-                                          () if close is None else (close,))
+                                          () if close is None else (close,),
+                                          shape=shape, target=target)
                 if approach is None:
                     continue
                 self._start_pull(status, t, target, face, direction,
@@ -1053,9 +1071,13 @@ class RetrievalPlanner(LeafSystem):
                   f"{face.edge_index} at {np.round(face.target_G, 3)} "
                   f"(enclosure {face.enclosure:.2f})")
 
-    def _approach(self, far, near, q, q_behind, start_models=()):
+    def _approach(self, far, near, q, q_behind, start_models=(), *,
+                  shape=None, target=None):
         """A path round the likely target to a pre-pose beside it, then
-        joint 1 swings the face in behind it."""
+        joint 1 swings the face in behind it: from the side along which the
+        tool keeps farthest from the target until it arrives (`shape` the
+        tool polygon in G, `target` the estimate), so that a target off its
+        estimate is not knocked by the rest of the tool on the way in."""
         if not near.is_free(q_behind):
             return None
         # Just after a pull the tool is within the margin of the target it
@@ -1063,16 +1085,34 @@ class RetrievalPlanner(LeafSystem):
         # itself.
         model = next((m for m in (far, *start_models, near)
                       if m.is_free(q)), near)
+        options = []
         for delta in (0.3, -0.3, 0.5, -0.5):
             q_pre = q_behind + np.array([delta, 0.0, 0.0])
             if not (far.is_free(q_pre) and near.is_edge_free(q_pre,
                                                              q_behind)):
                 continue
+            clearance = (0.0 if shape is None else self._swing_in_clearance(
+                shape, target, q_behind, math.copysign(1.0, delta)))
+            options.append((-round(clearance, 3), len(options), q_pre))
+        for _, _, q_pre in sorted(options):
             path = mp.plan_joint_path(model, q, q_pre,
                                       seed=self._config.seed)
             if path is not None:
                 return path + [q_behind]
         return None
+
+    def _swing_in_clearance(self, shape, target, q_behind, side: float,
+                            first_rad: float = 0.05, last_rad: float = 0.3,
+                            samples: int = 11) -> float:
+        """The least distance from the tool to the estimated target's
+        centre while joint 1 swings in from `side` (±1), from `last_rad` to
+        `first_rad` short of q_behind (at q_behind the face is next to the
+        target by design)."""
+        centre = Point(float(target[0]), float(target[1]))
+        return min(
+            strategy.polygon_in_W(shape, self._arm.hand_pose(
+                q_behind + np.array([side * d, 0.0, 0.0]))).distance(centre)
+            for d in np.linspace(first_rad, last_rad, samples))
 
 
 @functools.lru_cache(maxsize=16)
