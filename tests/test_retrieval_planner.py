@@ -495,6 +495,30 @@ def test_a_place_on_the_tool_the_target_stopped_is_roomier_or_elsewhere():
                       - missed)) >= 0.02
 
 
+def test_the_swing_in_comes_from_the_side_that_keeps_clear_of_the_target():
+    # The T's cross piece holds the target beside the shaft: swung in from
+    # one side the shaft would sweep through the target; from the other the
+    # tool passes it by until the face arrives behind it.
+    tee = np.asarray(Polygon([(0.0, -0.012), (0.26, -0.012), (0.26, -0.1),
+                              (0.29, -0.1), (0.29, 0.1), (0.26, 0.1),
+                              (0.26, 0.012), (0.0, 0.012)]).exterior.coords
+                     )[:-1]
+    target = np.array([0.05, 0.7])
+    dut, status, planned = _plan_retrieval_at(tee, target)
+    assert planned
+    approach = status.motion.trajectory
+    swing_in = status.queue[0].trajectory
+    q_behind = swing_in.value(swing_in.end_time())[:, 0]
+    q_pre = swing_in.value(swing_in.start_time())[:, 0]
+    np.testing.assert_allclose(
+        approach.value(approach.end_time())[:, 0], q_pre, atol=1e-9)
+    side = np.sign(q_pre[0] - q_behind[0])
+    shape = Polygon(tee)
+    chosen = dut._swing_in_clearance(shape, target, q_behind, side)
+    other = dut._swing_in_clearance(shape, target, q_behind, -side)
+    assert chosen > dut.config.target_radius_m > other
+
+
 def test_a_check_on_a_lost_frame_looks_at_the_next_one():
     from tbas_drake.messages import Observations, ObservedObject
     from tbas_drake.retrieval_planner import Motion, PlannerStatus, _hold
