@@ -119,9 +119,6 @@ class PlannerConfig:
 # Swing-ins stopped by the target, with a face at one place on the tool
 # (within _MISS_RADIUS_M), before faces elsewhere are tried first.
 _MAX_SWING_IN_MISSES = 2
-# The extra error a placement must tolerate per touch on the way in.
-_EXTRA_FIT_PER_MISS_M = 0.008
-_MAX_EXTRA_FIT_M = 0.024
 _MISS_RADIUS_M = 0.02
 
 
@@ -912,8 +909,7 @@ class RetrievalPlanner(LeafSystem):
             return True
         return False
 
-    def _placements(self, polygon, target, *, drag: bool,
-                    fit_margin_m: float | None = None) -> list:
+    def _placements(self, polygon, target, *, drag: bool) -> list:
         """(score, face, direction, hand, length) for every face of the tool
         and pull direction off the straight line to the base whose hand
         pose the arm reaches, best first. A retrieval needs a face that
@@ -934,8 +930,7 @@ class RetrievalPlanner(LeafSystem):
         else:
             faces = strategy.face_candidates(
                 polygon, config.target_radius_m, gap_m=config.face_gap_m,
-                fit_margin_m=(config.face_fit_margin_m if fit_margin_m is None
-                              else fit_margin_m))
+                fit_margin_m=config.face_fit_margin_m)
             deviations = np.linspace(-1.2, 1.2, 13)
             acceptable = config.bare_reach_m - 0.07
         options = []
@@ -983,20 +978,8 @@ class RetrievalPlanner(LeafSystem):
         target_disk = _disk(target, config.target_radius_m)
         close = None  # built when the arm starts within far's margin
         counts = []
-        # Each touch on the way in since the last pull says the target is
-        # not quite where the tool expected it: ask the place on the tool
-        # to tolerate more (a roomier pocket or a flatter face), as long as
-        # some place does.
-        roomy = config.face_fit_margin_m + min(
-            _MAX_EXTRA_FIT_M, _EXTRA_FIT_PER_MISS_M * len(
-                status.swing_in_misses))
         for drag in (False, True):
-            options = []
-            if not drag and roomy > config.face_fit_margin_m:
-                options = self._placements(polygon, target, drag=False,
-                                           fit_margin_m=roomy)
-            if not options:
-                options = self._placements(polygon, target, drag=drag)
+            options = self._placements(polygon, target, drag=drag)
             counts.append(len(options))
             # A place on the tool whose swing-in the target stopped twice
             # goes last: the same placement would meet it again.

@@ -466,7 +466,7 @@ def test_looking_for_a_target_let_go_beside_the_arm_moves_the_arm_off():
     assert clear.is_free(look)
 
 
-def test_a_place_on_the_tool_the_target_stopped_is_roomier_or_elsewhere():
+def test_a_place_on_the_tool_the_target_stopped_twice_is_tried_last():
     from tbas_drake.retrieval_planner import PlannerStatus
     # A T: the cross piece holds the target on either side of the shaft.
     tee = np.asarray(Polygon([(0.0, -0.012), (0.26, -0.012), (0.26, -0.1),
@@ -477,16 +477,11 @@ def test_a_place_on_the_tool_the_target_stopped_is_roomier_or_elsewhere():
     dut, first, planned = _plan_retrieval_at(tee, target)
     assert planned
     missed = tuple(first.face["target_G"])
-    # One stopped swing-in: the place must tolerate 8 mm more error.
-    roomy = dut.config.face_fit_margin_m + 0.008
-    tolerant = [tuple(c.target_G) for c in strategy.face_candidates(
-        tee, dut.config.target_radius_m, gap_m=dut.config.face_gap_m,
-        fit_margin_m=roomy)]
-    assert tolerant and missed not in tolerant
+    # One stopped swing-in there: the same place is still the best.
     status = PlannerStatus(phase="retrieve", swing_in_misses=[missed])
     assert dut._plan_retrieval(status, 0.0, np.asarray(
         dut.config.swing.home_q), None, tee, target)
-    assert tuple(status.face["target_G"]) in tolerant
+    assert tuple(status.face["target_G"]) == missed
     # Two: a face at another place on the tool (> 2 cm away) goes first.
     status = PlannerStatus(phase="retrieve", swing_in_misses=[missed] * 2)
     assert dut._plan_retrieval(status, 0.0, np.asarray(
