@@ -79,7 +79,7 @@ class WristSensorConfig:
     torque_sigma_Nm: float = 0.005
     # Constant bias [τx, τy, τz, fx, fy, fz].
     bias: list[float] = dc.field(default_factory=lambda: [0.0] * 6)
-    rate_hz: float = 200.0  # reports per second
+    rate_hz: float = 100.0  # reports per second
 
     def samples_per_report(self, time_step: float) -> int:
         """Plant steps averaged into one report."""
