@@ -466,13 +466,15 @@ def test_looking_for_a_target_let_go_beside_the_arm_moves_the_arm_off():
     assert clear.is_free(look)
 
 
+# A T: the cross piece holds the target on either side of the shaft.
+TEE = np.asarray(Polygon([(0.0, -0.012), (0.26, -0.012), (0.26, -0.1),
+                          (0.29, -0.1), (0.29, 0.1), (0.26, 0.1),
+                          (0.26, 0.012), (0.0, 0.012)]).exterior.coords)[:-1]
+
+
 def test_a_place_on_the_tool_the_target_stopped_twice_is_tried_last():
     from tbas_drake.retrieval_planner import PlannerStatus
-    # A T: the cross piece holds the target on either side of the shaft.
-    tee = np.asarray(Polygon([(0.0, -0.012), (0.26, -0.012), (0.26, -0.1),
-                              (0.29, -0.1), (0.29, 0.1), (0.26, 0.1),
-                              (0.26, 0.012), (0.0, 0.012)]).exterior.coords
-                     )[:-1]
+    tee = TEE
     target = np.array([0.05, 0.7])
     dut, first, planned = _plan_retrieval_at(tee, target)
     assert planned
@@ -494,10 +496,7 @@ def test_the_swing_in_comes_from_the_side_that_keeps_clear_of_the_target():
     # The T's cross piece holds the target beside the shaft: swung in from
     # one side the shaft would sweep through the target; from the other the
     # tool passes it by until the face arrives behind it.
-    tee = np.asarray(Polygon([(0.0, -0.012), (0.26, -0.012), (0.26, -0.1),
-                              (0.29, -0.1), (0.29, 0.1), (0.26, 0.1),
-                              (0.26, 0.012), (0.0, 0.012)]).exterior.coords
-                     )[:-1]
+    tee = TEE
     target = np.array([0.05, 0.7])
     dut, status, planned = _plan_retrieval_at(tee, target)
     assert planned
@@ -552,10 +551,7 @@ def test_a_retrieval_leaves_the_target_wholly_clear_of_the_screen():
     assert not dut._out_from_under([-0.37, 0.70])
     # A pull the arm cannot finish past the edge is not a retrieval: the
     # T's retrievals from just inside the screen's near edge all end clear.
-    tee = np.asarray(Polygon([(0.0, -0.012), (0.26, -0.012), (0.26, -0.1),
-                              (0.29, -0.1), (0.29, 0.1), (0.26, 0.1),
-                              (0.26, 0.012), (0.0, 0.012)]).exterior.coords
-                     )[:-1]
+    tee = TEE
     _, status, planned = _plan_retrieval_at(tee, [-0.18, 0.57])
     assert planned and status.action_log[-1][1] == "retrieve"
     pull = status.queue[-1].trajectory
