@@ -72,12 +72,14 @@ class ArmController(LeafSystem):
         if not self._use_body_schema or not self._schema.HasValue(context):
             return None
         schema = self._schema.Eval(context)
-        if self._payload_memo[0] is not schema:
-            # A memo of the pure function, keyed by the value's identity:
-            # the schema changes a few times an episode, the torque is
-            # needed at every step.
-            self._payload_memo = (schema, payload_from_schema(schema))
-        return self._payload_memo[1]
+        memo = self._payload_memo
+        if memo[0] is not schema:
+            # A memo of the pure function, keyed by the value's identity
+            # (not per-simulation state): the schema changes a few times an
+            # episode, the torque is needed at every step.
+            memo = (schema, payload_from_schema(schema))
+            self._payload_memo = memo
+        return memo[1]
 
     def _calc_torques(self, context, output: BasicVector):
         # Scalar math, in the same order as the vector formula in the class
