@@ -33,6 +33,7 @@ import shapely
 from shapely.geometry import LineString, Polygon
 
 from tbas_drake.arm_model import ArmParameters
+from tbas_drake.inertia_estimator import mean_start_weight
 from tbas_drake.messages import (
     HAND_STATE_SIZE,
     BodySchema,
@@ -895,9 +896,8 @@ class ContactLineSolver(LeafSystem):
             previous = old.previous_velocity
             if cfg.differentiate_velocity and previous is not None:
                 # The steps the wrench averages start, on average, this far
-                # from the previous reading toward now (0 for one step).
-                n = cfg.samples_per_period
-                w = (n - 1) / (2.0 * n)
+                # from the previous reading toward now.
+                w = mean_start_weight(cfg.samples_per_period)
                 phi_previous = phi - 0.5 * dt * (previous[2] + omega)
                 phi = phi_previous + w * (phi - phi_previous)
                 omega = previous[2] + w * (omega - previous[2])

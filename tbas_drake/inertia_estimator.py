@@ -137,6 +137,13 @@ def tool_regressor(
     )
 
 
+def mean_start_weight(samples: int) -> float:
+    """Where the plant steps that one sensor reading averages start, on
+    average, as a fraction of the way from the previous reading to this
+    one: (samples − 1) / (2 samples), 0 for a single step."""
+    return (samples - 1) / (2.0 * samples)
+
+
 def step_kinematics(
     arm: ArmModel, x_previous, x_now, period_s: float, samples: int = 1
 ) -> tuple[float, float, float, np.ndarray]:
@@ -153,7 +160,7 @@ def step_kinematics(
     now_x = [float(x) for x in x_now[: 2 * n]]
     now = now_x[n:]
     v_previous = previous[n:]
-    w = (samples - 1) / (2.0 * samples)
+    w = mean_start_weight(samples)
     start = [p + w * (c - p) for p, c in zip(previous, now_x)]
     q0, v0 = start[:n], start[n:]
     vdot = [(now[i] - v_previous[i]) / period_s for i in range(n)]

@@ -1054,8 +1054,8 @@ class RetrievalPlanner(LeafSystem):
                   f"{face.edge_index} at {np.round(face.target_G, 3)} "
                   f"(enclosure {face.enclosure:.2f})")
 
-    def _approach(self, far, near, q, q_behind, start_models=(), *,
-                  shape=None, target=None):
+    def _approach(self, far, near, q, q_behind, start_models, *, shape,
+                  target):
         """A path round the likely target to a pre-pose beside it, then
         joint 1 swings the face in behind it: from the side along which the
         tool keeps farthest from the target until it arrives (`shape` the
@@ -1074,8 +1074,8 @@ class RetrievalPlanner(LeafSystem):
             if not (far.is_free(q_pre) and near.is_edge_free(q_pre,
                                                              q_behind)):
                 continue
-            clearance = (0.0 if shape is None else self._swing_in_clearance(
-                shape, target, q_behind, math.copysign(1.0, delta)))
+            clearance = self._swing_in_clearance(
+                shape, target, q_behind, math.copysign(1.0, delta))
             options.append((-round(clearance, 3), len(options), q_pre))
         for _, _, q_pre in sorted(options):
             path = mp.plan_joint_path(model, q, q_pre,
