@@ -38,6 +38,10 @@ from tbas_drake.body_schema import (  # noqa: E402
     polygon_from_occupancy,
 )
 from tbas_drake.camera_model import CameraModel  # noqa: E402
+from tbas_drake.contact_line_solver import (  # noqa: E402
+    ContactLineSolverConfig,
+    PruningConfig,
+)
 from tbas_drake.scenario import default_scenario  # noqa: E402
 from tbas_drake.tools import load_tool  # noqa: E402
 
@@ -95,7 +99,7 @@ def learned_polygon(tool, *, frames: int = 20, seed: int = 0) -> np.ndarray:
 
 
 def _run(job):
-    name, face, label, sigma, polygon = job
+    name, face, label, sigma, polygon, object_radius_m = job
     tool = load_tool(name)
     plan = contact_pokes.plan_poke(tool, face)
     schema = contact_pokes.true_schema(tool)
@@ -108,6 +112,9 @@ def _run(job):
         force_sigma_N=sigma[0],
         torque_sigma_Nm=sigma[1],
         seed=face,
+        config=ContactLineSolverConfig(
+            pruning=PruningConfig(object_radius_m=object_radius_m)
+        ),
     )
     errors = result.errors_m(min_force_N=0.5)
     in_contact = result.estimate_in_contact()
@@ -132,7 +139,16 @@ def main():
     )
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--max-faces", type=int, default=12)
+    parser.add_argument(
+        "--no-object-radius",
+        action="store_true",
+        help="the solver does not know the poked post's radius (in an "
+        "episode it knows the target's, from tbas learn)",
+    )
     args = parser.parse_args()
+    object_radius_m = (
+        None if args.no_object_radius else contact_pokes.POST_RADIUS_M
+    )
     start = time.time()
     jobs = []
     for name in args.tools:
@@ -152,7 +168,14 @@ def main():
         for plan in plans:
             for label, sigma in NOISE_LEVELS.items():
                 jobs.append(
-                    (name, plan.face_index, f"true σ={label}", sigma, None)
+                    (
+                        name,
+                        plan.face_index,
+                        f"true σ={label}",
+                        sigma,
+                        None,
+                        object_radius_m,
+                    )
                 )
             jobs.append(
                 (
@@ -161,6 +184,7 @@ def main():
                     "learned σ=default",
                     NOISE_LEVELS["default"],
                     learned,
+                    object_radius_m,
                 )
             )
     with ProcessPoolExecutor(args.jobs) as pool:
@@ -175,7 +199,8 @@ def main():
     print()
     print(
         f"{'tool':7s} {'polygon, noise':20s} {'pokes':>5s} "
-        f"{'median mm':>9s} {'p90 mm':>7s} {'cand':>5s} {'kept':>5s} "
+        f"{'median mm':>9s} {'p90 mm':>7s} {'max mm':>7s} {'cand':>5s} "
+        f"{'kept':>5s} "
         f"{'detected':>8s}"
     )
     labels = [f"true σ={k}" for k in NOISE_LEVELS] + ["learned σ=default"]
@@ -192,6 +217,7 @@ def main():
             print(
                 f"{name:7s} {label:20s} {len(sel):5d} "
                 f"{np.nanmedian(e):9.2f} {np.nanpercentile(e, 90):7.2f} "
+                f"{np.nanmax(e):7.1f} "
                 f"{np.nanmean([r['candidates'] for r in sel]):5.2f} "
                 f"{np.nanmean([r['survivors'] for r in sel]):5.2f} "
                 f"{np.nanmean([r['detected'] for r in sel]):8.3f}"

@@ -347,6 +347,16 @@ class PruningConfig:
     continuity_m: float = 0.03
     # The touched object needs this much room in front of the face.
     clearance_m: float = 0.005
+    # The touched object's radius (the target's, as `tbas learn` saw it).
+    # Its centre, this far out from the candidate along the admissible
+    # normal nearest the force, must lie at least half of it clear of the
+    # tool and the hand. None: no such test.
+    object_radius_m: float | None = None
+    # When no crossing of the line passes every test, the line may have
+    # passed just beside a corner that the object touched: the polygon's
+    # vertices this close to the line are then tried, and one is chosen if
+    # it passes every test (needs object_radius_m).
+    near_line_m: float = 0.01
     # Boundary length over which the ranking's face normal is averaged.
     normal_arc_m: float = 0.02
 
@@ -466,6 +476,78 @@ def smoothed_normal(ring, point_G: np.ndarray, arc_m: float) -> np.ndarray:
     return np.array([tangent[1], -tangent[0]]) / norm
 
 
+def _nearest_in_fan(
+    direction: np.ndarray, a: np.ndarray, b: np.ndarray
+) -> np.ndarray:
+    """The unit vector on the shorter arc between a and b nearest
+    `direction` (direction itself when it lies on the arc)."""
+    if _angle_to_fan(direction, a, b) == 0.0:
+        return direction
+    if float(direction @ a) >= float(direction @ b):
+        return a
+    return b
+
+
+def object_center_direction(
+    vertices_G: np.ndarray,
+    normals: np.ndarray,
+    candidate: Candidate,
+    force_G: np.ndarray,
+    smoothed_normal_G: np.ndarray,
+    tolerance_m: float,
+) -> np.ndarray:
+    """Where, from the candidate, the touched object's centre lies: the
+    admissible outward normal (the edge's, a corner's fan, or the smoothed
+    boundary normal) nearest the force on the object."""
+    direction = force_G / max(np.linalg.norm(force_G), 1e-12)
+    options = [
+        _nearest_in_fan(direction, a, b)
+        for a, b in _normal_fan(vertices_G, normals, candidate, tolerance_m)
+    ]
+    if np.linalg.norm(smoothed_normal_G) > 0.5:
+        options.append(smoothed_normal_G)
+    return max(options, key=lambda u: float(u @ direction))
+
+
+def has_room_for_object(
+    shape: Polygon,
+    candidate: Candidate,
+    center_direction_G: np.ndarray,
+    radius_m: float,
+) -> bool:
+    """Whether an object of `radius_m` touching the tool at the candidate,
+    its centre out along `center_direction_G`, keeps its centre at least
+    half its radius clear of `shape` (the tool and the hand): a generous
+    bound, for learned outlines a pixel off, that still rules out a point
+    whose object would sit inside another part of the tool."""
+    center = candidate.point_G + radius_m * center_direction_G
+    return shape.distance(shapely.Point(center)) >= 0.5 * radius_m
+
+
+def near_line_corners(
+    vertices_G: np.ndarray,
+    line_point: np.ndarray,
+    line_direction: np.ndarray,
+    max_distance_m: float,
+    force_G: np.ndarray,
+) -> list[Candidate]:
+    """The polygon's vertices within `max_distance_m` of the line, each on
+    whichever of its two edges faces the force best."""
+    geometry_G = _geometry(_geometry(vertices_G).ccw)
+    vertices_G = geometry_G.vertices
+    normals = geometry_G.normals
+    direction = line_direction / max(np.linalg.norm(line_direction), 1e-12)
+    offset = vertices_G - np.asarray(line_point, dtype=float)
+    distance = np.abs(offset[:, 0] * direction[1] - offset[:, 1] * direction[0])
+    n = len(vertices_G)
+    corners = []
+    for k in np.flatnonzero(distance <= max_distance_m):
+        k = int(k)
+        edge = max((k, (k - 1) % n), key=lambda e: float(normals[e] @ force_G))
+        corners.append(Candidate(vertices_G[k].copy(), edge, normals[edge]))
+    return corners
+
+
 def has_clearance(
     shape: Polygon, candidate: Candidate, clearance_m: float
 ) -> bool:
@@ -482,6 +564,9 @@ class PruningResult:
     candidates: list[Candidate]
     survivors: list[Candidate]
     chosen: Candidate | None
+    # Whether a test was skipped because it would have removed every
+    # remaining candidate (no candidate is consistent with everything).
+    skipped: bool = False
 
 
 def prune_candidates(
@@ -495,25 +580,31 @@ def prune_candidates(
     previous_G: np.ndarray | None = None,
     hand_G: np.ndarray | None = None,
     config: PruningConfig = PruningConfig(),
+    strict: bool = False,
 ) -> PruningResult:
-    """Keep the candidates that (1) the force pushes into, within the
-    friction cone, (2) whose face moves into the contact under at least one
-    of `twists_G` (e.g. the approach and the current twist), (3) that the
-    tool did not occupy at `past_poses_W` (the action's history; needs the
-    current `pose_W` to place the point in W), and (4) lie within
-    `config.continuity_m` of `previous_G`. A test that would remove every
-    remaining candidate is skipped. The chosen one is the survivor nearest
-    `previous_G`; else the exposed one (the last crossing along the force)
-    if it survived, then the one best aligned with its face normal."""
+    """Keep the candidates that (1) have room for the object in front of
+    the face, (2) the force pushes into, within the friction cone, (3) leave
+    room for an object of `config.object_radius_m` (if set), (4) whose face
+    moves into the contact under at least one of `twists_G` (e.g. the
+    approach and the current twist), (5) that the tool did not occupy at
+    `past_poses_W` (the action's history; needs the current `pose_W` to
+    place the point in W), and (6) lie within `config.continuity_m` of
+    `previous_G`. A test that would remove every remaining candidate is
+    skipped (and `skipped` set), unless `strict`. The chosen one is the
+    survivor nearest `previous_G`; else the one whose face's smoothed
+    normal is best aligned with the force."""
     geometry_G = _geometry(_geometry(vertices_G).ccw)
     vertices_G = geometry_G.vertices
     survivors = list(candidates)
+    skipped = False
 
     def keep(test):
-        nonlocal survivors
+        nonlocal survivors, skipped
         passed = [c for c in survivors if test(c)]
-        if passed:
+        if passed or strict:
             survivors = passed
+        elif survivors:
+            skipped = True
 
     if config.clearance_m > 0:
         shape = geometry_G.with_hand(hand_G)
@@ -537,6 +628,23 @@ def prune_candidates(
     }
     limit = math.atan(config.friction_coefficient) + config.friction_margin_rad
     keep(lambda c: cone[id(c)] <= limit)
+    if config.object_radius_m is not None:
+        shape = geometry_G.with_hand(hand_G)
+        keep(
+            lambda c: has_room_for_object(
+                shape,
+                c,
+                object_center_direction(
+                    vertices_G,
+                    normals,
+                    c,
+                    force_G,
+                    smoothed[id(c)],
+                    config.vertex_tolerance_m,
+                ),
+                config.object_radius_m,
+            )
+        )
     if twists_G:
         tol = config.approach_speed_tolerance_m_s
         keep(lambda c: max(approach_speed(c, t) for t in twists_G) >= -tol)
@@ -570,7 +678,7 @@ def prune_candidates(
             chosen = min(
                 survivors, key=lambda c: -float(smoothed[id(c)] @ direction)
             )
-    return PruningResult(list(candidates), survivors, chosen)
+    return PruningResult(list(candidates), survivors, chosen, skipped)
 
 
 @dataclass(frozen=True)
@@ -1132,15 +1240,25 @@ class ContactLineSolver(LeafSystem):
     def _choose(
         self, s: _SolverState, polygon, point_G, direction_G, hand_state, pose_W
     ):
-        """Candidates on the reference line, pruned; updates `s`."""
+        """Candidates on the reference line, pruned (and, when none is
+        consistent, the corners beside the line); updates `s`."""
         cfg = self._config
         polygon = _geometry(polygon).ccw
         candidates = line_polygon_candidates(polygon, point_G, direction_G)
+        corners = []
+        if cfg.pruning.object_radius_m is not None:
+            corners = near_line_corners(
+                polygon,
+                point_G,
+                direction_G,
+                cfg.pruning.near_line_m,
+                s.line_force_G,
+            )
         s.num_candidates = len(candidates)
         s.candidates_G = np.array([c.point_G for c in candidates]).reshape(
             -1, 2
         )
-        if not candidates:
+        if not candidates and not corners:
             s.num_survivors = 0
             return
         twists = [twist_in_G(hand_state)]
@@ -1159,17 +1277,32 @@ class ContactLineSolver(LeafSystem):
         ):
             anchor = None
         past = s.history[(times < start) & (times > earliest), 1:]
-        result = prune_candidates(
-            polygon,
-            candidates,
-            s.line_force_G,
-            twists_G=twists,
-            pose_W=pose_W,
-            past_poses_W=past,
-            previous_G=anchor,
-            hand_G=self._hand_G,
-            config=cfg.pruning,
-        )
+
+        def prune(points, strict=False):
+            return prune_candidates(
+                polygon,
+                points,
+                s.line_force_G,
+                twists_G=twists,
+                pose_W=pose_W,
+                past_poses_W=past,
+                previous_G=anchor,
+                hand_G=self._hand_G,
+                config=cfg.pruning,
+                strict=strict,
+            )
+
+        result = prune(candidates)
+        if corners and (result.chosen is None or result.skipped):
+            # No crossing is consistent with the contact: the line may have
+            # passed beside the corner that touched.
+            beside = prune(corners, strict=True)
+            if beside.chosen is not None:
+                result = beside
+                s.num_candidates += len(corners)
+                s.candidates_G = np.vstack(
+                    [s.candidates_G, [c.point_G for c in corners]]
+                )
         s.num_survivors = len(result.survivors)
         if result.chosen is not None:
             s.previous_G = result.chosen.point_G.copy()
@@ -1226,6 +1359,8 @@ __all__ = [
     "ToolInertia",
     "line_of_action",
     "line_polygon_candidates",
+    "near_line_corners",
+    "object_center_direction",
     "predicted_tool_wrench_G",
     "prune_candidates",
     "residual_wrench_G",

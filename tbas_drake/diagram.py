@@ -18,6 +18,7 @@ localisation (contact solver and memory) with `use_localization=False`.
 """
 
 from dataclasses import dataclass, field
+from dataclasses import replace as replace_fields
 from pathlib import Path
 
 from pydrake.systems.framework import Diagram, DiagramBuilder
@@ -25,7 +26,10 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from tbas_drake.arm_controller import AddArmController, ArmController
 from tbas_drake.arm_model import ArmModel
 from tbas_drake.associative_memory import AssociativeMemory, load_memory
-from tbas_drake.contact_line_solver import AddContactLineSolver
+from tbas_drake.contact_line_solver import (
+    AddContactLineSolver,
+    ContactLineSolverConfig,
+)
 from tbas_drake.episode_monitor import EpisodeMonitor
 from tbas_drake.hand_kinematics import AddHandKinematics, HandKinematics
 from tbas_drake.inertia_estimator import AddInertiaEstimator
@@ -171,7 +175,9 @@ def build_tbas_diagram(scenario: Scenario, tool: ToolSpec | None = None, *,
     if mode == "learn" or (mode == "run" and use_localization):
         contact = replace.get("contact", _add_contact)(builder, dict(
             world=world, hand_state=hand_state, body_schema=body_schema,
-            period_s=sensor_period_s, samples_per_period=samples))
+            period_s=sensor_period_s, samples_per_period=samples,
+            object_radius_m=None if memory is None
+            else memory.target_radius_m))
         systems["contact"] = contact
         planner_ports["contact_port"] = contact.GetOutputPort("contact")
     if mode == "run" and use_localization:
@@ -212,11 +218,16 @@ def build_tbas_diagram(scenario: Scenario, tool: ToolSpec | None = None, *,
 
 def _add_contact(builder, ports):
     world = ports["world"]
+    config = ContactLineSolverConfig()
+    # The solver knows the target's size as `tbas learn` saw it.
+    config = replace_fields(config, pruning=replace_fields(
+        config.pruning, object_radius_m=ports.get("object_radius_m")))
     return AddContactLineSolver(
         builder, wrist_wrench_port=world.wrist_wrench,
         hand_state_port=ports["hand_state"],
         body_schema_port=ports["body_schema"],
-        tactile_port=world.tactile_contacts, period_s=ports["period_s"],
+        tactile_port=world.tactile_contacts, config=config,
+        period_s=ports["period_s"],
         samples_per_period=ports["samples_per_period"])
 
 

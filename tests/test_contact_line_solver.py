@@ -15,12 +15,15 @@ from shapely.geometry import Point, Polygon
 
 from tbas_drake.contact_line_solver import (
     ContactLineSolver,
+    ContactLineSolverConfig,
     DetectionConfig,
     DetectorState,
+    PruningConfig,
     ToolInertia,
     edge_outward_normals,
     line_of_action,
     line_polygon_candidates,
+    near_line_corners,
     polygon_from_shape,
     predicted_tool_wrench_G,
     prune_candidates,
@@ -107,14 +110,17 @@ def test_predicted_wrench_matches_drake_spatial_inertia():
             np.testing.assert_allclose(actual, expected, atol=1e-9)
 
 
+@pytest.mark.parametrize("object_radius_m", [None, 0.03])
 @pytest.mark.parametrize("name", TOOLS)
-def test_exact_recovery_on_every_face(name):
+def test_exact_recovery_on_every_face(name, object_radius_m):
     """A point force at the middle of each face, inside its friction cone,
     with the tool moving into the contact: the line passes exactly through
     the point, and pruning by face normal and motion keeps it. Where two
     faces with the same normal lie on the line (F's prongs), the history
     of where the tool has been decides; a short straight slide into F's
-    concavity leaves the twin face as likely (at most two faces)."""
+    concavity leaves the twin face as likely (at most two faces). Knowing
+    the object's size (the target's) never removes the true point."""
+    config = PruningConfig(object_radius_m=object_radius_m)
     tool = load_tool(name)
     polygon = polygon_from_shape(tool.shape_G)
     normals = edge_outward_normals(polygon)
@@ -162,7 +168,9 @@ def test_exact_recovery_on_every_face(name):
             twists_G=[twist],
             pose_W=pose_W,
             past_poses_W=np.array(past),
+            config=config,
         )
+        assert not result.skipped
         assert any(
             np.linalg.norm(c.point_G - p_G) < 1e-9 for c in result.survivors
         )
@@ -256,6 +264,97 @@ def test_f_prongs_resolved_by_normal_and_history():
     assert sticky.chosen is inner or np.allclose(
         sticky.chosen.point_G, inner.point_G
     )
+
+
+def _f_with_chamfer(chamfer_m):
+    """The F's outline, its inner corner where the middle arm meets the
+    shaft cut by a 45° chamfer `chamfer_m` long on each side (0: the
+    built-in F)."""
+    shape = load_tool("F").shape_G
+    if chamfer_m > 0:
+        shape = shape.union(Polygon([
+            (0.17 - chamfer_m, 0.011), (0.171, 0.011),
+            (0.171, 0.012 + chamfer_m)]))
+    return polygon_from_shape(shape.simplify(1e-6))
+
+
+@pytest.mark.parametrize("chamfer_m", [0.0, 0.006])
+def test_line_beside_a_corner_finds_the_corner(chamfer_m):
+    """The target touched the tip of the F's middle arm (x_G 0.17–0.20,
+    y_G up to 0.10), pushed along +y, but the noisy line passes 3 mm beside
+    it, at x_G 0.167: its only crossings are the shaft's two sides. The
+    shaft's top is in the friction cone, but a target of 3 cm radius there
+    would sit inside the middle arm; the shaft's bottom faces away. With
+    the target's size known, no crossing is consistent, and the arm's
+    corner beside the line is chosen, within 3 mm of the truth; the
+    junction's corners (and a chamfer's) are ruled out the same way.
+    Without the size, the shaft's top is chosen, 9 cm off."""
+    tool = load_tool("F")
+    polygon = _f_with_chamfer(chamfer_m)
+    truth_G = np.array([0.17, 0.10])
+    beside_G = np.array([0.167, 0.10])
+    f_G = np.array([0.0, 1.0])
+    pose = np.array([0.1, 0.5, 0.7])
+    # Moving +y (in G) into the contact.
+    velocity_W = _rot(pose[2]) @ np.array([0.0, 0.05])
+    hand_state = np.concatenate([pose, velocity_W, np.zeros(4)])
+    wrench = _measured(tool, hand_state, beside_G, f_G)
+    schema = _schema(tool)
+    schema.tool_polygon_G = polygon
+    chosen = {}
+    for radius in (None, 0.03):
+        config = ContactLineSolverConfig(
+            pruning=PruningConfig(object_radius_m=radius),
+            differentiate_velocity=False,
+        )
+        dut = ContactLineSolver(config)
+        context = _fixed_context(dut, tool, wrench, hand_state)
+        dut.GetInputPort("body_schema").FixValue(
+            context, AbstractValue.Make(schema))
+        Simulator(dut, context).AdvanceTo(0.05)
+        estimate = dut.GetOutputPort("contact").Eval(context)
+        assert estimate.in_contact
+        chosen[radius] = _rot(pose[2]).T @ (estimate.chosen_W - pose[:2])
+    assert np.linalg.norm(chosen[0.03] - truth_G) < 0.003
+    assert np.linalg.norm(chosen[None] - truth_G) > 0.08
+
+
+def test_near_line_corners_are_the_vertices_within_reach():
+    """Hand-computed: the T's vertices within 1 cm of the line x_G = 0.265
+    are the four of the crossbar's inner side (x_G 0.26) and none else."""
+    polygon = polygon_from_shape(load_tool("T").shape_G)
+    corners = near_line_corners(
+        polygon, np.array([0.265, 0.0]), np.array([0.0, 1.0]), 0.01,
+        np.array([0.0, 1.0]))
+    points = sorted(tuple(np.round(c.point_G, 6)) for c in corners)
+    assert points == [(0.26, -0.1), (0.26, -0.012), (0.26, 0.012),
+                      (0.26, 0.1)]
+    normals = edge_outward_normals(polygon)
+    for c in corners:
+        # Each on the adjacent edge that faces the force (+y) best.
+        k = c.face_index
+        assert np.allclose(c.outward_normal_G, normals[k])
+        assert normals[k] @ [0, 1] >= normals[k - 1] @ [0, 1] - 1e-12 or (
+            np.allclose(polygon[(k + 1) % len(polygon)], c.point_G))
+
+
+def test_room_for_the_object_on_a_bloated_outline():
+    """A learned outline 4 mm too big all round (a third of a camera pixel)
+    still leaves room for a 3 cm target in the T's corner between the
+    crossbar and the shaft, where it touches both: on that outline its
+    centre is only 26 mm clear of the shaft, and it is kept."""
+    shape = load_tool("T").shape_G.buffer(0.004, join_style="mitre")
+    polygon = polygon_from_shape(shape)
+    # The true contact, on the crossbar's inner face (x_G 0.26), the
+    # target's centre at (0.23, 0.042), 3 cm from the shaft's top too.
+    truth_G = np.array([0.26, 0.042])
+    f_G = np.array([-1.0, 0.0])
+    candidates = line_polygon_candidates(polygon, truth_G, f_G)
+    config = PruningConfig(object_radius_m=0.03)
+    result = prune_candidates(polygon, candidates, f_G, config=config)
+    assert not result.skipped
+    np.testing.assert_allclose(result.chosen.point_G, [0.256, 0.042],
+                               atol=1e-6)
 
 
 def _run_detector(force_series, dt=1e-3, config=DetectionConfig()):
