@@ -61,6 +61,8 @@ from tbas_drake.files import (
 
 BUILTIN_TOOLS = ("I", "T", "F", "branch", "cloud")
 BARE_REACH_M = 0.65
+# The target's radius in the world (ground truth, for scoring only).
+TARGET_RADIUS_M = 0.03
 # Random and grid targets lie in this region, under the blinder.
 TARGET_X_RANGE = (-0.3, 0.3)
 TARGET_Y_RANGE = (0.6, 0.9)
@@ -364,6 +366,30 @@ def load_finished(out: Path, spec: EpisodeSpec) -> dict | None:
     return record
 
 
+def target_retrieved(final_W, blinder_x, blinder_y,
+                     target_radius_m: float = TARGET_RADIUS_M,
+                     bare_reach_m: float = BARE_REACH_M) -> bool:
+    """Ground truth for `retrieved`: the target's final centre lies wholly
+    clear of the screen and within the bare hand's reach."""
+    if final_W is None:
+        return False
+    x, y = final_W
+    (x0, x1), (y0, y1) = blinder_x, blinder_y
+    r = target_radius_m
+    clear = x <= x0 - r or x >= x1 + r or y <= y0 - r or y >= y1 + r
+    return bool(clear and math.hypot(x, y) <= bare_reach_m)
+
+
+def outcome_is_right(outcome: str, expected: str, target_out: bool,
+                     target_present: bool) -> bool:
+    """`retrieved` is right only if the ground truth agrees; where a target
+    lies beyond the oracle's pull reach, `not_found` is right, and so is a
+    true retrieval (a first touch may have pushed it within reach)."""
+    if outcome == "retrieved":
+        return target_out and target_present
+    return outcome == expected
+
+
 def _score(record: dict, spec: EpisodeSpec, reach_m: float,
            touch_reach_m: float | None = None) -> dict:
     expected = expected_outcome(spec, reach_m)
@@ -371,7 +397,13 @@ def _score(record: dict, spec: EpisodeSpec, reach_m: float,
     if outcome == "error":
         success = False
     elif spec.mode == "run":
-        success = outcome == expected
+        blinder = scenario_for(spec).blinder
+        target_out = target_retrieved(
+            (record.get("target") or {}).get("final_W"),
+            blinder.x_range, blinder.y_range)
+        record["target_out"] = target_out
+        success = outcome_is_right(outcome, expected, target_out,
+                                   spec.target_W is not None)
     else:
         detected = (record.get("contingency") or {}).get("tool_detected")
         success = bool(detected)

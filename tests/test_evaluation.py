@@ -35,7 +35,11 @@ def fake_episode(spec):
         "body_schema": {"iou_truth": 0.9},
         "inertia": {"rel_error": {"mass": 0.01, "com": 0.02, "izz": 0.03}},
         "contacts": [{"error_m": 0.004}, {"error_m": None}],
-        "target": {"initial_W": list(spec.target_W) if present else None},
+        "target": {
+            "initial_W": list(spec.target_W) if present else None,
+            # Pulled out in front of the screen.
+            "final_W": [0.0, 0.45] if present else None,
+        },
     }
 
 
@@ -129,6 +133,32 @@ def test_between_the_pull_and_the_touch_reach_is_out_of_reach():
     assert ev.expected_outcome(between, pull) == "not_found"
     inside = ev.EpisodeSpec("T", (0.0, pull - 0.01), 0)
     assert ev.expected_outcome(inside, pull) == "retrieved"
+
+
+def test_retrieved_is_scored_against_the_ground_truth():
+    from tbas_drake.world import TARGET_RADIUS_M
+
+    assert ev.TARGET_RADIUS_M == TARGET_RADIUS_M
+    blinder = (-0.35, 0.35), (0.55, 0.95)
+    # Hand-computed: clear of the screen's near edge by the radius (3 cm)
+    # and within 0.65 m of the base; or not.
+    assert ev.target_retrieved((0.1, 0.50), *blinder)
+    assert not ev.target_retrieved((0.1, 0.53), *blinder)  # under its edge
+    assert not ev.target_retrieved((0.3, 0.58), *blinder)  # under it
+    assert not ev.target_retrieved((0.40, 0.52), *blinder)  # 0.66 m out
+    assert ev.target_retrieved((-0.39, 0.50), *blinder)  # beside it
+    assert not ev.target_retrieved(None, *blinder)
+    # A claimed retrieval needs the truth; beyond the oracle's reach a true
+    # retrieval is as right as not_found; with no target only not_found.
+    right = ev.outcome_is_right
+    assert right("retrieved", "retrieved", True, True)
+    assert not right("retrieved", "retrieved", False, True)
+    assert not right("not_found", "retrieved", False, True)
+    assert right("retrieved", "not_found", True, True)
+    assert right("not_found", "not_found", False, True)
+    assert not right("retrieved", "not_found", False, True)
+    assert right("not_found", "not_found", False, False)
+    assert not right("retrieved", "not_found", True, False)
 
 
 def test_overrides_reach_the_scenario():
