@@ -560,6 +560,14 @@ class RetrievalPlanner(LeafSystem):
                 touched = peak
             self._say(status, t, "felt the target at "
                       f"{np.round(touched, 3).tolist()}")
+            if (felt_in_last_pull and self._out_from_under(touched)
+                    and np.linalg.norm(touched) <= config.bare_reach_m):
+                # The pull let go of it in the open, where the camera should
+                # see it; the arm over it hides it. Look before pulling
+                # again.
+                status.released_W = None
+                if self._plan_look(status, t, q, polygon, touched):
+                    return
             if self._plan_retrieval(status, t, q, None, polygon, touched):
                 return
             if np.linalg.norm(touched) <= config.retrieved_radius_m + 0.03 and (

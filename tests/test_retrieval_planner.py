@@ -215,6 +215,37 @@ def test_a_target_let_go_beside_the_screen_is_looked_for_before_not_found():
     assert status.phase == "done" and status.outcome == "not_found"
 
 
+@pytest.mark.parametrize("released, looks", [
+    ((0.10, 0.45), True),   # out in front of the screen: look, no action
+    ((0.05, 0.62), False),  # still under the screen: pull again
+])
+def test_after_a_pull_a_target_let_go_in_the_open_is_looked_for(released,
+                                                                  looks):
+    # The check after a pull saw nothing, but the tool felt the target at
+    # the end of it. In the open, within the bare hand's reach, the arm
+    # hides it: the arm moves off to look, and no action is counted. Under
+    # the screen it is pulled again.
+    from tbas_drake.messages import ContactEstimate
+    from tbas_drake.retrieval_planner import Motion, PlannerStatus, _hold
+    config = PlannerConfig(swing=Swing(rest_s=0.1, duration_s=0.4))
+    dut, simulator, context = _planner_with_inputs(
+        config, schema=_assimilated(), likelihood=Likelihood())
+    dut.GetInputPort("contact").FixValue(context, ContactEstimate())
+    q = np.asarray(config.swing.home_q)
+    context.get_mutable_abstract_state(0).set_value(PlannerStatus(
+        phase="retrieve", actions=2, motion=Motion("check", _hold(q, 0.0,
+                                                                  0.01)),
+        released_W=np.array(released)))
+    simulator.AdvanceTo(0.06)
+    status = dut.status(context)
+    assert any("felt the target" in text for _, text in status.events)
+    if looks:
+        assert status.motion.kind == "look" and status.actions == 2
+        assert status.released_W is None
+    else:
+        assert status.motion.kind != "look" and status.actions == 3
+
+
 def test_a_target_that_slipped_off_during_a_pull_is_where_it_was_last_felt():
     # The pull ended without the tool touching the target any more, but
     # it felt it during the pull at (0.02, 0.70), pushed toward -y: the
