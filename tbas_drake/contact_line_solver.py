@@ -865,11 +865,15 @@ class ContactLineSolver(LeafSystem):
     and ∫τ dt. Every `solve_period_s` in contact the line is intersected
     with the tool polygon and the crossings are pruned: room for the object
     in front of the face (clear of the tool and the hand), the force inside
-    the friction cone about the face normal, the face moving into the
+    the friction cone about the face normal, room for an object of the
+    target's size (when the config knows it), the face moving into the
     contact (now or at the rise), not inside the tool at its poses before
     the contact, and, 50 ms after the onset, continuity with the previous
-    choice. Nothing is reported for the tool until the body schema holds a
-    valid inertia. The `contact` output is that state.
+    choice. When no crossing passes every test, the polygon's corners
+    within `pruning.near_line_m` of the line are tried (the noisy line may
+    pass just beside the corner that touched). Nothing is reported for the
+    tool until the body schema holds a valid inertia. The `contact` output
+    is that state.
 
     Stated sensitivity: contacts of ≥ 0.5 N lasting ≥ 20 ms are detected;
     no false contact in free motion at the default noise (σf 0.05 N) with
