@@ -27,12 +27,7 @@ This module imports pydrake only inside the worker's episode function, so
 the parent and the plan are cheap.
 """
 
-from concurrent.futures import (
-    FIRST_COMPLETED,
-    ProcessPoolExecutor,
-    as_completed,
-    wait,
-)
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 import csv
 import dataclasses as dc
@@ -61,6 +56,9 @@ from tbas_drake.files import (
 
 BUILTIN_TOOLS = ("I", "T", "F", "branch", "cloud")
 BARE_REACH_M = 0.65
+# A local worker process is replaced after this many episodes (each
+# leaves its diagram behind in memory).
+EPISODES_PER_WORKER = 10
 # The target's radius in the world (ground truth, for scoring only).
 TARGET_RADIUS_M = 0.03
 # Random and grid targets lie in this region, under the blinder.
@@ -415,57 +413,55 @@ def _score(record: dict, spec: EpisodeSpec, reach_m: float,
 
 
 class _LocalEngine:
-    """A process pool with the "spawn" start method (fork is unsafe with
-    Drake's and VTK's threads). A worker that dies (a crash in C++) breaks
-    the whole pool, and which episode did it is unknown: the unfinished
-    episodes then run each in a pool of its own, `workers` at a time, so
-    the one that kills its worker is recorded as an error and the others
-    run."""
+    """`workers` worker processes (the "spawn" start method: fork is unsafe
+    with Drake's and VTK's threads), each a single-process pool given one
+    episode at a time. A worker that dies (a crash in C++) takes only its
+    own episode with it, recorded as an error, and is replaced. Each
+    worker is also replaced after `episodes_per_worker` episodes: pydrake
+    never frees a diagram holding Python LeafSystems (their bound-method
+    callbacks keep them alive), about 16 MB per episode, so a long-lived
+    worker would grow without bound. (ProcessPoolExecutor's own
+    max_tasks_per_child deadlocks on Python 3.11, CPython gh-115634.)"""
 
-    def __init__(self, workers: int):
+    def __init__(self, workers: int,
+                 episodes_per_worker: int = EPISODES_PER_WORKER):
         self.workers = workers
+        self.episodes_per_worker = episodes_per_worker
 
     def run(self, specs, episode_fn):
         context = multiprocessing.get_context("spawn")
-        unfinished = []
-        with ProcessPoolExecutor(
-            max_workers=self.workers, mp_context=context
-        ) as pool:
-            futures = {
-                pool.submit(execute_spec, spec, episode_fn): spec
-                for spec in specs
-            }
-            for future in as_completed(futures):
-                spec = futures[future]
-                try:
-                    record = future.result()
-                except BrokenProcessPool:
-                    unfinished.append(spec)
-                    continue
-                except Exception as e:  # noqa: BLE001 (e.g. unpicklable)
-                    record = _died(spec, e)
-                yield spec, record
-        yield from self._isolated(unfinished, episode_fn, context)
-
-    def _isolated(self, specs, episode_fn, context):
-        queue, running = list(specs), {}
-        while queue or running:
-            while queue and len(running) < self.workers:
-                spec = queue.pop(0)
-                pool = ProcessPoolExecutor(max_workers=1, mp_context=context)
-                running[pool.submit(execute_spec, spec, episode_fn)] = (
-                    pool,
-                    spec,
-                )
-            done, _ = wait(running, return_when=FIRST_COMPLETED)
-            for future in done:
-                pool, spec = running.pop(future)
-                try:
-                    record = future.result()
-                except Exception as e:  # noqa: BLE001 (a broken pool, ...)
-                    record = _died(spec, e)
+        queue = list(specs)
+        running = {}  # future -> (pool, spec, episodes the pool has run)
+        idle = []  # (pool, episodes run) that can take another
+        try:
+            while queue or running:
+                while queue and len(running) < self.workers:
+                    pool, used = idle.pop() if idle else (
+                        ProcessPoolExecutor(max_workers=1,
+                                            mp_context=context), 0)
+                    spec = queue.pop(0)
+                    future = pool.submit(execute_spec, spec, episode_fn)
+                    running[future] = (pool, spec, used + 1)
+                done, _ = wait(running, return_when=FIRST_COMPLETED)
+                for future in done:
+                    pool, spec, used = running.pop(future)
+                    try:
+                        record = future.result()
+                    except BrokenProcessPool as e:
+                        record = _died(spec, e)
+                        used = self.episodes_per_worker  # it is gone
+                    except Exception as e:  # noqa: BLE001 (unpicklable)
+                        record = _died(spec, e)
+                    if used >= self.episodes_per_worker:
+                        pool.shutdown()
+                    else:
+                        idle.append((pool, used))
+                    yield spec, record
+        finally:
+            for pool, _ in idle:
                 pool.shutdown()
-                yield spec, record
+            for pool, _, _ in running.values():
+                pool.shutdown(cancel_futures=True)
 
 
 def _died(spec: EpisodeSpec, error: Exception) -> dict:
@@ -545,9 +541,10 @@ class _DaskEngine:
                 cluster.close()
 
 
-def make_engine(engine: str, workers: int, scheduler: str | None = None):
+def make_engine(engine: str, workers: int, scheduler: str | None = None,
+                episodes_per_worker: int = EPISODES_PER_WORKER):
     if engine == "local":
-        return _LocalEngine(workers)
+        return _LocalEngine(workers, episodes_per_worker)
     if engine == "dask":
         return _DaskEngine(workers, scheduler)
     if engine == "inline":
@@ -590,9 +587,11 @@ def run_evaluation(
     retry_errors: bool = False,
     plots: bool = True,
     reaches: dict | None = None,
+    episodes_per_worker: int = EPISODES_PER_WORKER,
 ) -> dict:
     """Runs the plan's unfinished episodes and writes every record, the
-    summary (returned), the CSV table and the plots under `out`.
+    summary (returned), the CSV table and the plots under `out`. A local
+    worker process is replaced after `episodes_per_worker` episodes.
 
     `episode_fn(spec) -> record` replaces the real episode (it must be
     importable by the workers, i.e. a module-level function). `reaches`
@@ -627,7 +626,8 @@ def run_evaluation(
     _postfix(bar, records)
     start = time.perf_counter()
     if todo:
-        runner = make_engine(engine, min(workers, len(todo)), scheduler)
+        runner = make_engine(engine, min(workers, len(todo)), scheduler,
+                             episodes_per_worker)
         for spec, record in runner.run(todo, episode_fn):
             record = _score(record, spec, reaches[spec.tool],
                             touch_reaches.get(spec.tool))

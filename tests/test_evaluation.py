@@ -382,6 +382,20 @@ def test_atomic_write_leaves_the_old_file_whole(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["record.json"]
 
 
+def test_local_workers_are_replaced_after_their_episodes(tmp_path):
+    # pydrake keeps every finished diagram in memory: one worker, replaced
+    # after every two of six episodes, is three processes.
+    plan = ev.make_plan(["I"], targets=[(0.0, 0.7), (0.2, 0.8)],
+                        no_target_cases=1, seeds=2)
+    assert len(plan) == 6
+    ev.run_evaluation(plan, tmp_path, workers=1, episode_fn=fake_episode,
+                      progress=False, plots=False, reaches=REACH,
+                      episodes_per_worker=2)
+    pids = [json.loads(ev.record_path(tmp_path, s).read_text())["worker"]
+            ["pid"] for s in plan]
+    assert len(set(pids)) == 3
+
+
 def test_local_engine_two_workers_resumes_and_plots(tmp_path):
     plan = ev.make_plan(
         ["I", "T"], targets=[(0.0, 0.7), (0.2, 0.8)], no_target_cases=1, seeds=1
