@@ -19,6 +19,10 @@ true outline can still get behind a target and bring it closer),
 "not_found" when there is no target or it is out of reach. Between the pull
 reach and the touch reach (tool_reach_m: the bare hand's 0.65 m plus the
 outline's farthest point) the tool can touch the target but not pull it in.
+A "retrieved" counts only if the target's final position (ground truth)
+is clear of the screen and within the bare hand's reach; beyond the pull
+reach such a true retrieval is right too (a first touch may have pushed
+the target within reach).
 In `identify` mode (no retrieval) an episode succeeds when the tool was
 detected. An episode whose function raises is recorded with outcome "error"
 and its message, and the evaluation goes on.
