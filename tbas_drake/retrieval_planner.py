@@ -130,7 +130,7 @@ def _misses_near(misses: list, target_G) -> int:
 
 @dataclass
 class Motion:
-    kind: str  # hold, transit, sweep, approach, pull, check
+    kind: str  # hold, sweep, back-off, approach, swing-in, pull, check, ...
     trajectory: PiecewisePolynomial
     stop_on_contact: bool = False
 
@@ -985,6 +985,15 @@ class RetrievalPlanner(LeafSystem):
         shape = Polygon(polygon)
         target_disk = _disk(target, config.target_radius_m)
         close = None  # built when the arm starts within far's margin
+        # Where the tool still overlaps the likely target (a pull let go of
+        # it against the tool), no path can start: back off first.
+        back_off = None
+        if not near.is_free(q):
+            clear = mp.CollisionModel(polygon, [(
+                target[0], target[1], config.target_radius_m + 0.01)])
+            q_clear = self._backed_off(q, clear, shape, target)
+            if q_clear is not None:
+                back_off, q = (q, q_clear), q_clear
         counts = []
         for drag in (False, True):
             options = self._placements(polygon, target, drag=drag)
@@ -1021,7 +1030,7 @@ class RetrievalPlanner(LeafSystem):
                     continue
                 self._start_pull(status, t, target, face, direction,
                                  approach, pull, "drag" if drag
-                                 else "retrieve", end)
+                                 else "retrieve", end, back_off)
                 return True
         self._say(status, t, "no face can reach behind the likely target "
                   f"at {np.round(target, 3).tolist()} (r {radius:.3f} m; "
@@ -1030,7 +1039,7 @@ class RetrievalPlanner(LeafSystem):
         return False
 
     def _start_pull(self, status, t, target, face, direction, approach,
-                    pull, kind, end):
+                    pull, kind, end, back_off=None):
         config = self._config
         status.target_estimate_W = target
         status.pull_direction_W = direction
@@ -1047,6 +1056,12 @@ class RetrievalPlanner(LeafSystem):
         status.motion = Motion("approach", transit, stop_on_contact=True)
         status.queue = [Motion("swing-in", swing_in, stop_on_contact=True),
                         Motion("pull", pull)]
+        if back_off is not None:
+            # Away from the target it rests against, not stopped by that
+            # contact.
+            status.queue.insert(0, status.motion)
+            status.motion = Motion("back-off", mp.time_parameterize(
+                list(back_off), start_time_s=t))
         status.actions += 1
         status.retrieve_attempts += 1
         status.action_log.append((t, kind, face.edge_index))
@@ -1090,6 +1105,33 @@ class RetrievalPlanner(LeafSystem):
                                       seed=self._config.seed)
             if path is not None:
                 return path + [q_behind]
+        return None
+
+    def _backed_off(self, q, clear, shape, target,
+                    distances_m=(0.05, 0.08)):
+        """Joint angles after a short straight move of the hand (its angle
+        kept) that leaves the arm and tool free in `clear` (the likely
+        target with a margin), in the direction that ends with the tool
+        farthest from the target's centre; None if no such move reaches."""
+        hand = self._arm.hand_pose(q)
+        centre = Point(float(target[0]), float(target[1]))
+        best = None
+        for distance in distances_m:
+            for angle in np.linspace(0.0, 2 * np.pi, 8, endpoint=False):
+                end = hand[:2] + distance * np.array(
+                    [np.cos(angle), np.sin(angle)])
+                move = mp.cartesian_pull(q, [0.0, 0.0], end)
+                if move is None:
+                    continue
+                q_end = np.asarray(move.value(move.end_time())[:, 0])
+                if not clear.is_free(q_end):
+                    continue
+                gap = strategy.polygon_in_W(
+                    shape, self._arm.hand_pose(q_end)).distance(centre)
+                if best is None or gap > best[0]:
+                    best = (gap, q_end)
+            if best is not None:
+                return best[1]
         return None
 
     def _swing_in_clearance(self, shape, target, q_behind, side: float,

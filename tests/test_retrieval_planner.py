@@ -246,6 +246,43 @@ def test_after_a_pull_a_target_let_go_in_the_open_is_looked_for(released,
         assert status.motion.kind != "look" and status.actions == 3
 
 
+def test_a_retrieval_from_against_the_target_backs_off_first():
+    # The hook lies across the likely target (a pull let go of it against
+    # the tool): no path can start there. The planner first backs the hand
+    # off in a straight line, not stopped by that contact, to where the arm
+    # and tool keep 1 cm clear of the target, then goes round it.
+    from shapely.geometry import Polygon
+
+    from tbas_drake import motion_planning as mp
+    from tbas_drake import retrieval_strategy as strategy
+    from tbas_drake.retrieval_planner import PlannerStatus
+    config = PlannerConfig(swing=Swing(rest_s=0.1, duration_s=0.4))
+    dut = RetrievalPlanner(config)
+    q = np.array([3.018, -1.956, 0.216])  # where a cloud's pull ended
+    hand = dut._arm.hand_pose(q)
+    along = np.array([np.cos(hand[2]), np.sin(hand[2])])
+    target = hand[:2] + 0.25 * along + 0.02 * np.array([-along[1],
+                                                         along[0]])
+    # The tool overlaps the target by 2 cm.
+    assert strategy.polygon_in_W(Polygon(HOOK), hand).distance(
+        Point(*target)) < config.target_radius_m - 0.015
+    status = PlannerStatus(phase="retrieve", actions=2)
+    assert dut._plan_retrieval(status, 10.0, q, None, HOOK, target)
+    assert status.motion.kind == "back-off"
+    assert not status.motion.stop_on_contact
+    assert [m.kind for m in status.queue] == ["approach", "swing-in", "pull"]
+    assert status.actions == 3
+    trajectory = status.motion.trajectory
+    np.testing.assert_allclose(trajectory.value(trajectory.start_time())[:, 0],
+                               q)
+    end = trajectory.value(trajectory.end_time())[:, 0]
+    clear = mp.CollisionModel(HOOK, [(target[0], target[1],
+                                      config.target_radius_m + 0.01)])
+    assert clear.is_free(end)
+    moved = dut._arm.hand_pose(end) - hand
+    assert 0.04 < np.linalg.norm(moved[:2]) < 0.09 and abs(moved[2]) < 1e-3
+
+
 def test_a_target_that_slipped_off_during_a_pull_is_where_it_was_last_felt():
     # The pull ended without the tool touching the target any more, but
     # it felt it during the pull at (0.02, 0.70), pushed toward -y: the
