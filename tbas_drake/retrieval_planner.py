@@ -991,9 +991,9 @@ class RetrievalPlanner(LeafSystem):
         if not near.is_free(q):
             clear = mp.CollisionModel(polygon, [(
                 target[0], target[1], config.target_radius_m + 0.01)])
-            q_clear = self._backed_off(q, clear, shape, target)
-            if q_clear is not None:
-                back_off, q = (q, q_clear), q_clear
+            back_off = self._backed_off(q, clear, shape, target)
+            if back_off is not None:
+                q = back_off.value(back_off.end_time())[:, 0]
         counts = []
         for drag in (False, True):
             options = self._placements(polygon, target, drag=drag)
@@ -1060,8 +1060,7 @@ class RetrievalPlanner(LeafSystem):
             # Away from the target it rests against, not stopped by that
             # contact.
             status.queue.insert(0, status.motion)
-            status.motion = Motion("back-off", mp.time_parameterize(
-                list(back_off), start_time_s=t))
+            status.motion = Motion("back-off", _shifted(back_off, t))
         status.actions += 1
         status.retrieve_attempts += 1
         status.action_log.append((t, kind, face.edge_index))
@@ -1109,10 +1108,10 @@ class RetrievalPlanner(LeafSystem):
 
     def _backed_off(self, q, clear, shape, target,
                     distances_m=(0.05, 0.08)):
-        """Joint angles after a short straight move of the hand (its angle
-        kept) that leaves the arm and tool free in `clear` (the likely
-        target with a margin), in the direction that ends with the tool
-        farthest from the target's centre; None if no such move reaches."""
+        """A short straight move of the hand (its angle kept, from time 0)
+        that leaves the arm and tool free in `clear` (the likely target with
+        a margin), in the direction that ends with the tool farthest from
+        the target's centre; None if no such move reaches."""
         hand = self._arm.hand_pose(q)
         centre = Point(float(target[0]), float(target[1]))
         best = None
@@ -1129,7 +1128,7 @@ class RetrievalPlanner(LeafSystem):
                 gap = strategy.polygon_in_W(
                     shape, self._arm.hand_pose(q_end)).distance(centre)
                 if best is None or gap > best[0]:
-                    best = (gap, q_end)
+                    best = (gap, move)
             if best is not None:
                 return best[1]
         return None

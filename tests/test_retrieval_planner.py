@@ -249,8 +249,9 @@ def test_after_a_pull_a_target_let_go_in_the_open_is_looked_for(released,
 def test_a_retrieval_from_against_the_target_backs_off_first():
     # The hook lies across the likely target (a pull let go of it against
     # the tool): no path can start there. The planner first backs the hand
-    # off in a straight line, not stopped by that contact, to where the arm
-    # and tool keep 1 cm clear of the target, then goes round it.
+    # off in a straight line (its angle kept), not stopped by that contact,
+    # to where the arm and tool keep 1 cm clear of the target, then goes
+    # round it.
     from shapely.geometry import Polygon
 
     from tbas_drake import motion_planning as mp
@@ -281,6 +282,11 @@ def test_a_retrieval_from_against_the_target_backs_off_first():
     assert clear.is_free(end)
     moved = dut._arm.hand_pose(end) - hand
     assert 0.04 < np.linalg.norm(moved[:2]) < 0.09 and abs(moved[2]) < 1e-3
+    # Straight: the hand stays on the line from start to end.
+    line = moved[:2] / np.linalg.norm(moved[:2])
+    for s in np.linspace(trajectory.start_time(), trajectory.end_time(), 9):
+        offset = dut._arm.hand_pose(trajectory.value(s)[:, 0])[:2] - hand[:2]
+        assert abs(offset[0] * line[1] - offset[1] * line[0]) < 2e-3
 
 
 def test_a_target_that_slipped_off_during_a_pull_is_where_it_was_last_felt():
