@@ -606,8 +606,8 @@ def prune_candidates(
         elif survivors:
             skipped = True
 
+    shape = geometry_G.with_hand(hand_G)
     if config.clearance_m > 0:
-        shape = geometry_G.with_hand(hand_G)
         keep(lambda c: has_clearance(shape, c, config.clearance_m))
     normals = geometry_G.normals
     ring = geometry_G.ring
@@ -629,7 +629,6 @@ def prune_candidates(
     limit = math.atan(config.friction_coefficient) + config.friction_margin_rad
     keep(lambda c: cone[id(c)] <= limit)
     if config.object_radius_m is not None:
-        shape = geometry_G.with_hand(hand_G)
         keep(
             lambda c: has_room_for_object(
                 shape,
@@ -1249,20 +1248,13 @@ class ContactLineSolver(LeafSystem):
         cfg = self._config
         polygon = _geometry(polygon).ccw
         candidates = line_polygon_candidates(polygon, point_G, direction_G)
-        corners = []
-        if cfg.pruning.object_radius_m is not None:
-            corners = near_line_corners(
-                polygon,
-                point_G,
-                direction_G,
-                cfg.pruning.near_line_m,
-                s.line_force_G,
-            )
+        # The corners beside the line need the object's size.
+        try_corners = cfg.pruning.object_radius_m is not None
         s.num_candidates = len(candidates)
         s.candidates_G = np.array([c.point_G for c in candidates]).reshape(
             -1, 2
         )
-        if not candidates and not corners:
+        if not candidates and not try_corners:
             s.num_survivors = 0
             return
         twists = [twist_in_G(hand_state)]
@@ -1297,9 +1289,16 @@ class ContactLineSolver(LeafSystem):
             )
 
         result = prune(candidates)
-        if corners and (result.chosen is None or result.skipped):
+        if try_corners and (result.chosen is None or result.skipped):
             # No crossing is consistent with the contact: the line may have
             # passed beside the corner that touched.
+            corners = near_line_corners(
+                polygon,
+                point_G,
+                direction_G,
+                cfg.pruning.near_line_m,
+                s.line_force_G,
+            )
             beside = prune(corners, strict=True)
             if beside.chosen is not None:
                 result = beside

@@ -678,7 +678,6 @@ def desired_state(trajectory: PiecewisePolynomial, t: float) -> np.ndarray:
     )
 
 
-
 class StateEvaluator:
     """desired_state(trajectory, ·) for one trajectory, at the control rate:
     each segment's polynomials (and their first two derivatives) as plain

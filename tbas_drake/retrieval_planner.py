@@ -989,9 +989,9 @@ class RetrievalPlanner(LeafSystem):
         # it against the tool), no path can start: back off first.
         back_off = None
         if not near.is_free(q):
-            clear = mp.CollisionModel(polygon, [(
+            close = mp.CollisionModel(polygon, [(
                 target[0], target[1], config.target_radius_m + 0.01)])
-            back_off = self._backed_off(q, clear, shape, target)
+            back_off = self._backed_off(q, close, shape, target)
             if back_off is not None:
                 q = back_off.value(back_off.end_time())[:, 0]
         counts = []
