@@ -1195,12 +1195,22 @@ class ContactLineSolver(LeafSystem):
                     s.onset_s = time_s
                     s.impulse_W = np.zeros(2)
                     s.torque_impulse = 0.0
+                # The skin pushes the target along its outward normal.
+                force_W = np.zeros(2)
+                if len(tactile.normals_W) > strongest:
+                    normal = np.asarray(tactile.normals_W[strongest],
+                                        dtype=float)[:2]
+                    if np.linalg.norm(normal) > 1e-9:
+                        force_W = (forces[strongest] * normal
+                                   / np.linalg.norm(normal))
+                s.impulse_W = s.impulse_W + force_W * cfg.period_s
                 estimate = ContactEstimate(
                     time_s=time_s,
                     in_contact=True,
                     on_arm=True,
                     candidates_W=points,
                     chosen_W=np.asarray(tactile.points_W[strongest])[:2],
+                    force_W=force_W,
                     onset_s=s.onset_s,
                     contact_count=s.contact_count,
                     impulse_W=s.impulse_W.copy(),

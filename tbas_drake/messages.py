@@ -115,3 +115,6 @@ class TactileContacts:
     link_indices: list[int] = field(default_factory=list)
     points_W: list[np.ndarray] = field(default_factory=list)
     normal_forces_N: list[float] = field(default_factory=list)
+    # The skin's outward normal (x, y in W) where it is touched: the way it
+    # pushes what touches it.
+    normals_W: list[np.ndarray] = field(default_factory=list)

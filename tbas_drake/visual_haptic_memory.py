@@ -693,7 +693,7 @@ class VisualHapticMemory(LeafSystem):
         if not np.all(np.isfinite(J)) or np.linalg.norm(J) <= 1e-9:
             return None
         u = J / np.linalg.norm(J)
-        if polygon_W is not None and point is not None:
+        if polygon_W is not None and point is not None and not contact.on_arm:
             if float(u @ outward_normal_at(polygon_W, point)) < 0.0:
                 u = -u
         return u
@@ -759,12 +759,19 @@ class VisualHapticMemory(LeafSystem):
             else:
                 book[_ONSET_POINT] = point
             on_tool = not contact.on_arm
+            # The skin knows which way it faces where it is touched: the
+            # target lies along that normal (unknown: the whole ring).
+            skin_push = np.asarray(contact.force_W, dtype=float)
             p = p * contact_likelihood(
                 grid,
                 point,
                 radius,
                 polygon_W=polygon_W if on_tool else None,
-                push_direction_W=None,
+                push_direction_W=(
+                    None
+                    if on_tool or np.linalg.norm(skin_push) <= 1e-9
+                    else skin_push
+                ),
                 radial_sigma_m=params.contact_radial_sigma_m,
                 along_sigma_m=params.contact_along_sigma_m,
             )

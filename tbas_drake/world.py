@@ -122,8 +122,9 @@ class WristWrenchSensor(LeafSystem):
 
 class TactileSkin(LeafSystem):
     """The tactile skin on the arm's links: the contacts the links feel, with
-    point and normal force (from the plant's contact results, as a real skin
-    reports pressure where it is touched).
+    point, normal force and the skin's outward normal there (from the
+    plant's contact results, as a real skin reports pressure where it is
+    touched and knows which way each of its patches faces).
 
     .. pydrake_system::
 
@@ -159,13 +160,15 @@ class TactileSkin(LeafSystem):
             if link_a is None and link_b is None:
                 continue
             point = np.array(info.contact_point()[:2])
-            force = float(abs(np.dot(info.contact_force(),
-                                     info.point_pair().nhat_BA_W)))
-            for link in (link_a, link_b):
+            nhat_BA = np.asarray(info.point_pair().nhat_BA_W)
+            force = float(abs(np.dot(info.contact_force(), nhat_BA)))
+            # nhat_BA_W points from B into A: out of B, into A.
+            for link, outward in ((link_a, -nhat_BA), (link_b, nhat_BA)):
                 if link is not None:
                     touched.link_indices.append(link)
                     touched.points_W.append(point.copy())
                     touched.normal_forces_N.append(force)
+                    touched.normals_W.append(outward[:2].copy())
         output.set_value(touched)
 
 
