@@ -457,15 +457,18 @@ def test_leaf_system_on_fixed_inputs():
 
 def test_leaf_system_without_inertia_and_on_the_arm():
     """No identified inertia: the raw wrench is no contact. A skin contact
-    on the arm: on_arm with its point."""
+    on the arm: on_arm with its point; the skin pushes along its outward
+    normal with the felt force, and the impulse is its integral."""
     dut = ContactLineSolver(period_s=2e-3)
     hand_state = np.zeros(9)
     wrench = np.array([0, 0, 0.3, 5.0, 0, 2.0])
+    normal = np.array([0.6, -0.8])
     tactile = TactileContacts(
         time_s=0.0,
         link_indices=[1],
         points_W=[np.array([0.2, 0.3, 0.03])],
         normal_forces_N=[2.0],
+        normals_W=[np.array([0.6, -0.8, 0.0])],
     )
     context = _fixed_context(dut, None, wrench, hand_state)
     Simulator(dut, context).AdvanceTo(0.05)
@@ -475,6 +478,11 @@ def test_leaf_system_without_inertia_and_on_the_arm():
     estimate = dut.GetOutputPort("contact").Eval(context)
     assert estimate.in_contact and estimate.on_arm
     np.testing.assert_allclose(estimate.chosen_W, [0.2, 0.3])
+    np.testing.assert_allclose(estimate.force_W, 2.0 * normal)
+    # Felt at every update from t = 0 to the last (a multiple of 2 ms).
+    felt_s = estimate.time_s - estimate.onset_s + 2e-3
+    np.testing.assert_allclose(estimate.impulse_W, 2.0 * normal * felt_s,
+                               rtol=1e-9)
 
 
 def test_output_depends_on_state_only():

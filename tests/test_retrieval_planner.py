@@ -331,6 +331,42 @@ def test_a_target_felt_in_the_last_pull_is_not_given_up():
                for _, text in status.events)
 
 
+@pytest.mark.parametrize("felt_how", ["on the way in", "in the last pull"])
+def test_a_touch_on_the_way_in_is_trusted_over_the_likelihood(felt_how):
+    # The likelihood is concentrated 5 cm from where the tool felt the
+    # target. A touch while creeping in behind it (located by the contact
+    # solver, the target barely moved) is where the target is; a target
+    # felt at the end of a pull may have been shoved on since, and the
+    # likelihood (which holds the push) says where.
+    import re
+
+    from tbas_drake.messages import ContactEstimate
+    from tbas_drake.retrieval_planner import Motion, PlannerStatus, _hold
+    config = PlannerConfig(swing=Swing(rest_s=0.1, duration_s=0.4))
+    peak = np.array([0.0, 0.74])
+    likelihood = _grid(lambda X, Y: np.hypot(X - peak[0], Y - peak[1])
+                       <= 0.02)
+    dut, simulator, context = _planner_with_inputs(
+        config, schema=_assimilated(), likelihood=likelihood)
+    dut.GetInputPort("contact").FixValue(context, ContactEstimate())
+    q = np.asarray(config.swing.home_q)
+    felt = np.array([0.05, 0.74])
+    if felt_how == "on the way in":
+        status = PlannerStatus(phase="retrieve", actions=2, touched_W=felt,
+                               motion=Motion("hold", _hold(q, 0.0, 0.01)))
+    else:
+        status = PlannerStatus(phase="retrieve", actions=2, released_W=felt,
+                               motion=Motion("check", _hold(q, 0.0, 0.01)))
+    context.get_mutable_abstract_state(0).set_value(status)
+    simulator.AdvanceTo(0.06)
+    said = [text for _, text in dut.status(context).events
+            if text.startswith("felt the target at")]
+    assert len(said) == 1
+    where = np.array([float(v) for v in re.findall(r"-?[0-9.]+", said[0])])
+    expected = felt if felt_how == "on the way in" else peak
+    np.testing.assert_allclose(where, expected, atol=0.006)
+
+
 def test_time_bound_ends_the_task():
     # The planner ends the task 1 s before the episode's time bound, so the
     # episode always closes with an outcome.

@@ -472,3 +472,52 @@ def test_swept_mask_is_the_cells_near_the_tool_along_the_move(clearance_m):
         assert expected.sum() > 20
         differ = mask != expected
         assert np.all(np.abs(distance[differ] - clearance_m) < 1e-6)
+
+
+def test_skin_contact_puts_the_target_along_the_skins_normal():
+    """A touch on the bare arm: the target's centre is one radius out along
+    the skin's outward normal (the skin's push), not anywhere on the ring
+    round the point, even with the tool polygon on the other side; the
+    impulse is then the push's, with no tool face to check its sign."""
+    rig = Rig(make_memory(a=2.0))
+    rig.step()
+    point = np.array([0.10, 0.60])
+    normal = np.array([-0.6, 0.8])
+    rig.set(
+        schema=bar_schema(),
+        pose=(0.0, 0.3, 0.0),
+        contact=ContactEstimate(
+            time_s=0.05,
+            in_contact=True,
+            on_arm=True,
+            chosen_W=point,
+            force_W=1.5 * normal,
+            impulse_W=np.zeros(2),
+        ),
+    )
+    p = rig.step()
+    expected = point + RADIUS * normal
+    np.testing.assert_allclose(mean_position(rig, p), expected, atol=0.003)
+    # An isotropic Gaussian of σ = 1.5 cm there: within 2σ, 1 - e^-2.
+    assert mass_within(rig.likelihood(), expected, 0.03) == pytest.approx(
+        1 - math.exp(-2), abs=0.02)
+    # The opposite side of the ring (inside the arm) holds next to nothing:
+    # the whole ring would put about a fifth of the mass there (4 cm of its
+    # 19 cm within 2 cm of that point); 4σ off the normal's, it is 0.2 %.
+    assert mass_within(rig.likelihood(), point - RADIUS * normal, 0.02) < 0.01
+
+    # Released after an impulse along the normal: pushed by the recalled
+    # displacement along it (2 m/(N s)² · 0.2² = 8 cm).
+    rig.set(
+        contact=ContactEstimate(
+            time_s=0.1,
+            in_contact=False,
+            on_arm=True,
+            chosen_W=point,
+            impulse_W=0.2 * normal,
+            contact_count=1,
+        )
+    )
+    p = rig.step()
+    np.testing.assert_allclose(mean_position(rig, p),
+                               expected + 0.08 * normal, atol=0.004)

@@ -150,7 +150,8 @@ def test_tactile_skin_reports_drakes_contacts_on_the_links():
     """Oracle: Drake's ContactResults. A post pressed into link 2 (the
     target's feet on the table are contacts too, not on the arm): the skin
     reports exactly the link contacts, with their points and normal
-    forces, and nothing once the post is gone."""
+    forces, and the outward normal of the link's side (toward the post),
+    and nothing once the post is gone."""
     from tbas_drake.arm_model import ArmParameters
     arm = ArmParameters()
     theta1 = HOME_Q[0]
@@ -187,6 +188,19 @@ def test_tactile_skin_reports_drakes_contacts_on_the_links():
             expected, touched.points_W, touched.normal_forces_N):
         np.testing.assert_allclose(got_point, point, atol=1e-12)
         assert got_force == pytest.approx(force, rel=1e-12)
+    # The link's +y side faces the post. The post turns the link by a few
+    # mrad in 3 ms, and Drake's contacts are those of the step's start: the
+    # normal lies between the side's first direction and its present one.
+    plant_context = world.plant.GetMyContextFromRoot(context)
+    side = world.plant.EvalBodyPoseInWorld(
+        plant_context, world.plant.get_body(link2)).rotation().col(1)[:2]
+    turned = np.arccos(np.clip(side @ normal, -1, 1))
+    assert turned < 0.01
+    for got_normal in touched.normals_W:
+        assert np.linalg.norm(got_normal) == pytest.approx(1.0, abs=1e-9)
+        assert np.arccos(np.clip(got_normal @ normal, -1, 1)) <= turned
+        assert np.arccos(np.clip(got_normal @ side, -1, 1)) <= turned
+    assert len(touched.normals_W) == len(expected)
     assert touched.time_s == pytest.approx(context.get_time())
 
     scenario.post.present = False
@@ -194,6 +208,7 @@ def test_tactile_skin_reports_drakes_contacts_on_the_links():
     skin = diagram.GetSubsystemByName("tactile_skin")
     touched = _eval(skin.get_output_port(), context)
     assert touched.link_indices == [] and touched.normal_forces_N == []
+    assert touched.normals_W == []
 
 
 def test_wrist_sensor_reports_the_mean_of_the_last_window_of_samples():
