@@ -547,15 +547,13 @@ class RetrievalPlanner(LeafSystem):
             self._plan_baseline_pull(status, t, q, polygon)
             return
         touched, status.touched_W = status.touched_W, None
-        felt_on_the_way_in = touched is not None
         if touched is None and motion is not None and (
                 motion.kind == "check"):
             touched = status.released_W
         if touched is not None:
             peak = (_weighted_peak(likelihood, 0.08)
                     if self._concentrated(likelihood) else None)
-            if (not felt_on_the_way_in and peak is not None
-                    and np.linalg.norm(peak - touched) < 0.1):
+            if peak is not None and np.linalg.norm(peak - touched) < 0.1:
                 # The likelihood holds the touch too, and the push the
                 # touch gave the target (a slow swing-in can still shove it
                 # several cm): it knows better where the target went.

@@ -332,12 +332,11 @@ def test_a_target_felt_in_the_last_pull_is_not_given_up():
 
 
 @pytest.mark.parametrize("felt_how", ["on the way in", "in the last pull"])
-def test_a_touch_on_the_way_in_is_trusted_over_the_likelihood(felt_how):
+def test_a_touch_the_likelihood_holds_is_placed_at_its_peak(felt_how):
     # The likelihood is concentrated 5 cm from where the tool felt the
-    # target. A touch while creeping in behind it (located by the contact
-    # solver, the target barely moved) is where the target is; a target
-    # felt at the end of a pull may have been shoved on since, and the
-    # likelihood (which holds the push) says where.
+    # target (on the way in, or at the end of a pull). It holds the touch
+    # and the push the touch gave the target since: the target is placed
+    # at its peak, not at the touch.
     import re
 
     from tbas_drake.messages import ContactEstimate
@@ -363,8 +362,7 @@ def test_a_touch_on_the_way_in_is_trusted_over_the_likelihood(felt_how):
             if text.startswith("felt the target at")]
     assert len(said) == 1
     where = np.array([float(v) for v in re.findall(r"-?[0-9.]+", said[0])])
-    expected = felt if felt_how == "on the way in" else peak
-    np.testing.assert_allclose(where, expected, atol=0.006)
+    np.testing.assert_allclose(where, peak, atol=0.006)
 
 
 def test_time_bound_ends_the_task():
