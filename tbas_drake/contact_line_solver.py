@@ -357,6 +357,9 @@ class PruningConfig:
     # vertices this close to the line are then tried, and one is chosen if
     # it passes every test (needs object_radius_m).
     near_line_m: float = 0.01
+    # The plan's expected contact (the face a pull holds the target
+    # with): among otherwise consistent candidates, those this close to it.
+    expected_m: float = 0.03
     # Boundary length over which the ranking's face normal is averaged.
     normal_arc_m: float = 0.02
 
@@ -579,6 +582,7 @@ def prune_candidates(
     past_poses_W: np.ndarray | None = None,
     previous_G: np.ndarray | None = None,
     hand_G: np.ndarray | None = None,
+    expected_G: np.ndarray | None = None,
     config: PruningConfig = PruningConfig(),
     strict: bool = False,
 ) -> PruningResult:
@@ -588,11 +592,13 @@ def prune_candidates(
     moves into the contact under at least one of `twists_G` (e.g. the
     approach and the current twist), (5) that the tool did not occupy at
     `past_poses_W` (the action's history; needs the current `pose_W` to
-    place the point in W), and (6) lie within `config.continuity_m` of
-    `previous_G`. A test that would remove every remaining candidate is
-    skipped (and `skipped` set), unless `strict`. The chosen one is the
-    survivor nearest `previous_G`; else the one whose face's smoothed
-    normal is best aligned with the force."""
+    place the point in W), (6) lie within `config.expected_m` of
+    `expected_G` (where the action's plan expects the contact, e.g. the
+    face a pull holds the target with), and (7) lie within
+    `config.continuity_m` of `previous_G`. A test that would remove every
+    remaining candidate is skipped (and `skipped` set), unless `strict`.
+    The chosen one is the survivor nearest `previous_G`; else the one whose
+    face's smoothed normal is best aligned with the force."""
     geometry_G = _geometry(_geometry(vertices_G).ccw)
     vertices_G = geometry_G.vertices
     survivors = list(candidates)
@@ -657,6 +663,13 @@ def prune_candidates(
             )
 
         keep(free)
+    if expected_G is not None:
+        expected = np.asarray(expected_G, dtype=float)
+        keep(
+            lambda c: (
+                np.linalg.norm(c.point_G - expected) <= config.expected_m
+            )
+        )
     if previous_G is not None:
         keep(
             lambda c: (
@@ -932,6 +945,8 @@ class ContactLineSolver(LeafSystem):
         self._tactile = self.DeclareAbstractInputPort(
             "tactile_contacts", AbstractValue.Make(TactileContacts())
         )
+        # Where the planner expects the contact on the tool (NaN: nowhere).
+        self._expected = self.DeclareVectorInputPort("expected_contact_G", 2)
         self._state_index = self.DeclareAbstractState(
             AbstractValue.Make(_SolverState())
         )
@@ -971,8 +986,15 @@ class ContactLineSolver(LeafSystem):
             self._tactile.Eval(context)
             if self._tactile.HasValue(context)
             else TactileContacts(),
+            expected_G=self._expected_G(context),
         )
         state.get_mutable_abstract_state(self._state_index).set_value(new)
+
+    def _expected_G(self, context) -> np.ndarray | None:
+        if not self._expected.HasValue(context):
+            return None
+        expected = np.asarray(self._expected.Eval(context), dtype=float)
+        return expected.copy() if np.all(np.isfinite(expected)) else None
 
     def step(
         self,
@@ -982,8 +1004,11 @@ class ContactLineSolver(LeafSystem):
         hand_state: np.ndarray,
         schema: BodySchema,
         tactile: TactileContacts,
+        expected_G: np.ndarray | None = None,
     ) -> _SolverState:
-        """One update, as a pure function of the old state and inputs."""
+        """One update, as a pure function of the old state and inputs
+        (`expected_G`: where the planner expects the contact on the tool,
+        None if nowhere)."""
         cfg = self._config
         dt = cfg.period_s
         # Plain floats up to the residual: this runs at 100 Hz, and in free
@@ -1153,7 +1178,13 @@ class ContactLineSolver(LeafSystem):
                 if polygon is not None and due:
                     s.last_solve_s = time_s
                     self._choose(
-                        s, polygon, point_G, direction_G, hand_state, pose_W
+                        s,
+                        polygon,
+                        point_G,
+                        direction_G,
+                        hand_state,
+                        pose_W,
+                        expected_G,
                     )
                 if polygon is not None:
                     # Between solves the points ride with the tool.
@@ -1251,7 +1282,14 @@ class ContactLineSolver(LeafSystem):
         return s
 
     def _choose(
-        self, s: _SolverState, polygon, point_G, direction_G, hand_state, pose_W
+        self,
+        s: _SolverState,
+        polygon,
+        point_G,
+        direction_G,
+        hand_state,
+        pose_W,
+        expected_G=None,
     ):
         """Candidates on the reference line, pruned (and, when none is
         consistent, the corners beside the line); updates `s`."""
@@ -1294,6 +1332,7 @@ class ContactLineSolver(LeafSystem):
                 past_poses_W=past,
                 previous_G=anchor,
                 hand_G=self._hand_G,
+                expected_G=expected_G,
                 config=cfg.pruning,
                 strict=strict,
             )

@@ -199,6 +199,12 @@ def build_tbas_diagram(scenario: Scenario, tool: ToolSpec | None = None, *,
         body_schema_port=body_schema, observations_port=observations,
         config=config, arm_model=arm_model, **planner_ports)
     systems["planner"] = planner
+    if "contact" in systems and systems["contact"].HasInputPort(
+            "expected_contact_G"):
+        # The plan tells the solver which face a pull holds the target
+        # with (the action history picks among the line's crossings).
+        builder.Connect(planner.GetOutputPort("expected_contact_G"),
+                        systems["contact"].GetInputPort("expected_contact_G"))
     controller = AddArmController(
         builder, desired_state_port=planner.GetOutputPort("desired_state"),
         arm_state_port=world.arm_state, actuation_port=world.arm_actuation,

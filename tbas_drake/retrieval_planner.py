@@ -264,6 +264,7 @@ class RetrievalPlanner(LeafSystem):
         output_ports:
         - desired_state
         - phase
+        - expected_contact_G
     """
 
     def __init__(self, config: PlannerConfig | None = None,
@@ -296,6 +297,11 @@ class RetrievalPlanner(LeafSystem):
             "phase", lambda: AbstractValue.Make(PlannerStatus()),
             self._calc_phase,
             prerequisites_of_calc={self.all_state_ticket()})
+        # Where on the tool the plan expects the target (the face a pull
+        # holds it with), for the contact solver; NaN when nowhere.
+        self.DeclareVectorOutputPort(
+            "expected_contact_G", 2, self._calc_expected_contact,
+            prerequisites_of_calc={self.all_state_ticket()})
 
     @property
     def config(self) -> PlannerConfig:
@@ -315,6 +321,14 @@ class RetrievalPlanner(LeafSystem):
 
     def _calc_phase(self, context, output):
         output.set_value(self.status(context))
+
+    def _calc_expected_contact(self, context, output: BasicVector):
+        status = self.status(context)
+        if (status.motion is not None and status.motion.kind == "pull"
+                and status.face is not None):
+            output.SetFromVector(status.face["point_G"])
+        else:
+            output.SetFromVector([math.nan, math.nan])
 
     # The phase machine.
 
@@ -1044,6 +1058,7 @@ class RetrievalPlanner(LeafSystem):
         status.target_estimate_W = target
         status.pull_direction_W = direction
         status.face = {"edge": face.edge_index,
+                       "point_G": face.point_G.tolist(),
                        "target_G": face.target_G.tolist(),
                        "enclosure": face.enclosure}
         # Round the target at full speed, then in behind it slowly, so

@@ -655,3 +655,52 @@ def test_polygon_geometry_is_computed_once_and_read_only():
             for pose in poses
         )
         assert occupied_before(polygon, point_W, poses, 0.004) == expected
+
+
+def _u_tool():
+    """A U opening toward +y: a base and two 2 cm prongs 16 cm apart."""
+    return np.array([[0.0, 0.0], [0.2, 0.0], [0.2, 0.1], [0.18, 0.1],
+                     [0.18, 0.02], [0.02, 0.02], [0.02, 0.1], [0.0, 0.1]])
+
+
+@pytest.mark.parametrize("expected", [(0.0, 0.06), (0.18, 0.06)])
+def test_the_plan_picks_between_twin_faces(expected):
+    # Hand-computed: the line y = 0.06 crosses the U at x = 0, 0.02, 0.18,
+    # 0.2. The tool pushing the object along -x does so with the two faces
+    # whose outward normal is -x: the left prong's outer face (x = 0) and the
+    # right prong's inner face (x = 0.18), with room for a 3 cm object in
+    # front of both (outside; 16 cm inside the U). The wrench cannot tell
+    # them apart; the face the plan expects the contact on does.
+    polygon = _u_tool()
+    candidates = line_polygon_candidates(polygon, np.array([0.1, 0.06]),
+                                         np.array([1.0, 0.0]))
+    xs = sorted(round(float(c.point_G[0]), 9) for c in candidates)
+    assert xs == [0.0, 0.02, 0.18, 0.2]
+    force = np.array([-1.0, 0.0])
+    config = PruningConfig(object_radius_m=0.03)
+    twins = prune_candidates(polygon, candidates, force, config=config)
+    assert sorted(round(float(c.point_G[0]), 9) for c in twins.survivors) == [
+        0.0, 0.18]
+    planned = prune_candidates(polygon, candidates, force, config=config,
+                               expected_G=np.array(expected))
+    assert [tuple(np.round(c.point_G, 9)) for c in planned.survivors] == [
+        expected]
+    np.testing.assert_allclose(planned.chosen.point_G, expected, atol=1e-9)
+    assert not planned.skipped
+    # An expectation no consistent candidate is near is ignored (a touch
+    # elsewhere on the tool).
+    elsewhere = prune_candidates(polygon, candidates, force, config=config,
+                                 expected_G=np.array([0.1, 0.0]))
+    assert elsewhere.skipped and len(elsewhere.survivors) == 2
+
+
+def test_leaf_system_takes_the_plans_expected_contact():
+    # NaN on the port (or nothing connected): no expectation.
+    dut = ContactLineSolver()
+    context = dut.CreateDefaultContext()
+    assert dut._expected_G(context) is None
+    port = dut.GetInputPort("expected_contact_G")
+    port.FixValue(context, np.array([np.nan, np.nan]))
+    assert dut._expected_G(context) is None
+    port.FixValue(context, np.array([0.18, 0.06]))
+    np.testing.assert_allclose(dut._expected_G(context), [0.18, 0.06])

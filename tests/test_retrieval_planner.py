@@ -668,3 +668,36 @@ def test_a_retrieval_leaves_the_target_wholly_clear_of_the_screen():
     end = mp.tool_point_W(ArmModel().hand_pose(
         pull.value(pull.end_time())[:, 0]), status.face["target_G"])
     assert dut._out_from_under(end)
+
+
+def test_the_plan_tells_the_contact_solver_which_face_pulls():
+    # During a pull the target is expected on the face the pull holds it
+    # with; on the way there (or in any other motion) nowhere.
+    from tbas_drake.retrieval_planner import Motion, PlannerStatus, _hold
+    config = PlannerConfig(swing=Swing(rest_s=0.1, duration_s=0.4))
+    dut, _, context = _planner_with_inputs(config, schema=_assimilated())
+    port = dut.GetOutputPort("expected_contact_G")
+    assert np.all(np.isnan(port.Eval(context)))
+    q = np.asarray(config.swing.home_q)
+    face = {"edge": 3, "point_G": [0.25, 0.04], "target_G": [0.25, 0.07],
+            "enclosure": 0.6}
+    for kind, expected in (("swing-in", None), ("pull", [0.25, 0.04]),
+                           ("release", None)):
+        context.get_mutable_abstract_state(0).set_value(PlannerStatus(
+            phase="retrieve", face=face, motion=Motion(kind, _hold(q, 0.0))))
+        if expected is None:
+            assert np.all(np.isnan(port.Eval(context)))
+        else:
+            np.testing.assert_allclose(port.Eval(context), expected)
+
+
+def test_the_diagram_wires_the_plan_to_the_contact_solver():
+    from tbas_drake.diagram import build_tbas_diagram
+    from tbas_drake.scenario import load_scenario
+    handles = build_tbas_diagram(load_scenario())
+    context = handles.diagram.CreateDefaultContext()
+    solver = handles.systems["contact"]
+    port = solver.GetInputPort("expected_contact_G")
+    solver_context = solver.GetMyContextFromRoot(context)
+    assert port.HasValue(solver_context)
+    assert np.all(np.isnan(port.Eval(solver_context)))
