@@ -909,10 +909,17 @@ class RetrievalPlanner(LeafSystem):
         model = mp.CollisionModel(polygon, [(
             target[0], target[1], self._config.target_radius_m + 0.03)])
         # From beside the target it let go of, the arm plans round the
-        # target itself.
-        planning = model if model.is_free(q) else mp.CollisionModel(
-            polygon, [(target[0], target[1],
-                       self._config.target_radius_m - 0.008)])
+        # target itself, or, still against it (a pocket round it), round
+        # its middle: brushing it on the way off beats not looking.
+        radius = self._config.target_radius_m
+        planning = model
+        for smaller in (radius - 0.008, 0.25 * radius):
+            if planning.is_free(q):
+                break
+            planning = mp.CollisionModel(polygon, [(
+                target[0], target[1], smaller)])
+        if not planning.is_free(q):
+            return False
         looks = [np.asarray(self._config.swing.home_q, float)] + [
             np.asarray(q, float) + np.array([delta, 0.0, 0.0])
             for delta in (1.0, -1.0, 0.6, -0.6)]

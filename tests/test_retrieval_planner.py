@@ -574,6 +574,42 @@ def test_looking_for_a_target_let_go_beside_the_arm_moves_the_arm_off():
     assert clear.is_free(look)
 
 
+# A fork: a 7 cm pocket between two prongs, open along +x in G.
+FORK = np.array([[0.0, -0.01], [0.2, -0.01], [0.2, -0.05], [0.3, -0.05],
+                 [0.3, -0.035], [0.22, -0.035], [0.22, 0.035], [0.3, 0.035],
+                 [0.3, 0.05], [0.2, 0.05], [0.2, 0.01], [0.0, 0.01]])
+
+
+def test_looking_for_a_target_held_in_a_pocket_still_moves_the_arm_off():
+    # A pull left the target in the fork's pocket, against its back: the
+    # tool is closer to the target's centre than the planner's "round the
+    # target itself" margin allows, so the arm plans round its middle.
+    from tbas_drake import motion_planning as mp
+    from tbas_drake.retrieval_planner import PlannerStatus
+    dut = RetrievalPlanner()
+    radius = dut.config.target_radius_m
+    target = np.array([0.05, 0.55])
+    outward = target / np.linalg.norm(target)
+    # The target's centre one radius in front of the pocket's back (x =
+    # 0.22 in G), the tool pointing away from the base.
+    hand = np.array([*(target - (0.22 + radius) * outward),
+                     math.atan2(outward[1], outward[0])])
+    q = mp.solve_ik_nearest(hand, dut.config.swing.home_q)
+    assert q is not None
+    shape = strategy.polygon_in_W(Polygon(FORK), hand)
+    assert shape.distance(Point(*target)) == pytest.approx(radius, abs=1e-9)
+    assert not mp.CollisionModel(FORK, [(target[0], target[1],
+                                         radius - 0.008)]).is_free(q)
+    status = PlannerStatus(phase="retrieve", actions=2)
+    assert dut._plan_look(status, 10.0, q, FORK, target)
+    assert status.motion.kind == "look" and status.actions == 2
+    trajectory = status.motion.trajectory
+    look = trajectory.value(trajectory.end_time())[:, 0]
+    clear = mp.CollisionModel(FORK, [(target[0], target[1], radius + 0.02)],
+                              padding_m=0.0)
+    assert clear.is_free(look)
+
+
 # A T: the cross piece holds the target on either side of the shaft.
 TEE = np.asarray(Polygon([(0.0, -0.012), (0.26, -0.012), (0.26, -0.1),
                           (0.29, -0.1), (0.29, 0.1), (0.26, 0.1),
