@@ -880,9 +880,11 @@ class ContactLineSolver(LeafSystem):
     the friction cone about the face normal, room for an object of the
     target's size (when the config knows it), the face moving into the
     contact (now or at the rise), not inside the tool at its poses before
-    the contact, and, 50 ms after the onset, continuity with the previous
-    choice. When no crossing passes every test, the polygon's corners
-    within `pruning.near_line_m` of the line are tried (the noisy line may
+    the contact, near the face the planner expects the contact on (input
+    expected_contact_G, in G; NaN or unconnected: none), and, 50 ms after
+    the onset, continuity with the previous choice. When no crossing
+    passes every test, the polygon's corners within `pruning.near_line_m`
+    of the line are tried (the noisy line may
     pass just beside the corner that touched). Nothing is reported for the
     tool until the body schema holds a valid inertia. The `contact` output
     is that state.
@@ -896,10 +898,11 @@ class ContactLineSolver(LeafSystem):
     torque_z_Nm its moment about Go; line_point_W/line_direction_W the
     reference line; candidates_W all crossings; chosen_W the chosen point;
     face_index the polygon edge (vertex i to i+1 of
-    body_schema.tool_polygon_G); impulse_W = ∫ force_W dt and
-    torque_impulse_Nms = ∫ torque_z dt from onset. After release the last
-    contact's chosen point and impulses stay in the output with in_contact
-    False, and contact_count has grown by one.
+    body_schema.tool_polygon_G); on_arm: felt by the skin, force_W then
+    the felt pressure along the skin's outward normal; impulse_W =
+    ∫ force_W dt and torque_impulse_Nms = ∫ torque_z dt from onset. After
+    release the last contact's chosen point and impulses stay in the output
+    with in_contact False, and contact_count has grown by one.
 
     .. pydrake_system::
 
@@ -909,6 +912,7 @@ class ContactLineSolver(LeafSystem):
         - hand_state
         - body_schema
         - tactile_contacts
+        - expected_contact_G
         output_ports:
         - contact
     """

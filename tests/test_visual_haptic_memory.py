@@ -477,8 +477,9 @@ def test_swept_mask_is_the_cells_near_the_tool_along_the_move(clearance_m):
 def test_skin_contact_puts_the_target_along_the_skins_normal():
     """A touch on the bare arm: the target's centre is one radius out along
     the skin's outward normal (the skin's push), not anywhere on the ring
-    round the point, even with the tool polygon on the other side; the
-    impulse is then the push's, with no tool face to check its sign."""
+    round the point, and not against the tool polygon (a tool is
+    assimilated, but the arm was touched); the impulse is then the push's,
+    with no tool face to check its sign."""
     rig = Rig(make_memory(a=2.0))
     rig.step()
     point = np.array([0.10, 0.60])
