@@ -574,10 +574,10 @@ def test_looking_for_a_target_let_go_beside_the_arm_moves_the_arm_off():
     assert clear.is_free(look)
 
 
-# A fork: a 7 cm pocket between two prongs, open along +x in G.
-FORK = np.array([[0.0, -0.01], [0.2, -0.01], [0.2, -0.05], [0.3, -0.05],
-                 [0.3, -0.035], [0.22, -0.035], [0.22, 0.035], [0.3, 0.035],
-                 [0.3, 0.05], [0.2, 0.05], [0.2, 0.01], [0.0, 0.01]])
+# A 7 cm pocket between two prongs, open along +x in G.
+POCKET = np.array([[0.0, -0.01], [0.2, -0.01], [0.2, -0.05], [0.3, -0.05],
+                  [0.3, -0.035], [0.22, -0.035], [0.22, 0.035], [0.3, 0.035],
+                  [0.3, 0.05], [0.2, 0.05], [0.2, 0.01], [0.0, 0.01]])
 
 
 def test_looking_for_a_target_held_in_a_pocket_still_moves_the_arm_off():
@@ -596,16 +596,16 @@ def test_looking_for_a_target_held_in_a_pocket_still_moves_the_arm_off():
                      math.atan2(outward[1], outward[0])])
     q = mp.solve_ik_nearest(hand, dut.config.swing.home_q)
     assert q is not None
-    shape = strategy.polygon_in_W(Polygon(FORK), hand)
+    shape = strategy.polygon_in_W(Polygon(POCKET), hand)
     assert shape.distance(Point(*target)) == pytest.approx(radius, abs=1e-9)
-    assert not mp.CollisionModel(FORK, [(target[0], target[1],
+    assert not mp.CollisionModel(POCKET, [(target[0], target[1],
                                          radius - 0.008)]).is_free(q)
     status = PlannerStatus(phase="retrieve", actions=2)
-    assert dut._plan_look(status, 10.0, q, FORK, target)
+    assert dut._plan_look(status, 10.0, q, POCKET, target)
     assert status.motion.kind == "look" and status.actions == 2
     trajectory = status.motion.trajectory
     look = trajectory.value(trajectory.end_time())[:, 0]
-    clear = mp.CollisionModel(FORK, [(target[0], target[1], radius + 0.02)],
+    clear = mp.CollisionModel(POCKET, [(target[0], target[1], radius + 0.02)],
                               padding_m=0.0)
     assert clear.is_free(look)
 
