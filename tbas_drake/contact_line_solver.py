@@ -998,7 +998,7 @@ class ContactLineSolver(LeafSystem):
         if not self._expected.HasValue(context):
             return None
         expected = np.asarray(self._expected.Eval(context), dtype=float)
-        return expected.copy() if np.all(np.isfinite(expected)) else None
+        return expected if np.all(np.isfinite(expected)) else None
 
     def step(
         self,

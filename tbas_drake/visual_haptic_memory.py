@@ -758,20 +758,20 @@ class VisualHapticMemory(LeafSystem):
                 p = ndimage.gaussian_filter(p, blur / grid.cell_m)
             else:
                 book[_ONSET_POINT] = point
-            on_tool = not contact.on_arm
-            # The skin knows which way it faces where it is touched: the
-            # target lies along that normal (unknown: the whole ring).
-            skin_push = np.asarray(contact.force_W, dtype=float)
+            # On the tool: at the far side of the touched face. On the arm:
+            # along the skin's outward normal, the way the skin pushes
+            # (unknown: the whole ring).
+            skin_push = None
+            if contact.on_arm:
+                skin_push = np.asarray(contact.force_W, dtype=float)
+                if np.linalg.norm(skin_push) <= 1e-9:
+                    skin_push = None
             p = p * contact_likelihood(
                 grid,
                 point,
                 radius,
-                polygon_W=polygon_W if on_tool else None,
-                push_direction_W=(
-                    None
-                    if on_tool or np.linalg.norm(skin_push) <= 1e-9
-                    else skin_push
-                ),
+                polygon_W=None if contact.on_arm else polygon_W,
+                push_direction_W=skin_push,
                 radial_sigma_m=params.contact_radial_sigma_m,
                 along_sigma_m=params.contact_along_sigma_m,
             )
