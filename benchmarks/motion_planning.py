@@ -75,6 +75,7 @@ def main():
         build_s = time.perf_counter() - start
         found, failed, violations = 0, 0, 0
         times, lengths, durations, min_clearance = [], [], [], np.inf
+        checks = []
         for k in range(args.queries):
             while True:
                 qa, qb = rng.uniform(LOWER, UPPER, (2, 3))
@@ -85,8 +86,10 @@ def main():
                 ):
                     break
             start = time.perf_counter()
-            path = plan_joint_path(model, qa, qb, seed=k + 1)
+            stats = {}
+            path = plan_joint_path(model, qa, qb, seed=k + 1, stats=stats)
             times.append(time.perf_counter() - start)
+            checks.append(stats.get("state_checks", 0))
             if path is None:
                 failed += 1
                 continue
@@ -109,6 +112,8 @@ def main():
             min_clearance_m=round(float(min_clearance), 4),
             query_median_s=round(float(np.median(times)), 4),
             query_max_s=round(float(np.max(times)), 4),
+            state_checks_median=int(np.median(checks)),
+            state_checks_max=int(np.max(checks)),
             waypoints_median=float(np.median(lengths)),
             motion_median_s=round(float(np.median(durations)), 2),
         )

@@ -362,6 +362,11 @@ class PruningConfig:
     expected_m: float = 0.03
     # Boundary length over which the ranking's face normal is averaged.
     normal_arc_m: float = 0.02
+    # Ties in the choice (best_candidate): alignments with the force within
+    # this cosine, distances to the previous point within this length.
+    # Far above rounding error (1e-15), far below any real difference.
+    tie_alignment: float = 1e-6
+    tie_distance_m: float = 1e-6
 
 
 def _normal_fan(
@@ -679,18 +684,41 @@ def prune_candidates(
     chosen = None
     if survivors:
         if previous_G is not None:
-            chosen = min(
+            chosen = best_candidate(
                 survivors,
-                key=lambda c: float(np.linalg.norm(c.point_G - previous_G)),
+                lambda c: float(np.linalg.norm(c.point_G - previous_G)),
+                config.tie_distance_m,
             )
         else:
             # Rank by how well the force lines up with the face's normal
             # averaged over config.normal_arc_m of boundary (robust to the
             # short, noisy edges of a learned outline).
-            chosen = min(
-                survivors, key=lambda c: -float(smoothed[id(c)] @ direction)
+            chosen = best_candidate(
+                survivors,
+                lambda c: -float(smoothed[id(c)] @ direction),
+                config.tie_alignment,
             )
     return PruningResult(list(candidates), survivors, chosen, skipped)
+
+
+def best_candidate(
+    candidates: list[Candidate], cost, tolerance: float
+) -> Candidate:
+    """The candidate of least `cost`. Costs within `tolerance` of the least
+    tie (twin faces with one normal on one line, as the F's arms, differ
+    only in the last bits, which vary between CPUs); among tied candidates
+    the one nearest the grip wins, then the smaller x, then y."""
+    costs = [cost(c) for c in candidates]
+    least = min(costs)
+    tied = [c for c, v in zip(candidates, costs) if v <= least + tolerance]
+    return min(
+        tied,
+        key=lambda c: (
+            round(float(np.hypot(*c.point_G)), 9),
+            round(float(c.point_G[0]), 9),
+            round(float(c.point_G[1]), 9),
+        ),
+    )
 
 
 @dataclass(frozen=True)
@@ -1413,6 +1441,7 @@ __all__ = [
     "DetectionConfig",
     "PruningConfig",
     "ToolInertia",
+    "best_candidate",
     "line_of_action",
     "line_polygon_candidates",
     "near_line_corners",

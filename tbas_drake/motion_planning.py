@@ -6,7 +6,9 @@ tool polygon it learned, never the plant of the world.
   joint limits, and hand poses that put a point of the tool somewhere.
 - A collision model: a small RobotDiagram (arm, learned tool, vertical
   cylinder obstacles) with Drake's SceneGraphCollisionChecker.
-- RRT-Connect in joint space (OMPL), seeded, time limited, simplified.
+- RRT-Connect in joint space (OMPL), seeded, bounded by a number of state
+  checks (never by wall-clock time, so a loaded machine plans the same),
+  simplified.
 - Time parameterisation of joint paths (rest-to-rest quintic segments
   within velocity and acceleration limits) and straight-line Cartesian
   "pulls" of a tool point.
@@ -430,13 +432,41 @@ def _to_state(space, q):
     return state
 
 
+# RRT-Connect's budget per attempt, in state validity checks (each edge it
+# adds is checked state by state). The work, not the time, bounds the
+# search: the same seed gives the same path on an idle or a loaded machine.
+# Random blocked queries need a median 1.2k-1.6k checks and at most 5.4k
+# (benchmarks/motion_planning.py prints the counts): 60k is ten times that,
+# and takes 1-4 s when no path exists.
+MAX_STATE_CHECKS = 60_000
+
+
+class _CountedChecker:
+    """The collision checker as OMPL's state validity checker, counting
+    its calls so that the search can stop after a fixed amount of work."""
+
+    def __init__(self, checker, budget: int):
+        self._checker = checker
+        self.budget = int(budget)
+        self.count = 0
+
+    def __call__(self, state) -> bool:
+        self.count += 1
+        return bool(self._checker.CheckConfigCollisionFree(
+            np.array([state[0], state[1], state[2]])))
+
+    def spent(self) -> bool:
+        return self.count >= self.budget
+
+
 def _plan_once(
     model: CollisionModel,
     q_start,
     q_goal,
     seed: int,
-    time_limit_s: float,
+    max_state_checks: int,
     simplify: bool,
+    stats: dict | None = None,
 ):
     with _OmplQuiet(ou.LOG_NONE):
         # Re-seeding the global generator before anything allocates an RNG
@@ -449,14 +479,8 @@ def _plan_once(
         bounds.setHigh(i, float(model.upper[i]))
     space.setBounds(bounds)
     setup = og.SimpleSetup(space)
-    checker = model.checker
-    setup.setStateValidityChecker(
-        lambda state: bool(
-            checker.CheckConfigCollisionFree(
-                np.array([state[0], state[1], state[2]])
-            )
-        )
-    )
+    checker = _CountedChecker(model.checker, max_state_checks)
+    setup.setStateValidityChecker(checker)
     information = setup.getSpaceInformation()
     information.setStateValidityCheckingResolution(
         model.edge_step_rad / space.getMaximumExtent()
@@ -466,7 +490,10 @@ def _plan_once(
         _to_state(space, q_start), _to_state(space, q_goal)
     )
     with _OmplQuiet():
-        setup.solve(float(time_limit_s))
+        setup.solve(ob.PlannerTerminationCondition(checker.spent))
+        if stats is not None:
+            stats["state_checks"] = stats.get("state_checks", 0) + (
+                checker.count)
         if not setup.haveExactSolutionPath():
             return None
         path = setup.getSolutionPath()
@@ -542,16 +569,19 @@ def plan_joint_path(
     q_goal,
     *,
     seed: int = 1,
-    time_limit_s: float = 1.0,
+    max_state_checks: int = MAX_STATE_CHECKS,
     simplify: bool = True,
     attempts: int = 2,
+    stats: dict | None = None,
 ) -> list[np.ndarray] | None:
     """A collision-free joint-space path (list of waypoints, q_start first,
     q_goal last) by RRT-Connect, simplified; None when the start or goal is
     in collision or out of limits, or no path is found within
-    `time_limit_s` per attempt. Every edge is re-checked with Drake's edge
-    checker; an attempt whose path fails it is retried with the next seed.
-    The same seed gives the same path."""
+    `max_state_checks` collision checks per attempt. Every edge is
+    re-checked with Drake's edge checker; an attempt whose path fails it is
+    retried with the next seed. The same seed gives the same path,
+    whatever the machine's speed or load. `stats`, if given, gains the
+    number of RRT-Connect's state checks ("state_checks")."""
     q_start = np.asarray(q_start, dtype=float)
     q_goal = np.asarray(q_goal, dtype=float)
     if not (model.is_free(q_start) and model.is_free(q_goal)):
@@ -560,7 +590,8 @@ def plan_joint_path(
         return [q_start.copy(), q_goal.copy()]
     for attempt in range(attempts):
         path = _plan_once(
-            model, q_start, q_goal, seed + attempt, time_limit_s, simplify
+            model, q_start, q_goal, seed + attempt, max_state_checks,
+            simplify, stats,
         )
         if path is None:
             return None

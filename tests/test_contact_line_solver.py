@@ -14,12 +14,14 @@ import pytest
 from shapely.geometry import Point, Polygon
 
 from tbas_drake.contact_line_solver import (
+    Candidate,
     ContactLineSolver,
     ContactLineSolverConfig,
     DetectionConfig,
     DetectorState,
     PruningConfig,
     ToolInertia,
+    best_candidate,
     edge_outward_normals,
     line_of_action,
     line_polygon_candidates,
@@ -118,8 +120,9 @@ def test_exact_recovery_on_every_face(name, object_radius_m):
     the point, and pruning by face normal and motion keeps it. Where two
     faces with the same normal lie on the line (F's prongs), the history
     of where the tool has been decides; a short straight slide into F's
-    concavity leaves the twin face as likely (at most two faces). Knowing
-    the object's size (the target's) never removes the true point."""
+    concavity leaves the twin face as likely, and the stated tie rule
+    (nearer the grip) picks between them. Knowing the object's size (the
+    target's) never removes the true point."""
     config = PruningConfig(object_radius_m=object_radius_m)
     tool = load_tool(name)
     polygon = polygon_from_shape(tool.shape_G)
@@ -178,12 +181,15 @@ def test_exact_recovery_on_every_face(name, object_radius_m):
             assert result.chosen.face_index == k
         else:
             # Inside a concavity, reached by a short straight slide: a twin
-            # face with the same normal on the same line is as consistent.
+            # face with the same normal on the same line is as consistent,
+            # and the tie goes to the one nearer the grip.
             np.testing.assert_allclose(
                 result.chosen.outward_normal_G, n_G, atol=1e-9
             )
+            assert np.hypot(*result.chosen.point_G) < np.hypot(*p_G)
             ambiguous.append(k)
-    assert len(ambiguous) <= (2 if name == "F" else 0)
+    if name != "F":
+        assert ambiguous == []  # only the F has twin faces
 
 
 def _crossing_case(tool, p_G, f_G, twist_G):
@@ -704,3 +710,19 @@ def test_leaf_system_takes_the_plans_expected_contact():
     assert dut._expected_G(context) is None
     port.FixValue(context, np.array([0.18, 0.06]))
     np.testing.assert_allclose(dut._expected_G(context), [0.18, 0.06])
+
+
+@pytest.mark.parametrize("last_bit", [-1e-15, 0.0, 1e-15])
+def test_twin_faces_tie_by_the_stated_rule(last_bit):
+    """Two faces with one outward normal on one line (the F's arms) align
+    with the force equally; whichever the last bit of arithmetic favours,
+    the one nearer the grip is chosen, in either order."""
+    near = Candidate(np.array([0.20, 0.05]), 3, np.array([0.0, 1.0]))
+    far = Candidate(np.array([0.32, 0.05]), 7, np.array([0.0, 1.0]))
+    costs = {id(near): -1.0, id(far): -1.0 + last_bit}
+    for order in ([near, far], [far, near]):
+        chosen = best_candidate(order, lambda c: costs[id(c)], 1e-6)
+        assert chosen is near
+    # A real difference in alignment is not a tie.
+    costs[id(far)] = -1.0 - 1e-3
+    assert best_candidate([near, far], lambda c: costs[id(c)], 1e-6) is far

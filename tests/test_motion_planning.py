@@ -13,6 +13,7 @@ from shapely.geometry import Point, Polygon
 
 from tbas_drake.arm_model import ArmModel, ArmParameters
 from tbas_drake.motion_planning import (
+    MAX_STATE_CHECKS,
     CollisionModel,
     CylinderObstacle,
     StateEvaluator,
@@ -231,9 +232,9 @@ def test_rrt_around_cylinder_bare_arm():
     qb = solve_ik(hand_pose_at_angle((0.45, 0.3), (0, 0), np.pi / 2), elbow=-1)
     assert dut.is_free(qa) and dut.is_free(qb)
     assert not dut.is_edge_free(qa, qb)  # the straight line hits it
-    start = time.perf_counter()
-    path = plan_joint_path(dut, qa, qb, seed=5)
-    assert time.perf_counter() - start < 1.5
+    stats = {}
+    path = plan_joint_path(dut, qa, qb, seed=5, stats=stats)
+    assert 0 < stats["state_checks"] < MAX_STATE_CHECKS
     assert path is not None and len(path) >= 3
     assert dut.is_path_free(path)
     _assert_path_clear(path, qa, qb, None, obstacles)
@@ -428,3 +429,39 @@ def test_cartesian_pull_rejects_collisions():
         q0, point_G, (0.05, 0.55), model=CollisionModel(HOOK_G, [post])
     )
     assert dut is None
+
+
+class _SlowModel:
+    """A collision model whose checker takes a millisecond a check, as on
+    a loaded machine; everything else is the wrapped model's."""
+
+    def __init__(self, model):
+        self._model = model
+        self.checker = self
+
+    def CheckConfigCollisionFree(self, q):
+        time.sleep(0.001)
+        return self._model.checker.CheckConfigCollisionFree(q)
+
+    def __getattr__(self, name):
+        return getattr(self._model, name)
+
+
+def test_rrt_is_bounded_by_work_not_time(t_scene):
+    """RRT-Connect stops after a number of state checks, not seconds: a
+    checker 10-100 times slower gives the very same path, and a budget too
+    small for the query ends the search with no path after that work."""
+    dut, _ = t_scene
+    qa, qb = _left_right()
+    fast_stats, slow_stats = {}, {}
+    fast = plan_joint_path(dut, qa, qb, seed=11, stats=fast_stats)
+    slow = plan_joint_path(_SlowModel(dut), qa, qb, seed=11, stats=slow_stats)
+    assert fast is not None and len(fast) == len(slow)
+    for a, b in zip(fast, slow):
+        np.testing.assert_array_equal(a, b)
+    assert fast_stats == slow_stats
+    spent = {}
+    assert plan_joint_path(dut, qa, qb, seed=11, max_state_checks=20,
+                           stats=spent) is None
+    # RRT-Connect looks at the budget once per extension of its trees.
+    assert 20 <= spent["state_checks"] < 20 + 200
