@@ -436,9 +436,11 @@ def _to_state(space, q):
 # adds is checked state by state). The work, not the time, bounds the
 # search: the same seed gives the same path on an idle or a loaded machine.
 # Random blocked queries need a median 1.2k-1.6k checks and at most 5.4k
-# (benchmarks/motion_planning.py prints the counts): 60k is ten times that,
-# and takes 1-4 s when no path exists.
-MAX_STATE_CHECKS = 60_000
+# (benchmarks/motion_planning.py prints the counts); leaving a fork's pocket
+# round the target it holds (tests/test_retrieval_planner.py) needs 69k.
+# 150k is twice that: about what the old limit of 1 s allowed on an idle
+# core, and what a query with no path spends.
+MAX_STATE_CHECKS = 150_000
 
 
 class _CountedChecker:

@@ -55,6 +55,7 @@ from tbas_drake.messages import (
     Observations,
 )
 from tbas_drake.swing import Swing
+from tbas_drake.ties import first_max, rank_key
 
 PHASES = ("swing", "assimilate", "search", "retrieve", "learn", "done")
 
@@ -842,7 +843,7 @@ class RetrievalPlanner(LeafSystem):
                 return
             # The band with the most mass, a band swept before discounted.
             masses = [m * 0.5**n for m, n in zip(masses, sweeps)]
-            lane = lanes[int(np.argmax(masses))]
+            lane = lanes[first_max(masses)]  # ties: the outer (first) band
         else:
             lane = lanes[status.lanes_done % len(lanes)]
         key = round(lane.hand_radius_m, 3)
@@ -978,7 +979,8 @@ class RetrievalPlanner(LeafSystem):
                     continue
                 score = face.enclosure - 0.15 * abs(deviation)
                 options.append((score, face, direction, hand, length))
-        options.sort(key=lambda option: -option[0])
+        # Equal scores (mirror faces) keep the faces' order.
+        options.sort(key=lambda option: -rank_key(option[0]))
         return options
 
     def _plan_retrieval(self, status, t, q, likelihood, polygon,

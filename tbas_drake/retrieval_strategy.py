@@ -17,6 +17,8 @@ import shapely
 from shapely import affinity
 from shapely.geometry import Point, Polygon, box
 
+from tbas_drake.ties import rank_key
+
 
 @dataclass(frozen=True)
 class FaceCandidate:
@@ -137,7 +139,8 @@ def face_candidates(polygon_G: np.ndarray, target_radius_m: float, *,
                 push = push_direction(polygon, center, target_radius_m)
                 candidates.append(FaceCandidate(i, point, push, center,
                                                 score))
-    candidates.sort(key=lambda c: -c.enclosure)
+    # Equal enclosures (mirror faces) keep the edges' order.
+    candidates.sort(key=lambda c: -rank_key(c.enclosure))
     return candidates
 
 

@@ -50,6 +50,7 @@ from tbas_drake.messages import (
     Likelihood,
     Observations,
 )
+from tbas_drake.ties import first_max
 
 BARE_REACH_M = 0.65
 BLINDER_HEIGHT_M = 0.25  # the default screen height (BlinderConfig)
@@ -527,7 +528,8 @@ def summarize(
     probability: np.ndarray, grid: GridSpec, reach_m: float, time_s: float
 ) -> Likelihood:
     X, Y, R = _cell_geometry(grid)
-    i, j = np.unravel_index(int(np.argmax(probability)), probability.shape)
+    # Ties (a flat prior): the first cell in row-major order.
+    i, j = np.unravel_index(first_max(probability), probability.shape)
     return Likelihood(
         time_s=time_s,
         origin_W=grid.origin_W.copy(),
