@@ -1,6 +1,6 @@
 """CameraSegmenter: the objects in the overhead camera's image, found by
 background subtraction and connected components, tracked by colour, with
-the arm's own links recognised as self.
+the arm's own links and the assimilated tool recognised as self.
 
 Frames: W is the world; image coordinates are (u, v) = (column, row) with
 pixel centres at index + 0.5 (the CameraModel's convention).
@@ -17,6 +17,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import EventStatus, LeafSystem
 from pydrake.systems.sensors import ImageRgba8U
 from scipy.cluster.vq import kmeans2
+import shapely
 
 from tbas_drake.arm_model import NUM_JOINTS, WORKING_PLANE_Z, ArmModel
 from tbas_drake.camera_model import CameraModel
@@ -29,6 +30,11 @@ _SPLIT_ANGLE_RAD = np.radians(15.0)
 # Ids of the arm's own links (is_self objects); tracked objects count up
 # from 0 and never reach them.
 SELF_ID_BASE = 100
+# The assimilated tool's id once it is seen as self (after the links').
+SELF_TOOL_ID = SELF_ID_BASE + NUM_JOINTS
+# Error of a learned tool polygon (mm-level fits, and the top face seen a
+# few mm off the working plane away from the optical axis).
+_TOOL_MARGIN_M = 0.003
 # Upsampling of an object's mask before contour extraction, so that the
 # contour follows the pixel squares' outline, not their centres.
 _CONTOUR_UPSAMPLE = 4
@@ -168,6 +174,18 @@ class CameraSegmenter(LeafSystem):
     inside the outlines), so the tool held at the link-3 tip is not eaten.
     The links are reported as is_self objects (ids SELF_ID_BASE + i), never
     as tool candidates.
+
+    The assimilated tool is self too: once `body_schema` holds it, its
+    polygon carried to the hand pose (from the encoders) masks the pixels
+    whose centres it covers, and the tool-coloured pixels of the band where
+    a pixel may still touch it (half a pixel's diagonal plus
+    `_TOOL_MARGIN_M`); it is reported as one is_self object (id
+    SELF_TOOL_ID), and its colour track is closed. A target of the tool's
+    colour, even touching it, is then its own object on a track of its own:
+    whatever the body schema holds is never taken for the target. (The body
+    schema's output depends on its state alone, so reading it here closes
+    no algebraic loop; the segmenter sees the schema of the previous
+    update.)
 
     Objects: 8-connected components of the remaining foreground (at least
     `min_area_px`; one that holds two colours, such as a target against the
@@ -361,15 +379,27 @@ class CameraSegmenter(LeafSystem):
         image = self._image.Eval(context)
         rgb = np.asarray(image.data)[:, :, :3]
         q = self._arm_state.Eval(context)[:NUM_JOINTS]
-        new = self.segment(rgb, q, previous, t)
+        schema = (
+            self._schema.Eval(context)
+            if self._schema.HasValue(context)
+            else None
+        )
+        new = self.segment(rgb, q, previous, t, body_schema=schema)
         state.get_mutable_abstract_state(self._state).set_value(new)
         return EventStatus.Succeeded()
 
     def segment(
-        self, rgb: np.ndarray, q: np.ndarray, previous: SegmenterState, t: float
+        self,
+        rgb: np.ndarray,
+        q: np.ndarray,
+        previous: SegmenterState,
+        t: float,
+        *,
+        body_schema: BodySchema | None = None,
     ) -> SegmenterState:
         """One frame: (h, w, 3) uint8 image and joint angles q to the next
-        state (pure; the update event and tests call it)."""
+        state (pure; the update event and tests call it). With
+        `body_schema` assimilated, its tool is self."""
         background = previous.background
         if background is None:
             background = learn_background(rgb)
@@ -419,6 +449,11 @@ class CameraSegmenter(LeafSystem):
                     squares[:, 0] + squares[:, 1] + squares[:, 2]
                 ) < (self._arm_color_tolerance)
                 self_mask.reshape(-1)[band_index] |= arm_like
+        tool = self._tool_mask(q, body_schema, previous, difference, background)
+        closed_track = -1
+        if tool is not None:
+            self_mask |= tool
+            closed_track = body_schema.tool_id
         candidates = foreground & ~self_mask
 
         objects = []
@@ -452,7 +487,9 @@ class CameraSegmenter(LeafSystem):
                 )
             results[key] = colored_parts
             for part, color in colored_parts:
-                index = self._match_track(color / 255.0, track_colors)
+                index = self._match_track(
+                    color / 255.0, track_colors, closed=closed_track
+                )
                 groups.setdefault(index, []).append(
                     ((y, y + h, x, x + w), part)
                 )
@@ -481,7 +518,20 @@ class CameraSegmenter(LeafSystem):
                         contour_W=obj.contour_W.copy(),
                     )
                 )
-        for i, (link_mask, box) in enumerate(links):
+        selves = [
+            (SELF_ID_BASE + i, mask, box)
+            for i, (mask, box) in enumerate(links)
+        ]
+        if tool is not None:
+            tool_box = _bounding_slices(tool)
+            if tool_box is not None:
+                selves.append((
+                    SELF_TOOL_ID,
+                    tool,
+                    (tool_box[0].start, tool_box[0].stop,
+                     tool_box[1].start, tool_box[1].stop),
+                ))
+        for self_id, link_mask, box in selves:
             if box is None:
                 continue
             # The box holds all of the link's pixels, in row-major order:
@@ -494,7 +544,7 @@ class CameraSegmenter(LeafSystem):
                 points = _masked(self._pixel_W[box], mask)
                 objects.append(
                     ObservedObject(
-                        id=SELF_ID_BASE + i,
+                        id=self_id,
                         color=tuple(
                             _median(_masked(pixels[box], mask)) / 255.0
                         ),
@@ -516,6 +566,68 @@ class CameraSegmenter(LeafSystem):
 
     def _pixel_area(self) -> float:
         return self._pixel_area_m2
+
+    def _tool_mask(self, q, body_schema, previous, difference, background):
+        """The pixels of the assimilated tool (None while the body schema
+        holds none): its polygon carried to the hand pose X_WG, the pixels
+        whose centres it covers, and, in the band around it where a
+        pixel's square may still overlap it (polygon error included), the
+        pixels whose colour is a blend of the tool's (its track's) and the
+        table's."""
+        if (
+            body_schema is None
+            or not body_schema.assimilated
+            or body_schema.tool_polygon_G is None
+            or len(body_schema.tool_polygon_G) < 3
+        ):
+            return None
+        x, y, phi = self._arm.hand_pose(q)
+        c, s = math.cos(phi), math.sin(phi)
+        polygon_G = np.asarray(body_schema.tool_polygon_G, float)
+        polygon_W = polygon_G @ np.array([[c, s], [-s, c]]) + (x, y)
+        shape = shapely.Polygon(polygon_W)
+        if not shape.is_valid:
+            shape = shape.buffer(0)
+        pixel_m = math.sqrt(self._pixel_area_m2)
+        reach = shape.buffer(pixel_m * math.sqrt(0.5) + _TOOL_MARGIN_M)
+        height, width = difference.shape[:2]
+        # Only the pixels whose centres fall in the band's box (plus one
+        # pixel) are tested.
+        uv = self._camera.plane_to_pixel(
+            np.asarray(reach.exterior.coords), self._plane_z
+        )
+        c0 = max(math.floor(uv[:, 0].min()) - 1, 0)
+        r0 = max(math.floor(uv[:, 1].min()) - 1, 0)
+        c1 = min(math.ceil(uv[:, 0].max()) + 2, width)
+        r1 = min(math.ceil(uv[:, 1].max()) + 2, height)
+        mask = np.zeros((height, width), bool)
+        if r1 <= r0 or c1 <= c0:
+            return mask
+        box = slice(r0, r1), slice(c0, c1)
+        px, py = self._pixel_x[box], self._pixel_y[box]
+        core = shapely.contains_xy(shape, px, py)
+        band = shapely.contains_xy(reach, px, py) & ~core
+        mask[box] = core
+        tool_id = body_schema.tool_id
+        if 0 <= tool_id < len(previous.track_colors) and band.any():
+            # The tool's colour, or a blend of it with the table's (as the
+            # links' band).
+            towards_tool = previous.track_colors[tool_id] * 255.0 - (
+                background.color
+            )
+            in_band = difference[box][band]
+            share = np.clip(
+                in_band @ towards_tool
+                / max(towards_tool @ towards_tool, 1e-9),
+                0.0,
+                1.0,
+            )
+            residual = in_band - share[:, None] * towards_tool
+            tool_like = np.linalg.norm(residual, axis=1) < (
+                self._arm_color_tolerance
+            )
+            mask[box][band] = tool_like
+        return mask
 
     def _colored_parts(self, pixels, difference, distance, component) -> list:
         """The component split by colour (see _split_by_colour), as (part,
@@ -576,9 +688,16 @@ class CameraSegmenter(LeafSystem):
             return [component]
         return parts
 
-    def _match_track(self, color: np.ndarray, track_colors: list) -> int:
+    def _match_track(
+        self, color: np.ndarray, track_colors: list, closed: int = -1
+    ) -> int:
+        """The track of the nearest colour within tolerance (never the
+        `closed` one: the assimilated tool's), else a new track."""
         if track_colors:
-            distances = [np.linalg.norm(color - c) for c in track_colors]
+            distances = [
+                math.inf if k == closed else np.linalg.norm(color - c)
+                for k, c in enumerate(track_colors)
+            ]
             best = int(np.argmin(distances))
             if distances[best] < self._color_tolerance:
                 return best

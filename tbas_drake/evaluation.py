@@ -236,15 +236,15 @@ def tool_reach_m(tool) -> float:
 def tool_pull_reach_m(tool) -> float:
     """The oracle for "within reach": how far from the base a face of the
     tool's true outline can still pull a target in
-    (retrieval_strategy.inward_reach_m, with the planner's target radius,
-    face gap and enclosure)."""
+    (retrieval_strategy.inward_reach_m, with the world's target radius and
+    the planner's face gap and enclosure)."""
     from tbas_drake import motion_planning, retrieval_strategy
     from tbas_drake.retrieval_planner import PlannerConfig
 
     outline = np.asarray(tool.shape_G.exterior.coords)[:-1]
     config = PlannerConfig()
     return retrieval_strategy.inward_reach_m(
-        outline, config.target_radius_m,
+        outline, TARGET_RADIUS_M,
         reachable=motion_planning.reachable, gap_m=config.face_gap_m,
         min_enclosure=config.drag_min_enclosure,
         min_gain_m=config.min_drag_gain_m, bare_reach_m=BARE_REACH_M)

@@ -85,11 +85,13 @@ def AddPerception(
         assimilate_at_s=assimilate_at_s,
         inertia_port=inertia_port,
     )
-    if watch_rate_hz is not None:
-        builder.Connect(
-            body_schema.GetOutputPort("body_schema"),
-            segmenter.GetInputPort("body_schema"),
-        )
+    # The segmenter sees the assimilated tool as self (and, with a watch
+    # rate, looks less often); the schema's output depends on its state
+    # alone, so this closes no algebraic loop.
+    builder.Connect(
+        body_schema.GetOutputPort("body_schema"),
+        segmenter.GetInputPort("body_schema"),
+    )
     return Perception(
         camera_noise=noise,
         segmenter=segmenter,

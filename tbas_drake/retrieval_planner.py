@@ -33,6 +33,7 @@ assimilated polygon (tbas_drake.motion_planning).
 """
 
 import copy
+import dataclasses
 from dataclasses import dataclass, field
 import functools
 import math
@@ -84,8 +85,12 @@ class PlannerConfig:
     swing: Swing = field(default_factory=Swing)
     blinder_x: tuple[float, float] = (-0.35, 0.35)
     blinder_y: tuple[float, float] = (0.55, 0.95)
-    target_radius_m: float = 0.03
-    target_color: tuple[float, float, float] = (0.9, 0.1, 0.1)
+    # The target as the robot knows it: from the associative memory (as
+    # `tbas learn` saw it). None: unknown; `tbas learn` measures the
+    # radius from the camera's view (a task needs it, see
+    # RetrievalPlanner), and with no colour the target is told by its size.
+    target_radius_m: float | None = None
+    target_color: tuple[float, float, float] | None = None
     bare_reach_m: float = 0.65
     retrieved_radius_m: float = 0.45  # pull the target to this radius
     not_found_mass: float = 0.05
@@ -172,6 +177,8 @@ class PlannerStatus:
     pokes: list = field(default_factory=list)
     poke_start_W: np.ndarray | None = None
     target_view: tuple | None = None
+    # The radius the camera measured at the first sight (before any poke).
+    seen_radius_m: float | None = None
 
     def __deepcopy__(self, memo):
         # Drake copies abstract state at every update. Motions and the
@@ -271,6 +278,10 @@ class RetrievalPlanner(LeafSystem):
                  arm_model: ArmModel | None = None):
         super().__init__()
         self._config = config or PlannerConfig()
+        if self._config.target_radius_m is None and not (
+                self._config.identify_only or self._config.learn_pokes > 0):
+            raise ValueError("RetrievalPlanner: the task needs the target's "
+                             "radius (the memory's target_radius_m)")
         self._arm = arm_model or ArmModel()
         self._swing_desired_state = mp.StateEvaluator(
             self._config.swing.trajectory())
@@ -505,10 +516,11 @@ class RetrievalPlanner(LeafSystem):
             # The frame the check looks at was lost: look at the next one.
             status.motion = Motion("check", _hold(q, t, 0.1))
             return
+        schema = self._schema.Eval(context)
         if motion is None or motion.kind not in ("retreat", "release"):
             # After any action, and before the first: a target in plain
             # view within the bare hand's reach is retrieved.
-            seen = self._target_seen(observations)
+            seen = self._target_seen(observations, schema)
             if seen is not None:
                 self._finish(status, t, "retrieved",
                              f"target seen at {np.round(seen, 3).tolist()}",
@@ -519,14 +531,13 @@ class RetrievalPlanner(LeafSystem):
             return
         likelihood = (self._likelihood.Eval(context)
                       if self._likelihood.HasValue(context) else Likelihood())
-        schema = self._schema.Eval(context)
         polygon = self._tool_polygon(schema)
         if config.use_localization and (motion is None or motion.kind not in (
                 "retreat", "release")):
             # A drag (or a pull that lost it) may leave the target in view
             # but beyond the bare hand: the camera says where to go next.
             seen = self._target_seen(self._observations.Eval(context),
-                                     max_radius_m=math.inf)
+                                     schema, max_radius_m=math.inf)
             if seen is not None:
                 self._say(status, t, "target seen at "
                           f"{np.round(seen, 3).tolist()}, beyond the bare "
@@ -644,6 +655,10 @@ class RetrievalPlanner(LeafSystem):
             self._finish(status, t, None, "the camera sees no target", q)
             return
         status.target_view = seen
+        if status.seen_radius_m is None:
+            # The target's size as the camera sees it, at rest and apart
+            # from the tool (no poke yet); the pokes plan with it.
+            status.seen_radius_m = math.sqrt(seen[2] / math.pi)
         if status.actions >= config.learn_pokes:
             self._finish(status, t, None,
                          f"learned from {len(status.pokes)} pokes", q)
@@ -652,11 +667,19 @@ class RetrievalPlanner(LeafSystem):
             status.actions += 1  # skip this poke's variation
             self._say(status, t, "no poke placement for this variation")
 
+    def _learn_config(self, status) -> PlannerConfig:
+        """The configuration with the target's radius as the camera measured
+        it (unless one is given)."""
+        if self._config.target_radius_m is not None:
+            return self._config
+        return dataclasses.replace(self._config,
+                                   target_radius_m=status.seen_radius_m)
+
     def _plan_poke(self, context, status, t, q, target) -> bool:
         """Push the target from behind with one face at one speed: the
         variations cycle through directions, faces and speeds so the memory
         sees a spread of impulses."""
-        config = self._config
+        config = self._learn_config(status)
         k = status.actions
         polygon = self._tool_polygon(self._schema.Eval(context))
         # Push toward the middle of the reachable area, ±0.5 rad.
@@ -785,17 +808,26 @@ class RetrievalPlanner(LeafSystem):
                   & (cy < y1 + 0.05) & (np.hypot(cx, cy) <= reach))
         return float(likelihood.probability[inside].sum())
 
-    def _target_seen(self, observations: Observations,
+    def _target_seen(self, observations: Observations, schema: BodySchema,
                      max_radius_m: float | None = None):
         """The centre of the target the camera sees within `max_radius_m`
-        of the base (default: the bare hand's reach), or None."""
-        colour = np.asarray(self._config.target_color)
+        of the base (default: the bare hand's reach), or None. Whatever the
+        body schema holds (the links, the tool's track) is never the
+        target, whatever its colour; with no colour known, the target is
+        an object of about its size."""
+        config = self._config
         if max_radius_m is None:
-            max_radius_m = self._config.bare_reach_m
+            max_radius_m = config.bare_reach_m
+        full_area = math.pi * config.target_radius_m**2
         for obj in observations.objects:
-            if obj.is_self:
+            if obj.is_self or (schema.tool_id >= 0
+                               and obj.id == schema.tool_id):
                 continue
-            if np.max(np.abs(np.asarray(obj.color) - colour)) > 0.25:
+            if config.target_color is None:
+                if not 0.0 < obj.area_m2 <= 2.5 * full_area:
+                    continue
+            elif np.max(np.abs(np.asarray(obj.color)
+                               - np.asarray(config.target_color))) > 0.25:
                 continue
             center = np.asarray(obj.center_W)
             if np.linalg.norm(center) <= max_radius_m:

@@ -17,6 +17,10 @@ from tbas_drake.retrieval_planner import (
 )
 from tbas_drake.swing import Swing
 
+# The target as the robot knows it from its memory (the world's: 3 cm,
+# red).
+TARGET = dict(target_radius_m=0.03, target_color=(0.9, 0.1, 0.1))
+SHORT_SWING = Swing(rest_s=0.1, duration_s=0.4)
 BAR = np.array([[0.0, -0.01], [0.3, -0.01], [0.3, 0.01], [0.0, 0.01]])
 # An L-shaped hook: a bar along x and a 12 cm finger at its end along +y.
 HOOK = np.array([[0.0, -0.01], [0.36, -0.01], [0.36, 0.12], [0.34, 0.12],
@@ -133,7 +137,7 @@ def _assimilated():
 
 
 def test_phases_swing_assimilate_then_done_when_identifying():
-    config = PlannerConfig(swing=Swing(rest_s=0.1, duration_s=0.4),
+    config = PlannerConfig(**TARGET, swing=SHORT_SWING,
                            identify_only=True)
     dut, simulator, context = _planner_with_inputs(
         config, schema=_assimilated())
@@ -151,7 +155,7 @@ def test_phases_swing_assimilate_then_done_when_identifying():
 
 
 def test_assimilation_waits_for_the_body_schema_then_times_out():
-    config = PlannerConfig(swing=Swing(rest_s=0.1, duration_s=0.4),
+    config = PlannerConfig(**TARGET, swing=SHORT_SWING,
                            identify_only=True, assimilate_timeout_s=1.0)
     dut, simulator, context = _planner_with_inputs(config)  # never ready
     simulator.AdvanceTo(1.2)
@@ -179,7 +183,7 @@ def _planner_with_no_mass_in_reach():
     mass beside the screen, out of the hook's reach (1.03 m), and no
     contact."""
     from tbas_drake.messages import ContactEstimate
-    config = PlannerConfig(swing=Swing(rest_s=0.1, duration_s=0.4))
+    config = PlannerConfig(**TARGET, swing=SHORT_SWING)
     empty = _grid(lambda X, Y: (np.hypot(X, Y) > 1.05) & (Y > 0.55)
                   & (np.abs(X) < 0.4))
     dut, simulator, context = _planner_with_inputs(
@@ -227,7 +231,7 @@ def test_after_a_pull_a_target_let_go_in_the_open_is_looked_for(released,
     # the screen it is pulled again.
     from tbas_drake.messages import ContactEstimate
     from tbas_drake.retrieval_planner import Motion, PlannerStatus, _hold
-    config = PlannerConfig(swing=Swing(rest_s=0.1, duration_s=0.4))
+    config = PlannerConfig(**TARGET, swing=SHORT_SWING)
     dut, simulator, context = _planner_with_inputs(
         config, schema=_assimilated(), likelihood=Likelihood())
     dut.GetInputPort("contact").FixValue(context, ContactEstimate())
@@ -257,7 +261,7 @@ def test_a_retrieval_from_against_the_target_backs_off_first():
     from tbas_drake import motion_planning as mp
     from tbas_drake import retrieval_strategy as strategy
     from tbas_drake.retrieval_planner import PlannerStatus
-    config = PlannerConfig(swing=Swing(rest_s=0.1, duration_s=0.4))
+    config = PlannerConfig(**TARGET, swing=SHORT_SWING)
     dut = RetrievalPlanner(config)
     q = np.array([3.018, -1.956, 0.216])  # where a cloud's pull ended
     hand = dut._arm.hand_pose(q)
@@ -296,7 +300,7 @@ def test_a_target_that_slipped_off_during_a_pull_is_where_it_was_last_felt():
     # lets go and looks there.
     from tbas_drake.messages import ContactEstimate
     from tbas_drake.retrieval_planner import Motion, PlannerStatus, _hold
-    config = PlannerConfig(swing=Swing(rest_s=0.1, duration_s=0.4))
+    config = PlannerConfig(**TARGET, swing=SHORT_SWING)
     dut, simulator, context = _planner_with_inputs(
         config, schema=_assimilated(), likelihood=Likelihood())
     q = np.asarray(config.swing.home_q)
@@ -341,7 +345,7 @@ def test_a_touch_the_likelihood_holds_is_placed_at_its_peak(felt_how):
 
     from tbas_drake.messages import ContactEstimate
     from tbas_drake.retrieval_planner import Motion, PlannerStatus, _hold
-    config = PlannerConfig(swing=Swing(rest_s=0.1, duration_s=0.4))
+    config = PlannerConfig(**TARGET, swing=SHORT_SWING)
     peak = np.array([0.0, 0.74])
     likelihood = _grid(lambda X, Y: np.hypot(X - peak[0], Y - peak[1])
                        <= 0.02)
@@ -368,7 +372,7 @@ def test_a_touch_the_likelihood_holds_is_placed_at_its_peak(felt_how):
 def test_time_bound_ends_the_task():
     # The planner ends the task 1 s before the episode's time bound, so the
     # episode always closes with an outcome.
-    config = PlannerConfig(swing=Swing(rest_s=0.1, duration_s=0.4),
+    config = PlannerConfig(**TARGET, swing=SHORT_SWING,
                            time_limit_s=3.0)
     # Spread over the whole screen: a sweep, no concentration.
     full = _grid(lambda X, Y: (np.abs(X) < 0.35) & (Y > 0.55) & (Y < 0.95))
@@ -454,7 +458,7 @@ def test_release_leaves_a_pocket_through_its_opening():
 
 def _plan_retrieval_at(polygon, target):
     from tbas_drake.retrieval_planner import PlannerStatus
-    dut = RetrievalPlanner()
+    dut = RetrievalPlanner(PlannerConfig(**TARGET))
     status = PlannerStatus(phase="search")
     planned = dut._plan_retrieval(status, 0.0,
                                   np.asarray(dut.config.swing.home_q),
@@ -469,8 +473,9 @@ def test_a_target_no_holding_face_gets_behind_is_dragged_in():
     from tbas_drake import motion_planning as mp
     from tbas_drake.arm_model import ArmModel
     target = np.array([0.05, 0.86])
-    config = PlannerConfig()
-    assert not RetrievalPlanner()._placements(FORK, target, drag=False)
+    config = PlannerConfig(**TARGET)
+    assert not RetrievalPlanner(PlannerConfig(**TARGET))._placements(
+        FORK, target, drag=False)
     dut, status, planned = _plan_retrieval_at(FORK, target)
     assert planned
     assert status.action_log[-1][1] == "drag"
@@ -498,10 +503,10 @@ def test_not_found_when_the_mass_left_is_beyond_the_pull_reach():
     # in only from about 0.96 m: mass between the two does not count.
     from tbas_drake import motion_planning as mp
     pull = strategy.inward_reach_m(HOOK, 0.03, reachable=mp.reachable,
-                                   gap_m=PlannerConfig().face_gap_m)
+                                   gap_m=PlannerConfig(**TARGET).face_gap_m)
     touch = 0.65 + float(np.max(np.hypot(HOOK[:, 0], HOOK[:, 1])))
     assert pull + 0.04 < touch - 0.01
-    config = PlannerConfig(swing=Swing(rest_s=0.1, duration_s=0.4))
+    config = PlannerConfig(**TARGET, swing=SHORT_SWING)
     beyond = _grid(lambda X, Y: (np.hypot(X, Y) > pull + 0.04)
                    & (np.hypot(X, Y) < touch - 0.01) & (Y > 0.55)
                    & (np.abs(X) < 0.35))
@@ -524,7 +529,7 @@ def test_a_target_seen_beyond_the_bare_hand_is_retrieved_from_there():
         Observations,
         ObservedObject,
     )
-    config = PlannerConfig(swing=Swing(rest_s=0.1, duration_s=0.4))
+    config = PlannerConfig(**TARGET, swing=SHORT_SWING)
     dut, simulator, context = _planner_with_inputs(
         config, schema=_assimilated())
     dut.GetInputPort("contact").FixValue(context, ContactEstimate())
@@ -551,7 +556,7 @@ def test_looking_for_a_target_let_go_beside_the_arm_moves_the_arm_off():
     # no action counted) and looks again.
     from tbas_drake import motion_planning as mp
     from tbas_drake.retrieval_planner import PlannerStatus
-    dut = RetrievalPlanner()
+    dut = RetrievalPlanner(PlannerConfig(**TARGET))
     target = np.array([0.1, 0.45])
     # The hook's corner just behind the target, as at the end of a pull
     # (0.5 rad off the line to the base).
@@ -586,7 +591,7 @@ def test_looking_for_a_target_held_in_a_pocket_still_moves_the_arm_off():
     # target itself" margin allows, so the arm plans round its middle.
     from tbas_drake import motion_planning as mp
     from tbas_drake.retrieval_planner import PlannerStatus
-    dut = RetrievalPlanner()
+    dut = RetrievalPlanner(PlannerConfig(**TARGET))
     radius = dut.config.target_radius_m
     target = np.array([0.05, 0.55])
     outward = target / np.linalg.norm(target)
@@ -660,7 +665,7 @@ def test_the_swing_in_comes_from_the_side_that_keeps_clear_of_the_target():
 def test_a_check_on_a_lost_frame_looks_at_the_next_one():
     from tbas_drake.messages import Observations, ObservedObject
     from tbas_drake.retrieval_planner import Motion, PlannerStatus, _hold
-    config = PlannerConfig()
+    config = PlannerConfig(**TARGET)
     dut, simulator, context = _planner_with_inputs(
         config, schema=_assimilated(), likelihood=Likelihood())
     q = np.asarray(config.swing.home_q)
@@ -688,7 +693,7 @@ def test_a_check_on_a_lost_frame_looks_at_the_next_one():
 def test_a_retrieval_leaves_the_target_wholly_clear_of_the_screen():
     # Screen x in [-0.35, 0.35], y in [0.55, 0.95]; the target's radius
     # 3 cm and a 1 cm margin: its centre must be 4 cm beyond an edge.
-    dut = RetrievalPlanner()
+    dut = RetrievalPlanner(PlannerConfig(**TARGET))
     assert dut._out_from_under([0.0, 0.50])
     assert not dut._out_from_under([0.0, 0.52])
     assert dut._out_from_under([-0.40, 0.70])
@@ -710,7 +715,7 @@ def test_the_plan_tells_the_contact_solver_which_face_pulls():
     # During a pull the target is expected on the face the pull holds it
     # with; on the way there (or in any other motion) nowhere.
     from tbas_drake.retrieval_planner import Motion, PlannerStatus, _hold
-    config = PlannerConfig(swing=Swing(rest_s=0.1, duration_s=0.4))
+    config = PlannerConfig(**TARGET, swing=SHORT_SWING)
     dut, _, context = _planner_with_inputs(config, schema=_assimilated())
     port = dut.GetOutputPort("expected_contact_G")
     assert np.all(np.isnan(port.Eval(context)))
