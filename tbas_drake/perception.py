@@ -5,7 +5,8 @@
 
 adds CameraNoise (world side: the camera's noise model) → CameraSegmenter →
 CcaContingency → BodySchemaSystem, all at the camera's frame rate, and
-returns them.
+returns them. The segmenter reads the body schema back: once the tool is
+assimilated, the tool is self to the camera (as the links are).
 """
 
 from dataclasses import dataclass

@@ -11,11 +11,13 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.sensors import ImageRgba8U
 import pytest
+from shapely.geometry import Polygon
 
 from tbas_drake.arm_model import WORKING_PLANE_Z, ArmModel
 from tbas_drake.camera_model import CameraModel
 from tbas_drake.camera_segmenter import (
     SELF_ID_BASE,
+    SELF_TOOL_ID,
     CameraSegmenter,
     SegmenterState,
 )
@@ -63,16 +65,17 @@ def fill(image, camera, polygon_W, color):
 
 def run(dut, frames, q=Q_AWAY, dropped=None, schema=None):
     """Feeds frames (list of images) at the segmenter's period; returns the
-    observations after each."""
+    observations after each. `schema`: one BodySchema, or one per frame."""
     context = dut.CreateDefaultContext()
     simulator = Simulator(dut, context)
     dut.GetInputPort("arm_state").FixValue(context, np.r_[q, np.zeros(3)])
-    if schema is not None:
-        dut.GetInputPort("body_schema").FixValue(
-            context, AbstractValue.Make(schema)
-        )
     out = []
     for k, rgb in enumerate(frames):
+        frame_schema = schema[k] if isinstance(schema, list) else schema
+        if frame_schema is not None:
+            dut.GetInputPort("body_schema").FixValue(
+                context, AbstractValue.Make(frame_schema)
+            )
         image = ImageRgba8U(128, 128)
         image.mutable_data[:, :, :3] = rgb
         image.mutable_data[:, :, 3] = 255
@@ -292,3 +295,71 @@ def test_a_still_object_is_described_as_if_seen_afresh(camera):
         assert a.center_W is not last.center_W
     np.testing.assert_array_equal(remembered.track_colors,
                                   afresh.track_colors)
+
+
+# A T coloured like the target (0.9, 0.1, 0.1): its parts in G.
+RED = (230, 25, 25)
+T_PARTS_G = [
+    np.array([[0.0, -0.012], [0.28, -0.012], [0.28, 0.012], [0.0, 0.012]]),
+    np.array([[0.26, -0.10], [0.29, -0.10], [0.29, 0.10], [0.26, 0.10]]),
+]
+
+
+def _in_W(points_G, X_WG):
+    c, s = np.cos(X_WG[2]), np.sin(X_WG[2])
+    return points_G @ np.array([[c, s], [-s, c]]) + X_WG[:2]
+
+
+def _disc(center, radius=0.03):
+    angles = np.linspace(0, 2 * np.pi, 48, endpoint=False)
+    return center + radius * np.column_stack([np.cos(angles), np.sin(angles)])
+
+
+@pytest.mark.parametrize("assimilated", [False, True])
+def test_the_assimilated_tool_is_self_and_a_red_target_against_it_is_not(
+    camera, assimilated
+):
+    # The arm holds a red T; a red disc (the target) touches its cross
+    # piece from outside. Frame 1: the tool alone, on track 0 (as the body
+    # schema's tool_id names it). Frame 2: the target too.
+    q = np.array([1.53, -1.54, -0.49])
+    X_WG = ArmModel().hand_pose(q)
+    tool = Polygon(T_PARTS_G[0]).union(Polygon(T_PARTS_G[1]))
+    outline_G = np.asarray(tool.exterior.coords)[:-1]
+    disc_center = _in_W(np.array([[0.29 + 0.03, 0.04]]), X_WG)[0]
+    frames = []
+    for with_target in (False, True):
+        image = blank()
+        draw_arm(image, camera, q)
+        for part in T_PARTS_G:
+            fill(image, camera, _in_W(part, X_WG), RED)
+        if with_target:
+            fill(image, camera, _disc(disc_center), RED)
+        frames.append(image)
+    schema = BodySchema(tool_polygon_G=outline_G, tool_id=0,
+                        assimilated=assimilated)
+    dut = CameraSegmenter(camera, period_s=0.1)
+    first, second = run(dut, frames, q=q, schema=[BodySchema(), schema])
+    assert [o.id for o in first.objects if not o.is_self] == [0]
+    others = [o for o in second.objects if not o.is_self]
+    assert len(others) == 1
+    target = others[0]
+    tool_area = tool.area
+    if not assimilated:
+        # By colour alone the tool and the target are one object, on the
+        # tool's track: the failure the body schema's tool removes.
+        assert target.id == 0
+        assert target.area_m2 == pytest.approx(
+            tool_area + np.pi * 0.03**2, rel=0.2)
+        return
+    # The target is its own object on a new track, at its own centre (the
+    # tool's band takes at most a pixel's strip of its near side).
+    assert target.id not in (0, SELF_TOOL_ID)
+    assert np.linalg.norm(target.center_W - disc_center) < 0.006
+    assert target.area_m2 == pytest.approx(np.pi * 0.03**2, rel=0.3)
+    # The tool is self: one is_self object where the T is.
+    (seen_tool,) = [o for o in second.objects if o.id == SELF_TOOL_ID]
+    assert seen_tool.is_self
+    tool_center_W = _in_W(np.array(tool.centroid.coords), X_WG)[0]
+    assert np.linalg.norm(seen_tool.center_W - tool_center_W) < 0.01
+    assert seen_tool.area_m2 == pytest.approx(tool_area, rel=0.3)

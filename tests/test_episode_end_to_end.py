@@ -1,13 +1,16 @@
 """Whole blind-retrieval episodes through the `tbas` pipeline: the default
-target retrieved with a built-in tool and with a tool file written here, and
-no target concluded not found, each within its time bound."""
+target retrieved with a built-in tool and with a tool file written here, a
+tool coloured like the target never taken for it, and no target concluded
+not found, each within its time bound."""
 
 import numpy as np
 import pytest
 
+from tbas_drake.arm_model import ArmParameters
 from tbas_drake.episode import run_episode
 from tbas_drake.scenario import load_scenario
 from tbas_drake.tools import load_tool
+from tbas_drake.world import TARGET_RADIUS_M
 
 RAKE_YAML = """\
 name: rake
@@ -58,6 +61,42 @@ def test_default_target_is_retrieved(tool_name, tmp_path):
     after = [e for e in record["likelihood"]
              if first_contact + 0.5 < e["t_s"] < first_contact + 1.5]
     assert before[-1]["entropy_bits"] - after[-1]["entropy_bits"] > 3.0
+
+
+# The T in the target's own colour (the world's target is (0.9, 0.1, 0.1)).
+RED_T_YAML = """\
+name: redT
+color: [0.9, 0.1, 0.1]
+thickness: 0.02
+mass: 0.22
+parts:
+  - [[0.00, -0.012], [0.28, -0.012], [0.28, 0.012], [0.00, 0.012]]
+  - [[0.26, -0.10], [0.29, -0.10], [0.29, 0.10], [0.26, 0.10]]
+"""
+
+
+def test_a_tool_coloured_like_the_target_is_never_taken_for_it(tmp_path):
+    # Before the body schema's tool was self to the camera, a red tool was
+    # "retrieved" at the end of the swing, 0 actions, the target still
+    # under the screen. Retrieved means the true target (the monitor's) is
+    # wholly clear of the screen and within the bare hand's reach (the
+    # links' lengths).
+    path = tmp_path / "redT.yaml"
+    path.write_text(RED_T_YAML)
+    scenario = load_scenario()
+    scenario.time_limit_s = 60.0
+    record = run_episode(scenario, tool=load_tool(str(path))).record
+    x, y = record["target"]["final_W"]
+    b = scenario.blinder
+    clear = TARGET_RADIUS_M
+    out = (x <= b.x_range[0] - clear or x >= b.x_range[1] + clear
+           or y <= b.y_range[0] - clear or y >= b.y_range[1] + clear)
+    bare_reach = sum(ArmParameters().link_lengths_m)
+    assert record["contingency"]["tool_detected"]
+    # (Same shape as the T, so the same task: it is retrieved, by actions.)
+    assert record["outcome"] == "retrieved", record.get("events")
+    assert record["actions"] >= 1
+    assert out and np.hypot(x, y) <= bare_reach, (x, y)
 
 
 def test_no_target_is_not_found_within_the_time_bound():

@@ -742,3 +742,71 @@ def test_the_diagram_wires_the_plan_to_the_contact_solver():
     solver_context = solver.GetMyContextFromRoot(context)
     assert port.HasValue(solver_context)
     assert np.all(np.isnan(port.Eval(solver_context)))
+
+
+@pytest.mark.parametrize("seen", ["tool track", "self", "target"])
+def test_whatever_the_body_schema_holds_is_never_the_target(seen):
+    # Out in the open within the bare hand's reach, of the target's colour:
+    # the tool's own track (as the body schema names it) or an is_self
+    # object is never taken for the target; an object on another track is.
+    from tbas_drake.messages import Observations, ObservedObject
+    from tbas_drake.retrieval_planner import Motion, PlannerStatus, _hold
+    config = PlannerConfig(**TARGET)
+    schema = _assimilated()
+    schema.tool_id = 4
+    dut, simulator, context = _planner_with_inputs(
+        config, schema=schema, likelihood=Likelihood())
+    q = np.asarray(config.swing.home_q)
+    # The last action's check, with the action budget spent: what the
+    # camera shows decides between retrieved and not_found.
+    context.get_mutable_abstract_state(0).set_value(PlannerStatus(
+        phase="retrieve", actions=config.max_actions,
+        motion=Motion("check", _hold(q, 0.0, 0.01))))
+    red = ObservedObject(id={"tool track": 4, "self": 103, "target": 5}[seen],
+                         color=(0.9, 0.1, 0.1), center_W=np.array([0.05, 0.45]),
+                         axis_angle_rad=0.0, contour_W=np.zeros((0, 2)),
+                         area_m2=0.003, is_self=seen == "self")
+    dut.GetInputPort("observations").FixValue(
+        context, Observations(time_s=0.0, objects=[red]))
+    simulator.AdvanceTo(0.06)
+    status = dut.status(context)
+    assert status.phase == "done"
+    assert status.outcome == ("retrieved" if seen == "target"
+                              else "not_found")
+
+
+def test_the_task_needs_the_target_as_the_memory_knows_it():
+    # No true-value defaults: a task without the memory's radius is refused;
+    # identification and `tbas learn` (which measures it) need none.
+    assert PlannerConfig().target_radius_m is None
+    assert PlannerConfig().target_color is None
+    with pytest.raises(ValueError, match="radius"):
+        RetrievalPlanner(PlannerConfig())
+    RetrievalPlanner(PlannerConfig(identify_only=True))
+    RetrievalPlanner(PlannerConfig(learn_pokes=4))
+
+
+def test_learn_takes_the_target_radius_from_the_camera():
+    # `tbas learn` knows nothing of the target but what it sees: the
+    # radius its pokes plan with is the one of the area the camera sees
+    # (here a 2.5 cm target, not the world's 3 cm).
+    from tbas_drake.messages import (
+        ContactEstimate,
+        Observations,
+        ObservedObject,
+    )
+    config = PlannerConfig(swing=SHORT_SWING, learn_pokes=1)
+    dut, simulator, context = _planner_with_inputs(
+        config, schema=_assimilated())
+    dut.GetInputPort("contact").FixValue(context, ContactEstimate())
+    target = ObservedObject(id=2, color=(0.2, 0.8, 0.2),
+                            center_W=np.array([0.1, 0.5]),
+                            axis_angle_rad=0.0, contour_W=np.zeros((0, 2)),
+                            area_m2=math.pi * 0.025**2)
+    dut.GetInputPort("observations").FixValue(
+        context, Observations(time_s=0.5, objects=[target]))
+    simulator.AdvanceTo(config.swing.end_s + 0.2)
+    status = dut.status(context)
+    assert status.phase in ("learn", "done")
+    assert status.seen_radius_m == pytest.approx(0.025, rel=1e-9)
+    assert dut._learn_config(status).target_radius_m == pytest.approx(0.025)
