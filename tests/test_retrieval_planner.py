@@ -810,3 +810,17 @@ def test_learn_takes_the_target_radius_from_the_camera():
     assert status.phase in ("learn", "done")
     assert status.seen_radius_m == pytest.approx(0.025, rel=1e-9)
     assert dut._learn_config(status).target_radius_m == pytest.approx(0.025)
+
+
+@pytest.mark.parametrize("area_m2, found", [(math.pi * 0.03**2, True),
+                                            (0.02, False)])
+def test_with_no_colour_known_the_target_is_told_by_its_size(area_m2, found):
+    # A memory that recorded no colour: an object of about the target's
+    # area (≤ 2.5 times the disc's) is the target, a larger one is not.
+    from tbas_drake.messages import Observations, ObservedObject
+    dut = RetrievalPlanner(PlannerConfig(target_radius_m=0.03))
+    obj = ObservedObject(id=5, color=(0.2, 0.2, 0.9),
+                         center_W=np.array([0.05, 0.45]), axis_angle_rad=0.0,
+                         contour_W=np.zeros((0, 2)), area_m2=area_m2)
+    seen = dut._target_seen(Observations(objects=[obj]), BodySchema())
+    assert (seen is not None) == found
