@@ -5,7 +5,8 @@
 
 adds CameraNoise (world side: the camera's noise model) → CameraSegmenter →
 CcaContingency → BodySchemaSystem, all at the camera's frame rate, and
-returns them.
+returns them. The segmenter reads the body schema back: once the tool is
+assimilated, the tool is self to the camera (as the links are).
 """
 
 from dataclasses import dataclass
@@ -85,11 +86,13 @@ def AddPerception(
         assimilate_at_s=assimilate_at_s,
         inertia_port=inertia_port,
     )
-    if watch_rate_hz is not None:
-        builder.Connect(
-            body_schema.GetOutputPort("body_schema"),
-            segmenter.GetInputPort("body_schema"),
-        )
+    # The segmenter sees the assimilated tool as self (and, with a watch
+    # rate, looks less often); the schema's output depends on its state
+    # alone, so this closes no algebraic loop.
+    builder.Connect(
+        body_schema.GetOutputPort("body_schema"),
+        segmenter.GetInputPort("body_schema"),
+    )
     return Perception(
         camera_noise=noise,
         segmenter=segmenter,
