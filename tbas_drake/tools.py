@@ -264,7 +264,9 @@ def builtin_tool_names() -> list[str]:
 
 
 def load_tool(name_or_file: str) -> ToolSpec:
-    """Load and validate a tool by name or file; raise ToolFileError."""
+    """Load and validate a tool by name or file, and refuse one the arm
+    cannot carry within its joint effort limits (payload.check_payload);
+    raise ToolFileError."""
     path = resolve_tool_path(name_or_file)
     try:
         data = yaml.safe_load(path.read_text())
@@ -274,7 +276,11 @@ def load_tool(name_or_file: str) -> ToolSpec:
         raise ToolFileError(f"{path}: malformed YAML{where}") from None
     except (OSError, UnicodeDecodeError) as e:
         raise ToolFileError(f"{path}: cannot read ({e})") from None
-    return parse_tool(data, str(path))
+    tool = parse_tool(data, str(path))
+    # Imported here: payload.py builds on world.py, which imports this file.
+    from tbas_drake.payload import check_payload
+    check_payload(tool)
+    return tool
 
 
 def AddTool(plant: MultibodyPlant, tool: ToolSpec, *, parent_frame,
