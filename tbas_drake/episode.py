@@ -131,7 +131,9 @@ def make_record(scenario: Scenario, handles: TbasDiagram, log: EpisodeLog,
                 wall_time_s: float, message: str | None = None) -> dict:
     """The episode record, from the monitor's log. Keys that an episode
     cannot fill (a module absent, `identify` mode) are null or empty, never
-    invented."""
+    invented. `target_off_table` (true/false; null without a target): the
+    target's centre of mass was beyond the table top's edge at some
+    sample (EpisodeMonitor.target_off_table)."""
     tool = handles.world.tool
     initial, final = _target_positions(handles, log)
     status = log.planner_status
@@ -152,6 +154,7 @@ def make_record(scenario: Scenario, handles: TbasDiagram, log: EpisodeLog,
         "likelihood": _likelihood_record(log) if run else [],
         "target": {"initial_W": initial, "final_W": final},
     }
+    record["target_off_table"] = handles.monitor.target_off_table(log)
     if status is not None:
         record["events"] = [{"t_s": t, "event": text}
                             for t, text in status.events]

@@ -13,6 +13,7 @@ from pydrake.systems.framework import EventStatus, LeafSystem
 from pydrake.systems.sensors import ImageRgba8U
 
 from tbas_drake.messages import HAND_STATE_SIZE
+from tbas_drake.scenario import TABLE_X_RANGE, TABLE_Y_RANGE
 from tbas_drake.visual_haptic_memory import mass_within
 
 
@@ -187,6 +188,21 @@ class EpisodeMonitor(LeafSystem):
         if self._target_slice is None:
             return None
         return np.array(self._plant_state.Eval(context)[self._target_slice])
+
+    def target_off_table(self, log: EpisodeLog) -> bool | None:
+        """Whether the target left the table: at some sample its centre of
+        mass lay beyond the table top's edge (x, y outside the 2.4 m ×
+        2.0 m top of models/table.sdf), where nothing holds it up. Below
+        the top it can only be past the edge, so the height is not
+        needed. None without a target."""
+        if self._target_slice is None:
+            return None
+        for state in log.plant_positions:
+            x, y = state[self._target_slice]
+            if not (TABLE_X_RANGE[0] <= x <= TABLE_X_RANGE[1]
+                    and TABLE_Y_RANGE[0] <= y <= TABLE_Y_RANGE[1]):
+                return True
+        return False
 
     def _sample_likelihood(self, log, t, likelihood, context):
         if not likelihood.probability.size:

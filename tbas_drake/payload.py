@@ -27,8 +27,8 @@ damping D. Two families of motion are checked:
   phases of the quintic and configurations (q2, q3) on a grid (the
   dynamics do not depend on q1).
 
-Slower motions (sweeps at 0.25 rad/s, pulls at 0.08 m/s) need less; the
-strikes of `tbas learn` (12 m/s² at the face) are not covered.
+The sweeps (0.25 rad/s) and Cartesian pulls (0.08 m/s) are slower still;
+the strikes of `tbas learn` (12 m/s² at the face) are not covered.
 
 Slowing a motion by a factor k in time divides its inertial and Coriolis
 torques by k²: a joint that needs r times its effort limit can follow the
@@ -38,9 +38,9 @@ tool is refused when some joint would need more than MAX_OVERLOAD (4×) its
 effort limit: the arm would follow its motions at less than half their
 planned speed. (Measured with the T's outline at 3, 7, 15 and 30 kg, the
 swing needs 1.4, 3.1, 6.7 and 13.5× joint 3's limit: the 3 and 7 kg T
-retrieve the default target in 2 actions; at 15 kg the lagging arm takes
-itself for a contact twice and needs 4; at 30 kg it ends `not_found`, the
-target untouched.)
+retrieve the default target in 2 actions; at 15 kg the arm, lagging its
+plan, feels contacts where there are none (7 of its 8) and needs 4; at
+30 kg such false contacts end it `not_found`, the target untouched.)
 """
 
 from dataclasses import dataclass

@@ -45,6 +45,7 @@ def test_default_target_is_retrieved(tool_name, tmp_path):
     record = result.record
     assert record["outcome"] == "retrieved", record.get("events")
     assert _retrieved_for_real(record, scenario)
+    assert record["target_off_table"] is False
     assert record["sim_time_s"] < scenario.time_limit_s
     # The modules scored against ground truth along the way.
     assert record["contingency"]["tool_detected"]
@@ -69,3 +70,4 @@ def test_no_target_is_not_found_within_the_time_bound():
     assert record["outcome"] == "not_found", record.get("events")
     assert record["sim_time_s"] < scenario.time_limit_s - 0.5
     assert record["target"]["initial_W"] is None
+    assert record["target_off_table"] is None

@@ -137,3 +137,60 @@ def test_samples_are_copies_reused_while_the_value_is_unchanged():
     value.correlations.append(1.0)  # the original may change; the log not
     assert a.correlations == [0.5]
     assert c.tool_id == 3 and c.correlations == [0.97]
+
+
+def _monitor_with_target(state):
+    """A monitor whose plant state holds a target's x, y at [4:6]."""
+    dut = EpisodeMonitor(num_positions=len(state), frame_rate_hz=0.0,
+                         target_position_slice=slice(4, 6))
+    context = dut.CreateDefaultContext()
+    dut.GetInputPort("plant_state").FixValue(context, state)
+    for name, value in (("contact_results", ContactResults()),
+                        ("color_image", ImageRgba8U())):
+        dut.GetInputPort(name).FixValue(context, AbstractValue.Make(value))
+    dut.GetInputPort("hand_state").FixValue(context, np.zeros(9))
+    dut.GetInputPort("wrist_wrench").FixValue(context, np.zeros(6))
+    return dut, context
+
+
+def _table_top_extent_W():
+    """The table top's x and y extent in the world, from Drake's own
+    geometry of the world (models/table.sdf welded by world.py)."""
+    from pydrake.systems.framework import DiagramBuilder
+
+    from tbas_drake.scenario import load_scenario
+    from tbas_drake.world import AddTbasWorld
+
+    builder = DiagramBuilder()
+    world = AddTbasWorld(builder, load_scenario(), None)
+    plant = world.plant
+    context = plant.CreateDefaultContext()
+    body = plant.GetBodyByName("table_top")
+    (geometry,) = plant.GetCollisionGeometriesForBody(body)
+    box = world.scene_graph.model_inspector().GetShape(geometry)
+    centre = plant.EvalBodyPoseInWorld(context, body).translation()
+    half = np.array([box.width(), box.depth()]) / 2
+    return centre[:2] - half, centre[:2] + half
+
+
+def test_target_off_table_is_beyond_the_table_tops_edge():
+    low, high = _table_top_extent_W()
+    inside = high - 0.01
+    for xy, expected in ((inside, False), (low + 0.01, False),
+                         ((high[0] + 0.01, 0.5), True),
+                         ((0.0, low[1] - 0.01), True),
+                         ((-11.4, 3.5), True)):  # the issue's flung target
+        state = np.zeros(8)
+        dut, context = _monitor_with_target(state)
+        dut.sample_now(context)  # on the table first
+        state[4:6] = xy
+        dut.GetInputPort("plant_state").FixValue(context, state)
+        context.SetTime(0.1)
+        dut.sample_now(context)
+        assert dut.target_off_table(dut.log(context)) is expected, xy
+
+
+def test_no_target_is_neither_on_nor_off_the_table():
+    dut, context = _monitor_context()
+    dut.sample_now(context)
+    assert dut.target_off_table(dut.log(context)) is None
