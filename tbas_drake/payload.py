@@ -16,16 +16,20 @@ damping D. Two families of motion are checked:
 - the swing (swing.py), which every tool makes, at its exact q, q̇, q̈;
 - the planner's joint-space motions (motion_planning.time_parameterize:
   transits, swing-ins): rest-to-rest quintics with each joint within its
-  velocity limit (the SDF's) and acceleration limit (the planner's). Along
-  a quintic of direction d, the torque is A(τ) + B(τ): A linear in the
-  acceleration, B the Coriolis and centrifugal term, quadratic in the
-  velocity. As a segment lengthens, first its peak acceleration is held at
-  the limit while its velocity grows, then its velocity while its
-  acceleration falls; A + B is affine in the length on each side, so the
-  worst segment is one of: no velocity (A), no acceleration (B), or both
-  limits met at once (A + B). These are taken over directions d on a grid,
-  phases of the quintic and configurations (q2, q3) on a grid (the
-  dynamics do not depend on q1).
+  velocity limit (the SDF's) and acceleration limit (the planner's). At a
+  phase of a quintic in direction d, the torque is A + B + E: A linear in
+  the acceleration, B the Coriolis and centrifugal term (quadratic in the
+  velocity), E the damping. As a segment lengthens, first its peak
+  acceleration stays at the limit while its velocity grows (A + B μ² + E μ,
+  μ from 0 to 1), then its velocity stays while its acceleration falls
+  (A ν + B + E, ν from 1 to 0); so the worst segment is the shortest, the
+  longest, the one where both limits are met, or the quadratic's vertex.
+  This is taken over directions d (each joint's share −1, −½, 0, ½ or 1),
+  41 phases and configurations (q2, q3) on a 13 × 13 grid of their ranges
+  (the dynamics do not depend on q1). The joint ranges are not imposed on
+  the segment, so the worst case may be longer than a range allows: an
+  upper bound, except that between the grids' points a segment may need
+  a little more (none of a test's random planner segments does).
 
 The sweeps (0.25 rad/s) and Cartesian pulls (0.08 m/s) are slower still;
 the strikes of `tbas learn` (12 m/s² at the face) are not covered.
@@ -174,8 +178,10 @@ def planner_torques(arm: ArmWithPayload, acceleration_limits=None,
                     directions=None, configurations=None) -> np.ndarray:
     """The largest |τ| of each joint over rest-to-rest quintic segments
     within the velocity and acceleration limits (see the module
-    docstring): in each direction d, at each phase and configuration, the
-    largest of |A|, |B| + |D q̇| and |A + B| + |D q̇|."""
+    docstring), of any length, in each direction d, at each phase of the
+    quintic, passing through each configuration. The joint ranges are
+    ignored (the worst segment may be longer than a range allows), so
+    this bounds the planner's segments from above."""
     a_max = np.asarray(DEFAULT_ACCELERATION_LIMITS_RAD_S2
                        if acceleration_limits is None
                        else acceleration_limits, float)
@@ -202,12 +208,21 @@ def planner_torques(arm: ArmWithPayload, acceleration_limits=None,
         C = arm.coriolis(np.asarray(q, float))
         A = np.einsum("ij,dj->di", M, a_peak)  # per direction, at the peak
         B = np.einsum("kij,di,dj->dk", C, v_peak, v_peak)
+        # (direction, phase, joint): at the length where both limits meet.
         A_t = A[:, None, :] * acceleration_shape[None, :, None]
         B_t = B[:, None, :] * velocity_shape[None, :, None] ** 2
-        damping = np.abs(arm.damping * v_peak)[:, None, :] * np.abs(
-            velocity_shape)[None, :, None]
+        E_t = (arm.damping * v_peak)[:, None, :] * velocity_shape[
+            None, :, None]
+        # Shorter, the velocity scales by μ ∈ (0, 1): A + B μ² + E μ, whose
+        # extremes are at μ = 0, μ = 1 or its vertex; longer, the
+        # acceleration scales by ν ∈ (0, 1): A ν + B + E, at ν = 0 or 1.
+        with np.errstate(divide="ignore", invalid="ignore"):
+            vertex = -E_t / (2 * B_t)
+            at_vertex = np.where((vertex > 0) & (vertex < 1),
+                                 np.abs(A_t - E_t**2 / (4 * B_t)), 0.0)
         candidates = np.maximum.reduce([
-            np.abs(A_t), np.abs(B_t) + damping, np.abs(A_t + B_t) + damping])
+            np.abs(A_t), np.abs(A_t + B_t + E_t), np.abs(B_t + E_t),
+            at_vertex])
         worst = np.maximum(worst, candidates.max(axis=(0, 1)))
     return worst
 

@@ -100,6 +100,38 @@ def test_planner_envelope_bounds_the_planners_own_trajectories():
     assert np.all(worst <= envelope)
 
 
+def test_planner_envelope_is_its_worst_segment():
+    # Through a configuration q in a direction d, the envelope is the
+    # largest torque of the planner's quintics of any length (the oracle
+    # tries lengths from 1/1000 to 1000 times the one where the velocity
+    # and acceleration limits meet, and every phase of each).
+    arm = ArmWithPayload(_payload())
+    v_max = arm.velocity_limits
+    a_max = np.asarray(mp.DEFAULT_ACCELERATION_LIMITS_RAD_S2)
+    phases = np.linspace(0.0, 1.0, 41)
+    s = 10 * phases**3 - 15 * phases**4 + 6 * phases**5
+    for q, d in (([0.0, -0.47, 0.26], [-1.0, -1.0, 1.0]),
+                 ([0.0, 0.2, -0.89], [0.5, 0.0, 0.5]),
+                 ([0.0, -1.54, -1.24], [0.0, -1.0, 0.5])):
+        q, d = np.array(q), np.array(d)
+        envelope = planner_torques(arm, directions=[d], configurations=[q])
+        # Rest-to-rest quintics: peak |q̇| = 15/8 Δ/T, peak |q̈| = 5.77 Δ/T².
+        alpha = np.max(np.abs(d) * 15 / 8 / v_max)
+        beta = np.max(np.abs(d) * 10 / np.sqrt(3) / a_max)
+        worst = np.zeros(3)
+        for length in beta / alpha**2 * np.geomspace(1e-3, 1e3, 25):
+            for k in range(len(phases)):
+                q0 = q - length * d * s[k]  # at phase k, the segment is at q
+                trajectory = mp.time_parameterize([q0, q0 + length * d],
+                                                  min_segment_s=0.0)
+                t = trajectory.end_time() * phases[k]
+                worst = np.maximum(worst, np.abs(arm.torques(
+                    trajectory.value(t)[:, 0],
+                    trajectory.EvalDerivative(t, 1)[:, 0],
+                    trajectory.EvalDerivative(t, 2)[:, 0])))
+        np.testing.assert_allclose(worst, envelope, rtol=1e-3)
+
+
 def test_shipped_tools_are_within_the_effort_limits():
     for name in builtin_tool_names():
         check = check_payload(load_tool(name))
