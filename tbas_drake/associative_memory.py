@@ -41,6 +41,10 @@ class MemoryFileError(ValueError):
     """A memory file that cannot be used (missing, corrupt, incompatible)."""
 
 
+class MemoryFitError(ValueError):
+    """Pokes that cannot be fitted (too few of them carry an impulse)."""
+
+
 @dataclass(frozen=True)
 class Poke:
     """One learning sample: the impulse the contact solver measured (only
@@ -166,7 +170,7 @@ def learn_memory(
 ) -> AssociativeMemory:
     """Fits the memory to pokes: a list of Poke or (impulse vector, torque
     impulse, displacement vector) records. Pokes with no impulse are
-    ignored. Raises ValueError with fewer than 3 usable pokes."""
+    ignored. Raises MemoryFitError with fewer than 3 usable pokes."""
     records = [_as_poke(r) for r in pokes]
     rows, features = [], []
     for p in records:
@@ -178,9 +182,8 @@ def learn_memory(
         rows.append([*p.impulse_W, p.torque_impulse_Nms, *p.displacement_W])
         features.append((J2, T2, along, across))
     if len(features) < 3:
-        raise ValueError(
-            f"learn_memory: need at least 3 pokes with an impulse, got "
-            f"{len(features)}"
+        raise MemoryFitError(
+            f"need at least 3 pokes with an impulse, got {len(features)}"
         )
     F = np.array(features)
     J2, T2, s, lateral = F[:, 0], F[:, 1], F[:, 2], F[:, 3]
@@ -418,6 +421,7 @@ __all__ = [
     "AssociativeMemory",
     "DisplacementPrediction",
     "MemoryFileError",
+    "MemoryFitError",
     "Poke",
     "learn_memory",
     "predict",

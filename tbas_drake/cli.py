@@ -210,7 +210,7 @@ def _write_figures(result, scenario, staging: Path, command: str,
 
 
 def _learn_command(args) -> int:
-    from tbas_drake.associative_memory import save_memory
+    from tbas_drake.associative_memory import MemoryFitError, save_memory
     from tbas_drake.episode import learn_from_episode, run_episode
     from tbas_drake.scenario import load_scenario, validate_scenario
     from tbas_drake.tools import load_tool
@@ -236,7 +236,13 @@ def _learn_command(args) -> int:
         print("tbas learn: the simulation failed: "
               f"{result.record.get('message')}", file=sys.stderr)
         return 1
-    memory = learn_from_episode(result)
+    try:
+        memory = learn_from_episode(result)
+    except MemoryFitError as e:
+        # The run itself worked: not bad input, but no memory either.
+        print(f"tbas learn: cannot fit the memory: {e} (of {args.pokes} "
+              f"pokes); {out} not written", file=sys.stderr)
+        return 1
     save_memory(memory, out)
     if say:
         say(f"memory: s = {memory.a_m_per_N2s2:.3f}·J² m from "

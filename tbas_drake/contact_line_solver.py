@@ -697,7 +697,10 @@ def prune_candidates(
 class DetectionConfig:
     """Onset when the filtered residual force stays above `onset_N` for
     `min_duration_s`; release when it stays below `release_N` for
-    `release_duration_s`."""
+    `release_duration_s`. Each reading is the mean over the period before
+    it (the wrist sensor's window), so k readings in a row cover k periods:
+    at 100 Hz one reading above `onset_N` is 10 ms of it, and an impact
+    shorter than a window (a strike: 2 ms) is still a contact."""
 
     onset_N: float = 0.25
     release_N: float = 0.12
@@ -774,7 +777,8 @@ def update_detector(
         if magnitude > config.onset_N:
             if s.onset_candidate_s is None:
                 s.onset_candidate_s = time_s
-            if time_s - s.onset_candidate_s >= config.min_duration_s - eps:
+            if (time_s - s.onset_candidate_s + dt
+                    >= config.min_duration_s - eps):
                 s.in_contact = True
                 s.below_since_s = None
                 event = "onset"
@@ -784,7 +788,8 @@ def update_detector(
         if magnitude < config.release_N:
             if s.below_since_s is None:
                 s.below_since_s = time_s
-            if time_s - s.below_since_s >= config.release_duration_s - eps:
+            if (time_s - s.below_since_s + dt
+                    >= config.release_duration_s - eps):
                 s.in_contact = False
                 s.above_since_s = None
                 s.onset_candidate_s = None

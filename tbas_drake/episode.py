@@ -217,12 +217,13 @@ def run_episode(scenario: Scenario, *, tool: ToolSpec | None = None,
 
 def learn_from_episode(result: EpisodeResult):
     """The associative memory from a `learn` episode's pokes (impulses from
-    the contact solver, displacements from the camera)."""
-    from tbas_drake.associative_memory import learn_memory
+    the contact solver, displacements from the camera). MemoryFitError when
+    the session saw no target or too few of its pokes were felt."""
+    from tbas_drake.associative_memory import MemoryFitError, learn_memory
 
     status = result.log.planner_status
     if status is None or status.target_view is None:
-        raise RuntimeError("the learning session saw no target")
+        raise MemoryFitError("the learning session saw no target")
     _, color, area = status.target_view
     return learn_memory(
         status.pokes, tool=result.record["tool"] or "bare hand",

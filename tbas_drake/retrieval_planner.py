@@ -629,8 +629,13 @@ class RetrievalPlanner(LeafSystem):
                 # felt as several contacts has no single impulse to learn.
                 self._say(status, t, f"poke felt as {felt} contacts; "
                           "not learned")
+            elif felt == 1 and contact.on_arm:
+                # The skin feels a touch but measures no impulse (it is
+                # sampled, not integrated over the sensor's window): the
+                # memory learns what the tool's pushes do.
+                self._say(status, t, "poke felt on the arm; not learned")
             if seen is not None and status.poke_start_W is not None and (
-                    felt == 1):
+                    felt == 1 and not contact.on_arm):
                 status.pokes.append((
                     np.asarray(contact.impulse_W, float).copy(),
                     float(contact.torque_impulse_Nms),
