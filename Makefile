@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint bench clean
+.PHONY: demo test lint bench memory clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -19,6 +19,11 @@ demo: $(STAMP)
 # Two workers: the episodes in the suite are CPU-bound, one per core.
 test: $(STAMP)
 	$(BIN)/python -m pytest -q -n 2
+
+# The default associative memory, with the README's command; commit it
+# (benchmarks/memory_reproduced.py checks that it is reproduced).
+memory: $(STAMP)
+	$(BIN)/tbas learn --tool T --pokes 16 --out models/memory/default_memory.json
 
 lint: $(STAMP)
 	$(BIN)/ruff check tbas_drake tests benchmarks examples

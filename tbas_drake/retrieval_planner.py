@@ -621,7 +621,10 @@ class RetrievalPlanner(LeafSystem):
             return
         last = None if status.target_view is None else status.target_view[0]
         seen = self._visible_target(context, last)
-        if motion is not None and motion.kind == "settle":
+        if motion is not None and motion.kind == "settle" and (
+                status.poke_start_W is not None):
+            # Once per poke (a variation without a placement leaves the
+            # last settle as the motion).
             contact = self._contact.Eval(context)
             felt = contact.contact_count - status.contacts_seen
             if felt > 1:
@@ -629,13 +632,14 @@ class RetrievalPlanner(LeafSystem):
                 # felt as several contacts has no single impulse to learn.
                 self._say(status, t, f"poke felt as {felt} contacts; "
                           "not learned")
-            elif felt == 1 and contact.on_arm:
+            elif felt == 0:
+                self._say(status, t, "poke felt no contact; not learned")
+            elif contact.on_arm:
                 # The skin feels a touch but measures no impulse (it is
                 # sampled, not integrated over the sensor's window): the
                 # memory learns what the tool's pushes do.
                 self._say(status, t, "poke felt on the arm; not learned")
-            if seen is not None and status.poke_start_W is not None and (
-                    felt == 1 and not contact.on_arm):
+            elif seen is not None:
                 status.pokes.append((
                     np.asarray(contact.impulse_W, float).copy(),
                     float(contact.torque_impulse_Nms),
@@ -644,6 +648,7 @@ class RetrievalPlanner(LeafSystem):
                           f"{np.linalg.norm(contact.impulse_W):.3f} N·s, "
                           f"moved {np.linalg.norm(status.pokes[-1][2]):.3f}"
                           " m")
+            status.poke_start_W = None
             status.contacts_seen = contact.contact_count
         if seen is None:
             self._finish(status, t, None, "the camera sees no target", q)

@@ -1,0 +1,96 @@
+"""`tbas learn` through the command line: the memory it fits from real
+pokes, against the physics of a disc sliding with Coulomb friction, and a
+session that cannot fit."""
+
+import json
+from pathlib import Path
+import subprocess
+import sys
+
+from pydrake.multibody.plant import (
+    CalcContactFrictionFromSurfaceProperties,
+    CoulombFriction,
+    MultibodyPlant,
+)
+
+from tbas_drake.associative_memory import load_memory
+from tbas_drake.cli import LEARN_SCENARIO
+from tbas_drake.scenario import load_scenario
+
+# Measured at this code (`tbas learn --tool T`, seeds 0-3 with 5 pokes and
+# the README's 16 pokes): the fitted gain over the physics' J²/(2m²μg).
+GAIN_RATIO_RANGE = (0.7, 1.0)
+
+
+def _tbas(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "tbas_drake.cli", *args],
+                          capture_output=True, text=True, cwd=cwd,
+                          timeout=600)
+
+
+def _physics_gain(scenario) -> float:
+    """J²/(2m²μg) per J²: the target's mass from the scenario, μ the
+    friction Drake's contact model combines from the target's and the
+    table's, g the plant's gravity."""
+    mu = CalcContactFrictionFromSurfaceProperties(
+        CoulombFriction(scenario.target.friction, scenario.target.friction),
+        CoulombFriction(scenario.table_friction, scenario.table_friction),
+    ).dynamic_friction()
+    g = -MultibodyPlant(0.0).gravity_field().gravity_vector()[2]
+    return 1.0 / (2.0 * scenario.target.mass_kg**2 * mu * g)
+
+
+def test_learn_fits_the_sliding_physics(tmp_path: Path):
+    """Five strikes of the T on the visible target (all five poke speeds,
+    0.30-0.62 m/s): the memory's gain a (s = a·|J|², s the camera's
+    displacement along the contact solver's impulse) against the physics
+    J²/(2m²μg) of the scenario's target.
+
+    The tolerance, a/physics in [0.7, 1.0], from what was measured: the
+    true impulse (Drake's ContactResults, summed per 1 ms step) and the true
+    displacement of each strike give 0.80-0.95 of the physics, not 1: the
+    tool strikes the 6 cm tall target at the working plane, not at its
+    centre of mass, and off its centre, so part of the impulse tips and
+    spins it instead of sliding it, and SAP's regularised friction is not
+    exact Coulomb friction; the camera's displacement (a 128-pixel view)
+    adds about a millimetre per poke. Fits from 3-4 felt strikes (seeds
+    0-3) gave 0.79-0.88, 16 strikes 0.84 (the committed memory). A fit
+    above the physics, or far below it (an impulse measured twice or
+    halved, a displacement taken across the push), fails."""
+    out = tmp_path / "memory.json"
+    done = _tbas("learn", "--tool", "T", "--pokes", "5", "--seed", "0",
+                 "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    assert "Traceback" not in done.stderr
+    memory = load_memory(out)
+    assert memory.tool == "T"
+    assert 3 <= memory.num_pokes <= 5
+    assert len(memory.pokes) == memory.num_pokes
+    physics = _physics_gain(load_scenario(LEARN_SCENARIO))
+    ratio = memory.a_m_per_N2s2 / physics
+    low, high = GAIN_RATIO_RANGE
+    assert low <= ratio <= high, (memory.a_m_per_N2s2, physics)
+    assert f"from {memory.num_pokes} pokes" in done.stdout
+
+
+def test_learn_that_cannot_fit_says_so_in_one_line(tmp_path: Path):
+    """No target on the table: the session ends after the swing with
+    nothing to poke; `tbas learn` says why in one line on stderr, exits 1
+    and writes no memory."""
+    scenario = tmp_path / "no_target.yaml"
+    scenario.write_text("blinder: {present: false}\n"
+                        "distractor: {present: false}\n"
+                        "target: {present: false}\n")
+    out = tmp_path / "memory.json"
+    done = _tbas("learn", "--tool", "T", "--pokes", "3", "--scenario",
+                 str(scenario), "--quiet", "--out", str(out))
+    assert done.returncode == 1
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1, done.stderr
+    assert lines[0].startswith("tbas learn: cannot fit the memory: ")
+    assert "saw no target" in lines[0]
+    assert not out.exists()
+    assert not list(tmp_path.glob("memory.json*"))
+    # The record of what was run is not written either: nothing half-done.
+    assert json.dumps(sorted(p.name for p in tmp_path.iterdir())) == (
+        '["no_target.yaml"]')
