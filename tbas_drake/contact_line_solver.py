@@ -697,10 +697,12 @@ def prune_candidates(
 class DetectionConfig:
     """Onset when the filtered residual force stays above `onset_N` for
     `min_duration_s`; release when it stays below `release_N` for
-    `release_duration_s`. Each reading is the mean over the period before
-    it (the wrist sensor's window), so k readings in a row cover k periods:
-    at 100 Hz one reading above `onset_N` is 10 ms of it, and an impact
-    shorter than a window (a strike: 2 ms) is still a contact."""
+    `release_duration_s`. A reading stands for the period before it (the
+    wrist sensor reports the mean of its window), so k readings in a row
+    count as k periods: at 100 Hz one reading whose window's mean is above
+    `onset_N` is a contact, and so is a strike shorter than the window
+    (1-2 ms at 15-65 N when `tbas learn` pokes), all of whose impulse is in
+    one reading."""
 
     onset_N: float = 0.25
     release_N: float = 0.12
@@ -894,7 +896,8 @@ class ContactLineSolver(LeafSystem):
     tool until the body schema holds a valid inertia. The `contact` output
     is that state.
 
-    Stated sensitivity: contacts of ≥ 0.5 N lasting ≥ 20 ms are detected;
+    Stated sensitivity: contacts of ≥ 0.5 N lasting ≥ 20 ms are detected,
+    and strikes of ≥ 2.5 mN·s (onset_N over one 10 ms reading);
     no false contact in free motion at the default noise (σf 0.05 N) with
     the exact inertia.
 

@@ -397,6 +397,52 @@ def test_onset_and_release_of_noisy_pokes(peak_N):
         assert abs(release - (s + 60) * 1e-3) <= 0.020
 
 
+def test_no_false_contact_at_100_hz_readings():
+    """The wrist sensor's 100 Hz readings (the mean of ten 1 ms samples of
+    σ 0.05 N, so σ/√10 each): 2 min of free motion, no contact."""
+    rng = np.random.default_rng(5)
+    noise = rng.normal(scale=0.05 / math.sqrt(10), size=(12_000, 2))
+    events, flags = _run_detector(noise, dt=0.01)
+    assert events == [] and not flags.any()
+
+
+@pytest.mark.parametrize("impulse_Ns", [0.003, 0.015, 0.065])
+def test_a_strike_within_one_reading_is_one_contact(impulse_Ns):
+    """A strike of 1-2 ms, shorter than the wrist sensor's 10 ms window,
+    shows in one 100 Hz reading as the window's mean force J / 10 ms: the
+    solver feels one contact, released at the next reading, with the
+    strike's impulse and its point on the T's end face (the hand at rest,
+    the exact inertia; from 3 mN·s, the stated sensitivity's 2.5, to the
+    largest strike `tbas learn` gives)."""
+    tool = load_tool("T")
+    polygon = polygon_from_shape(tool.shape_G)
+    period = 0.01
+    dut = ContactLineSolver(period_s=period)
+    normals = edge_outward_normals(polygon)
+    k = int(np.argmax(normals[:, 0]))
+    p_G = (polygon[k] + polygon[(k + 1) % len(polygon)]) / 2 + [0, 0.005]
+    J_G = impulse_Ns * np.array([0.96, 0.28])  # into the face, in the cone
+    pose = np.array([0.1, 0.5, 0.7])
+    hand_state = np.concatenate([pose, np.zeros(6)])
+    schema = _schema(tool)
+    quiet = predicted_tool_wrench_G(_inertia(tool), hand_state)
+    strike = _measured(tool, hand_state, p_G, J_G / period)
+    state = dut.solver_state(dut.CreateDefaultContext())
+    counts, in_contact = [], []
+    for n in range(30):
+        wrench = strike if n == 10 else quiet
+        state = dut.step(state, n * period, wrench, hand_state, schema,
+                         TactileContacts())
+        counts.append(state.estimate.contact_count)
+        in_contact.append(state.estimate.in_contact)
+    assert in_contact == [n == 10 for n in range(30)]
+    assert counts == [0] * 11 + [1] * 19
+    R = _rot(pose[2])
+    np.testing.assert_allclose(state.estimate.impulse_W, R @ J_G, rtol=1e-9)
+    np.testing.assert_allclose(state.estimate.chosen_W, pose[:2] + R @ p_G,
+                               atol=1e-9)
+
+
 def _fixed_context(dut, tool, wrench, hand_state, tactile=None):
     context = dut.CreateDefaultContext()
     dut.GetInputPort("wrist_wrench").FixValue(context, wrench)
