@@ -2,7 +2,6 @@
 pokes, against the physics of a disc sliding with Coulomb friction, and a
 session that cannot fit."""
 
-import json
 from pathlib import Path
 import subprocess
 import sys
@@ -17,9 +16,9 @@ from tbas_drake.associative_memory import load_memory
 from tbas_drake.cli import LEARN_SCENARIO
 from tbas_drake.scenario import load_scenario
 
-# Measured at this code (`tbas learn --tool T`, seeds 0-3 with 5 pokes and
-# the README's 16 pokes): the fitted gain over the physics' J²/(2m²μg).
-GAIN_RATIO_RANGE = (0.7, 1.0)
+# The fitted gain over the physics' J²/(2m²μg) that a few strikes of the T
+# may give (see test_learn_fits_the_sliding_physics).
+GAIN_RATIO_RANGE = (0.70, 1.00)
 
 
 def _tbas(*args, cwd=None):
@@ -46,17 +45,20 @@ def test_learn_fits_the_sliding_physics(tmp_path: Path):
     displacement along the contact solver's impulse) against the physics
     J²/(2m²μg) of the scenario's target.
 
-    The tolerance, a/physics in [0.7, 1.0], from what was measured: the
-    true impulse (Drake's ContactResults, summed per 1 ms step) and the true
-    displacement of each strike give 0.80-0.95 of the physics, not 1: the
-    tool strikes the 6 cm tall target at the working plane, not at its
-    centre of mass, and off its centre, so part of the impulse tips and
-    spins it instead of sliding it, and SAP's regularised friction is not
-    exact Coulomb friction; the camera's displacement (a 128-pixel view)
-    adds about a millimetre per poke. Fits from 3-4 felt strikes (seeds
-    0-3) gave 0.79-0.88, 16 strikes 0.84 (the committed memory). A fit
-    above the physics, or far below it (an impulse measured twice or
-    halved, a displacement taken across the push), fails."""
+    Tolerance: a / physics in [0.70, 1.00], from what was measured at this
+    code. Short pulses at the target's centre in the same world give 0.99
+    (benchmarks/memory_physics.py), but the robot's strikes are not that:
+    scored with Drake's own truth (the tool-target ContactResults impulse
+    summed per 1 ms step, the plant's displacement), the 1-2 ms strikes of
+    15-65 N (7-30 times the target's weight, 3 cm above its feet, off its
+    centre) give 0.82-0.85 and the 11-12 ms ones 0.94-0.95: the sliding
+    model leaves out what such a blow spends on tipping and spinning the
+    target. The camera's displacement adds 1-2 mm per strike. Fits from
+    the 3-4 felt strikes of five (seeds 0-3) gave 0.79-0.88, the README's
+    16 strikes 0.84. So 0.85 ± 0.15: about twice the per-strike spread of the
+    truth, for a fit from a few strikes; an impulse counted twice (0.21) or
+    halved (3.4), a skin sample taken for an impulse, or a displacement
+    measured across the push fails it."""
     out = tmp_path / "memory.json"
     done = _tbas("learn", "--tool", "T", "--pokes", "5", "--seed", "0",
                  "--out", str(out))
@@ -89,8 +91,5 @@ def test_learn_that_cannot_fit_says_so_in_one_line(tmp_path: Path):
     assert len(lines) == 1, done.stderr
     assert lines[0].startswith("tbas learn: cannot fit the memory: ")
     assert "saw no target" in lines[0]
-    assert not out.exists()
-    assert not list(tmp_path.glob("memory.json*"))
-    # The record of what was run is not written either: nothing half-done.
-    assert json.dumps(sorted(p.name for p in tmp_path.iterdir())) == (
-        '["no_target.yaml"]')
+    # Nothing half-written: no memory, no temporary file beside it.
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["no_target.yaml"]
