@@ -725,7 +725,12 @@ def best_candidate(
 class DetectionConfig:
     """Onset when the filtered residual force stays above `onset_N` for
     `min_duration_s`; release when it stays below `release_N` for
-    `release_duration_s`."""
+    `release_duration_s`. A reading stands for the period before it (the
+    wrist sensor reports the mean of its window), so k readings in a row
+    count as k periods: at 100 Hz one reading whose window's mean is above
+    `onset_N` is a contact, and so is a strike shorter than the window
+    (1-2 ms at 15-65 N when `tbas learn` pokes), all of whose impulse is in
+    one reading."""
 
     onset_N: float = 0.25
     release_N: float = 0.12
@@ -802,7 +807,8 @@ def update_detector(
         if magnitude > config.onset_N:
             if s.onset_candidate_s is None:
                 s.onset_candidate_s = time_s
-            if time_s - s.onset_candidate_s >= config.min_duration_s - eps:
+            if (time_s - s.onset_candidate_s + dt
+                    >= config.min_duration_s - eps):
                 s.in_contact = True
                 s.below_since_s = None
                 event = "onset"
@@ -812,7 +818,8 @@ def update_detector(
         if magnitude < config.release_N:
             if s.below_since_s is None:
                 s.below_since_s = time_s
-            if time_s - s.below_since_s >= config.release_duration_s - eps:
+            if (time_s - s.below_since_s + dt
+                    >= config.release_duration_s - eps):
                 s.in_contact = False
                 s.above_since_s = None
                 s.onset_candidate_s = None
@@ -917,7 +924,8 @@ class ContactLineSolver(LeafSystem):
     tool until the body schema holds a valid inertia. The `contact` output
     is that state.
 
-    Stated sensitivity: contacts of ≥ 0.5 N lasting ≥ 20 ms are detected;
+    Stated sensitivity: contacts of ≥ 0.5 N lasting ≥ 20 ms are detected,
+    and strikes of ≥ 2.5 mN·s (onset_N over one 10 ms reading);
     no false contact in free motion at the default noise (σf 0.05 N) with
     the exact inertia.
 

@@ -1,0 +1,95 @@
+"""`tbas learn` through the command line: the memory it fits from real
+pokes, against the physics of a disc sliding with Coulomb friction, and a
+session that cannot fit."""
+
+from pathlib import Path
+import subprocess
+import sys
+
+from pydrake.multibody.plant import (
+    CalcContactFrictionFromSurfaceProperties,
+    CoulombFriction,
+    MultibodyPlant,
+)
+
+from tbas_drake.associative_memory import load_memory
+from tbas_drake.cli import LEARN_SCENARIO
+from tbas_drake.scenario import load_scenario
+
+# The fitted gain over the physics' J²/(2m²μg) that a few strikes of the T
+# may give (see test_learn_fits_the_sliding_physics).
+GAIN_RATIO_RANGE = (0.70, 1.00)
+
+
+def _tbas(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "tbas_drake.cli", *args],
+                          capture_output=True, text=True, cwd=cwd,
+                          timeout=600)
+
+
+def _physics_gain(scenario) -> float:
+    """J²/(2m²μg) per J²: the target's mass from the scenario, μ the
+    friction Drake's contact model combines from the target's and the
+    table's, g the plant's gravity."""
+    mu = CalcContactFrictionFromSurfaceProperties(
+        CoulombFriction(scenario.target.friction, scenario.target.friction),
+        CoulombFriction(scenario.table_friction, scenario.table_friction),
+    ).dynamic_friction()
+    g = -MultibodyPlant(0.0).gravity_field().gravity_vector()[2]
+    return 1.0 / (2.0 * scenario.target.mass_kg**2 * mu * g)
+
+
+def test_learn_fits_the_sliding_physics(tmp_path: Path):
+    """Five strikes of the T on the visible target (all five poke speeds,
+    0.30-0.62 m/s): the memory's gain a (s = a·|J|², s the camera's
+    displacement along the contact solver's impulse) against the physics
+    J²/(2m²μg) of the scenario's target.
+
+    Tolerance: a / physics in [0.70, 1.00], from what was measured at this
+    code. Short pulses at the target's centre in the same world give 0.99
+    (benchmarks/memory_physics.py), but the robot's strikes are not that:
+    scored with Drake's own truth (the tool-target ContactResults impulse
+    summed per 1 ms step, the plant's displacement), the 1-2 ms strikes of
+    15-65 N (7-30 times the target's weight, 3 cm above its feet, off its
+    centre) give 0.82-0.85 and the 11-12 ms ones 0.94-0.95: the sliding
+    model leaves out what such a blow spends on tipping and spinning the
+    target. The camera's displacement adds 1-2 mm per strike. Fits from
+    the 3-4 felt strikes of five (seeds 0-3) gave 0.79-0.88, the README's
+    16 strikes 0.84. So 0.85 ± 0.15: about twice the per-strike spread of the
+    truth, for a fit from a few strikes; an impulse counted twice (0.21) or
+    halved (3.4), a skin sample taken for an impulse, or a displacement
+    measured across the push fails it."""
+    out = tmp_path / "memory.json"
+    done = _tbas("learn", "--tool", "T", "--pokes", "5", "--seed", "0",
+                 "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    assert "Traceback" not in done.stderr
+    memory = load_memory(out)
+    assert memory.tool == "T"
+    assert 3 <= memory.num_pokes <= 5
+    assert len(memory.pokes) == memory.num_pokes
+    physics = _physics_gain(load_scenario(LEARN_SCENARIO))
+    ratio = memory.a_m_per_N2s2 / physics
+    low, high = GAIN_RATIO_RANGE
+    assert low <= ratio <= high, (memory.a_m_per_N2s2, physics)
+    assert f"from {memory.num_pokes} pokes" in done.stdout
+
+
+def test_learn_that_cannot_fit_says_so_in_one_line(tmp_path: Path):
+    """No target on the table: the session ends after the swing with
+    nothing to poke; `tbas learn` says why in one line on stderr, exits 1
+    and writes no memory."""
+    scenario = tmp_path / "no_target.yaml"
+    scenario.write_text("blinder: {present: false}\n"
+                        "distractor: {present: false}\n"
+                        "target: {present: false}\n")
+    out = tmp_path / "memory.json"
+    done = _tbas("learn", "--tool", "T", "--pokes", "3", "--scenario",
+                 str(scenario), "--quiet", "--out", str(out))
+    assert done.returncode == 1
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1, done.stderr
+    assert lines[0].startswith("tbas learn: cannot fit the memory: ")
+    assert "saw no target" in lines[0]
+    # Nothing half-written: no memory, no temporary file beside it.
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["no_target.yaml"]
