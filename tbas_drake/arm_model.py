@@ -48,7 +48,12 @@ class ArmParameters:
 
     @property
     def reach_m(self) -> float:
+        """The bare hand's reach: G's farthest distance from the base."""
         return float(sum(self.link_lengths_m))
+
+
+# The bare hand's reach (0.65 m): every module that needs it reads it here.
+BARE_REACH_M = ArmParameters().reach_m
 
 
 def _cross2(a: np.ndarray, b: np.ndarray) -> float:

@@ -278,6 +278,8 @@ def _add_monitor(builder, world: World, hand, systems, *, end_time_s,
         frame_rate_hz=frame_rate_hz,
         tool_body_index=(world.tool_body.index() if world.tool_body
                          else None),
+        target_body_index=(world.target_body.index() if world.target_body
+                           else None),
         tbas_ports={name: spec[2] for name, spec in connected.items()},
         end_time_s=end_time_s,
         target_position_slice=_target_slice(world)))

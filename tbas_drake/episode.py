@@ -15,7 +15,11 @@ from pydrake.systems.analysis import (
 from tbas_drake.diagram import TbasDiagram, build_tbas_diagram
 from tbas_drake.episode_monitor import EpisodeLog
 from tbas_drake.scenario import Scenario
-from tbas_drake.scoring import polygon_iou, summarize_contingency
+from tbas_drake.scoring import (
+    polygon_iou,
+    score_contacts,
+    summarize_contingency,
+)
 from tbas_drake.tools import ToolSpec, load_tool
 
 _TERMINATED = SimulatorStatus.ReturnReason.kReachedTerminationCondition
@@ -89,34 +93,11 @@ def _inertia_record(log: EpisodeLog, tool: ToolSpec | None) -> dict:
     return {"estimate": est, "truth": truth, "rel_error": rel}
 
 
-def _contacts_record(log: EpisodeLog) -> list[dict]:
-    """One entry per contact the robot felt through the tool: its chosen
-    point at the middle sample of the contact at which Drake also reports a
-    tool contact, scored against the nearest of Drake's contact points then
-    (truth null when Drake saw none while the robot felt it)."""
-    truth_by_time = {}
-    for t, point, _force in log.true_contacts:
-        truth_by_time.setdefault(round(t, 4), []).append(point[:2])
-    by_contact = {}
-    for t, estimate in log.contact_estimates:
-        if estimate.chosen_W is not None and not estimate.on_arm:
-            by_contact.setdefault(estimate.contact_count, []).append(
-                (t, np.asarray(estimate.chosen_W, float)))
-    entries = []
-    for _, samples in sorted(by_contact.items()):
-        paired = [(t, chosen, truth_by_time[round(t, 4)]) for t, chosen in
-                  samples if round(t, 4) in truth_by_time]
-        if paired:
-            t, chosen, candidates = paired[len(paired) // 2]
-            truth = min(candidates, key=lambda p: np.linalg.norm(p - chosen))
-            entries.append({"t_s": float(t), "estimate_W": chosen.tolist(),
-                            "truth_W": truth.tolist(),
-                            "error_m": float(np.linalg.norm(truth - chosen))})
-        else:
-            t, chosen = samples[len(samples) // 2]
-            entries.append({"t_s": float(t), "estimate_W": chosen.tolist(),
-                            "truth_W": None, "error_m": None})
-    return entries
+def _contacts_record(log: EpisodeLog, period_s: float):
+    """The felt contacts scored against Drake's tool–target contacts, and
+    the counts of false and missed contacts (scoring.score_contacts)."""
+    return score_contacts(log.contact_estimates, log.target_contacts,
+                          period_s=period_s)
 
 
 def _likelihood_record(log: EpisodeLog) -> list[dict]:
@@ -138,6 +119,8 @@ def make_record(scenario: Scenario, handles: TbasDiagram, log: EpisodeLog,
     if outcome is None and status is not None:
         outcome = status.outcome
     run = handles.mode == "run"
+    contacts, contact_scoring = _contacts_record(
+        log, handles.monitor.contact_period_s) if run else ([], None)
     record = {
         "tool": tool.name if tool else None,
         "seed": scenario.seed,
@@ -148,7 +131,8 @@ def make_record(scenario: Scenario, handles: TbasDiagram, log: EpisodeLog,
         "contingency": _contingency_record(log, handles.swing),
         "body_schema": _body_schema_record(log, tool),
         "inertia": _inertia_record(log, tool),
-        "contacts": _contacts_record(log) if run else [],
+        "contacts": contacts,
+        "contact_scoring": contact_scoring,
         "likelihood": _likelihood_record(log) if run else [],
         "target": {"initial_W": initial, "final_W": final},
     }

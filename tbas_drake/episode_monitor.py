@@ -30,6 +30,10 @@ class EpisodeLog:
     # Drake's contacts on the tool: (t, point in W, force magnitude).
     true_contacts: list[tuple[float, np.ndarray, float]] = field(
         default_factory=list)
+    # The same, between the tool and the target only: what a felt contact
+    # is scored against.
+    target_contacts: list[tuple[float, np.ndarray, float]] = field(
+        default_factory=list)
     # Values of optional TBAS ports, by port name: list of (t, value).
     tbas_values: dict[str, list] = field(default_factory=dict)
     # The contact estimate at the contact rate while the robot or Drake
@@ -91,7 +95,9 @@ class EpisodeMonitor(LeafSystem):
     (an unrestricted update) would cost O(n²) over an episode.
 
     Optional inputs named in `tbas_ports` (abstract values) are sampled at
-    `rate_hz` when connected.
+    `rate_hz` when connected. At `contact_rate_hz` it logs the contact
+    estimate and Drake's point contacts on the tool (`true_contacts`), and
+    apart those between the tool and the target (`target_contacts`).
 
     .. pydrake_system::
 
@@ -108,6 +114,7 @@ class EpisodeMonitor(LeafSystem):
 
     def __init__(self, *, num_positions: int, rate_hz: float = 10.0,
                  frame_rate_hz: float = 2.0, tool_body_index=None,
+                 target_body_index=None,
                  tbas_ports: dict | None = None,
                  end_time_s: float | None = None,
                  contact_rate_hz: float = 100.0,
@@ -117,6 +124,7 @@ class EpisodeMonitor(LeafSystem):
         self._target_slice = target_position_slice
         self._snapshot_period_s = snapshot_period_s
         self._tool_body_index = tool_body_index
+        self._target_body_index = target_body_index
         self._plant_state = self.DeclareVectorInputPort(
             "plant_state", num_positions)
         self._contact_results = self.DeclareAbstractInputPort(
@@ -133,6 +141,7 @@ class EpisodeMonitor(LeafSystem):
         self._log_index = self.DeclareAbstractState(
             AbstractValue.Make(EpisodeLog()))
         self._end_time_s = end_time_s
+        self.contact_period_s = 1.0 / contact_rate_hz
         self.DeclarePeriodicPublishEvent(
             period_sec=1.0 / rate_hz, offset_sec=0.0, publish=self._sample)
         self.DeclarePeriodicPublishEvent(
@@ -218,11 +227,14 @@ class EpisodeMonitor(LeafSystem):
         results = self._contact_results.Eval(context)
         for k in range(results.num_point_pair_contacts()):
             info = results.point_pair_contact_info(k)
-            if self._tool_body_index in (info.bodyA_index(),
-                                         info.bodyB_index()):
-                log.true_contacts.append(
-                    (context.get_time(), np.array(info.contact_point()),
-                     float(np.linalg.norm(info.contact_force()))))
+            bodies = (info.bodyA_index(), info.bodyB_index())
+            if self._tool_body_index in bodies:
+                sample = (context.get_time(), np.array(info.contact_point()),
+                          float(np.linalg.norm(info.contact_force())))
+                log.true_contacts.append(sample)
+                if (self._target_body_index is not None
+                        and self._target_body_index in bodies):
+                    log.target_contacts.append(sample)
 
     def _sample_frame(self, context):
         log = self.log(context)

@@ -8,6 +8,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from tbas_drake.arm_model import BARE_REACH_M  # noqa: E402
+
 
 def contact_sheet(frames: list[np.ndarray], times_s: list[float],
                   path: Path, *, columns: int = 6, max_frames: int = 24,
@@ -43,7 +45,7 @@ def _scene(ax, scenario, *, reach_m: float | None = None):
                                b.y_range[1] - b.y_range[0],
                                color="0.75", alpha=0.6, zorder=0,
                                label="blinder"))
-    ax.add_patch(Circle((0, 0), 0.65, fill=False, ls=":", color="0.4",
+    ax.add_patch(Circle((0, 0), BARE_REACH_M, fill=False, ls=":", color="0.4",
                         label="bare-hand reach"))
     if reach_m:
         ax.add_patch(Circle((0, 0), reach_m, fill=False, ls="--",
@@ -73,7 +75,7 @@ def tool_paths(record: dict, log, handles, scenario, path: Path) -> Path:
         polygon = tool.shape_G
     reach = None
     if polygon is not None:
-        reach = 0.65 + max(np.hypot(*p) for p in polygon.exterior.coords)
+        reach = BARE_REACH_M + max(np.hypot(*p) for p in polygon.exterior.coords)
     _scene(ax, scenario, reach_m=reach)
     times = np.array(log.times_s)
     hands = np.array(log.hand_states)[:, :3] if log.hand_states else None

@@ -46,7 +46,7 @@ from shapely.geometry import Point, Polygon
 
 from tbas_drake import motion_planning as mp
 from tbas_drake import retrieval_strategy as strategy
-from tbas_drake.arm_model import NUM_JOINTS, ArmModel
+from tbas_drake.arm_model import BARE_REACH_M, NUM_JOINTS, ArmModel
 from tbas_drake.messages import (
     DESIRED_STATE_SIZE,
     BodySchema,
@@ -86,7 +86,7 @@ class PlannerConfig:
     blinder_y: tuple[float, float] = (0.55, 0.95)
     target_radius_m: float = 0.03
     target_color: tuple[float, float, float] = (0.9, 0.1, 0.1)
-    bare_reach_m: float = 0.65
+    bare_reach_m: float = BARE_REACH_M
     retrieved_radius_m: float = 0.45  # pull the target to this radius
     not_found_mass: float = 0.05
     concentrated_mass: float = 0.3  # within 5 cm of the peak

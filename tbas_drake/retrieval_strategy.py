@@ -17,6 +17,8 @@ import shapely
 from shapely import affinity
 from shapely.geometry import Point, Polygon, box
 
+from tbas_drake.arm_model import BARE_REACH_M
+
 
 @dataclass(frozen=True)
 class FaceCandidate:
@@ -242,7 +244,7 @@ def inward_reach_m(polygon_G: np.ndarray, target_radius_m: float, *,
                    min_enclosure: float = 0.15,
                    max_deviation_rad: float = 1.4,
                    min_gain_m: float = 0.04,
-                   bare_reach_m: float = 0.65,
+                   bare_reach_m: float = BARE_REACH_M,
                    step_m: float = 0.005) -> float:
     """The farthest distance from the base at which a target's centre can
     still be brought closer: some face of the tool fits behind it (a disk

@@ -41,6 +41,7 @@ from pydrake.systems.framework import LeafSystem
 from scipy import ndimage
 import shapely
 
+from tbas_drake.arm_model import BARE_REACH_M
 from tbas_drake.associative_memory import AssociativeMemory, predict
 from tbas_drake.camera_model import CameraModel
 from tbas_drake.messages import (
@@ -51,7 +52,6 @@ from tbas_drake.messages import (
     Observations,
 )
 
-BARE_REACH_M = 0.65
 BLINDER_HEIGHT_M = 0.25  # the default screen height (BlinderConfig)
 
 

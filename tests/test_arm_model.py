@@ -14,7 +14,7 @@ from pydrake.multibody.tree import (
 )
 import pytest
 
-from tbas_drake.arm_model import ArmModel, PlanarBody
+from tbas_drake.arm_model import BARE_REACH_M, ArmModel, PlanarBody
 from tbas_drake.world import AddArm
 
 PAYLOAD = PlanarBody(0.7, (0.12, -0.03), 0.0045)
@@ -116,3 +116,18 @@ def test_hand_kinematics_match_drake():
         np.testing.assert_allclose(
             model.hand_acceleration(q, v, vdot), A[[3, 4, 2]], atol=1e-10
         )
+
+
+def test_bare_reach_is_the_plants_outstretched_arm():
+    # The one bare-reach figure the planner, the memory and the scoring
+    # use: G's distance from joint 1 with the arm straight, in the plant.
+    plant, arm = make_plant(None)
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, np.zeros(3))
+    X_WG = plant.CalcRelativeTransform(
+        context, plant.world_frame(), plant.GetFrameByName("grip", arm))
+    X_WJ = plant.CalcRelativeTransform(
+        context, plant.world_frame(), plant.GetFrameByName("link1", arm))
+    reach = np.linalg.norm(X_WG.translation() - X_WJ.translation())
+    assert BARE_REACH_M == pytest.approx(reach, abs=1e-12)
+    assert BARE_REACH_M == pytest.approx(0.65)
