@@ -14,15 +14,19 @@ At the end OUT/summary.json, OUT/summary.csv and the plots are written.
     summary = run_evaluation(plan, "out/evaluation", workers=2)
 
 An episode's right outcome is "retrieved" when its target lies within the
-tool's pull reach (tool_pull_reach_m: the farthest a face of the tool's
-true outline can still get behind a target and bring it closer),
-"not_found" when there is no target or it is out of reach. Between the pull
-reach and the touch reach (tool_reach_m: the bare hand's 0.65 m plus the
+tool's pull reach (tool_pull_reach_m: scoring.pull_reach_m, a brute-force
+search over the arm's joint angles for where a face of the tool's true
+outline can get behind a target and pull it in, independent of the
+planner's own reach), "not_found" when there is no target. A target beyond
+the pull reach is a beyond-reach case, counted apart: the success rate is
+over the other episodes, and the summary lists the beyond-reach cases with
+their outcomes (`not_found` is right there, and so is a true retrieval: a
+first touch may have pushed the target within reach). Between the pull
+reach and the touch reach (tool_reach_m: the bare hand's reach plus the
 outline's farthest point) the tool can touch the target but not pull it in.
 A "retrieved" counts only if the target's final position (ground truth)
-is clear of the screen and within the bare hand's reach; beyond the pull
-reach such a true retrieval is right too (a first touch may have pushed
-the target within reach).
+is clear of the screen and within the bare hand's reach, and no episode
+whose target left the table (`target_off_table` in the record) succeeds.
 In `identify` mode (no retrieval) an episode succeeds when the tool was
 detected. An episode whose function raises is recorded with outcome "error"
 and its message, and the evaluation goes on.
@@ -52,6 +56,7 @@ from typing import Callable
 
 import numpy as np
 
+from tbas_drake.arm_model import BARE_REACH_M, ArmParameters
 from tbas_drake.files import (
     file_mode,
     write_json_atomic,
@@ -59,7 +64,6 @@ from tbas_drake.files import (
 )
 
 BUILTIN_TOOLS = ("I", "T", "F", "branch", "cloud")
-BARE_REACH_M = 0.65
 # A local worker process is replaced after this many episodes (each
 # leaves its diagram behind in memory).
 EPISODES_PER_WORKER = 10
@@ -235,19 +239,22 @@ def tool_reach_m(tool) -> float:
 
 def tool_pull_reach_m(tool) -> float:
     """The oracle for "within reach": how far from the base a face of the
-    tool's true outline can still pull a target in
-    (retrieval_strategy.inward_reach_m, with the planner's target radius,
-    face gap and enclosure)."""
-    from tbas_drake import motion_planning, retrieval_strategy
-    from tbas_drake.retrieval_planner import PlannerConfig
+    tool's true outline can still pull a target in (scoring.pull_reach_m
+    over the arm's link lengths and joint limits, the world's target
+    radius; none of the planner's code)."""
+    from tbas_drake.scoring import pull_reach_m
 
-    outline = np.asarray(tool.shape_G.exterior.coords)[:-1]
-    config = PlannerConfig()
-    return retrieval_strategy.inward_reach_m(
-        outline, config.target_radius_m,
-        reachable=motion_planning.reachable, gap_m=config.face_gap_m,
-        min_enclosure=config.drag_min_enclosure,
-        min_gain_m=config.min_drag_gain_m, bare_reach_m=BARE_REACH_M)
+    arm = ArmParameters()
+    return pull_reach_m(tool.shape_G, TARGET_RADIUS_M,
+                        link_lengths=arm.link_lengths_m,
+                        q_lower=arm.position_lower_rad,
+                        q_upper=arm.position_upper_rad)
+
+
+def beyond_reach(spec: EpisodeSpec, reach_m: float) -> bool:
+    """A `run` episode whose target lies beyond the tool's pull reach."""
+    return (spec.mode == "run" and spec.target_W is not None
+            and math.hypot(*spec.target_W) > reach_m)
 
 
 def expected_outcome(spec: EpisodeSpec, reach_m: float) -> str | None:
@@ -406,10 +413,14 @@ def _score(record: dict, spec: EpisodeSpec, reach_m: float,
         record["target_out"] = target_out
         success = outcome_is_right(outcome, expected, target_out,
                                    spec.target_W is not None)
+        # A target knocked off the table is a failure, whatever was said.
+        if record.get("target_off_table", False):
+            success = False
     else:
         detected = (record.get("contingency") or {}).get("tool_detected")
         success = bool(detected)
     record["expected_outcome"] = expected
+    record["beyond_reach"] = beyond_reach(spec, reach_m)
     record["pull_reach_m"] = reach_m
     record["tool_reach_m"] = touch_reach_m
     record["success"] = success
@@ -708,11 +719,39 @@ def summary_markdown(summary: dict) -> str:
         "![module errors per tool](module_errors_per_tool.png)",
         "",
     ]
+    lines[2:2] = _beyond_reach_lines(summary)
     return "\n".join(lines)
 
 
+def _beyond_reach_lines(summary: dict) -> list[str]:
+    """What the table's columns mean, and the beyond-reach cases one by
+    one (they are not in the success rate)."""
+    lines = [
+        "Success is over the episodes within the tool's pull reach and the "
+        "no-target cases; beyond reach counts the episodes whose target lies "
+        "beyond it (not_found, or a true retrieval, is right there). "
+        "Contact error is each felt contact's against Drake's tool–target "
+        "contact; a false contact was felt with no tool–target contact "
+        "then, a missed one is a tool–target contact that none felt.",
+        "",
+    ]
+    cases = summary.get("beyond_reach_cases") or []
+    if cases:
+        lines += ["| beyond reach | distance (m) | pull reach (m) | outcome "
+                  "| right |", "|---|---|---|---|---|"]
+        for case in cases:
+            reach = case.get("pull_reach_m")
+            lines.append(
+                f"| {case['episode_id']} | {case['distance_m']:.3f} | "
+                f"{'–' if reach is None else format(reach, '.3f')} | "
+                f"{case['outcome']} | {'yes' if case['right'] else 'no'} |")
+        lines.append("")
+    return lines
+
+
 def _postfix(bar, records):
-    scored = [r.get("success") for r in records.values()]
+    scored = [r.get("success") for r in records.values()
+              if not r.get("beyond_reach")]
     scored = [s for s in scored if s is not None]
     if scored:
         bar.set_postfix(
@@ -770,8 +809,41 @@ def module_errors(record: dict) -> dict:
     }
 
 
+CONTACT_COUNTS = ("felt", "scored", "false_contacts", "target_contacts",
+                  "missed_contacts")
+
+
+def contact_counts(records: list[dict]) -> dict:
+    """The records' contact_scoring counts, summed (records without one,
+    e.g. errors and `identify` episodes, add nothing)."""
+    totals = {name: 0 for name in CONTACT_COUNTS}
+    for record in records:
+        counts = record.get("contact_scoring")
+        if isinstance(counts, dict):
+            for name in CONTACT_COUNTS:
+                value = counts.get(name)
+                if isinstance(value, int) and not isinstance(value, bool):
+                    totals[name] += value
+    return totals
+
+
+def _beyond_reach_summary(records: list[dict]) -> dict:
+    beyond = [r for r in records if r.get("beyond_reach")]
+    outcomes = {}
+    for record in beyond:
+        key = str(record.get("outcome"))
+        outcomes[key] = outcomes.get(key, 0) + 1
+    return {
+        "episodes": len(beyond),
+        "right": sum(bool(r.get("success")) for r in beyond),
+        "outcomes": outcomes,
+    }
+
+
 def _group_summary(records: list[dict]) -> dict:
-    scored = [r.get("success") for r in records if r.get("success") is not None]
+    # Beyond-reach cases are counted apart, not in the success rate.
+    scored = [r.get("success") for r in records
+              if r.get("success") is not None and not r.get("beyond_reach")]
     pooled = {name: [] for name in MODULE_ERRORS}
     for record in records:
         for name, values in module_errors(record).items():
@@ -783,6 +855,8 @@ def _group_summary(records: list[dict]) -> dict:
     return {
         "episodes": len(records),
         "success_rate": (sum(scored) / len(scored)) if scored else None,
+        "scored_episodes": len(scored),
+        "beyond_reach": _beyond_reach_summary(records),
         "errors": sum(r.get("outcome") == "error" for r in records),
         "outcomes": outcomes,
         "actions_median": _median(r.get("actions") for r in records),
@@ -791,6 +865,7 @@ def _group_summary(records: list[dict]) -> dict:
         "module_errors_median": {
             name: _median(values) for name, values in pooled.items()
         },
+        "contact_scoring": contact_counts(records),
     }
 
 
@@ -801,7 +876,15 @@ def _tool_of(record: dict) -> str:
 def summarise(records: list[dict]) -> dict:
     """summary.json: overall and per-tool success, medians of actions and
     sim time, and the module errors' medians (contact errors pooled over
-    every contact of the group's episodes), plus peak worker memory."""
+    every scored contact of the group's episodes), plus peak worker memory.
+
+    `success_rate` is over `scored_episodes`: every episode with a success
+    value except the beyond-reach cases, which `beyond_reach` counts apart
+    (episodes, right, outcomes) and `beyond_reach_cases` lists.
+    `contact_scoring` sums the records' counts: felt (located felt
+    contacts), scored (against a tool–target contact), false_contacts (felt,
+    no tool–target contact then), target_contacts (Drake's tool–target
+    contacts that count) and missed_contacts (of those, none felt)."""
     overall = _group_summary(records)
     tools = {}
     for record in records:
@@ -812,11 +895,28 @@ def summarise(records: list[dict]) -> dict:
         "version": SUMMARY_VERSION,
         "episodes": overall["episodes"],
         "success_rate": overall["success_rate"],
+        "scored_episodes": overall["scored_episodes"],
+        "beyond_reach": overall["beyond_reach"],
+        "beyond_reach_cases": [
+            {
+                "episode_id": r.get("episode_id"),
+                "tool": _tool_of(r),
+                "target_W": _get(r, "spec", "target_W"),
+                "distance_m": math.hypot(*_get(r, "spec", "target_W")),
+                "pull_reach_m": r.get("pull_reach_m"),
+                "outcome": r.get("outcome"),
+                "target_out": r.get("target_out"),
+                "right": r.get("success"),
+            }
+            for r in records
+            if r.get("beyond_reach") and _get(r, "spec", "target_W")
+        ],
         "errors": overall["errors"],
         "outcomes": overall["outcomes"],
         "actions_median": overall["actions_median"],
         "sim_time_s_median": overall["sim_time_s_median"],
         "module_errors_median": overall["module_errors_median"],
+        "contact_scoring": overall["contact_scoring"],
         "per_tool": {
             tool: _group_summary(group) for tool, group in tools.items()
         },
@@ -846,6 +946,8 @@ CSV_COLUMNS = (
     "expected_outcome",
     "outcome",
     "success",
+    "beyond_reach",
+    "target_off_table",
     "actions",
     "sim_time_s",
     "wall_time_s",
@@ -853,6 +955,10 @@ CSV_COLUMNS = (
     "inertia_com_rel",
     "inertia_izz_rel",
     "contacts",
+    "contacts_scored",
+    "false_contacts",
+    "target_contacts",
+    "missed_contacts",
     "contact_error_m_median",
     "iou_truth",
     "detected_at_s",
@@ -880,6 +986,8 @@ def summary_csv(records: list[dict]) -> str:
                 "expected_outcome": record.get("expected_outcome"),
                 "outcome": record.get("outcome"),
                 "success": record.get("success"),
+                "beyond_reach": record.get("beyond_reach"),
+                "target_off_table": record.get("target_off_table"),
                 "actions": record.get("actions"),
                 "sim_time_s": record.get("sim_time_s"),
                 "wall_time_s": record.get("wall_time_s"),
@@ -887,6 +995,13 @@ def summary_csv(records: list[dict]) -> str:
                 "inertia_com_rel": errors["inertia_com_rel"][0],
                 "inertia_izz_rel": errors["inertia_izz_rel"][0],
                 "contacts": len(record.get("contacts") or []),
+                "contacts_scored": _get(record, "contact_scoring", "scored"),
+                "false_contacts": _get(
+                    record, "contact_scoring", "false_contacts"),
+                "target_contacts": _get(
+                    record, "contact_scoring", "target_contacts"),
+                "missed_contacts": _get(
+                    record, "contact_scoring", "missed_contacts"),
                 "contact_error_m_median": _median(errors["contact_error_m"]),
                 "iou_truth": errors["iou_truth"][0],
                 "detected_at_s": errors["detected_at_s"][0],
@@ -1273,10 +1388,10 @@ def format_table(summary: dict) -> str:
         return "–" if value is None else format(value, spec)
 
     lines = [
-        "| tool | episodes | success | actions | sim time (s) | "
-        "mass err | COG err | Izz err | contact err (mm) | IoU | "
-        "detected at (s) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| tool | episodes | success | beyond reach | actions | "
+        "sim time (s) | mass err | COG err | Izz err | contact err (mm) | "
+        "false contacts | missed contacts | IoU | detected at (s) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     rows = list(summary["per_tool"].items()) + [
         (
@@ -1290,15 +1405,22 @@ def format_table(summary: dict) -> str:
     for tool, group in rows:
         errors = group["module_errors_median"]
         contact = errors["contact_error_m"]
+        beyond = group.get("beyond_reach") or {}
+        counts = group.get("contact_scoring") or {}
         lines.append(
             f"| {tool} | {group['episodes']} | "
             f"{show(group['success_rate'], '.0%')} | "
+            f"{beyond.get('episodes', 0)} ({beyond.get('right', 0)} right) | "
             f"{show(group['actions_median'], '.0f')} | "
             f"{show(group['sim_time_s_median'], '.1f')} | "
             f"{show(errors['inertia_mass_rel'], '.1%')} | "
             f"{show(errors['inertia_com_rel'], '.1%')} | "
             f"{show(errors['inertia_izz_rel'], '.1%')} | "
             f"{show(None if contact is None else 1000 * contact, '.0f')} | "
+            f"{counts.get('false_contacts', 0)} of "
+            f"{counts.get('felt', 0)} felt | "
+            f"{counts.get('missed_contacts', 0)} of "
+            f"{counts.get('target_contacts', 0)} | "
             f"{show(errors['iou_truth'], '.2f')} | "
             f"{show(errors['detected_at_s'], '.2f')} |"
         )

@@ -75,7 +75,8 @@ def tool_paths(record: dict, log, handles, scenario, path: Path) -> Path:
         polygon = tool.shape_G
     reach = None
     if polygon is not None:
-        reach = BARE_REACH_M + max(np.hypot(*p) for p in polygon.exterior.coords)
+        reach = BARE_REACH_M + max(
+            np.hypot(*p) for p in polygon.exterior.coords)
     _scene(ax, scenario, reach_m=reach)
     times = np.array(log.times_s)
     hands = np.array(log.hand_states)[:, :3] if log.hand_states else None

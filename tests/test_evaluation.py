@@ -4,6 +4,7 @@ the summary against numbers worked out by hand, the local and Dask engines
 two-episode evaluation through the local engine."""
 
 import csv
+import io
 import json
 import math
 import os
@@ -289,6 +290,87 @@ def test_summary_numbers_match_a_hand_count():
     empty = ev.summarise([_record("C", "error", None, actions=None, sim=None)])
     assert empty["per_tool"]["C"]["actions_median"] is None
     assert "C" in ev.format_table(empty)
+
+
+def _scored(outcome, target_W, final_W, *, reach=0.8, counts=None,
+            errors=(), off_table=None):
+    """A hand-made `run` record put through the evaluation's scoring."""
+    spec = ev.EpisodeSpec("T", target_W, 0)
+    record = {
+        "tool": "T",
+        "outcome": outcome,
+        "contacts": [{"error_m": e, "false_contact": e is None}
+                     for e in errors],
+        "contact_scoring": counts,
+        "target": {"initial_W": target_W, "final_W": final_W},
+        "spec": spec.to_dict(),
+        "episode_id": spec.episode_id,
+    }
+    if off_table is not None:
+        record["target_off_table"] = off_table
+    return ev._score(record, spec, reach, 0.95)
+
+
+def test_beyond_reach_off_table_and_contact_counts_by_hand():
+    out = [0.0, 0.45]  # clear of the screen, within the bare reach
+    counts = {"felt": 3, "scored": 2, "false_contacts": 1,
+              "target_contacts": 3, "missed_contacts": 1}
+    records = [
+        # Within reach (0.8 m): right, wrong, and right but knocked off.
+        _scored("retrieved", (0.0, 0.7), out, counts=counts,
+                errors=(0.002, 0.004, None)),
+        _scored("not_found", (0.1, 0.7), [0.1, 0.7],
+                counts={**counts, "felt": 1, "scored": 1,
+                        "false_contacts": 0, "missed_contacts": 2},
+                errors=(0.01,)),
+        _scored("retrieved", (0.0, 0.75), out, counts=counts,
+                off_table=True),
+        # No target: right.
+        _scored("not_found", None, None, counts=None),
+        # Beyond reach: right (not_found) and wrong (a claimed retrieval
+        # of a target still under the screen).
+        _scored("not_found", (0.3, 0.85), [0.3, 0.85]),
+        _scored("retrieved", (-0.3, 0.86), [-0.3, 0.86]),
+    ]
+    assert [r["success"] for r in records] == [True, False, False, True,
+                                               True, False]
+    assert [r["beyond_reach"] for r in records] == [False] * 4 + [True] * 2
+    summary = ev.summarise(records)
+    # Success over the four within reach or without a target.
+    assert summary["scored_episodes"] == 4
+    assert summary["success_rate"] == pytest.approx(2 / 4)
+    assert summary["beyond_reach"] == {
+        "episodes": 2, "right": 1,
+        "outcomes": {"not_found": 1, "retrieved": 1}}
+    cases = summary["beyond_reach_cases"]
+    assert [c["episode_id"] for c in cases] == [r["episode_id"]
+                                                for r in records[4:]]
+    assert cases[0]["distance_m"] == pytest.approx(math.hypot(0.3, 0.85))
+    assert [c["right"] for c in cases] == [True, False]
+    assert summary["contact_scoring"] == {
+        "felt": 7, "scored": 5, "false_contacts": 2,
+        "target_contacts": 9, "missed_contacts": 4}
+    # The median is over the scored contacts only.
+    assert summary["module_errors_median"]["contact_error_m"] == (
+        pytest.approx(0.004))
+    table = ev.format_table(summary)
+    header = [c.strip() for c in table.splitlines()[0].strip("|").split("|")]
+    assert header[:4] == ["tool", "episodes", "success", "beyond reach"]
+    assert "false contacts" in header and "missed contacts" in header
+    row = [c.strip() for c in table.splitlines()[-1].strip("|").split("|")]
+    assert row[header.index("success")] == "50%"
+    assert row[header.index("beyond reach")] == "2 (1 right)"
+    assert row[header.index("false contacts")] == "2 of 7 felt"
+    assert row[header.index("missed contacts")] == "4 of 9"
+    markdown = ev.summary_markdown({**summary, "machine": {},
+                                    "throughput": {}})
+    assert records[5]["episode_id"] in markdown
+    rows = list(csv.DictReader(io.StringIO(ev.summary_csv(records))))
+    assert [r["beyond_reach"] for r in rows] == ["False"] * 4 + ["True"] * 2
+    assert rows[0]["false_contacts"] == "1"
+    assert rows[1]["missed_contacts"] == "2"
+    assert rows[2]["target_off_table"] == "True"
+    assert rows[3]["contacts_scored"] == ""
 
 
 # ------------------------------------- resumable, atomic, error episodes
