@@ -1,5 +1,6 @@
 """A full blind-retrieval episode from a script: build the diagram, run it
-with a Drake Simulator, read the outcome.
+with a Drake Simulator, read the outcome (the robot's) and where the
+target really is (the EpisodeMonitor's ground truth).
 
     .venv/bin/python examples/full_episode.py [--tool T] [--time-limit 60]
 """
@@ -34,7 +35,11 @@ def main(argv=None):
     status = planner.status(planner.GetMyContextFromRoot(context))
     print(f"tool {args.tool}: {status.outcome} after {status.actions} "
           f"actions at t = {context.get_time():.1f} s ({status.reason})")
-    return status
+    monitor = handles.monitor
+    target_W = monitor.target_position(monitor.GetMyContextFromRoot(context))
+    if target_W is not None:
+        print(f"the target is at ({target_W[0]:.3f}, {target_W[1]:.3f})")
+    return status, target_W
 
 
 if __name__ == "__main__":

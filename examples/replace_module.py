@@ -3,8 +3,12 @@ replaced by one that never reports a contact, and the episode runs with
 everything else unchanged (identify only, to keep it short).
 
 A replacement is a function (builder, ports) -> system, whose system has
-the same input and output port names as the module it replaces (see
-tbas_drake/diagram.py).
+the same input and output port names as the module it replaces.
+`ports` holds what the robot has and nothing of the world's truth: its
+sensors' output ports (`wrist_wrench`, `tactile_contacts`, `arm_state`),
+the other modules' outputs (`hand_state`, `body_schema`), a few settings,
+and `scene`, the SceneFacts a robot is told (the screen, the table); see
+MODULE_PORTS in tbas_drake/diagram.py.
 """
 
 from pydrake.common.value import AbstractValue
@@ -16,7 +20,8 @@ from tbas_drake.scenario import load_scenario
 
 
 class NeverTouches(LeafSystem):
-    """A contact module that feels nothing."""
+    """A contact module that feels nothing (it could read the wrist wrench
+    from the port it is handed; it does not)."""
 
     def __init__(self):
         super().__init__()
@@ -26,6 +31,9 @@ class NeverTouches(LeafSystem):
 
 
 def add_never_touches(builder, ports):
+    print("the contact module is handed:", ", ".join(sorted(ports)))
+    screen = ports["scene"].screen
+    print(f"the screen covers x {screen.x_range}, y {screen.y_range}")
     return builder.AddNamedSystem("never_touches", NeverTouches())
 
 

@@ -4,10 +4,15 @@ EpisodeMonitor, wired as DESIGN.md describes.
     handles = build_tbas_diagram(scenario)
     simulator = Simulator(handles.diagram)
 
-Every module is added by a function in MODULE_BUILDERS; a user replaces one
-by passing `replace={"contact": my_builder}`, a function (builder, handles)
--> system whose output ports carry the same names, or removes the
-localisation (contact solver and memory) with `use_localization=False`.
+The contact solver and the memory are added by a function each
+(MODULE_BUILDERS); a user replaces one by passing
+`replace={"contact": my_builder}`, a function (builder, ports) -> system
+whose output ports carry the same names, or removes the localisation
+(contact solver and memory) with `use_localization=False`. `ports` holds
+what a robot has, never the plant or the scenario (MODULE_PORTS lists the
+keys): its sensors' output ports, the other modules' outputs, its own
+camera model, a few settings, and `scene`, the SceneFacts a robot is told
+(the screen's place, the table's extent).
 
     world ─ arm_state ─ HandKinematics ─ hand_state ─┬─ CcaContingency
       │  └ color_image ─ CameraNoise ─ CameraSegmenter ┤  BodySchema
@@ -47,7 +52,12 @@ from tbas_drake.retrieval_planner import (
     PlannerConfig,
     PlannerStatus,
 )
-from tbas_drake.scenario import MODELS_DIR, Scenario
+from tbas_drake.scenario import (
+    MODELS_DIR,
+    TABLE_X_RANGE,
+    TABLE_Y_RANGE,
+    Scenario,
+)
 from tbas_drake.swing import Swing
 from tbas_drake.tools import ToolSpec, load_tool
 from tbas_drake.visual_haptic_memory import (
@@ -60,6 +70,45 @@ DEFAULT_MEMORY = MODELS_DIR / "memory" / "default_memory.json"
 # Once the tool is assimilated the robot only watches for the target coming
 # out from under the screen: 10 frames a second serve (DESIGN: 10–30 Hz).
 WATCH_RATE_HZ = 10.0
+
+
+@dataclass(frozen=True)
+class Screen:
+    """The opaque screen as the robot is told of it: its footprint on the
+    table and its height (`present` false when it is away)."""
+
+    present: bool
+    x_range: tuple[float, float]
+    y_range: tuple[float, float]
+    height_m: float
+
+
+@dataclass(frozen=True)
+class SceneFacts:
+    """The scene facts a robot would know before it starts: the screen and
+    the table top's extent in W. Nothing about the target or the tool."""
+
+    screen: Screen
+    table_x_range: tuple[float, float] = TABLE_X_RANGE
+    table_y_range: tuple[float, float] = TABLE_Y_RANGE
+
+    @staticmethod
+    def of(scenario: Scenario) -> "SceneFacts":
+        blinder = scenario.blinder
+        return SceneFacts(Screen(bool(blinder.present),
+                                 tuple(blinder.x_range),
+                                 tuple(blinder.y_range),
+                                 float(blinder.height_m)))
+
+
+# The keys of the `ports` a module builder is handed.
+MODULE_PORTS = {
+    "contact": ("wrist_wrench", "tactile_contacts", "arm_state",
+                "hand_state", "body_schema", "period_s",
+                "samples_per_period", "object_radius_m", "scene"),
+    "memory": ("arm_state", "hand_state", "body_schema", "observations",
+               "contact", "memory", "camera_model", "scene"),
+}
 
 
 @dataclass
@@ -128,6 +177,10 @@ def build_tbas_diagram(scenario: Scenario, tool: ToolSpec | None = None, *,
         # target only as `tbas learn` saw it (its radius and colour).
         memory = load_memory(memory_path or DEFAULT_MEMORY)
     replace = replace or {}
+    unknown = sorted(set(replace) - set(MODULE_PORTS))
+    if unknown:
+        raise ValueError(f"replace: no module {unknown[0]!r} (known: "
+                         f"{', '.join(MODULE_PORTS)})")
     builder = DiagramBuilder()
     swing = make_swing(scenario)
     arm_model = ArmModel()
@@ -172,20 +225,28 @@ def build_tbas_diagram(scenario: Scenario, tool: ToolSpec | None = None, *,
     body_schema = perception.body_schema.GetOutputPort("body_schema")
 
     planner_ports = {}
+    # What a module builder is handed: the robot's sensors and what it is
+    # told, never the world's handles or the scenario (the target's place).
+    scene = SceneFacts.of(scenario)
     if mode == "learn" or (mode == "run" and use_localization):
-        contact = replace.get("contact", _add_contact)(builder, dict(
-            world=world, hand_state=hand_state, body_schema=body_schema,
-            period_s=sensor_period_s, samples_per_period=samples,
+        builder_of = replace.get("contact", MODULE_BUILDERS["contact"])
+        contact = builder_of(builder, dict(
+            wrist_wrench=world.wrist_wrench,
+            tactile_contacts=world.tactile_contacts,
+            arm_state=world.arm_state, hand_state=hand_state,
+            body_schema=body_schema, period_s=sensor_period_s,
+            samples_per_period=samples,
             object_radius_m=None if memory is None
-            else memory.target_radius_m))
+            else memory.target_radius_m, scene=scene))
         systems["contact"] = contact
         planner_ports["contact_port"] = contact.GetOutputPort("contact")
     if mode == "run" and use_localization:
-        memory_system = replace.get("memory", _add_memory)(builder, dict(
-            world=world, hand_state=hand_state, body_schema=body_schema,
-            observations=observations,
+        builder_of = replace.get("memory", MODULE_BUILDERS["memory"])
+        memory_system = builder_of(builder, dict(
+            arm_state=world.arm_state, hand_state=hand_state,
+            body_schema=body_schema, observations=observations,
             contact=contact.GetOutputPort("contact"), memory=memory,
-            scenario=scenario))
+            camera_model=world.camera_model, scene=scene))
         systems["memory"] = memory_system
         planner_ports["likelihood_port"] = memory_system.GetOutputPort(
             "likelihood")
@@ -223,29 +284,30 @@ def build_tbas_diagram(scenario: Scenario, tool: ToolSpec | None = None, *,
 
 
 def _add_contact(builder, ports):
-    world = ports["world"]
     config = ContactLineSolverConfig()
     # The solver knows the target's size as `tbas learn` saw it.
     config = replace_fields(config, pruning=replace_fields(
         config.pruning, object_radius_m=ports.get("object_radius_m")))
     return AddContactLineSolver(
-        builder, wrist_wrench_port=world.wrist_wrench,
+        builder, wrist_wrench_port=ports["wrist_wrench"],
         hand_state_port=ports["hand_state"],
         body_schema_port=ports["body_schema"],
-        tactile_port=world.tactile_contacts, config=config,
+        tactile_port=ports["tactile_contacts"], config=config,
         period_s=ports["period_s"],
         samples_per_period=ports["samples_per_period"])
 
 
 def _add_memory(builder, ports):
-    world = ports["world"]
     return AddVisualHapticMemory(
         builder, contact_port=ports["contact"],
         observations_port=ports["observations"],
         hand_state_port=ports["hand_state"],
         body_schema_port=ports["body_schema"], memory=ports["memory"],
-        camera_model=world.camera_model,
-        occluders=occluders_from_blinder(ports["scenario"].blinder))
+        camera_model=ports["camera_model"],
+        occluders=occluders_from_blinder(ports["scene"].screen))
+
+
+MODULE_BUILDERS = {"contact": _add_contact, "memory": _add_memory}
 
 
 _MONITORED = {

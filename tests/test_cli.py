@@ -1,5 +1,9 @@
-"""The `tbas` command: outputs, and bad input as one line and exit 2."""
+"""The `tbas` command: outputs, a default `tbas run` retrieving its target
+(and the same seed giving the same record again), and bad input as one
+line and exit 2."""
 
+import contextlib
+import io
 import json
 from pathlib import Path
 import subprocess
@@ -26,6 +30,78 @@ def test_identify_writes_the_record_and_contact_sheet(tmp_path: Path):
     assert record["tool"] == "I" and record["seed"] == 3
     assert (out / "camera_contact_sheet.png").stat().st_size > 10_000
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+@pytest.fixture(scope="module")
+def default_run(tmp_path_factory):
+    """`tbas run --no-video`: the default episode (tool T, seed 0, target
+    (0.05, 0.78) under the screen), run once for the tests below."""
+    out = tmp_path_factory.mktemp("run") / "episode"
+    said = io.StringIO()
+    with contextlib.redirect_stdout(said):
+        code = main(["run", "--no-video", "--out", str(out)])
+    record = json.loads((out / "episode.json").read_text())
+    return code, said.getvalue(), out, record
+
+
+def test_run_retrieves_the_default_target_and_writes_its_record(
+        default_run):
+    from tbas_drake.evaluation import target_retrieved
+    from tbas_drake.scenario import load_scenario
+
+    code, said, out, record = default_run
+    assert code == 0
+    assert record["outcome"] == "retrieved", record.get("events")
+    assert f"outcome: retrieved after {record['actions']} actions" in said
+    assert record["tool"] == "T" and record["seed"] == 0
+    assert 1 <= record["actions"] <= 4
+    assert record["sim_time_s"] < 60.0
+    # Ground truth agrees: the target started under the screen, ends out.
+    blinder = load_scenario().blinder
+    assert record["target"]["initial_W"] == pytest.approx([0.05, 0.78],
+                                                          abs=1e-6)
+    assert target_retrieved(record["target"]["final_W"], blinder.x_range,
+                            blinder.y_range)
+    assert record["contingency"]["tool_detected"]
+    assert record["body_schema"]["iou_truth"] > 0.75
+    assert record["inertia"]["rel_error"]["mass"] < 0.01
+    # Every contact felt was the tool on the target, and every real one
+    # was felt; each within 2 cm of Drake's contact point.
+    counts = record["contact_scoring"]
+    assert counts["scored"] == counts["felt"] >= 1
+    assert counts["false_contacts"] == counts["missed_contacts"] == 0
+    assert counts["target_contacts"] >= 1
+    assert all(c["error_m"] < 0.02 for c in record["contacts"])
+    for name in ("episode.json", "fig6_contingency.png",
+                 "fig7_tool_paths.png", "fig8_likelihood.png",
+                 "camera_contact_sheet.png"):
+        assert (out / name).stat().st_size > 1000, name
+    assert not (out / "camera.mp4").exists()  # --no-video
+    assert not [p for p in out.parent.iterdir() if p.name.startswith(".")]
+
+
+def test_run_same_seed_same_record(default_run):
+    # The default episode again, through run_episode (what `tbas run`
+    # calls): the same record, wall time apart (outcome, actions, events,
+    # every contact, the target's final position).
+    from tbas_drake.associative_memory import load_memory
+    from tbas_drake.diagram import DEFAULT_MEMORY
+    from tbas_drake.episode import run_episode
+    from tbas_drake.scenario import load_scenario
+
+    *_, first = default_run
+    again = run_episode(load_scenario(), memory=load_memory(DEFAULT_MEMORY),
+                        frame_rate_hz=2.0).record
+    again = json.loads(json.dumps(again))
+
+    def without_wall_time(record):
+        return {k: v for k, v in record.items() if k != "wall_time_s"}
+
+    assert again["outcome"] == first["outcome"]
+    assert again["actions"] == first["actions"]
+    assert again["contacts"] == first["contacts"]
+    assert again["target"] == first["target"]
+    assert without_wall_time(again) == without_wall_time(first)
 
 
 def _bad_tool(tmp_path, text):

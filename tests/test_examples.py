@@ -1,7 +1,16 @@
-"""The example scripts run, so they never rot."""
+"""The example scripts run, so they never rot; and a replaced module is
+handed the robot's sensors and scene facts, never the world's truth."""
 
 import importlib.util
 from pathlib import Path
+
+from pydrake.systems.framework import OutputPort
+
+from tbas_drake import diagram
+from tbas_drake.associative_memory import AssociativeMemory
+from tbas_drake.camera_model import CameraModel
+from tbas_drake.evaluation import target_retrieved
+from tbas_drake.scenario import load_scenario
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 
@@ -13,9 +22,38 @@ def _load(name):
     return module
 
 
-def test_replace_module_swaps_the_contact_solver():
+def test_replace_module_swaps_the_contact_solver(capsys):
     handles = _load("replace_module").main()
     assert handles.systems["contact"].get_name() == "never_touches"
+    said = capsys.readouterr().out
+    assert "handed: arm_state, body_schema, hand_state" in said
+    assert "x (-0.35, 0.35), y (0.55, 0.95)" in said
+
+
+def test_replacements_are_handed_sensors_not_the_truth():
+    handed = {}
+
+    def spy(name):
+        def build(builder, ports):
+            handed[name] = dict(ports)
+            return diagram.MODULE_BUILDERS[name](builder, ports)
+        return build
+
+    scenario = load_scenario()
+    diagram.build_tbas_diagram(
+        scenario, replace={"contact": spy("contact"), "memory": spy("memory")})
+    for name in ("contact", "memory"):
+        assert sorted(handed[name]) == sorted(diagram.MODULE_PORTS[name])
+        for key, value in handed[name].items():
+            # Ports, numbers, the robot's own models and what it is told:
+            # no World, Scenario, plant, body or tool file.
+            assert isinstance(value, (OutputPort, float, int, type(None),
+                                      diagram.SceneFacts, CameraModel,
+                                      AssociativeMemory)), (name, key)
+    scene = handed["memory"]["scene"]
+    assert scene.screen.x_range == tuple(scenario.blinder.x_range)
+    assert scene.screen.y_range == tuple(scenario.blinder.y_range)
+    assert "target" not in repr(scene) and "tool" not in repr(scene)
 
 
 def test_custom_tool_is_identified():
@@ -25,8 +63,13 @@ def test_custom_tool_is_identified():
     assert record["body_schema"]["iou_truth"] > 0.75
 
 
-def test_full_episode_script_runs_to_an_outcome():
-    status = _load("full_episode").main(["--tool", "T",
-                                         "--time-limit", "40"])
+def test_full_episode_script_retrieves_the_default_target():
+    # The default target (0.05, 0.78) lies well within the T's reach.
+    status, target_W = _load("full_episode").main(["--tool", "T",
+                                                   "--time-limit", "40"])
     assert status.phase == "done"
-    assert status.outcome in ("retrieved", "not_found")
+    assert status.outcome == "retrieved", status.events
+    assert status.actions >= 1
+    # Ground truth agrees: the target is out from under the screen.
+    blinder = load_scenario().blinder
+    assert target_retrieved(target_W, blinder.x_range, blinder.y_range)
