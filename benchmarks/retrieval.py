@@ -4,9 +4,9 @@ has never seen at targets under the blinder, far targets near the edge of
 each tool's pull reach, and the no-target case.
 
 A far target is reachable when some face of the tool (its true outline, an
-oracle here) can pull it in from where it is
-(retrieval_strategy.inward_reach_m); each far line says which outcome that
-predicts.
+oracle here) can pull it in from where it is (the evaluation's
+scoring.pull_reach_m, not the planner's own reach); each far line says
+which outcome that predicts.
 
     .venv/bin/python benchmarks/retrieval.py [--workers 2] [--quick]
 
