@@ -113,11 +113,7 @@ def _wrist_ik_ok(hand_xy, phi, branch, link_lengths, q_lower, q_upper):
             & (q3 >= q_lower[2]) & (q3 <= q_upper[2]))
 
 
-def pull_reach_m(shape_G, target_radius_m: float, *, link_lengths,
-                 q_lower, q_upper, step_rad: float = 0.02,
-                 spacing_m: float = 0.005, travel_step_m: float = 0.005,
-                 min_gain_m: float = PULL_GAIN_M,
-                 max_travel_m: float = PULL_TRAVEL_M) -> float:
+def pull_reach_m(shape_G, target_radius_m: float, **kwargs) -> float:
     """The evaluation's oracle for "within reach": the farthest distance
     from the base at which a target's centre can be pulled in by the tool's
     TRUE outline `shape_G` (a shapely polygon in G) held by the arm of
@@ -126,7 +122,9 @@ def pull_reach_m(shape_G, target_radius_m: float, *, link_lengths,
     Brute force over the arm, not the planner's face search: every elbow
     and wrist angle (q2, q3) on a grid of `step_rad` within their limits
     (q1 = 0: joint 1 turns the whole picture about the base, so a reach is
-    a distance; its limits are not modelled) gives a hand pose by forward
+    a distance; its limits are not modelled: for the evaluation's targets,
+    63–117° from the x axis, the built-in tools' farthest poses need q1
+    between 1.25 and 2.2 rad, well within them) gives a hand pose by forward
     kinematics. At each pose, a target disk resting against each face of
     the outline from outside (edge points every `spacing_m`, the disk
     clear of the outline) is pushed when the tool moves straight along the
@@ -137,15 +135,30 @@ def pull_reach_m(shape_G, target_radius_m: float, *, link_lengths,
     it started on), up to `max_travel_m`. The pose pulls when the target's
     centre comes at least `min_gain_m` closer to the base. The reach is
     the largest starting distance of any pose that pulls; 0 if none does.
+    At the defaults it is within about 1 mm of a grid twice as fine.
     Not modelled: collisions of the arm or the tool with the target or the
-    screen on the way there, friction along the face."""
+    screen on the way there, friction along the face.
+
+    Keyword arguments: link_lengths, q_lower, q_upper (required), step_rad,
+    spacing_m, travel_step_m, min_gain_m, max_travel_m (see pull_search)."""
+    found = pull_search(shape_G, target_radius_m, **kwargs)
+    return 0.0 if found is None else found[0]
+
+
+def pull_search(shape_G, target_radius_m: float, *, link_lengths,
+                q_lower, q_upper, step_rad: float = 0.02,
+                spacing_m: float = 0.005, travel_step_m: float = 0.005,
+                min_gain_m: float = PULL_GAIN_M,
+                max_travel_m: float = PULL_TRAVEL_M):
+    """pull_reach_m's search: (reach, (q2, q3), target centre in W with
+    q1 = 0) of the farthest pose that pulls, or None."""
     L1, L2, L3 = (float(v) for v in link_lengths)
     q_lower = np.asarray(q_lower, float)
     q_upper = np.asarray(q_upper, float)
     centres_G, normals_G = _outline_contacts_G(shape_G, target_radius_m,
                                                spacing_m)
     if not len(centres_G):
-        return 0.0
+        return None
     q2 = np.arange(q_lower[1], q_upper[1] + 1e-12, step_rad)
     q3 = np.arange(q_lower[2], q_upper[2] + 1e-12, step_rad)
     q2, q3 = (a.ravel() for a in np.meshgrid(q2, q3, indexing="ij"))
@@ -195,8 +208,10 @@ def pull_reach_m(shape_G, target_radius_m: float, *, link_lengths,
         gain = distance[p, k] - closest
         pulls = np.nonzero(gain >= min_gain_m)[0]
         if len(pulls):
-            return float(distance[p[pulls[0]], k[pulls[0]]])
-    return 0.0
+            i = pulls[0]
+            return (float(distance[p[i], k[i]]),
+                    (float(q2[p[i]]), float(q3[p[i]])), c[i].copy())
+    return None
 
 
 # ------------------------------------------------------- contact scoring

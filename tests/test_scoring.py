@@ -6,14 +6,16 @@ import math
 
 import numpy as np
 import pytest
-from shapely.geometry import Polygon, box
+from shapely import affinity
+from shapely.geometry import Point, Polygon, box
 
 from tbas_drake import evaluation as ev
 from tbas_drake import retrieval_strategy
-from tbas_drake.arm_model import ArmParameters
+from tbas_drake.arm_model import ArmModel, ArmParameters
 from tbas_drake.messages import ContactEstimate
 from tbas_drake.scoring import (
     pull_reach_m,
+    pull_search,
     score_contacts,
     tool_target_events,
 )
@@ -108,8 +110,22 @@ def test_pull_reach_of_the_t_by_hand():
     # normal has an inward component and the arm can follow it.
     L1, L2, L3 = ARM.link_lengths_m
     by_hand = L1 + L2 + math.hypot(L3 + 0.23, 0.1)
-    reach = _reach(load_tool("T").shape_G)
+    shape = load_tool("T").shape_G
+    reach = _reach(shape)
     assert by_hand - 0.003 <= reach <= by_hand + 1e-9
+    # The pose it found, placed by the robot model's own kinematics: the
+    # target there touches the T's outline, on the cross piece's near face.
+    found, (q2, q3), centre = pull_search(
+        shape, 0.03, link_lengths=ARM.link_lengths_m,
+        q_lower=ARM.position_lower_rad, q_upper=ARM.position_upper_rad)
+    assert found == reach == pytest.approx(np.linalg.norm(centre))
+    pose = ArmModel().hand_pose(np.array([0.0, q2, q3]))
+    outline_W = affinity.translate(affinity.rotate(
+        shape, pose[2], origin=(0, 0), use_radians=True), *pose[:2])
+    assert outline_W.distance(Point(*centre)) == pytest.approx(0.03, abs=1e-9)
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    centre_G = np.array([[c, s], [-s, c]]) @ (centre - pose[:2])
+    assert centre_G[0] == pytest.approx(0.23, abs=1e-9)
 
 
 def test_pull_reach_needs_a_face_that_fits_the_target():
