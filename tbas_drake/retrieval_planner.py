@@ -47,7 +47,7 @@ from shapely.geometry import Point, Polygon
 
 from tbas_drake import motion_planning as mp
 from tbas_drake import retrieval_strategy as strategy
-from tbas_drake.arm_model import NUM_JOINTS, ArmModel
+from tbas_drake.arm_model import BARE_REACH_M, NUM_JOINTS, ArmModel
 from tbas_drake.messages import (
     DESIRED_STATE_SIZE,
     BodySchema,
@@ -92,7 +92,7 @@ class PlannerConfig:
     # RetrievalPlanner), and with no colour the target is told by its size.
     target_radius_m: float | None = None
     target_color: tuple[float, float, float] | None = None
-    bare_reach_m: float = 0.65
+    bare_reach_m: float = BARE_REACH_M
     retrieved_radius_m: float = 0.45  # pull the target to this radius
     not_found_mass: float = 0.05
     concentrated_mass: float = 0.3  # within 5 cm of the peak
