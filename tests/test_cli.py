@@ -1,6 +1,6 @@
 """The `tbas` command: outputs, a default `tbas run` retrieving its target
-(and the same seed giving the same record again), and bad input as one
-line and exit 2."""
+(and the same seed giving the same record again, under load), and bad input
+as one line and exit 2."""
 
 import contextlib
 import io
@@ -80,18 +80,28 @@ def test_run_retrieves_the_default_target_and_writes_its_record(
     assert not [p for p in out.parent.iterdir() if p.name.startswith(".")]
 
 
-def test_run_same_seed_same_record(default_run):
+def test_run_same_seed_same_record_under_load(default_run):
     # The default episode again, through run_episode (what `tbas run`
-    # calls): the same record, wall time apart (outcome, actions, events,
-    # every contact, the target's final position).
+    # calls), with two CPU-hungry processes beside it (one per core of a
+    # 2-core machine): the same record, wall time apart (outcome, actions,
+    # events, every contact, the target's final position). Nothing in the
+    # loop, RRT-Connect included, is bounded by time.
     from tbas_drake.associative_memory import load_memory
     from tbas_drake.diagram import DEFAULT_MEMORY
     from tbas_drake.episode import run_episode
     from tbas_drake.scenario import load_scenario
 
     *_, first = default_run
-    again = run_episode(load_scenario(), memory=load_memory(DEFAULT_MEMORY),
-                        frame_rate_hz=2.0).record
+    hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"])
+            for _ in range(2)]
+    try:
+        again = run_episode(load_scenario(),
+                            memory=load_memory(DEFAULT_MEMORY),
+                            frame_rate_hz=2.0).record
+    finally:
+        for hog in hogs:
+            hog.kill()
+            hog.wait()
     again = json.loads(json.dumps(again))
 
     def without_wall_time(record):
