@@ -344,6 +344,8 @@ def _add_monitor(builder, world: World, hand, systems, *, end_time_s,
                            else None),
         tbas_ports={name: spec[2] for name, spec in connected.items()},
         end_time_s=end_time_s,
+        # Drake's contacts at every plant step: a strike lasts 1-2 ms.
+        true_contact_rate_hz=1.0 / plant.time_step(),
         target_position_slice=_target_slice(world)))
     builder.Connect(plant.get_state_output_port(),
                     monitor.GetInputPort("plant_state"))

@@ -122,7 +122,7 @@ def make_record(scenario: Scenario, handles: TbasDiagram, log: EpisodeLog,
         outcome = status.outcome
     run = handles.mode == "run"
     contacts, contact_scoring = _contacts_record(
-        log, handles.monitor.contact_period_s) if run else ([], None)
+        log, handles.monitor.true_contact_period_s) if run else ([], None)
     record = {
         "tool": tool.name if tool else None,
         "seed": scenario.seed,

@@ -96,8 +96,10 @@ class EpisodeMonitor(LeafSystem):
     (an unrestricted update) would cost O(n²) over an episode.
 
     Optional inputs named in `tbas_ports` (abstract values) are sampled at
-    `rate_hz` when connected. At `contact_rate_hz` it logs the contact
-    estimate and Drake's point contacts on the tool (`true_contacts`), and
+    `rate_hz` when connected. At `contact_rate_hz` (the contact solver's
+    rate) it logs the contact estimate; at `true_contact_rate_hz` (every
+    plant step: a strike lasts 1-2 ms and would fall between 10 ms
+    samples) Drake's point contacts on the tool (`true_contacts`), and
     apart those between the tool and the target (`target_contacts`).
 
     .. pydrake_system::
@@ -119,6 +121,7 @@ class EpisodeMonitor(LeafSystem):
                  tbas_ports: dict | None = None,
                  end_time_s: float | None = None,
                  contact_rate_hz: float = 100.0,
+                 true_contact_rate_hz: float = 1000.0,
                  target_position_slice: slice | None = None,
                  snapshot_period_s: float = 2.0):
         super().__init__()
@@ -142,12 +145,15 @@ class EpisodeMonitor(LeafSystem):
         self._log_index = self.DeclareAbstractState(
             AbstractValue.Make(EpisodeLog()))
         self._end_time_s = end_time_s
-        self.contact_period_s = 1.0 / contact_rate_hz
+        self.true_contact_period_s = 1.0 / true_contact_rate_hz
         self.DeclarePeriodicPublishEvent(
             period_sec=1.0 / rate_hz, offset_sec=0.0, publish=self._sample)
         self.DeclarePeriodicPublishEvent(
             period_sec=1.0 / contact_rate_hz, offset_sec=0.0,
-            publish=self._sample_contacts)
+            publish=self._sample_estimate)
+        self.DeclarePeriodicPublishEvent(
+            period_sec=self.true_contact_period_s, offset_sec=0.0,
+            publish=self._sample_true_contacts)
         if frame_rate_hz > 0:
             self.DeclarePeriodicPublishEvent(
                 period_sec=1.0 / frame_rate_hz, offset_sec=0.0,
@@ -230,16 +236,20 @@ class EpisodeMonitor(LeafSystem):
                                              truth))
             log.last_snapshot_s = t
 
-    def _sample_contacts(self, context):
+    def _sample_estimate(self, context):
+        port = self._tbas_ports.get("contact")
+        if self._tool_body_index is None or port is None or not (
+                port.HasValue(context)):
+            return
+        estimate = port.Eval(context)
+        if estimate.in_contact:
+            self.log(context).contact_estimates.append(
+                (context.get_time(), _snapshot(estimate)))
+
+    def _sample_true_contacts(self, context):
         if self._tool_body_index is None:
             return
         log = self.log(context)
-        port = self._tbas_ports.get("contact")
-        if port is not None and port.HasValue(context):
-            estimate = port.Eval(context)
-            if estimate.in_contact:
-                log.contact_estimates.append(
-                    (context.get_time(), _snapshot(estimate)))
         results = self._contact_results.Eval(context)
         for k in range(results.num_point_pair_contacts()):
             info = results.point_pair_contact_info(k)

@@ -257,8 +257,10 @@ def score_contacts(contact_estimates, target_contacts, *, period_s: float,
     Drake's contacts between the tool and the target only.
 
     `contact_estimates` are the robot's (t, ContactEstimate) while it felt
-    something, `target_contacts` Drake's tool–target point contacts
-    (t, point in W, |force|), both sampled every `period_s`.
+    something (at the contact solver's rate), `target_contacts` Drake's
+    tool–target point contacts (t, point in W, |force|) sampled every
+    `period_s` (the monitor samples them at every plant step: a strike of
+    1-2 ms falls between the solver's 10 ms samples).
 
     A felt contact (one contact_count of the solver, felt through the tool
     and located) is scored at its sample nearest in time to a tool–target
