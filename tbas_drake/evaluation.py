@@ -827,16 +827,20 @@ def contact_counts(records: list[dict]) -> dict:
     return totals
 
 
-def _beyond_reach_summary(records: list[dict]) -> dict:
-    beyond = [r for r in records if r.get("beyond_reach")]
+def _outcome_counts(records: list[dict]) -> dict:
     outcomes = {}
-    for record in beyond:
+    for record in records:
         key = str(record.get("outcome"))
         outcomes[key] = outcomes.get(key, 0) + 1
+    return outcomes
+
+
+def _beyond_reach_summary(records: list[dict]) -> dict:
+    beyond = [r for r in records if r.get("beyond_reach")]
     return {
         "episodes": len(beyond),
         "right": sum(bool(r.get("success")) for r in beyond),
-        "outcomes": outcomes,
+        "outcomes": _outcome_counts(beyond),
     }
 
 
@@ -848,10 +852,7 @@ def _group_summary(records: list[dict]) -> dict:
     for record in records:
         for name, values in module_errors(record).items():
             pooled[name] += values
-    outcomes = {}
-    for record in records:
-        key = str(record.get("outcome"))
-        outcomes[key] = outcomes.get(key, 0) + 1
+    outcomes = _outcome_counts(records)
     return {
         "episodes": len(records),
         "success_rate": (sum(scored) / len(scored)) if scored else None,

@@ -21,3 +21,17 @@ def hook_file(tmp_path: Path) -> Path:
     path = tmp_path / "hook.yaml"
     path.write_text(HOOK_YAML)
     return path
+
+
+@pytest.fixture
+def no_episodes(monkeypatch):
+    """Bad input (a malformed file, a tool beyond the payload) must be
+    refused before any simulation starts."""
+    import tbas_drake.episode
+    import tbas_drake.evaluation
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("an episode started on bad input")
+
+    monkeypatch.setattr(tbas_drake.episode, "run_episode", refuse)
+    monkeypatch.setattr(tbas_drake.evaluation, "run_evaluation", refuse)

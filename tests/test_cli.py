@@ -227,19 +227,6 @@ def _files(tmp_path: Path) -> dict:
     return files
 
 
-@pytest.fixture
-def no_episodes(monkeypatch):
-    """Bad input must be refused before any simulation starts."""
-    import tbas_drake.episode
-    import tbas_drake.evaluation
-
-    def refuse(*args, **kwargs):
-        raise AssertionError("an episode started on bad input")
-
-    monkeypatch.setattr(tbas_drake.episode, "run_episode", refuse)
-    monkeypatch.setattr(tbas_drake.evaluation, "run_evaluation", refuse)
-
-
 @pytest.mark.parametrize("case", sorted(BAD_COMMANDS))
 def test_bad_command_line_is_one_line_exit_2_and_writes_nothing(
         case, tmp_path, capsys, no_episodes):

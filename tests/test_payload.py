@@ -156,18 +156,6 @@ def test_a_3_kg_T_is_carried(tmp_path):
     assert check.joint == 2 and check.motion[2] == "the swing"
 
 
-@pytest.fixture
-def no_episodes(monkeypatch):
-    import tbas_drake.episode
-    import tbas_drake.evaluation
-
-    def refuse(*args, **kwargs):
-        raise AssertionError("an episode started on a refused tool")
-
-    monkeypatch.setattr(tbas_drake.episode, "run_episode", refuse)
-    monkeypatch.setattr(tbas_drake.evaluation, "run_evaluation", refuse)
-
-
 @pytest.mark.parametrize("command", ["run", "identify", "learn", "evaluate"])
 def test_a_tool_beyond_the_payload_is_refused(command, tmp_path, capsys,
                                               no_episodes):
