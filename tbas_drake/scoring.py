@@ -172,6 +172,35 @@ def pull_search(shape_G, target_radius_m: float, *, link_lengths,
     phi = q2 + q3
     hand = np.stack([L1 + L2 * np.cos(theta2) + L3 * np.cos(phi),
                      L2 * np.sin(theta2) + L3 * np.sin(phi)], axis=-1)
+    travels = np.arange(1, int(round(max_travel_m / travel_step_m)) + 1) * (
+        travel_step_m)
+    # Poses a chunk at a time (all of them at once would hold about 1 GB);
+    # the pulls are tried farthest first, and an equal distance keeps the
+    # earlier pose, as one global stable sort would.
+    best = None
+    for first in range(0, len(phi), _POSE_CHUNK):
+        chunk = slice(first, first + _POSE_CHUNK)
+        found = _farthest_pull(
+            hand[chunk], phi[chunk], branch[chunk], centres_G, normals_G,
+            travels, (L1, L2, L3), q_lower, q_upper, min_gain_m,
+            beyond_m=-np.inf if best is None else best[0])
+        if found is not None:
+            i, centre = found[1], found[2]
+            best = (found[0], (float(q2[chunk][i]), float(q3[chunk][i])),
+                    centre)
+    return best
+
+
+# Poses per chunk of pull_search, and (pose, contact) pairs per batch.
+_POSE_CHUNK = 4096
+_PAIR_BATCH = 2048
+
+
+def _farthest_pull(hand, phi, branch, centres_G, normals_G, travels,
+                   link_lengths, q_lower, q_upper, min_gain_m, beyond_m):
+    """Among these poses, the farthest target (beyond `beyond_m`) whose
+    push along the face's normal the arm follows to a gain of at least
+    `min_gain_m`: (distance, pose index, centre in W), or None."""
     cos_phi, sin_phi = np.cos(phi), np.sin(phi)
 
     def to_W(v_G):  # (k, 2) in G -> (poses, k, 2) rotated by phi
@@ -185,21 +214,19 @@ def pull_search(shape_G, target_radius_m: float, *, link_lengths,
     normals = to_W(normals_G)
     distance = np.linalg.norm(centres, axis=-1)
     # Only a push with an inward component can bring the target closer.
-    inward = np.einsum("pkd,pkd->pk", centres, normals) < 0
+    inward = (np.einsum("pkd,pkd->pk", centres, normals) < 0) & (
+        distance > beyond_m)
     pose_index, contact_index = np.nonzero(inward)
     order = np.argsort(-distance[pose_index, contact_index], kind="stable")
     pose_index, contact_index = pose_index[order], contact_index[order]
-    travels = np.arange(1, int(round(max_travel_m / travel_step_m)) + 1) * (
-        travel_step_m)
-    batch = 2048
-    for start in range(0, len(pose_index), batch):
-        p = pose_index[start:start + batch]
-        k = contact_index[start:start + batch]
+    for start in range(0, len(pose_index), _PAIR_BATCH):
+        p = pose_index[start:start + _PAIR_BATCH]
+        k = contact_index[start:start + _PAIR_BATCH]
         n = normals[p, k]
         c = centres[p, k]
         moved_hand = hand[p, None, :] + travels[None, :, None] * n[:, None]
         ok = _wrist_ik_ok(moved_hand, phi[p, None], branch[p, None],
-                          (L1, L2, L3), q_lower, q_upper)
+                          link_lengths, q_lower, q_upper)
         # The arm follows the push up to its first unreachable step.
         followed = np.cumprod(ok, axis=1).astype(bool)
         moved = np.linalg.norm(
@@ -209,8 +236,7 @@ def pull_search(shape_G, target_radius_m: float, *, link_lengths,
         pulls = np.nonzero(gain >= min_gain_m)[0]
         if len(pulls):
             i = pulls[0]
-            return (float(distance[p[i], k[i]]),
-                    (float(q2[p[i]]), float(q3[p[i]])), c[i].copy())
+            return float(distance[p[i], k[i]]), int(p[i]), c[i].copy()
     return None
 
 
