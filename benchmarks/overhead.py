@@ -13,7 +13,7 @@ at tbas_drake.diagram.WATCH_RATE_HZ (so the camera renders exactly as often
 in both). Both run to the TBAS episode's simulated time.
 
 Wall and process CPU times are both printed: on a shared machine the CPU
-time is the steadier figure. The last line is DESIGN.md's JSON object
+time is the steadier figure. The last line is the JSON object
 {"tbas_wall_s", "bare_wall_s", "ratio"} (medians over the repeats), with
 extra keys for CPU times, simulated time and the median of the repeats'
 own ratios (TBAS and bare run back to back).

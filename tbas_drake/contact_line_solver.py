@@ -904,7 +904,7 @@ class ContactLineSolver(LeafSystem):
     the hand's kinematics and the body schema (identified inertia and the
     tool polygon); contacts on the bare arm come from the tactile skin.
 
-    Every `period_s` (the encoder/wrench period, 1 ms) an unrestricted
+    Every `period_s` (the wrist sensor's report period, 10 ms) an unrestricted
     update: the residual wrench (wrist wrench minus the tool's predicted
     inertial and gravity wrench, and minus the estimator's sensor bias),
     onset/release with hysteresis and a minimum duration, the reference

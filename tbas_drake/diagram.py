@@ -1,5 +1,5 @@
 """The whole TBAS diagram: world, sensors, TBAS modules, controller and the
-EpisodeMonitor, wired as DESIGN.md describes.
+EpisodeMonitor, wired as docs/design.md describes.
 
     handles = build_tbas_diagram(scenario)
     simulator = Simulator(handles.diagram)
@@ -68,7 +68,7 @@ from tbas_drake.world import AddTbasWorld, World
 
 DEFAULT_MEMORY = MODELS_DIR / "memory" / "default_memory.json"
 # Once the tool is assimilated the robot only watches for the target coming
-# out from under the screen: 10 frames a second serve (DESIGN: 10–30 Hz).
+# out from under the screen: 10 frames a second serve (docs/design.md: rates).
 WATCH_RATE_HZ = 10.0
 
 

@@ -1,5 +1,5 @@
 """Running one episode headless and turning its log into the episode record
-(DESIGN.md, "The episode record")."""
+(docs/design.md, "The episode record")."""
 
 from dataclasses import dataclass
 import time

@@ -3,7 +3,7 @@
 A plan is tools × target positions × seeds, plus no-target cases. Each
 episode runs in a worker process (a local process pool, or the workers of a
 Dask distributed cluster), and its record (the episode record of
-DESIGN.md, plus the episode's spec and the worker's peak memory) is written
+docs/design.md, plus the episode's spec and the worker's peak memory) is written
 atomically to OUT/episodes/<tool>_<target>_<seed>.json by this process, so
 the workers need no shared file system. A record already there for the same
 spec is not run again: an interrupted evaluation resumes where it stopped.

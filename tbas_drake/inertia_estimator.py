@@ -323,7 +323,8 @@ def _cached_estimate(
 def relative_errors(
     estimate: InertiaEstimate, mass_kg: float, com_G, izz_com_kgm2: float
 ) -> dict:
-    """DESIGN.md's rel_error: mass, |c_est − c_true| / |c_true|, izz."""
+    """The record's rel_error (docs/design.md): mass,
+    |c_est − c_true| / |c_true|, izz."""
     com_true = np.asarray(com_G, float)[:2]
     return {
         "mass": abs(estimate.mass_kg - mass_kg) / mass_kg,

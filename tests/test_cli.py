@@ -80,6 +80,18 @@ def test_run_retrieves_the_default_target_and_writes_its_record(
     assert not [p for p in out.parent.iterdir() if p.name.startswith(".")]
 
 
+def test_the_record_has_the_keys_the_design_names(default_run):
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from test_design_doc import design_record_keys
+
+    *_, record = default_run
+    documented = design_record_keys()
+    assert {"tool", "contacts", "contact_scoring", "target_off_table"} <= (
+        documented)
+    # `message` is written only for an episode that ended in an error.
+    assert set(record) == documented - {"message"}
+
+
 def test_run_same_seed_same_record_under_load(default_run):
     # The default episode again, through run_episode (what `tbas run`
     # calls), with two CPU-hungry processes beside it (one per core of a
