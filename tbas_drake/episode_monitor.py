@@ -28,11 +28,8 @@ class EpisodeLog:
     wrenches: list[np.ndarray] = field(default_factory=list)
     frame_times_s: list[float] = field(default_factory=list)
     frames: list[np.ndarray] = field(default_factory=list)
-    # Drake's contacts on the tool: (t, point in W, force magnitude).
-    true_contacts: list[tuple[float, np.ndarray, float]] = field(
-        default_factory=list)
-    # The same, between the tool and the target only: what a felt contact
-    # is scored against.
+    # Drake's contacts between the tool and the target, what a felt
+    # contact is scored against: (t, point in W, force magnitude).
     target_contacts: list[tuple[float, np.ndarray, float]] = field(
         default_factory=list)
     # Values of optional TBAS ports, by port name: list of (t, value).
@@ -99,8 +96,8 @@ class EpisodeMonitor(LeafSystem):
     `rate_hz` when connected. At `contact_rate_hz` (the contact solver's
     rate) it logs the contact estimate; at `true_contact_rate_hz` (every
     plant step: a strike lasts 1-2 ms and would fall between 10 ms
-    samples) Drake's point contacts on the tool (`true_contacts`), and
-    apart those between the tool and the target (`target_contacts`).
+    samples) Drake's point contacts between the tool and the target
+    (`target_contacts`).
 
     .. pydrake_system::
 
@@ -247,20 +244,17 @@ class EpisodeMonitor(LeafSystem):
                 (context.get_time(), _snapshot(estimate)))
 
     def _sample_true_contacts(self, context):
-        if self._tool_body_index is None:
+        if self._tool_body_index is None or self._target_body_index is None:
             return
+        pair = {self._tool_body_index, self._target_body_index}
         log = self.log(context)
         results = self._contact_results.Eval(context)
         for k in range(results.num_point_pair_contacts()):
             info = results.point_pair_contact_info(k)
-            bodies = (info.bodyA_index(), info.bodyB_index())
-            if self._tool_body_index in bodies:
-                sample = (context.get_time(), np.array(info.contact_point()),
-                          float(np.linalg.norm(info.contact_force())))
-                log.true_contacts.append(sample)
-                if (self._target_body_index is not None
-                        and self._target_body_index in bodies):
-                    log.target_contacts.append(sample)
+            if {info.bodyA_index(), info.bodyB_index()} == pair:
+                log.target_contacts.append(
+                    (context.get_time(), np.array(info.contact_point()),
+                     float(np.linalg.norm(info.contact_force()))))
 
     def _sample_frame(self, context):
         log = self.log(context)
