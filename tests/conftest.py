@@ -35,3 +35,24 @@ def no_episodes(monkeypatch):
 
     monkeypatch.setattr(tbas_drake.episode, "run_episode", refuse)
     monkeypatch.setattr(tbas_drake.evaluation, "run_evaluation", refuse)
+
+
+@pytest.fixture
+def refused(tmp_path, capsys):
+    """Runs `tbas ARGS` that must be refused as bad input: exit 2, one line
+    on stderr and no traceback, nothing written beside the test's files.
+    Returns that line."""
+    from tbas_drake.cli import main
+
+    def run(args) -> str:
+        before = sorted(p.name for p in tmp_path.iterdir())
+        code = main(args)
+        captured = capsys.readouterr()
+        assert code == 2, captured.err
+        lines = captured.err.strip().splitlines()
+        assert len(lines) == 1, captured.err
+        assert "Traceback" not in captured.err
+        assert sorted(p.name for p in tmp_path.iterdir()) == before
+        return lines[0]
+
+    return run

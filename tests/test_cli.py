@@ -155,7 +155,7 @@ BAD_FILES = {
 
 @pytest.mark.parametrize("case", sorted(BAD))
 def test_bad_input_is_one_line_exit_2_and_writes_nothing(case, tmp_path,
-                                                         capsys):
+                                                         refused):
     args, expected = BAD[case]
     files = {}
     for name, text in BAD_FILES.items():
@@ -167,14 +167,7 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(case, tmp_path,
     files["SCENARIO"] = str(scenario)
     args = [files.get(a, a) for a in args]
     out = tmp_path / "out"
-    command = "run"
-    code = main([command, *args, "--out", str(out)])
-    captured = capsys.readouterr()
-    assert code == 2
-    lines = captured.err.strip().splitlines()
-    assert len(lines) == 1, captured.err
-    assert expected in lines[0]
-    assert "Traceback" not in captured.err
+    assert expected in refused(["run", *args, "--out", str(out)])
     assert not out.exists()
 
 
@@ -241,7 +234,7 @@ def _files(tmp_path: Path) -> dict:
 
 @pytest.mark.parametrize("case", sorted(BAD_COMMANDS))
 def test_bad_command_line_is_one_line_exit_2_and_writes_nothing(
-        case, tmp_path, capsys, no_episodes):
+        case, tmp_path, refused, no_episodes):
     args, expected = BAD_COMMANDS[case]
     files = _files(tmp_path)
     args = [files.get(a, a) for a in args]
@@ -249,15 +242,7 @@ def test_bad_command_line_is_one_line_exit_2_and_writes_nothing(
     if "--out" not in args and args[0] != "frobnicate":
         args += ["--out", str(out / "memory.json" if args[0] == "learn"
                               else out)]
-    before = sorted(p.name for p in tmp_path.iterdir())
-    code = main(args)
-    captured = capsys.readouterr()
-    assert code == 2, captured.err
-    lines = captured.err.strip().splitlines()
-    assert len(lines) == 1, captured.err
-    assert expected in lines[0]
-    assert "Traceback" not in captured.err
-    assert sorted(p.name for p in tmp_path.iterdir()) == before
+    assert expected in refused(args)
 
 
 def test_unwritable_out_is_bad_input(tmp_path, capsys, monkeypatch,

@@ -9,7 +9,6 @@ import pytest
 import yaml
 
 from tbas_drake import motion_planning as mp
-from tbas_drake.cli import main
 from tbas_drake.payload import (
     MAX_OVERLOAD,
     ArmWithPayload,
@@ -157,7 +156,7 @@ def test_a_3_kg_T_is_carried(tmp_path):
 
 
 @pytest.mark.parametrize("command", ["run", "identify", "learn", "evaluate"])
-def test_a_tool_beyond_the_payload_is_refused(command, tmp_path, capsys,
+def test_a_tool_beyond_the_payload_is_refused(command, tmp_path, refused,
                                               no_episodes):
     tool = tmp_path / "anvil.yaml"
     tool.write_text(HEAVY_BAR)
@@ -168,14 +167,6 @@ def test_a_tool_beyond_the_payload_is_refused(command, tmp_path, capsys,
         args = ["learn", "--tool", str(tool), "--out", str(out / "m.json")]
     else:
         args = [command, "--tool", str(tool), "--out", str(out)]
-    before = sorted(p.name for p in tmp_path.iterdir())
-    code = main(args)
-    captured = capsys.readouterr()
-    assert code == 2, captured.err
-    lines = captured.err.strip().splitlines()
-    assert len(lines) == 1, captured.err
-    line = lines[0]
+    line = refused(args)
     assert "cannot carry" in line and "effort limit of 12 N m" in line
     assert "joint 3" in line and "the swing" in line
-    assert "Traceback" not in captured.err
-    assert sorted(p.name for p in tmp_path.iterdir()) == before
