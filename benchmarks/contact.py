@@ -7,7 +7,7 @@ each noise level and, at the default noise, with a learned polygon. The
 learned polygon is a stand-in for the BodySchema's: the tool's true shape
 seen through the default camera's pixels (about 13 mm) over 20 frames at
 random poses, accumulated in G and outlined with
-tbas_drake.body_schema.polygon_from_occupancy.
+tbas_drake.perception.body_schema.polygon_from_occupancy.
 
 Prints, per tool and polygon/noise: pokes, median and p90 of the per-poke
 median error (samples with a true contact force ≥ 0.5 N), and the mean
@@ -33,17 +33,17 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import contact_pokes  # noqa: E402
 
-from tbas_drake.body_schema import (  # noqa: E402
+from tbas_drake.core.camera_model import CameraModel  # noqa: E402
+from tbas_drake.perception.body_schema import (  # noqa: E402
     OccupancyGridSpec,
     polygon_from_occupancy,
 )
-from tbas_drake.camera_model import CameraModel  # noqa: E402
-from tbas_drake.contact_line_solver import (  # noqa: E402
+from tbas_drake.sensation.contact_line_solver import (  # noqa: E402
     ContactLineSolverConfig,
     PruningConfig,
 )
-from tbas_drake.scenario import default_scenario  # noqa: E402
-from tbas_drake.tools import load_tool  # noqa: E402
+from tbas_drake.world.scenario import default_scenario  # noqa: E402
+from tbas_drake.world.tools import load_tool  # noqa: E402
 
 NOISE_LEVELS = {"0": (0.0, 0.0), "default": (0.05, 0.005), "2x": (0.10, 0.010)}
 

@@ -20,19 +20,19 @@ from pydrake.systems.primitives import ConstantValueSource, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 from shapely.geometry import Point, Polygon
 
-from tbas_drake.arm_controller import AddArmController
-from tbas_drake.arm_model import ArmModel
-from tbas_drake.contact_line_solver import (
+from tbas_drake.action.arm_controller import AddArmController
+from tbas_drake.core.arm_model import ArmModel
+from tbas_drake.core.messages import BodySchema, InertiaEstimate
+from tbas_drake.perception.hand_kinematics import AddHandKinematics
+from tbas_drake.sensation.contact_line_solver import (
     AddContactLineSolver,
     ContactLineSolverConfig,
     edge_outward_normals,
     polygon_from_shape,
 )
-from tbas_drake.hand_kinematics import AddHandKinematics
-from tbas_drake.messages import BodySchema, InertiaEstimate
-from tbas_drake.scenario import default_scenario
-from tbas_drake.tools import ToolSpec, load_tool
-from tbas_drake.world import AddTbasWorld
+from tbas_drake.world.scenario import default_scenario
+from tbas_drake.world.scene import AddTbasWorld
+from tbas_drake.world.tools import ToolSpec, load_tool
 
 POST_W = np.array([0.0, 0.50])
 POST_RADIUS_M = 0.015

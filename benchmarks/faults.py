@@ -35,8 +35,8 @@ FAULTS = (
 
 def run_one(spec):
     """One episode in a worker: (fault, seed) -> a short row."""
-    from tbas_drake.episode import run_episode
-    from tbas_drake.scenario import load_scenario
+    from tbas_drake.experiments.episode import run_episode
+    from tbas_drake.world.scenario import load_scenario
 
     fault, seed = spec
     path = None if fault == "none" else FAULTS_DIR / f"{fault}.yaml"

@@ -25,12 +25,12 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from tbas_drake.identification import (  # noqa: E402
+from tbas_drake.experiments.identification import (  # noqa: E402
     body_schema_with,
     run_identification_swing,
 )
-from tbas_drake.scenario import load_scenario  # noqa: E402
-from tbas_drake.tools import builtin_tool_names, load_tool  # noqa: E402
+from tbas_drake.world.scenario import load_scenario  # noqa: E402
+from tbas_drake.world.tools import builtin_tool_names, load_tool  # noqa: E402
 
 BIAS = [0.01, -0.02, 0.02, 0.3, -0.2, 0.5]
 

@@ -35,7 +35,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from tbas_drake.associative_memory import (  # noqa: E402
+from tbas_drake.sensation.associative_memory import (  # noqa: E402
     load_memory,
     poke_features,
     predict,
@@ -51,10 +51,10 @@ HELD_OUT_SPEEDS = (0.34, 0.42, 0.5, 0.58)
 
 def session(tool_name: str, pokes: int, seed: int, speeds) -> dict:
     """One learn session; returns its pokes as rows [Jx, Jy, T, dx, dy]."""
-    from tbas_drake import diagram
-    from tbas_drake.episode import run_episode
-    from tbas_drake.scenario import load_scenario
-    from tbas_drake.tools import load_tool
+    from tbas_drake.experiments import diagram
+    from tbas_drake.experiments.episode import run_episode
+    from tbas_drake.world.scenario import load_scenario
+    from tbas_drake.world.tools import load_tool
 
     make_config = diagram.planner_config
 
@@ -181,7 +181,7 @@ def main():
     p.add_argument("--jobs", type=int, default=2)
     args = p.parse_args()
     memory = load_memory(args.memory)
-    from tbas_drake.scenario import load_scenario
+    from tbas_drake.world.scenario import load_scenario
 
     scenario = load_scenario(LEARN_SCENARIO)
     m, mu = scenario.target.mass_kg, scenario.target.friction

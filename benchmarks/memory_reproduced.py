@@ -27,7 +27,7 @@ import time
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-from tbas_drake.associative_memory import load_memory  # noqa: E402
+from tbas_drake.sensation.associative_memory import load_memory  # noqa: E402
 
 DEFAULT_MEMORY = "models/memory/default_memory.json"
 GAIN_TOLERANCE = 0.05  # relative
@@ -65,7 +65,8 @@ def main() -> int:
     print(describe(f"committed {args.memory}", committed))
     with tempfile.TemporaryDirectory(prefix="memory_reproduced_") as tmp:
         out = Path(tmp) / "memory.json"
-        command = [sys.executable, "-m", "tbas_drake.cli", *learn, "--quiet",
+        command = [sys.executable, "-m", "tbas_drake.experiments.cli",
+               *learn, "--quiet",
                    "--out", str(out)]
         print("running: tbas " + " ".join(learn + ["--out", str(out)]),
               flush=True)

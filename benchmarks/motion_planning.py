@@ -16,14 +16,14 @@ import numpy as np
 import shapely
 from shapely.geometry import Point, Polygon
 
-from tbas_drake.arm_model import ArmModel, ArmParameters
-from tbas_drake.motion_planning import (
+from tbas_drake.action.motion_planning import (
     CollisionModel,
     CylinderObstacle,
     plan_joint_path,
     time_parameterize,
 )
-from tbas_drake.tools import builtin_tool_names, load_tool
+from tbas_drake.core.arm_model import ArmModel, ArmParameters
+from tbas_drake.world.tools import builtin_tool_names, load_tool
 
 ARM = ArmModel()
 PARAMS = ArmParameters()

@@ -4,12 +4,13 @@ controller, with no TBAS system in the diagram, in one process.
 
     .venv/bin/python benchmarks/overhead.py [--tool T] [--repeats 5]
 
-The bare diagram is tbas_drake.world.AddTbasWorld (plant, scene graph,
+The bare diagram is tbas_drake.world.scene.AddTbasWorld (plant, scene graph,
 sensors, distractor drive, camera) + a TrajectorySource of the episode's
 swing (held at home once it ends) + an InverseDynamicsController on the
 bare arm's own MultibodyPlant + a FrameSampler that takes the camera's
 colour image when the TBAS segmenter does: every frame of the swing, then
-at tbas_drake.diagram.WATCH_RATE_HZ (so the camera renders exactly as often
+at tbas_drake.experiments.diagram.WATCH_RATE_HZ (so the camera renders
+exactly as often
 in both). Both run to the TBAS episode's simulated time.
 
 Wall and process CPU times are both printed: on a shared machine the CPU
@@ -38,12 +39,13 @@ from pydrake.systems.sensors import ImageRgba8U
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from tbas_drake.arm_model import ArmModel  # noqa: E402
-from tbas_drake.diagram import WATCH_RATE_HZ, make_swing  # noqa: E402
-from tbas_drake.episode import run_episode  # noqa: E402
-from tbas_drake.scenario import load_scenario  # noqa: E402
-from tbas_drake.tools import load_tool  # noqa: E402
-from tbas_drake.world import AddArm, AddTbasWorld  # noqa: E402
+from tbas_drake.core.arm_model import ArmModel  # noqa: E402
+from tbas_drake.core.arm_plant import AddArm  # noqa: E402
+from tbas_drake.experiments.diagram import WATCH_RATE_HZ, make_swing  # noqa: E402
+from tbas_drake.experiments.episode import run_episode  # noqa: E402
+from tbas_drake.world.scenario import load_scenario  # noqa: E402
+from tbas_drake.world.scene import AddTbasWorld  # noqa: E402
+from tbas_drake.world.tools import load_tool  # noqa: E402
 
 
 def _arm_only_plant(time_step: float) -> MultibodyPlant:

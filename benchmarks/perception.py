@@ -19,13 +19,13 @@ import sys
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from tbas_drake.episode import run_perception_swing  # noqa: E402
-from tbas_drake.scenario import MODELS_DIR, load_scenario  # noqa: E402
-from tbas_drake.scoring import (  # noqa: E402
+from tbas_drake.experiments.episode import run_perception_swing  # noqa: E402
+from tbas_drake.experiments.scoring import (  # noqa: E402
     polygon_iou,
     summarize_contingency,
 )
-from tbas_drake.tools import builtin_tool_names, load_tool, parse_tool  # noqa: E402,E501
+from tbas_drake.world.scenario import MODELS_DIR, load_scenario  # noqa: E402
+from tbas_drake.world.tools import builtin_tool_names, load_tool, parse_tool  # noqa: E402,E501
 
 UNSEEN_TOOLS = {
     "hook_L": {
@@ -157,7 +157,7 @@ def main():
             f"{'yes' if ok else 'NO'}"
         )
     if args.figure is not None:
-        from tbas_drake.figures_perception import plot_contingency
+        from tbas_drake.experiments.figures_perception import plot_contingency
 
         for r in results:
             if r["condition"] != "clean":

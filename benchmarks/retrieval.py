@@ -49,16 +49,16 @@ FAR_TARGETS = ((-0.138, 0.844), (-0.275, 0.874))  # r 0.855 m, 0.916 m
 def pull_reach_m(tool_ref) -> float:
     """The oracle: how far from the base the tool's true outline can still
     pull a target in (the evaluation's)."""
-    from tbas_drake.evaluation import tool_pull_reach_m
-    from tbas_drake.tools import load_tool
+    from tbas_drake.experiments.evaluation import tool_pull_reach_m
+    from tbas_drake.world.tools import load_tool
 
     return tool_pull_reach_m(load_tool(tool_ref))
 
 
 def run_one(spec):
-    from tbas_drake.episode import run_episode
-    from tbas_drake.scenario import load_scenario
-    from tbas_drake.tools import load_tool
+    from tbas_drake.experiments.episode import run_episode
+    from tbas_drake.world.scenario import load_scenario
+    from tbas_drake.world.tools import load_tool
 
     tool_ref, target, baseline, label = spec
     scenario = load_scenario()

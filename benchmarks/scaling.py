@@ -27,7 +27,7 @@ import platform
 import tempfile
 import time
 
-from tbas_drake import evaluation as ev
+from tbas_drake.experiments import evaluation as ev
 
 
 def _burn(n: int = 40_000_000) -> float:

@@ -16,12 +16,12 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import TrajectorySource
 
-from tbas_drake.arm_controller import AddArmController
-from tbas_drake.episode import run_episode
-from tbas_drake.scenario import load_scenario
-from tbas_drake.swing import Swing
-from tbas_drake.tools import load_tool
-from tbas_drake.world import AddTbasWorld
+from tbas_drake.action.arm_controller import AddArmController
+from tbas_drake.action.swing import Swing
+from tbas_drake.experiments.episode import run_episode
+from tbas_drake.world.scenario import load_scenario
+from tbas_drake.world.scene import AddTbasWorld
+from tbas_drake.world.tools import load_tool
 
 
 class FrameGrabber(LeafSystem):

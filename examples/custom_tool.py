@@ -7,9 +7,9 @@ identify it (swing and assimilation only).
 from pathlib import Path
 import tempfile
 
-from tbas_drake.episode import run_episode
-from tbas_drake.scenario import load_scenario
-from tbas_drake.tools import load_tool
+from tbas_drake.experiments.episode import run_episode
+from tbas_drake.world.scenario import load_scenario
+from tbas_drake.world.tools import load_tool
 
 RAKE = """\
 name: rake

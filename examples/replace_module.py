@@ -8,15 +8,15 @@ the same input and output port names as the module it replaces.
 sensors' output ports (`wrist_wrench`, `tactile_contacts`, `arm_state`),
 the other modules' outputs (`hand_state`, `body_schema`), a few settings,
 and `scene`, the SceneFacts a robot is told (the screen, the table); see
-MODULE_PORTS in tbas_drake/diagram.py.
+MODULE_PORTS in tbas_drake/experiments/diagram.py.
 """
 
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
-from tbas_drake.diagram import build_tbas_diagram
-from tbas_drake.messages import ContactEstimate
-from tbas_drake.scenario import load_scenario
+from tbas_drake.core.messages import ContactEstimate
+from tbas_drake.experiments.diagram import build_tbas_diagram
+from tbas_drake.world.scenario import load_scenario
 
 
 class NeverTouches(LeafSystem):

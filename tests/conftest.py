@@ -27,14 +27,15 @@ def hook_file(tmp_path: Path) -> Path:
 def no_episodes(monkeypatch):
     """Bad input (a malformed file, a tool beyond the payload) must be
     refused before any simulation starts."""
-    import tbas_drake.episode
-    import tbas_drake.evaluation
+    import tbas_drake.experiments.episode
+    import tbas_drake.experiments.evaluation
 
     def refuse(*args, **kwargs):
         raise AssertionError("an episode started on bad input")
 
-    monkeypatch.setattr(tbas_drake.episode, "run_episode", refuse)
-    monkeypatch.setattr(tbas_drake.evaluation, "run_evaluation", refuse)
+    monkeypatch.setattr(tbas_drake.experiments.episode, "run_episode", refuse)
+    monkeypatch.setattr(tbas_drake.experiments.evaluation, "run_evaluation",
+                        refuse)
 
 
 @pytest.fixture
@@ -42,7 +43,7 @@ def refused(tmp_path, capsys):
     """Runs `tbas ARGS` that must be refused as bad input: exit 2, one line
     on stderr and no traceback, nothing written beside the test's files.
     Returns that line."""
-    from tbas_drake.cli import main
+    from tbas_drake.experiments.cli import main
 
     def run(args) -> str:
         before = sorted(p.name for p in tmp_path.iterdir())

@@ -1,4 +1,4 @@
-"""The robot's bare-arm model (tbas_drake/arm_model.py) against Drake's
+"""The robot's bare-arm model (tbas_drake/core/arm_model.py) against Drake's
 MultibodyPlant loaded from models/arm.sdf: kinematics of G, inverse
 dynamics (plant.CalcInverseDynamics plus the SDF's joint damping) and the
 mass matrix, with and without a payload welded at G."""
@@ -14,8 +14,8 @@ from pydrake.multibody.tree import (
 )
 import pytest
 
-from tbas_drake.arm_model import BARE_REACH_M, ArmModel, PlanarBody
-from tbas_drake.world import AddArm
+from tbas_drake.core.arm_model import BARE_REACH_M, ArmModel, PlanarBody
+from tbas_drake.core.arm_plant import AddArm
 
 PAYLOAD = PlanarBody(0.7, (0.12, -0.03), 0.0045)
 

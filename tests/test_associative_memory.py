@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from tbas_drake.associative_memory import (
+from tbas_drake.sensation.associative_memory import (
     FORMAT_VERSION,
     MemoryFileError,
     Poke,

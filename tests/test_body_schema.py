@@ -12,18 +12,21 @@ import shapely
 from shapely.affinity import rotate, translate
 from shapely.geometry import Polygon
 
-from tbas_drake.arm_model import ArmParameters
-from tbas_drake.body_schema import BodySchemaSystem, bare_arm_link_polygons
-from tbas_drake.episode import run_perception_swing
-from tbas_drake.messages import (
+from tbas_drake.core.arm_model import ArmParameters
+from tbas_drake.core.messages import (
     Contingency,
     InertiaEstimate,
     Observations,
     ObservedObject,
 )
-from tbas_drake.scenario import MODELS_DIR, load_scenario
-from tbas_drake.scoring import polygon_iou
-from tbas_drake.tools import builtin_tool_names, load_tool, parse_tool
+from tbas_drake.experiments.episode import run_perception_swing
+from tbas_drake.experiments.scoring import polygon_iou
+from tbas_drake.perception.body_schema import (
+    BodySchemaSystem,
+    bare_arm_link_polygons,
+)
+from tbas_drake.world.scenario import MODELS_DIR, load_scenario
+from tbas_drake.world.tools import builtin_tool_names, load_tool, parse_tool
 
 # Tool files the code has never seen, written here.
 UNSEEN = {

@@ -9,7 +9,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantValueSource
 from pydrake.systems.sensors import ImageRgba8U
 
-from tbas_drake.camera_noise import AddCameraNoise
+from tbas_drake.world.camera_noise import AddCameraNoise
 
 RATE_HZ = 10.0
 

@@ -13,18 +13,18 @@ from pydrake.systems.sensors import ImageRgba8U
 import pytest
 from shapely.geometry import Polygon
 
-from tbas_drake.arm_model import WORKING_PLANE_Z, ArmModel
-from tbas_drake.camera_model import CameraModel
-from tbas_drake.camera_segmenter import (
+from tbas_drake.core.arm_model import WORKING_PLANE_Z, ArmModel
+from tbas_drake.core.camera_model import CameraModel
+from tbas_drake.core.messages import BodySchema
+from tbas_drake.perception.camera_segmenter import (
     SELF_ID_BASE,
     SELF_TOOL_ID,
     CameraSegmenter,
     SegmenterState,
 )
-from tbas_drake.messages import BodySchema
-from tbas_drake.scenario import load_scenario
-from tbas_drake.tools import load_tool
-from tbas_drake.world import AddTbasWorld
+from tbas_drake.world.scenario import load_scenario
+from tbas_drake.world.scene import AddTbasWorld
+from tbas_drake.world.tools import load_tool
 
 TABLE = (31, 31, 36)
 Z = WORKING_PLANE_Z

@@ -7,12 +7,12 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.analysis import Simulator
 import scipy.linalg
 
-from tbas_drake.cca_contingency import (
+from tbas_drake.core.messages import Observations, ObservedObject
+from tbas_drake.perception.cca_contingency import (
     CcaContingency,
     canonical_correlations,
     ridge_canonical_correlations,
 )
-from tbas_drake.messages import Observations, ObservedObject
 
 
 def reference_cca(X, Y):

@@ -11,11 +11,12 @@ import sys
 
 import pytest
 
-from tbas_drake.cli import main
+from tbas_drake.experiments.cli import main
 
 
 def _tbas(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "tbas_drake.cli", *args],
+    return subprocess.run([sys.executable, "-m", "tbas_drake.experiments.cli",
+                           *args],
                           capture_output=True, text=True, cwd=cwd,
                           timeout=300)
 
@@ -46,8 +47,8 @@ def default_run(tmp_path_factory):
 
 def test_run_retrieves_the_default_target_and_writes_its_record(
         default_run):
-    from tbas_drake.evaluation import target_retrieved
-    from tbas_drake.scenario import load_scenario
+    from tbas_drake.experiments.evaluation import target_retrieved
+    from tbas_drake.world.scenario import load_scenario
 
     code, said, out, record = default_run
     assert code == 0
@@ -98,10 +99,10 @@ def test_run_same_seed_same_record_under_load(default_run):
     # 2-core machine): the same record, wall time apart (outcome, actions,
     # events, every contact, the target's final position). Nothing in the
     # loop, RRT-Connect included, is bounded by time.
-    from tbas_drake.associative_memory import load_memory
-    from tbas_drake.diagram import DEFAULT_MEMORY
-    from tbas_drake.episode import run_episode
-    from tbas_drake.scenario import load_scenario
+    from tbas_drake.experiments.diagram import DEFAULT_MEMORY
+    from tbas_drake.experiments.episode import run_episode
+    from tbas_drake.sensation.associative_memory import load_memory
+    from tbas_drake.world.scenario import load_scenario
 
     *_, first = default_run
     hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"])
@@ -249,9 +250,10 @@ def test_unwritable_out_is_bad_input(tmp_path, capsys, monkeypatch,
                                      no_episodes):
     # The tests may run as root, for whom every directory is writable: the
     # permission answer is the operating system's, faked here.
-    import tbas_drake.cli
+    import tbas_drake.experiments.bad_input
 
-    monkeypatch.setattr(tbas_drake.cli.os, "access", lambda *a: False)
+    monkeypatch.setattr(tbas_drake.experiments.bad_input.os, "access",
+                        lambda *a: False)
     assert main(["identify", "--out", str(tmp_path / "x")]) == 2
     assert "is not writable" in capsys.readouterr().err
     assert main(["learn", "--out", str(tmp_path / "m.json")]) == 2

@@ -13,7 +13,13 @@ from pydrake.systems.analysis import Simulator
 import pytest
 from shapely.geometry import Point, Polygon
 
-from tbas_drake.contact_line_solver import (
+from tbas_drake.core.messages import (
+    BodySchema,
+    ContactEstimate,
+    InertiaEstimate,
+    TactileContacts,
+)
+from tbas_drake.sensation.contact_line_solver import (
     Candidate,
     ContactLineSolver,
     ContactLineSolverConfig,
@@ -32,13 +38,7 @@ from tbas_drake.contact_line_solver import (
     residual_wrench_G,
     update_detector,
 )
-from tbas_drake.messages import (
-    BodySchema,
-    ContactEstimate,
-    InertiaEstimate,
-    TactileContacts,
-)
-from tbas_drake.tools import builtin_tool_names, load_tool
+from tbas_drake.world.tools import builtin_tool_names, load_tool
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
 
@@ -585,7 +585,7 @@ def test_poke_against_post_scored_by_contact_results(name):
 def test_float_prediction_agrees_with_the_numpy_formula():
     """The step's plain-float predicted wrench (with and without a sensor
     offset) is predicted_tool_wrench_G to rounding."""
-    from tbas_drake.contact_line_solver import _predicted_wrench
+    from tbas_drake.sensation.contact_line_solver import _predicted_wrench
 
     rng = np.random.default_rng(7)
     inertia = _inertia(load_tool("F"))
@@ -650,7 +650,7 @@ def test_free_motion_shortcut_is_the_general_path():
     path gives, through a push, a touch on the arm and free motion."""
     import dataclasses
 
-    from tbas_drake.contact_line_solver import _SolverState
+    from tbas_drake.sensation.contact_line_solver import _SolverState
 
     tool = load_tool("T")
     fast, general = ContactLineSolver(), ContactLineSolver()
@@ -681,7 +681,10 @@ def test_free_motion_shortcut_is_the_general_path():
 def test_polygon_geometry_is_computed_once_and_read_only():
     """The cached shapely objects and arrays behind the pruning are those a
     fresh computation gives, and cannot be changed by a caller."""
-    from tbas_drake.contact_line_solver import _geometry, occupied_before
+    from tbas_drake.sensation.contact_line_solver import (
+        _geometry,
+        occupied_before,
+    )
 
     polygon = polygon_from_shape(load_tool("F").shape_G)
     geometry = _geometry(polygon)

@@ -5,8 +5,8 @@ episode in test_cli.py)."""
 from pathlib import Path
 import re
 
-from tbas_drake.diagram import build_tbas_diagram
-from tbas_drake.scenario import load_scenario
+from tbas_drake.experiments.diagram import build_tbas_diagram
+from tbas_drake.world.scenario import load_scenario
 
 DESIGN = Path(__file__).resolve().parent.parent / "docs" / "design.md"
 

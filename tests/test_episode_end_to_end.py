@@ -6,11 +6,11 @@ not found, each within its time bound."""
 import numpy as np
 import pytest
 
-from tbas_drake.arm_model import ArmParameters
-from tbas_drake.episode import run_episode
-from tbas_drake.scenario import load_scenario
-from tbas_drake.tools import load_tool
-from tbas_drake.world import TARGET_RADIUS_M
+from tbas_drake.core.arm_model import ArmParameters
+from tbas_drake.experiments.episode import run_episode
+from tbas_drake.world.scenario import load_scenario
+from tbas_drake.world.scene import TARGET_RADIUS_M
+from tbas_drake.world.tools import load_tool
 
 RAKE_YAML = """\
 name: rake

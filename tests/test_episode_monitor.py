@@ -9,14 +9,14 @@ from pydrake.common.value import AbstractValue
 from pydrake.multibody.plant import ContactResults
 from pydrake.systems.sensors import ImageRgba8U
 
-from tbas_drake.episode_monitor import EpisodeMonitor, _snapshot
-from tbas_drake.messages import (
+from tbas_drake.core.messages import (
     BodySchema,
     ContactEstimate,
     Contingency,
     InertiaEstimate,
     TactileContacts,
 )
+from tbas_drake.experiments.episode_monitor import EpisodeMonitor, _snapshot
 
 
 def _assert_same(a, b):
@@ -158,8 +158,8 @@ def _table_top_extent_W():
     geometry of the world (models/table.sdf welded by world.py)."""
     from pydrake.systems.framework import DiagramBuilder
 
-    from tbas_drake.scenario import load_scenario
-    from tbas_drake.world import AddTbasWorld
+    from tbas_drake.world.scenario import load_scenario
+    from tbas_drake.world.scene import AddTbasWorld
 
     builder = DiagramBuilder()
     world = AddTbasWorld(builder, load_scenario(), None)

@@ -12,9 +12,9 @@ import statistics
 
 import pytest
 
-from tbas_drake import evaluation as ev
-from tbas_drake.cli import main
-from tbas_drake.tools import load_tool
+from tbas_drake.experiments import evaluation as ev
+from tbas_drake.experiments.cli import main
+from tbas_drake.world.tools import load_tool
 
 # --------------------------------------------------------- fake episodes
 # Module-level, so the spawned workers can import them.
@@ -137,7 +137,7 @@ def test_between_the_pull_and_the_touch_reach_is_out_of_reach():
 
 
 def test_retrieved_is_scored_against_the_ground_truth():
-    from tbas_drake.world import TARGET_RADIUS_M
+    from tbas_drake.world.scene import TARGET_RADIUS_M
 
     assert ev.TARGET_RADIUS_M == TARGET_RADIUS_M
     blinder = (-0.35, 0.35), (0.55, 0.95)

@@ -6,11 +6,11 @@ from pathlib import Path
 
 from pydrake.systems.framework import OutputPort
 
-from tbas_drake import diagram
-from tbas_drake.associative_memory import AssociativeMemory
-from tbas_drake.camera_model import CameraModel
-from tbas_drake.evaluation import target_retrieved
-from tbas_drake.scenario import load_scenario
+from tbas_drake.core.camera_model import CameraModel
+from tbas_drake.experiments import diagram
+from tbas_drake.experiments.evaluation import target_retrieved
+from tbas_drake.sensation.associative_memory import AssociativeMemory
+from tbas_drake.world.scenario import load_scenario
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 

@@ -5,8 +5,8 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.analysis import Simulator
 import pytest
 
-from tbas_drake.hand_kinematics import HandKinematics
-from tbas_drake.world import AddArm
+from tbas_drake.core.arm_plant import AddArm
+from tbas_drake.perception.hand_kinematics import HandKinematics
 
 
 @pytest.fixture(scope="module")

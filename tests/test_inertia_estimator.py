@@ -10,12 +10,13 @@ from pydrake.multibody.tree import CalcSpatialInertia
 import pytest
 import shapely
 
-from tbas_drake.arm_controller import ArmController
-from tbas_drake.identification import (
+from tbas_drake.action.arm_controller import ArmController
+from tbas_drake.core.messages import BodySchema, InertiaEstimate
+from tbas_drake.experiments.identification import (
     body_schema_with,
     run_identification_swing,
 )
-from tbas_drake.inertia_estimator import (
+from tbas_drake.sensation.inertia_estimator import (
     InertiaEstimator,
     make_estimate,
     parameters_from_mass_properties,
@@ -23,9 +24,8 @@ from tbas_drake.inertia_estimator import (
     weighted_rows,
     wrench_sigma,
 )
-from tbas_drake.messages import BodySchema, InertiaEstimate
-from tbas_drake.scenario import load_scenario
-from tbas_drake.tools import builtin_tool_names, load_tool
+from tbas_drake.world.scenario import load_scenario
+from tbas_drake.world.tools import builtin_tool_names, load_tool
 
 G = 9.81
 

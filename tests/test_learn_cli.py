@@ -12,9 +12,9 @@ from pydrake.multibody.plant import (
     MultibodyPlant,
 )
 
-from tbas_drake.associative_memory import load_memory
-from tbas_drake.cli import LEARN_SCENARIO
-from tbas_drake.scenario import load_scenario
+from tbas_drake.experiments.cli import LEARN_SCENARIO
+from tbas_drake.sensation.associative_memory import load_memory
+from tbas_drake.world.scenario import load_scenario
 
 # The fitted gain over the physics' J²/(2m²μg) that a few strikes of the T
 # may give (see test_learn_fits_the_sliding_physics).
@@ -22,7 +22,8 @@ GAIN_RATIO_RANGE = (0.70, 1.00)
 
 
 def _tbas(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "tbas_drake.cli", *args],
+    return subprocess.run([sys.executable, "-m", "tbas_drake.experiments.cli",
+                           *args],
                           capture_output=True, text=True, cwd=cwd,
                           timeout=600)
 

@@ -11,8 +11,7 @@ import pytest
 import shapely
 from shapely.geometry import Point, Polygon
 
-from tbas_drake.arm_model import ArmModel, ArmParameters
-from tbas_drake.motion_planning import (
+from tbas_drake.action.motion_planning import (
     MAX_STATE_CHECKS,
     CollisionModel,
     CylinderObstacle,
@@ -31,7 +30,8 @@ from tbas_drake.motion_planning import (
     tool_point_W,
     wrap_angle,
 )
-from tbas_drake.tools import load_tool
+from tbas_drake.core.arm_model import ArmModel, ArmParameters
+from tbas_drake.world.tools import load_tool
 
 ARM = ArmModel()
 PARAMS = ArmParameters()

@@ -8,14 +8,14 @@ import numpy as np
 import pytest
 import yaml
 
-from tbas_drake import motion_planning as mp
-from tbas_drake.payload import (
+from tbas_drake.action import motion_planning as mp
+from tbas_drake.experiments.payload import (
     MAX_OVERLOAD,
     ArmWithPayload,
     check_payload,
     planner_torques,
 )
-from tbas_drake.tools import (
+from tbas_drake.world.tools import (
     TOOLS_DIR,
     MassProperties,
     builtin_tool_names,

@@ -8,14 +8,14 @@ from pydrake.systems.analysis import Simulator
 import pytest
 from shapely.geometry import Point, Polygon
 
-from tbas_drake import retrieval_strategy as strategy
-from tbas_drake.messages import BodySchema, InertiaEstimate, Likelihood
-from tbas_drake.retrieval_planner import (
+from tbas_drake.action import retrieval_geometry as strategy
+from tbas_drake.action.retrieval_planner import (
     PlannerConfig,
     RetrievalPlanner,
     _pull_length,
 )
-from tbas_drake.swing import Swing
+from tbas_drake.action.swing import Swing
+from tbas_drake.core.messages import BodySchema, InertiaEstimate, Likelihood
 
 # The target as the robot knows it from its memory (the world's: 3 cm,
 # red).
@@ -89,7 +89,7 @@ def test_sweep_lanes_start_and_end_clear_of_the_hidden_region():
 
 
 def test_radial_arm_points_the_hand_outward_at_the_radius():
-    from tbas_drake.arm_model import ArmModel
+    from tbas_drake.core.arm_model import ArmModel
     for radius in (0.3, 0.45, 0.6, 0.65):
         q = strategy.radial_arm(radius, (0.3, 0.25, 0.1))
         x, y, phi = ArmModel().hand_pose(np.array(q))
@@ -122,7 +122,7 @@ def _planner_with_inputs(config, *, schema=None, likelihood=None):
     dut.GetInputPort("arm_state").FixValue(
         context, np.concatenate([config.swing.home_q, np.zeros(3)]))
     dut.GetInputPort("body_schema").FixValue(context, schema or BodySchema())
-    from tbas_drake.messages import Observations
+    from tbas_drake.core.messages import Observations
     dut.GetInputPort("observations").FixValue(context, Observations())
     if likelihood is not None:
         dut.GetInputPort("likelihood").FixValue(context, likelihood)
@@ -182,7 +182,7 @@ def _planner_with_no_mass_in_reach():
     """A planner with the hook assimilated whose likelihood holds all its
     mass beside the screen, out of the hook's reach (1.03 m), and no
     contact."""
-    from tbas_drake.messages import ContactEstimate
+    from tbas_drake.core.messages import ContactEstimate
     config = PlannerConfig(**TARGET, swing=SHORT_SWING)
     empty = _grid(lambda X, Y: (np.hypot(X, Y) > 1.05) & (Y > 0.55)
                   & (np.abs(X) < 0.4))
@@ -205,7 +205,7 @@ def test_a_target_let_go_beside_the_screen_is_looked_for_before_not_found():
     # the last pull let go of it at (-0.53, 0.17), out in the open where
     # the camera has not seen it yet: the arm moves off to look, and only
     # when the camera still sees nothing is it not found.
-    from tbas_drake.retrieval_planner import PlannerStatus
+    from tbas_drake.action.retrieval_planner import PlannerStatus
     config, dut, simulator, context = _planner_with_no_mass_in_reach()
     released = np.array([-0.53, 0.17])
     context.get_mutable_abstract_state(0).set_value(PlannerStatus(
@@ -229,8 +229,8 @@ def test_after_a_pull_a_target_let_go_in_the_open_is_looked_for(released,
     # the end of it. In the open, within the bare hand's reach, the arm
     # hides it: the arm moves off to look, and no action is counted. Under
     # the screen it is pulled again.
-    from tbas_drake.messages import ContactEstimate
-    from tbas_drake.retrieval_planner import Motion, PlannerStatus, _hold
+    from tbas_drake.action.retrieval_planner import Motion, PlannerStatus, _hold
+    from tbas_drake.core.messages import ContactEstimate
     config = PlannerConfig(**TARGET, swing=SHORT_SWING)
     dut, simulator, context = _planner_with_inputs(
         config, schema=_assimilated(), likelihood=Likelihood())
@@ -258,9 +258,9 @@ def test_a_retrieval_from_against_the_target_backs_off_first():
     # round it.
     from shapely.geometry import Polygon
 
-    from tbas_drake import motion_planning as mp
-    from tbas_drake import retrieval_strategy as strategy
-    from tbas_drake.retrieval_planner import PlannerStatus
+    from tbas_drake.action import motion_planning as mp
+    from tbas_drake.action import retrieval_geometry as strategy
+    from tbas_drake.action.retrieval_planner import PlannerStatus
     config = PlannerConfig(**TARGET, swing=SHORT_SWING)
     dut = RetrievalPlanner(config)
     q = np.array([3.018, -1.956, 0.216])  # where a cloud's pull ended
@@ -298,8 +298,8 @@ def test_a_target_that_slipped_off_during_a_pull_is_where_it_was_last_felt():
     # it felt it during the pull at (0.02, 0.70), pushed toward -y: the
     # target is one radius beyond that point along the push, and the arm
     # lets go and looks there.
-    from tbas_drake.messages import ContactEstimate
-    from tbas_drake.retrieval_planner import Motion, PlannerStatus, _hold
+    from tbas_drake.action.retrieval_planner import Motion, PlannerStatus, _hold
+    from tbas_drake.core.messages import ContactEstimate
     config = PlannerConfig(**TARGET, swing=SHORT_SWING)
     dut, simulator, context = _planner_with_inputs(
         config, schema=_assimilated(), likelihood=Likelihood())
@@ -322,7 +322,7 @@ def test_a_target_felt_in_the_last_pull_is_not_given_up():
     # The likelihood has no mass left within reach, but the last pull felt
     # the target (released_W, under the screen): the check after it plans
     # from there instead of ending not_found.
-    from tbas_drake.retrieval_planner import Motion, PlannerStatus, _hold
+    from tbas_drake.action.retrieval_planner import Motion, PlannerStatus, _hold
     config, dut, simulator, context = _planner_with_no_mass_in_reach()
     q = np.asarray(config.swing.home_q)
     context.get_mutable_abstract_state(0).set_value(PlannerStatus(
@@ -343,8 +343,8 @@ def test_a_touch_the_likelihood_holds_is_placed_at_its_peak(felt_how):
     # at its peak, not at the touch.
     import re
 
-    from tbas_drake.messages import ContactEstimate
-    from tbas_drake.retrieval_planner import Motion, PlannerStatus, _hold
+    from tbas_drake.action.retrieval_planner import Motion, PlannerStatus, _hold
+    from tbas_drake.core.messages import ContactEstimate
     config = PlannerConfig(**TARGET, swing=SHORT_SWING)
     peak = np.array([0.0, 0.74])
     likelihood = _grid(lambda X, Y: np.hypot(X - peak[0], Y - peak[1])
@@ -378,7 +378,7 @@ def test_time_bound_ends_the_task():
     full = _grid(lambda X, Y: (np.abs(X) < 0.35) & (Y > 0.55) & (Y < 0.95))
     dut, simulator, context = _planner_with_inputs(
         config, schema=_assimilated(), likelihood=full)
-    from tbas_drake.messages import ContactEstimate
+    from tbas_drake.core.messages import ContactEstimate
     dut.GetInputPort("contact").FixValue(context, ContactEstimate())
     simulator.AdvanceTo(1.5)
     assert dut.status(context).phase == "search"  # a sweep under way
@@ -457,7 +457,7 @@ def test_release_leaves_a_pocket_through_its_opening():
 
 
 def _plan_retrieval_at(polygon, target):
-    from tbas_drake.retrieval_planner import PlannerStatus
+    from tbas_drake.action.retrieval_planner import PlannerStatus
     dut = RetrievalPlanner(PlannerConfig(**TARGET))
     status = PlannerStatus(phase="search")
     planned = dut._plan_retrieval(status, 0.0,
@@ -470,8 +470,8 @@ def test_a_target_no_holding_face_gets_behind_is_dragged_in():
     # At 0.86 m no face of the fork gets behind the target with the margin
     # a retrieval keeps; the pocket between the prongs still fits it, and a
     # drag pulls it in as far as the arm can.
-    from tbas_drake import motion_planning as mp
-    from tbas_drake.arm_model import ArmModel
+    from tbas_drake.action import motion_planning as mp
+    from tbas_drake.core.arm_model import ArmModel
     target = np.array([0.05, 0.86])
     config = PlannerConfig(**TARGET)
     assert not RetrievalPlanner(PlannerConfig(**TARGET))._placements(
@@ -501,7 +501,7 @@ def test_a_target_no_holding_face_gets_behind_is_dragged_in():
 def test_not_found_when_the_mass_left_is_beyond_the_pull_reach():
     # The hook can touch a target up to 1.03 m from the base but pull one
     # in only from about 0.96 m: mass between the two does not count.
-    from tbas_drake import motion_planning as mp
+    from tbas_drake.action import motion_planning as mp
     pull = strategy.inward_reach_m(HOOK, 0.03, reachable=mp.reachable,
                                    gap_m=PlannerConfig(**TARGET).face_gap_m)
     touch = 0.65 + float(np.max(np.hypot(HOOK[:, 0], HOOK[:, 1])))
@@ -512,7 +512,7 @@ def test_not_found_when_the_mass_left_is_beyond_the_pull_reach():
                    & (np.abs(X) < 0.35))
     dut, simulator, context = _planner_with_inputs(
         config, schema=_assimilated(), likelihood=beyond)
-    from tbas_drake.messages import ContactEstimate
+    from tbas_drake.core.messages import ContactEstimate
     dut.GetInputPort("contact").FixValue(context, ContactEstimate())
     simulator.AdvanceTo(1.0)
     status = dut.status(context)
@@ -524,7 +524,7 @@ def test_a_target_seen_beyond_the_bare_hand_is_retrieved_from_there():
     # A drag can leave the target in view beside the screen but out of the
     # bare hand's reach: the planner plans the retrieval from where the
     # camera sees it, with no sweep.
-    from tbas_drake.messages import (
+    from tbas_drake.core.messages import (
         ContactEstimate,
         Observations,
         ObservedObject,
@@ -554,8 +554,8 @@ def test_looking_for_a_target_let_go_beside_the_arm_moves_the_arm_off():
     # Pulled in close to the base, the target may hide in the arm's
     # outline in the camera's view: the arm moves off (round the target,
     # no action counted) and looks again.
-    from tbas_drake import motion_planning as mp
-    from tbas_drake.retrieval_planner import PlannerStatus
+    from tbas_drake.action import motion_planning as mp
+    from tbas_drake.action.retrieval_planner import PlannerStatus
     dut = RetrievalPlanner(PlannerConfig(**TARGET))
     target = np.array([0.1, 0.45])
     # The hook's corner just behind the target, as at the end of a pull
@@ -589,8 +589,8 @@ def test_looking_for_a_target_held_in_a_pocket_still_moves_the_arm_off():
     # A pull left the target in the fork's pocket, against its back: the
     # tool is closer to the target's centre than the planner's "round the
     # target itself" margin allows, so the arm plans round its middle.
-    from tbas_drake import motion_planning as mp
-    from tbas_drake.retrieval_planner import PlannerStatus
+    from tbas_drake.action import motion_planning as mp
+    from tbas_drake.action.retrieval_planner import PlannerStatus
     dut = RetrievalPlanner(PlannerConfig(**TARGET))
     radius = dut.config.target_radius_m
     target = np.array([0.05, 0.55])
@@ -622,7 +622,7 @@ TEE = np.asarray(Polygon([(0.0, -0.012), (0.26, -0.012), (0.26, -0.1),
 
 
 def test_a_place_on_the_tool_the_target_stopped_twice_is_tried_last():
-    from tbas_drake.retrieval_planner import PlannerStatus
+    from tbas_drake.action.retrieval_planner import PlannerStatus
     tee = TEE
     target = np.array([0.05, 0.7])
     dut, first, planned = _plan_retrieval_at(tee, target)
@@ -663,8 +663,8 @@ def test_the_swing_in_comes_from_the_side_that_keeps_clear_of_the_target():
 
 
 def test_a_check_on_a_lost_frame_looks_at_the_next_one():
-    from tbas_drake.messages import Observations, ObservedObject
-    from tbas_drake.retrieval_planner import Motion, PlannerStatus, _hold
+    from tbas_drake.action.retrieval_planner import Motion, PlannerStatus, _hold
+    from tbas_drake.core.messages import Observations, ObservedObject
     config = PlannerConfig(**TARGET)
     dut, simulator, context = _planner_with_inputs(
         config, schema=_assimilated(), likelihood=Likelihood())
@@ -704,8 +704,8 @@ def test_a_retrieval_leaves_the_target_wholly_clear_of_the_screen():
     _, status, planned = _plan_retrieval_at(tee, [-0.18, 0.57])
     assert planned and status.action_log[-1][1] == "retrieve"
     pull = status.queue[-1].trajectory
-    from tbas_drake import motion_planning as mp
-    from tbas_drake.arm_model import ArmModel
+    from tbas_drake.action import motion_planning as mp
+    from tbas_drake.core.arm_model import ArmModel
     end = mp.tool_point_W(ArmModel().hand_pose(
         pull.value(pull.end_time())[:, 0]), status.face["target_G"])
     assert dut._out_from_under(end)
@@ -714,7 +714,7 @@ def test_a_retrieval_leaves_the_target_wholly_clear_of_the_screen():
 def test_the_plan_tells_the_contact_solver_which_face_pulls():
     # During a pull the target is expected on the face the pull holds it
     # with; on the way there (or in any other motion) nowhere.
-    from tbas_drake.retrieval_planner import Motion, PlannerStatus, _hold
+    from tbas_drake.action.retrieval_planner import Motion, PlannerStatus, _hold
     config = PlannerConfig(**TARGET, swing=SHORT_SWING)
     dut, _, context = _planner_with_inputs(config, schema=_assimilated())
     port = dut.GetOutputPort("expected_contact_G")
@@ -733,8 +733,8 @@ def test_the_plan_tells_the_contact_solver_which_face_pulls():
 
 
 def test_the_diagram_wires_the_plan_to_the_contact_solver():
-    from tbas_drake.diagram import build_tbas_diagram
-    from tbas_drake.scenario import load_scenario
+    from tbas_drake.experiments.diagram import build_tbas_diagram
+    from tbas_drake.world.scenario import load_scenario
     handles = build_tbas_diagram(load_scenario())
     context = handles.diagram.CreateDefaultContext()
     solver = handles.systems["contact"]
@@ -749,8 +749,8 @@ def test_whatever_the_body_schema_holds_is_never_the_target(seen):
     # Out in the open within the bare hand's reach, of the target's colour:
     # the tool's own track (as the body schema names it) or an is_self
     # object is never taken for the target; an object on another track is.
-    from tbas_drake.messages import Observations, ObservedObject
-    from tbas_drake.retrieval_planner import Motion, PlannerStatus, _hold
+    from tbas_drake.action.retrieval_planner import Motion, PlannerStatus, _hold
+    from tbas_drake.core.messages import Observations, ObservedObject
     config = PlannerConfig(**TARGET)
     schema = _assimilated()
     schema.tool_id = 4
@@ -790,7 +790,7 @@ def test_learn_takes_the_target_radius_from_the_camera():
     # `tbas learn` knows nothing of the target but what it sees: the
     # radius its pokes plan with is the one of the area the camera sees
     # (here a 2.5 cm target, not the world's 3 cm).
-    from tbas_drake.messages import (
+    from tbas_drake.core.messages import (
         ContactEstimate,
         Observations,
         ObservedObject,
@@ -817,7 +817,7 @@ def test_learn_takes_the_target_radius_from_the_camera():
 def test_with_no_colour_known_the_target_is_told_by_its_size(area_m2, found):
     # A memory that recorded no colour: an object of about the target's
     # area (≤ 2.5 times the disc's) is the target, a larger one is not.
-    from tbas_drake.messages import Observations, ObservedObject
+    from tbas_drake.core.messages import Observations, ObservedObject
     dut = RetrievalPlanner(PlannerConfig(target_radius_m=0.03))
     obj = ObservedObject(id=5, color=(0.2, 0.2, 0.9),
                          center_W=np.array([0.05, 0.45]), axis_angle_rad=0.0,

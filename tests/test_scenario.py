@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from tbas_drake.scenario import (
+from tbas_drake.world.scenario import (
     MODELS_DIR,
     ScenarioError,
     load_scenario,

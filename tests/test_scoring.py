@@ -9,17 +9,17 @@ import pytest
 from shapely import affinity
 from shapely.geometry import Point, Polygon, box
 
-from tbas_drake import evaluation as ev
-from tbas_drake import retrieval_strategy
-from tbas_drake.arm_model import ArmModel, ArmParameters
-from tbas_drake.messages import ContactEstimate
-from tbas_drake.scoring import (
+from tbas_drake.action import retrieval_geometry as retrieval_strategy
+from tbas_drake.core.arm_model import ArmModel, ArmParameters
+from tbas_drake.core.messages import ContactEstimate
+from tbas_drake.experiments import evaluation as ev
+from tbas_drake.experiments.scoring import (
     pull_reach_m,
     pull_search,
     score_contacts,
     tool_target_events,
 )
-from tbas_drake.tools import load_tool
+from tbas_drake.world.tools import load_tool
 
 PERIOD_S = 0.01
 

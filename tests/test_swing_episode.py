@@ -6,9 +6,9 @@ import pytest
 from shapely import affinity
 from shapely.geometry import box
 
-from tbas_drake.episode import run_episode
-from tbas_drake.scenario import load_scenario
-from tbas_drake.tools import load_tool
+from tbas_drake.experiments.episode import run_episode
+from tbas_drake.world.scenario import load_scenario
+from tbas_drake.world.tools import load_tool
 
 
 @pytest.fixture(scope="module", params=["T", "cloud"])

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from tbas_drake.ties import first_max, rank_key
+from tbas_drake.core.ties import first_max, rank_key
 
 
 def test_first_max_takes_the_first_of_values_equal_to_the_last_bits():

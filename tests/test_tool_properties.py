@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from scipy.spatial import ConvexHull
 
-from tbas_drake.tools import ToolFileError, parse_tool
+from tbas_drake.world.tools import ToolFileError, parse_tool
 
 BOUNDED = settings(max_examples=50, deadline=None)
 THICKNESS = 0.02

@@ -7,7 +7,7 @@ from pydrake.geometry import Box, Convex
 from pydrake.multibody.tree import CalcSpatialInertia, SpatialInertia
 import pytest
 
-from tbas_drake.tools import (
+from tbas_drake.world.tools import (
     ToolFileError,
     builtin_tool_names,
     load_tool,

@@ -11,17 +11,16 @@ from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
 import pytest
 import shapely
 
-from tbas_drake.associative_memory import AssociativeMemory
-from tbas_drake.camera_model import CameraModel
-from tbas_drake.messages import (
+from tbas_drake.core.camera_model import CameraModel
+from tbas_drake.core.messages import (
     BodySchema,
     ContactEstimate,
     Likelihood,
     Observations,
     ObservedObject,
 )
-from tbas_drake.scenario import load_scenario
-from tbas_drake.visual_haptic_memory import (
+from tbas_drake.sensation.associative_memory import AssociativeMemory
+from tbas_drake.sensation.visual_haptic_memory import (
     AddVisualHapticMemory,
     GridSpec,
     Occluder,
@@ -32,6 +31,7 @@ from tbas_drake.visual_haptic_memory import (
     swept_mask,
     transform_polygon,
 )
+from tbas_drake.world.scenario import load_scenario
 
 RED = (0.9, 0.1, 0.1)
 RADIUS = 0.03

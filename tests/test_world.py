@@ -7,10 +7,10 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 import pytest
 
-from tbas_drake.scenario import load_scenario
-from tbas_drake.swing import HOME_Q
-from tbas_drake.tools import builtin_tool_names, load_tool
-from tbas_drake.world import AddTbasWorld
+from tbas_drake.action.swing import HOME_Q
+from tbas_drake.world.scenario import load_scenario
+from tbas_drake.world.scene import AddTbasWorld
+from tbas_drake.world.tools import builtin_tool_names, load_tool
 
 GRAVITY = 9.81
 
@@ -152,7 +152,7 @@ def test_tactile_skin_reports_drakes_contacts_on_the_links():
     reports exactly the link contacts, with their points and normal
     forces, and the outward normal of the link's side (toward the post),
     and nothing once the post is gone."""
-    from tbas_drake.arm_model import ArmParameters
+    from tbas_drake.core.arm_model import ArmParameters
     arm = ArmParameters()
     theta1 = HOME_Q[0]
     theta2 = HOME_Q[0] + HOME_Q[1]
@@ -214,7 +214,7 @@ def test_tactile_skin_reports_drakes_contacts_on_the_links():
 def test_wrist_sensor_reports_the_mean_of_the_last_window_of_samples():
     # Read between steps, the mean covers the inputs of the last five
     # steps: the step that produced the current state and four before it.
-    from tbas_drake.world import _window_mean
+    from tbas_drake.world.scene import _window_mean
     mean = _window_mean(6, 5, 1e-3)
     context = mean.CreateDefaultContext()
     rng = np.random.default_rng(0)

@@ -1,5 +1,5 @@
 # The default blind-retrieval scenario. A scenario file overrides only what
-# it names; see tbas_drake/scenario.py for every key.
+# it names; see tbas_drake/world/scenario.py for every key.
 tool: T
 seed: 0
 time_limit_s: 120.0

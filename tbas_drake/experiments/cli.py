@@ -1,0 +1,255 @@
+"""The `tbas` command: run, identify, learn, evaluate.
+
+Bad input ends with one line on stderr naming the problem and exit code 2,
+and nothing is written to the output directory: every output is first
+written to a temporary directory beside it and moved into place at the end.
+"""
+
+import argparse
+from pathlib import Path
+import shutil
+import sys
+import tempfile
+
+from tbas_drake.core.paths import MODELS_DIR
+from tbas_drake.experiments.bad_input import (
+    EXIT_BAD_INPUT,
+    BadInput,
+    check_output_dir,
+    check_output_file,
+)
+
+MAX_POKES = 100
+LEARN_SCENARIO = MODELS_DIR / "scenarios" / "learn.yaml"
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        raise BadInput(f"{self.prog}: {message}")
+
+
+def _build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="tbas", description=(
+        "Tool-body assimilation on a simulated planar robot (Drake)."))
+    commands = parser.add_subparsers(dest="command", required=True,
+                                     parser_class=_Parser)
+
+    def episode_options(p):
+        p.add_argument("--scenario", help="scenario YAML (overrides the "
+                       "default scenario's values that it names)")
+        p.add_argument("--tool", help="a tool name (I, T, F, branch, cloud) "
+                       "or a tool YAML file")
+        p.add_argument("--seed", type=int, help="random seed (>= 0)")
+        p.add_argument("--out", default="out/episode",
+                       help="output directory (default: out/episode)")
+        p.add_argument("--quiet", action="store_true",
+                       help="no progress lines")
+
+    run = commands.add_parser("run", help="one blind-retrieval episode")
+    episode_options(run)
+    run.add_argument("--memory", help="associative memory file (default: "
+                     "models/memory/default_memory.json, made by tbas learn)")
+    run.add_argument("--baseline", action="store_true",
+                     help="no contact localisation or memory: the innate "
+                     "sweep alone")
+    run.add_argument("--no-video", action="store_true",
+                     help="skip the camera video")
+    target = run.add_mutually_exclusive_group()
+    target.add_argument("--target", nargs=2, type=float, metavar=("X", "Y"),
+                        help="target position on the table (m)")
+    target.add_argument("--no-target", action="store_true",
+                        help="no target under the blinder")
+    identify = commands.add_parser(
+        "identify", help="swing and assimilation only")
+    episode_options(identify)
+    identify.add_argument("--empty-hand", action="store_true",
+                          help="swing with nothing in the hand")
+    learn = commands.add_parser(
+        "learn", help="learn the visual-haptic associative memory by poking "
+        "a visible target")
+    learn.add_argument("--scenario", default=str(LEARN_SCENARIO),
+                       help="scenario YAML (default: models/scenarios/"
+                       "learn.yaml, the blinder away)")
+    learn.add_argument("--tool", help="the tool to poke with")
+    learn.add_argument("--seed", type=int, help="random seed (>= 0)")
+    learn.add_argument("--pokes", type=int, default=16,
+                       help="number of pokes (default 16)")
+    learn.add_argument("--out", default="out/memory.json",
+                       help="memory file to write (default out/memory.json)")
+    learn.add_argument("--quiet", action="store_true")
+    from tbas_drake.experiments.evaluation import add_evaluate_command
+    add_evaluate_command(commands)
+    return parser
+
+
+def _prepare_scenario(args):
+    from tbas_drake.experiments.payload import load_carryable_tool
+    from tbas_drake.world.scenario import load_scenario, validate_scenario
+    scenario = load_scenario(args.scenario)
+    if args.tool is not None:
+        scenario.tool = args.tool
+    if args.seed is not None:
+        scenario.seed = args.seed
+    if getattr(args, "no_target", False):
+        scenario.target.present = False
+    if getattr(args, "target", None) is not None:
+        scenario.target.present = True
+        scenario.target.position_W = list(args.target)
+    validate_scenario(scenario, "command line")
+    tool = None if getattr(args, "empty_hand", False) else load_carryable_tool(
+        scenario.tool)
+    return scenario, tool
+
+
+def _staged(out: Path):
+    """A temporary directory beside `out`; its files move into `out` only
+    when the command succeeds."""
+    out.resolve().parent.mkdir(parents=True, exist_ok=True)
+    return Path(tempfile.mkdtemp(prefix=".tbas-", dir=out.resolve().parent))
+
+
+def _publish(staging: Path, out: Path):
+    out.mkdir(exist_ok=True)
+    for item in staging.iterdir():
+        item.replace(out / item.name)
+
+
+def _run_episode_command(args) -> int:
+    from tbas_drake.experiments.diagram import DEFAULT_MEMORY
+    from tbas_drake.experiments.episode import run_episode
+    from tbas_drake.experiments.files import write_json_atomic
+    from tbas_drake.sensation.associative_memory import load_memory
+
+    scenario, tool = _prepare_scenario(args)
+    out = Path(args.out)
+    check_output_dir(out)
+    memory = None
+    baseline = getattr(args, "baseline", False)
+    if args.command == "run":
+        memory = load_memory(args.memory or DEFAULT_MEMORY)
+    say = None if args.quiet else (lambda line: print(line, flush=True))
+    if say:
+        what = tool.name if tool else "nothing"
+        say(f"tbas {args.command}: tool {what}, seed {scenario.seed}, "
+            f"time bound {scenario.time_limit_s:.0f} s")
+    video = args.command == "run" and not getattr(args, "no_video", False)
+    frame_rate = 5.0 if video else 2.0
+    result = run_episode(scenario, tool=tool, empty_hand=tool is None,
+                         mode=args.command, memory=memory,
+                         use_localization=not baseline, progress=say,
+                         frame_rate_hz=frame_rate)
+    staging = _staged(out)
+    try:
+        write_json_atomic(staging / "episode.json", result.record)
+        _write_figures(result, scenario, staging, args.command, video,
+                       frame_rate)
+        _publish(staging, out)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    if say:
+        record = result.record
+        what = (f"outcome: {record['outcome']} after {record['actions']} "
+                "actions" if args.command == "run" else "identified")
+        say(f"{what}, {record['sim_time_s']:.1f} s simulated in "
+            f"{record['wall_time_s']:.1f} s; wrote {out}/")
+    return 0
+
+
+def _write_figures(result, scenario, staging: Path, command: str,
+                   video: bool, frame_rate: float):
+    from tbas_drake.experiments import figures
+    from tbas_drake.experiments.figures_perception import plot_contingency
+
+    log, record = result.log, result.record
+    if log.frames:
+        figures.contact_sheet(log.frames, log.frame_times_s,
+                              staging / "camera_contact_sheet.png",
+                              title=f"camera, tool {record['tool']}")
+    # The contingency check is the swing's business: draw it to just after.
+    swing_end = result.handles.swing.end_s + 0.5
+    samples = [value for t, value in log.tbas_values.get("contingency", [])
+               if t <= swing_end]
+    if samples:
+        plot_contingency(samples, staging / "fig6_contingency.png",
+                         swing_start_s=result.handles.swing.rest_s)
+    if command == "run":
+        figures.tool_paths(record, log, result.handles, scenario,
+                           staging / "fig7_tool_paths.png")
+        figures.likelihood_snapshots(log, scenario,
+                                     staging / "fig8_likelihood.png")
+        if video:
+            figures.camera_video(log.frames, log.frame_times_s,
+                                 staging / "camera.mp4", fps=frame_rate)
+
+
+def _learn_command(args) -> int:
+    from tbas_drake.experiments.episode import learn_from_episode, run_episode
+    from tbas_drake.experiments.payload import load_carryable_tool
+    from tbas_drake.sensation.associative_memory import (
+        MemoryFitError,
+        save_memory,
+    )
+    from tbas_drake.world.scenario import load_scenario, validate_scenario
+
+    if not 3 <= args.pokes <= MAX_POKES:
+        raise BadInput(f"tbas learn: --pokes {args.pokes}: need 3 to "
+                       f"{MAX_POKES} pokes")
+    scenario = load_scenario(args.scenario)
+    if args.tool is not None:
+        scenario.tool = args.tool
+    if args.seed is not None:
+        scenario.seed = args.seed
+    validate_scenario(scenario, "command line")
+    tool = load_carryable_tool(scenario.tool)
+    out = Path(args.out)
+    check_output_file(out)
+    say = None if args.quiet else (lambda line: print(line, flush=True))
+    if say:
+        say(f"tbas learn: tool {tool.name}, {args.pokes} pokes")
+    result = run_episode(scenario, tool=tool, mode="learn",
+                         learn_pokes=args.pokes, progress=say)
+    if result.record["outcome"] == "error":
+        print("tbas learn: the simulation failed: "
+              f"{result.record.get('message')}", file=sys.stderr)
+        return 1
+    try:
+        memory = learn_from_episode(result)
+    except MemoryFitError as e:
+        # The run itself worked: not bad input, but no memory either.
+        print(f"tbas learn: cannot fit the memory: {e} (of {args.pokes} "
+              f"pokes); {out} not written", file=sys.stderr)
+        return 1
+    save_memory(memory, out)
+    if say:
+        say(f"memory: s = {memory.a_m_per_N2s2:.3f}·J² m from "
+            f"{memory.num_pokes} pokes (R² {memory.r_squared:.2f}); "
+            f"wrote {out}")
+    return 0
+
+
+def main(argv=None) -> int:
+    from tbas_drake.sensation.associative_memory import MemoryFileError
+    from tbas_drake.world.scenario import ScenarioError
+    from tbas_drake.world.tools import ToolFileError
+    parser = _build_parser()
+    try:
+        args = parser.parse_args(argv)
+        if args.command in ("run", "identify"):
+            return _run_episode_command(args)
+        if args.command == "learn":
+            return _learn_command(args)
+        if args.command == "evaluate":
+            from tbas_drake.experiments.evaluation import evaluate_command
+            return evaluate_command(args)
+    except BadInput as e:
+        print(str(e), file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except (ToolFileError, ScenarioError, MemoryFileError) as e:
+        first = str(e).strip().splitlines()[0] if str(e) else repr(e)
+        print(f"tbas: {first}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

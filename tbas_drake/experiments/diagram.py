@@ -1,0 +1,359 @@
+"""The whole TBAS diagram: world, sensors, TBAS modules, controller and the
+EpisodeMonitor, wired as docs/design.md describes.
+
+    handles = build_tbas_diagram(scenario)
+    simulator = Simulator(handles.diagram)
+
+The contact solver and the memory are added by a function each
+(MODULE_BUILDERS); a user replaces one by passing
+`replace={"contact": my_builder}`, a function (builder, ports) -> system
+whose output ports carry the same names, or removes the localisation
+(contact solver and memory) with `use_localization=False`. `ports` holds
+what a robot has, never the plant or the scenario (MODULE_PORTS lists the
+keys): its sensors' output ports, the other modules' outputs, its own
+camera model, a few settings, and `scene`, the SceneFacts a robot is told
+(the screen's place, the table's extent).
+
+    world ─ arm_state ─ HandKinematics ─ hand_state ─┬─ CcaContingency
+      │  └ color_image ─ CameraNoise ─ CameraSegmenter ┤  BodySchema
+      │  └ wrist_wrench ─ InertiaEstimator ─ inertia ──┘     │
+      │  └ tactile ─ ContactLineSolver ─ contact ─ VisualHapticMemory
+      │                                   likelihood ─ RetrievalPlanner
+      └─ actuation ─ ArmController ─ desired_state ──────────┘
+"""
+
+from dataclasses import dataclass, field
+from dataclasses import replace as replace_fields
+from pathlib import Path
+
+from pydrake.systems.framework import Diagram, DiagramBuilder
+
+from tbas_drake.action.arm_controller import AddArmController, ArmController
+from tbas_drake.action.retrieval_planner import (
+    AddRetrievalPlanner,
+    PlannerConfig,
+    PlannerStatus,
+)
+from tbas_drake.action.swing import Swing
+from tbas_drake.core.arm_model import ArmModel
+from tbas_drake.core.messages import (
+    BodySchema,
+    ContactEstimate,
+    Contingency,
+    InertiaEstimate,
+    Likelihood,
+    Observations,
+)
+from tbas_drake.core.paths import MODELS_DIR
+from tbas_drake.experiments.episode_monitor import EpisodeMonitor
+from tbas_drake.experiments.payload import load_carryable_tool
+from tbas_drake.experiments.perception_stage import AddPerception
+from tbas_drake.perception.hand_kinematics import (
+    AddHandKinematics,
+    HandKinematics,
+)
+from tbas_drake.sensation.associative_memory import (
+    AssociativeMemory,
+    load_memory,
+)
+from tbas_drake.sensation.contact_line_solver import (
+    AddContactLineSolver,
+    ContactLineSolverConfig,
+)
+from tbas_drake.sensation.inertia_estimator import AddInertiaEstimator
+from tbas_drake.sensation.visual_haptic_memory import (
+    AddVisualHapticMemory,
+    occluders_from_blinder,
+)
+from tbas_drake.world.scenario import (
+    TABLE_X_RANGE,
+    TABLE_Y_RANGE,
+    Scenario,
+)
+from tbas_drake.world.scene import AddTbasWorld, World
+from tbas_drake.world.tools import ToolSpec
+
+DEFAULT_MEMORY = MODELS_DIR / "memory" / "default_memory.json"
+# Once the tool is assimilated the robot only watches for the target coming
+# out from under the screen: 10 frames a second serve (docs/design.md: rates).
+WATCH_RATE_HZ = 10.0
+
+
+@dataclass(frozen=True)
+class Screen:
+    """The opaque screen as the robot is told of it: its footprint on the
+    table and its height (`present` false when it is away)."""
+
+    present: bool
+    x_range: tuple[float, float]
+    y_range: tuple[float, float]
+    height_m: float
+
+
+@dataclass(frozen=True)
+class SceneFacts:
+    """The scene facts a robot would know before it starts: the screen and
+    the table top's extent in W. Nothing about the target or the tool."""
+
+    screen: Screen
+    table_x_range: tuple[float, float] = TABLE_X_RANGE
+    table_y_range: tuple[float, float] = TABLE_Y_RANGE
+
+    @staticmethod
+    def of(scenario: Scenario) -> "SceneFacts":
+        blinder = scenario.blinder
+        return SceneFacts(Screen(bool(blinder.present),
+                                 tuple(blinder.x_range),
+                                 tuple(blinder.y_range),
+                                 float(blinder.height_m)))
+
+
+# The keys of the `ports` a module builder is handed.
+MODULE_PORTS = {
+    "contact": ("wrist_wrench", "tactile_contacts", "arm_state",
+                "hand_state", "body_schema", "period_s",
+                "samples_per_period", "object_radius_m", "scene"),
+    "memory": ("arm_state", "hand_state", "body_schema", "observations",
+               "contact", "memory", "camera_model", "scene"),
+}
+
+
+@dataclass
+class TbasDiagram:
+    diagram: Diagram
+    world: World
+    swing: Swing
+    hand_kinematics: HandKinematics
+    controller: ArmController
+    monitor: EpisodeMonitor
+    end_time_s: float
+    systems: dict = field(default_factory=dict)  # module name -> system
+    mode: str = "run"
+
+    def __getattr__(self, name):
+        systems = self.__dict__.get("systems", {})
+        if name in systems:
+            return systems[name]
+        raise AttributeError(name)
+
+
+def make_swing(scenario: Scenario) -> Swing:
+    return Swing(rest_s=scenario.swing.rest_s,
+                 duration_s=scenario.swing.duration_s)
+
+
+def planner_config(scenario: Scenario, swing: Swing,
+                   memory: AssociativeMemory | None, *,
+                   identify_only: bool = False,
+                   use_localization: bool = True) -> PlannerConfig:
+    config = PlannerConfig(
+        swing=swing, blinder_x=tuple(scenario.blinder.x_range),
+        blinder_y=tuple(scenario.blinder.y_range),
+        time_limit_s=scenario.time_limit_s, seed=scenario.seed,
+        use_localization=use_localization, identify_only=identify_only)
+    if memory is not None:
+        config.target_radius_m = memory.target_radius_m
+        if memory.target_color is not None:
+            config.target_color = tuple(memory.target_color)
+    return config
+
+
+def build_tbas_diagram(scenario: Scenario, tool: ToolSpec | None = None, *,
+                       empty_hand: bool = False, mode: str = "run",
+                       memory: AssociativeMemory | None = None,
+                       memory_path: Path | None = None,
+                       use_localization: bool = True,
+                       replace: dict | None = None,
+                       learn_pokes: int = 16,
+                       frame_rate_hz: float = 2.0,
+                       watch_rate_hz: float | None = WATCH_RATE_HZ
+                       ) -> TbasDiagram:
+    """The episode's diagram. `mode` is "run" (the whole task) or
+    "identify" (swing and assimilation only) or "learn" (pokes on a visible
+    target, for `tbas learn`; no memory needed). `memory` (or the file at
+    `memory_path`, default models/memory/default_memory.json) is the
+    visual-haptic associative memory learned by `tbas learn`.
+    `watch_rate_hz` is the camera's rate in `run` once the tool is
+    assimilated (None: the scenario's fps throughout)."""
+    if mode not in ("run", "identify", "learn"):
+        raise ValueError(f"unknown mode {mode!r}")
+    if tool is None and not empty_hand:
+        tool = load_carryable_tool(scenario.tool)
+    if memory is None and mode == "run":
+        # The baseline does not use the memory's map, but it too knows the
+        # target only as `tbas learn` saw it (its radius and colour).
+        memory = load_memory(memory_path or DEFAULT_MEMORY)
+    replace = replace or {}
+    unknown = sorted(set(replace) - set(MODULE_PORTS))
+    if unknown:
+        raise ValueError(f"replace: no module {unknown[0]!r} (known: "
+                         f"{', '.join(MODULE_PORTS)})")
+    builder = DiagramBuilder()
+    swing = make_swing(scenario)
+    arm_model = ArmModel()
+    world = AddTbasWorld(builder, scenario, tool,
+                         hand_path=swing.hand_path(arm_model),
+                         initial_arm_q=swing.home_q)
+    if mode == "identify":
+        end_time_s = min(swing.end_s + 4.0, scenario.time_limit_s)
+    else:
+        end_time_s = scenario.time_limit_s
+    systems = {}
+    # Kinematics and haptics run at the wrist sensor's report rate.
+    sensor = scenario.wrist_sensor
+    sensor_period_s = 1.0 / sensor.rate_hz
+    hand = AddHandKinematics(
+        builder, world.arm_state, period_s=sensor_period_s,
+        arm_model=arm_model)
+    systems["hand_kinematics"] = hand
+    hand_state = hand.GetOutputPort("hand_state")
+
+    samples = sensor.samples_per_report(scenario.plant.time_step)
+    force_sigma_N, torque_sigma_Nm = sensor.report_sigma(
+        scenario.plant.time_step)
+    inertia = AddInertiaEstimator(
+        builder, wrist_wrench_port=world.wrist_wrench,
+        hand_state_port=hand_state, arm_state_port=world.arm_state,
+        arm_model=arm_model, period_s=sensor_period_s,
+        samples_per_period=samples,
+        start_s=0.0, end_s=swing.end_s,
+        force_sigma_N=force_sigma_N, torque_sigma_Nm=torque_sigma_Nm)
+    systems["inertia"] = inertia
+    perception = AddPerception(
+        builder, world, hand, scenario=scenario,
+        assimilate_at_s=swing.end_s,
+        inertia_port=inertia.GetOutputPort("inertia"), arm_model=arm_model,
+        watch_rate_hz=watch_rate_hz if mode == "run" else None)
+    systems.update(camera_noise=perception.camera_noise,
+                   segmenter=perception.segmenter,
+                   contingency=perception.contingency,
+                   body_schema=perception.body_schema)
+    observations = perception.segmenter.GetOutputPort("observations")
+    body_schema = perception.body_schema.GetOutputPort("body_schema")
+
+    planner_ports = {}
+    # What a module builder is handed: the robot's sensors and what it is
+    # told, never the world's handles or the scenario (the target's place).
+    scene = SceneFacts.of(scenario)
+    if mode == "learn" or (mode == "run" and use_localization):
+        builder_of = replace.get("contact", MODULE_BUILDERS["contact"])
+        contact = builder_of(builder, dict(
+            wrist_wrench=world.wrist_wrench,
+            tactile_contacts=world.tactile_contacts,
+            arm_state=world.arm_state, hand_state=hand_state,
+            body_schema=body_schema, period_s=sensor_period_s,
+            samples_per_period=samples,
+            object_radius_m=None if memory is None
+            else memory.target_radius_m, scene=scene))
+        systems["contact"] = contact
+        planner_ports["contact_port"] = contact.GetOutputPort("contact")
+    if mode == "run" and use_localization:
+        builder_of = replace.get("memory", MODULE_BUILDERS["memory"])
+        memory_system = builder_of(builder, dict(
+            arm_state=world.arm_state, hand_state=hand_state,
+            body_schema=body_schema, observations=observations,
+            contact=contact.GetOutputPort("contact"), memory=memory,
+            camera_model=world.camera_model, scene=scene))
+        systems["memory"] = memory_system
+        planner_ports["likelihood_port"] = memory_system.GetOutputPort(
+            "likelihood")
+    config = planner_config(scenario, swing, memory,
+                            identify_only=mode == "identify",
+                            use_localization=use_localization)
+    if mode == "learn":
+        config.learn_pokes = learn_pokes
+    planner = AddRetrievalPlanner(
+        builder, arm_state_port=world.arm_state,
+        body_schema_port=body_schema, observations_port=observations,
+        config=config, arm_model=arm_model, **planner_ports)
+    systems["planner"] = planner
+    if "contact" in systems and systems["contact"].HasInputPort(
+            "expected_contact_G"):
+        # The plan tells the solver which face a pull holds the target
+        # with (the action history picks among the line's crossings).
+        builder.Connect(planner.GetOutputPort("expected_contact_G"),
+                        systems["contact"].GetInputPort("expected_contact_G"))
+    controller = AddArmController(
+        builder, desired_state_port=planner.GetOutputPort("desired_state"),
+        arm_state_port=world.arm_state, actuation_port=world.arm_actuation,
+        body_schema_port=body_schema, arm_model=arm_model)
+    systems["controller"] = controller
+
+    monitor = _add_monitor(builder, world, hand, systems,
+                           end_time_s=end_time_s,
+                           frame_rate_hz=frame_rate_hz)
+    diagram = builder.Build()
+    diagram.set_name("tbas")
+    return TbasDiagram(diagram=diagram, world=world, swing=swing,
+                       hand_kinematics=hand, controller=controller,
+                       monitor=monitor, end_time_s=end_time_s,
+                       systems=systems, mode=mode)
+
+
+def _add_contact(builder, ports):
+    config = ContactLineSolverConfig()
+    # The solver knows the target's size as `tbas learn` saw it.
+    config = replace_fields(config, pruning=replace_fields(
+        config.pruning, object_radius_m=ports.get("object_radius_m")))
+    return AddContactLineSolver(
+        builder, wrist_wrench_port=ports["wrist_wrench"],
+        hand_state_port=ports["hand_state"],
+        body_schema_port=ports["body_schema"],
+        tactile_port=ports["tactile_contacts"], config=config,
+        period_s=ports["period_s"],
+        samples_per_period=ports["samples_per_period"])
+
+
+def _add_memory(builder, ports):
+    return AddVisualHapticMemory(
+        builder, contact_port=ports["contact"],
+        observations_port=ports["observations"],
+        hand_state_port=ports["hand_state"],
+        body_schema_port=ports["body_schema"], memory=ports["memory"],
+        camera_model=ports["camera_model"],
+        occluders=occluders_from_blinder(ports["scene"].screen))
+
+
+MODULE_BUILDERS = {"contact": _add_contact, "memory": _add_memory}
+
+
+_MONITORED = {
+    "observations": ("segmenter", "observations", Observations()),
+    "contingency": ("contingency", "contingency", Contingency()),
+    "body_schema": ("body_schema", "body_schema", BodySchema()),
+    "inertia": ("inertia", "inertia", InertiaEstimate()),
+    "contact": ("contact", "contact", ContactEstimate()),
+    "likelihood": ("memory", "likelihood", Likelihood()),
+    "phase": ("planner", "phase", PlannerStatus()),
+}
+
+
+def _add_monitor(builder, world: World, hand, systems, *, end_time_s,
+                 frame_rate_hz):
+    plant = world.plant
+    connected = {name: spec for name, spec in _MONITORED.items()
+                 if spec[0] in systems}
+    monitor = builder.AddNamedSystem("episode_monitor", EpisodeMonitor(
+        num_positions=plant.num_multibody_states(),
+        frame_rate_hz=frame_rate_hz,
+        tool_body_index=(world.tool_body.index() if world.tool_body
+                         else None),
+        target_body_index=(world.target_body.index() if world.target_body
+                           else None),
+        tbas_ports={name: spec[2] for name, spec in connected.items()},
+        end_time_s=end_time_s,
+        # Drake's contacts at every plant step: a strike lasts 1-2 ms.
+        true_contact_rate_hz=1.0 / plant.time_step(),
+        target_position_slice=world.target_xy_slice()))
+    builder.Connect(plant.get_state_output_port(),
+                    monitor.GetInputPort("plant_state"))
+    builder.Connect(plant.get_contact_results_output_port(),
+                    monitor.GetInputPort("contact_results"))
+    builder.Connect(world.color_image, monitor.GetInputPort("color_image"))
+    builder.Connect(hand.GetOutputPort("hand_state"),
+                    monitor.GetInputPort("hand_state"))
+    builder.Connect(world.wrist_wrench, monitor.GetInputPort("wrist_wrench"))
+    for name, (system_name, port_name, _) in connected.items():
+        builder.Connect(systems[system_name].GetOutputPort(port_name),
+                        monitor.GetInputPort(name))
+    return monitor

@@ -1,0 +1,246 @@
+"""Running one episode headless and turning its log into the episode record
+(docs/design.md, "The episode record")."""
+
+from dataclasses import dataclass
+import time
+
+import numpy as np
+from pydrake.common import RandomGenerator
+from pydrake.systems.analysis import (
+    ApplySimulatorConfig,
+    Simulator,
+    SimulatorStatus,
+)
+
+from tbas_drake.experiments.diagram import TbasDiagram, build_tbas_diagram
+from tbas_drake.experiments.episode_monitor import EpisodeLog
+from tbas_drake.experiments.payload import load_carryable_tool
+from tbas_drake.experiments.scoring import (
+    polygon_iou,
+    score_contacts,
+    summarize_contingency,
+)
+from tbas_drake.world.scenario import Scenario
+from tbas_drake.world.tools import ToolSpec
+
+_TERMINATED = SimulatorStatus.ReturnReason.kReachedTerminationCondition
+
+
+@dataclass
+class EpisodeResult:
+    record: dict
+    log: EpisodeLog
+    handles: TbasDiagram
+
+
+def _true_inertia(tool: ToolSpec | None) -> dict | None:
+    if tool is None:
+        return None
+    truth = tool.mass_properties()
+    return {"mass_kg": truth.mass_kg, "com_G": truth.com_G[:2].tolist(),
+            "izz_com_kgm2": truth.izz_com_kgm2}
+
+
+def _target_positions(handles: TbasDiagram, log: EpisodeLog):
+    xy = handles.world.target_xy_slice()
+    if xy is None or not log.plant_positions:
+        return None, None
+    return (log.plant_positions[0][xy].tolist(),
+            log.plant_positions[-1][xy].tolist())
+
+
+def _last(log: EpisodeLog, name: str):
+    values = log.tbas_values.get(name)
+    return values[-1][1] if values else None
+
+
+def _contingency_record(log: EpisodeLog, swing) -> dict:
+    return summarize_contingency(log.tbas_values.get("contingency", []),
+                                 swing_start_s=swing.rest_s,
+                                 swing_end_s=swing.end_s)
+
+
+def _body_schema_record(log: EpisodeLog, tool: ToolSpec | None) -> dict:
+    schema = _last(log, "body_schema")
+    if schema is None or schema.tool_polygon_G is None:
+        return {"polygon_G": None, "iou_truth": None}
+    polygon = np.asarray(schema.tool_polygon_G)
+    iou = None if tool is None else polygon_iou(polygon, tool.shape_G)
+    return {"polygon_G": polygon.tolist(), "iou_truth": iou}
+
+
+def _inertia_record(log: EpisodeLog, tool: ToolSpec | None) -> dict:
+    truth = _true_inertia(tool)
+    estimate = _last(log, "inertia")
+    if estimate is None or not estimate.valid:
+        return {"estimate": None, "truth": truth, "rel_error": None}
+    est = {"mass_kg": float(estimate.mass_kg),
+           "com_G": np.asarray(estimate.com_G, float).tolist(),
+           "izz_com_kgm2": float(estimate.izz_com_kgm2),
+           "condition_number": float(estimate.condition_number)}
+    rel = None
+    if truth is not None:
+        c_true = np.asarray(truth["com_G"])
+        rel = {
+            "mass": abs(est["mass_kg"] - truth["mass_kg"]) / truth["mass_kg"],
+            "com": float(np.linalg.norm(np.asarray(est["com_G"]) - c_true)
+                         / np.linalg.norm(c_true)),
+            "izz": abs(est["izz_com_kgm2"] - truth["izz_com_kgm2"])
+            / truth["izz_com_kgm2"],
+        }
+    return {"estimate": est, "truth": truth, "rel_error": rel}
+
+
+def _contacts_record(log: EpisodeLog, period_s: float):
+    """The felt contacts scored against Drake's tool–target contacts, and
+    the counts of false and missed contacts (scoring.score_contacts)."""
+    return score_contacts(log.contact_estimates, log.target_contacts,
+                          period_s=period_s)
+
+
+def _likelihood_record(log: EpisodeLog) -> list[dict]:
+    return [{"t_s": float(t), "entropy_bits": float(entropy),
+             "mass_within_5cm_of_truth": (None if near is None
+                                          else float(near))}
+            for t, entropy, _, near, _ in log.likelihood_summaries]
+
+
+def make_record(scenario: Scenario, handles: TbasDiagram, log: EpisodeLog,
+                *, outcome: str | None, sim_time_s: float,
+                wall_time_s: float, message: str | None = None) -> dict:
+    """The episode record, from the monitor's log. Keys that an episode
+    cannot fill (a module absent, `identify` mode) are null or empty, never
+    invented. `target_off_table` (true/false; null without a target): the
+    target's centre of mass was beyond the table top's edge at some
+    sample (EpisodeMonitor.target_off_table)."""
+    tool = handles.world.tool
+    initial, final = _target_positions(handles, log)
+    status = log.planner_status
+    if outcome is None and status is not None:
+        outcome = status.outcome
+    run = handles.mode == "run"
+    contacts, contact_scoring = _contacts_record(
+        log, handles.monitor.true_contact_period_s) if run else ([], None)
+    record = {
+        "tool": tool.name if tool else None,
+        "seed": scenario.seed,
+        "outcome": outcome,
+        "sim_time_s": sim_time_s,
+        "wall_time_s": wall_time_s,
+        "actions": status.actions if (status is not None and run) else None,
+        "contingency": _contingency_record(log, handles.swing),
+        "body_schema": _body_schema_record(log, tool),
+        "inertia": _inertia_record(log, tool),
+        "contacts": contacts,
+        "contact_scoring": contact_scoring,
+        "likelihood": _likelihood_record(log) if run else [],
+        "target": {"initial_W": initial, "final_W": final},
+    }
+    record["target_off_table"] = handles.monitor.target_off_table(log)
+    if status is not None:
+        record["events"] = [{"t_s": t, "event": text}
+                            for t, text in status.events]
+    if message is not None:
+        record["message"] = message
+    return record
+
+
+def run_episode(scenario: Scenario, *, tool: ToolSpec | None = None,
+                empty_hand: bool = False, mode: str = "run",
+                memory=None, memory_path=None, use_localization: bool = True,
+                progress=None, chunk_s: float = 0.5,
+                learn_pokes: int = 16,
+                frame_rate_hz: float = 2.0) -> EpisodeResult:
+    """Builds the diagram and simulates it until the planner is done or the
+    time bound. A simulation that fails ends with outcome "error" and the
+    failure's message."""
+    if tool is None and not empty_hand:
+        tool = load_carryable_tool(scenario.tool)
+    handles = build_tbas_diagram(
+        scenario, tool, empty_hand=empty_hand, mode=mode, memory=memory,
+        memory_path=memory_path, use_localization=use_localization,
+        learn_pokes=learn_pokes, frame_rate_hz=frame_rate_hz)
+    simulator = Simulator(handles.diagram)
+    ApplySimulatorConfig(scenario.simulator, simulator)
+    context = simulator.get_mutable_context()
+    handles.diagram.SetRandomContext(context, RandomGenerator(scenario.seed))
+    plant = handles.world.plant
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    planner = handles.systems["planner"]
+    planner_context = planner.GetMyContextFromRoot(context)
+    wall_start = time.perf_counter()
+    outcome, message = None, None
+    end = handles.end_time_s
+    said = 0
+    try:
+        simulator.Initialize()
+        while context.get_time() < end - 1e-9:
+            target = min(end, context.get_time() + chunk_s)
+            status = simulator.AdvanceTo(target)
+            events = planner.status(planner_context).events
+            if progress is not None:
+                for t, text in events[said:]:
+                    progress(f"[{t:6.2f} s] {text}")
+            said = len(events)
+            if status.reason() == _TERMINATED:
+                break
+        if not np.all(np.isfinite(plant.GetPositions(plant_context))):
+            raise RuntimeError("the simulation diverged (non-finite state)")
+    except RuntimeError as e:
+        outcome, message = "error", str(e).strip().splitlines()[0]
+    wall = time.perf_counter() - wall_start
+    monitor_context = handles.monitor.GetMyContextFromRoot(context)
+    if outcome != "error":
+        handles.monitor.sample_now(monitor_context)
+    log = handles.monitor.log(monitor_context)
+    log.planner_status = planner.status(planner_context)
+    record = make_record(scenario, handles, log, outcome=outcome,
+                         sim_time_s=float(context.get_time()),
+                         wall_time_s=wall, message=message)
+    return EpisodeResult(record=record, log=log, handles=handles)
+
+
+def learn_from_episode(result: EpisodeResult):
+    """The associative memory from a `learn` episode's pokes (impulses from
+    the contact solver, displacements from the camera). MemoryFitError when
+    the session saw no target or too few of its pokes were felt."""
+    from tbas_drake.sensation.associative_memory import (
+        MemoryFitError,
+        learn_memory,
+    )
+
+    status = result.log.planner_status
+    if status is None or status.target_view is None:
+        raise MemoryFitError("the learning session saw no target")
+    _, color, area = status.target_view
+    return learn_memory(
+        status.pokes, tool=result.record["tool"] or "bare hand",
+        target_radius_m=float(np.sqrt(area / np.pi)), target_color=color)
+
+
+@dataclass
+class PerceptionRun:
+    """A swing-and-assimilation run seen from perception: the sampled
+    contingency (t, Contingency), the final body schema, the episode."""
+
+    swing: object
+    log: EpisodeLog
+    contingency: list
+    body_schema: object
+    wall_time_s: float
+    result: EpisodeResult
+
+
+def run_perception_swing(scenario: Scenario, tool: ToolSpec | None = None,
+                         *, empty_hand: bool = False) -> PerceptionRun:
+    """`tbas identify` of the tool (the scenario's unless given; none with
+    `empty_hand`), for the perception tests and benchmark."""
+    result = run_episode(scenario, tool=tool, empty_hand=empty_hand,
+                         mode="identify", frame_rate_hz=0.0)
+    log = result.log
+    schema = _last(log, "body_schema")
+    return PerceptionRun(
+        swing=result.handles.swing, log=log,
+        contingency=list(log.tbas_values.get("contingency", [])),
+        body_schema=schema, wall_time_s=result.record["wall_time_s"],
+        result=result)

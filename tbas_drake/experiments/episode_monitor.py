@@ -1,0 +1,263 @@
+"""EpisodeMonitor: the experimenter's view of an episode. It alone reads
+ground truth (the plant's state, Drake's ContactResults, the tool file) and
+only to score the episode; nothing it computes flows back into the robot."""
+
+import copy
+import dataclasses
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.multibody.plant import ContactResults
+from pydrake.systems.framework import EventStatus, LeafSystem
+from pydrake.systems.sensors import ImageRgba8U
+
+from tbas_drake.core.messages import HAND_STATE_SIZE
+from tbas_drake.sensation.visual_haptic_memory import mass_within
+from tbas_drake.world.scenario import TABLE_X_RANGE, TABLE_Y_RANGE
+
+
+@dataclass
+class EpisodeLog:
+    """Samples of one simulation. It grows during the run; see the class
+    docstring for why it lives in abstract state and is appended in place."""
+
+    times_s: list[float] = field(default_factory=list)
+    plant_positions: list[np.ndarray] = field(default_factory=list)
+    hand_states: list[np.ndarray] = field(default_factory=list)
+    wrenches: list[np.ndarray] = field(default_factory=list)
+    frame_times_s: list[float] = field(default_factory=list)
+    frames: list[np.ndarray] = field(default_factory=list)
+    # Drake's contacts between the tool and the target, what a felt
+    # contact is scored against: (t, point in W, force magnitude).
+    target_contacts: list[tuple[float, np.ndarray, float]] = field(
+        default_factory=list)
+    # Values of optional TBAS ports, by port name: list of (t, value).
+    tbas_values: dict[str, list] = field(default_factory=dict)
+    # The contact estimate at the contact rate while the robot or Drake
+    # reports a contact: (t, ContactEstimate).
+    contact_estimates: list = field(default_factory=list)
+    # Likelihood: a summary at every sample (t, entropy, most likely,
+    # mass within 5 cm of the true target or None) and full snapshots.
+    likelihood_summaries: list = field(default_factory=list)
+    likelihood_snapshots: list = field(default_factory=list)
+    last_snapshot_s: float = -1e9
+    planner_status: object = None  # the planner's last PlannerStatus
+    # By port name: (the port's value object at the last sample, its copy
+    # in the log). A port whose value is the same object as at the last
+    # sample (its system's state has not changed) logs that copy again.
+    last_tbas_samples: dict = field(default_factory=dict)
+
+    def __deepcopy__(self, memo):
+        # Context clones copy abstract state; a log is per-simulation, and a
+        # clone starts a fresh one.
+        return EpisodeLog()
+
+
+_SCALARS = (bool, int, float, str, type(None), np.generic)
+
+
+def _snapshot(value):
+    """copy.deepcopy(value), faster for the small message dataclasses: a
+    dataclass whose fields are scalars, numpy arrays, lists or tuples of
+    scalars, or such dataclasses is copied field by field; anything else
+    goes to copy.deepcopy."""
+    if (not dataclasses.is_dataclass(value) or isinstance(value, type)
+            or not hasattr(value, "__dict__")
+            or "__deepcopy__" in type(value).__dict__):
+        return copy.deepcopy(value)
+    copied = copy.copy(value)
+    for name, field_value in vars(value).items():
+        if isinstance(field_value, _SCALARS):
+            continue
+        if isinstance(field_value, np.ndarray) and field_value.dtype != object:
+            field_value = field_value.copy()
+        elif isinstance(field_value, (list, tuple)) and all(
+                isinstance(v, _SCALARS) for v in field_value):
+            field_value = type(field_value)(field_value)
+        elif dataclasses.is_dataclass(field_value):
+            field_value = _snapshot(field_value)
+        else:
+            field_value = copy.deepcopy(field_value)
+        # (object.__setattr__: frozen dataclasses too.)
+        object.__setattr__(copied, name, field_value)
+    return copied
+
+
+class EpisodeMonitor(LeafSystem):
+    """Records ground truth and the TBAS systems' outputs for the episode
+    record and figures.
+
+    Like Drake's VectorLogSink, the log is per-context storage that a
+    periodic publish event appends to in place; copying it on every update
+    (an unrestricted update) would cost O(n²) over an episode.
+
+    Optional inputs named in `tbas_ports` (abstract values) are sampled at
+    `rate_hz` when connected. At `contact_rate_hz` (the contact solver's
+    rate) it logs the contact estimate; at `true_contact_rate_hz` (every
+    plant step: a strike lasts 1-2 ms and would fall between 10 ms
+    samples) Drake's point contacts between the tool and the target
+    (`target_contacts`).
+
+    .. pydrake_system::
+
+        name: EpisodeMonitor
+        input_ports:
+        - plant_state
+        - contact_results
+        - color_image
+        - hand_state
+        - wrist_wrench
+        - (optional TBAS ports, e.g. contingency, body_schema, contact)
+        output_ports: []
+    """
+
+    def __init__(self, *, num_positions: int, rate_hz: float = 10.0,
+                 frame_rate_hz: float = 2.0, tool_body_index=None,
+                 target_body_index=None,
+                 tbas_ports: dict | None = None,
+                 end_time_s: float | None = None,
+                 contact_rate_hz: float = 100.0,
+                 true_contact_rate_hz: float = 1000.0,
+                 target_position_slice: slice | None = None,
+                 snapshot_period_s: float = 2.0):
+        super().__init__()
+        self._target_slice = target_position_slice
+        self._snapshot_period_s = snapshot_period_s
+        self._tool_body_index = tool_body_index
+        self._target_body_index = target_body_index
+        self._plant_state = self.DeclareVectorInputPort(
+            "plant_state", num_positions)
+        self._contact_results = self.DeclareAbstractInputPort(
+            "contact_results", AbstractValue.Make(ContactResults()))
+        self._image = self.DeclareAbstractInputPort(
+            "color_image", AbstractValue.Make(ImageRgba8U()))
+        self._hand_state = self.DeclareVectorInputPort(
+            "hand_state", HAND_STATE_SIZE)
+        self._wrench = self.DeclareVectorInputPort("wrist_wrench", 6)
+        self._tbas_ports = {}
+        for name, model in (tbas_ports or {}).items():
+            self._tbas_ports[name] = self.DeclareAbstractInputPort(
+                name, AbstractValue.Make(model))
+        self._log_index = self.DeclareAbstractState(
+            AbstractValue.Make(EpisodeLog()))
+        self._end_time_s = end_time_s
+        self.true_contact_period_s = 1.0 / true_contact_rate_hz
+        self.DeclarePeriodicPublishEvent(
+            period_sec=1.0 / rate_hz, offset_sec=0.0, publish=self._sample)
+        self.DeclarePeriodicPublishEvent(
+            period_sec=1.0 / contact_rate_hz, offset_sec=0.0,
+            publish=self._sample_estimate)
+        self.DeclarePeriodicPublishEvent(
+            period_sec=self.true_contact_period_s, offset_sec=0.0,
+            publish=self._sample_true_contacts)
+        if frame_rate_hz > 0:
+            self.DeclarePeriodicPublishEvent(
+                period_sec=1.0 / frame_rate_hz, offset_sec=0.0,
+                publish=self._sample_frame)
+
+    def sample_now(self, context):
+        """One more sample at the context's time (an episode's last state,
+        when the planner ended it between two periodic samples)."""
+        self._sample(context)
+
+    def log(self, context) -> EpisodeLog:
+        return context.get_abstract_state(self._log_index).get_value()
+
+    def _sample(self, context):
+        log = self.log(context)
+        t = context.get_time()
+        log.times_s.append(t)
+        log.plant_positions.append(
+            np.array(self._plant_state.Eval(context)))
+        log.hand_states.append(np.array(self._hand_state.Eval(context)))
+        log.wrenches.append(np.array(self._wrench.Eval(context)))
+        for name, port in self._tbas_ports.items():
+            if not port.HasValue(context):
+                continue
+            value = port.Eval(context)
+            if name == "likelihood":
+                self._sample_likelihood(log, t, value, context)
+            elif name == "phase":
+                log.tbas_values.setdefault(name, []).append(
+                    (t, value.phase, value.actions, value.outcome,
+                     None if value.motion is None else value.motion.kind))
+                log.planner_status = value
+            else:
+                last = log.last_tbas_samples.get(name)
+                if last is not None and last[0] is value:
+                    snapshot = last[1]
+                else:
+                    snapshot = _snapshot(value)
+                    log.last_tbas_samples[name] = (value, snapshot)
+                log.tbas_values.setdefault(name, []).append((t, snapshot))
+        if self._end_time_s is not None and t >= self._end_time_s:
+            return EventStatus.ReachedTermination(self, "episode time bound")
+        return EventStatus.Succeeded()
+
+    def target_position(self, context) -> np.ndarray | None:
+        """The target's true (x, y), or None without a target."""
+        if self._target_slice is None:
+            return None
+        return np.array(self._plant_state.Eval(context)[self._target_slice])
+
+    def target_off_table(self, log: EpisodeLog) -> bool | None:
+        """Whether the target left the table: at some sample its centre of
+        mass lay beyond the table top's edge (x, y outside the 2.4 m ×
+        2.0 m top of models/table.sdf), where nothing holds it up. Below
+        the top it can only be past the edge, so the height is not
+        needed. None without a target."""
+        if self._target_slice is None:
+            return None
+        for state in log.plant_positions:
+            x, y = state[self._target_slice]
+            if not (TABLE_X_RANGE[0] <= x <= TABLE_X_RANGE[1]
+                    and TABLE_Y_RANGE[0] <= y <= TABLE_Y_RANGE[1]):
+                return True
+        return False
+
+    def _sample_likelihood(self, log, t, likelihood, context):
+        if not likelihood.probability.size:
+            return
+        truth = self.target_position(context)
+        near = None
+        if truth is not None:
+            near = mass_within(likelihood, truth, 0.05)
+        log.likelihood_summaries.append(
+            (t, likelihood.entropy_bits,
+             None if likelihood.most_likely_W is None
+             else np.array(likelihood.most_likely_W), near,
+             likelihood.mass_within_reach))
+        if t - log.last_snapshot_s >= self._snapshot_period_s:
+            log.likelihood_snapshots.append((t, copy.deepcopy(likelihood),
+                                             truth))
+            log.last_snapshot_s = t
+
+    def _sample_estimate(self, context):
+        port = self._tbas_ports.get("contact")
+        if self._tool_body_index is None or port is None or not (
+                port.HasValue(context)):
+            return
+        estimate = port.Eval(context)
+        if estimate.in_contact:
+            self.log(context).contact_estimates.append(
+                (context.get_time(), _snapshot(estimate)))
+
+    def _sample_true_contacts(self, context):
+        if self._tool_body_index is None or self._target_body_index is None:
+            return
+        pair = {self._tool_body_index, self._target_body_index}
+        log = self.log(context)
+        results = self._contact_results.Eval(context)
+        for k in range(results.num_point_pair_contacts()):
+            info = results.point_pair_contact_info(k)
+            if {info.bodyA_index(), info.bodyB_index()} == pair:
+                log.target_contacts.append(
+                    (context.get_time(), np.array(info.contact_point()),
+                     float(np.linalg.norm(info.contact_force()))))
+
+    def _sample_frame(self, context):
+        log = self.log(context)
+        image = self._image.Eval(context)
+        log.frame_times_s.append(context.get_time())
+        log.frames.append(np.array(image.data[:, :, :3], copy=True))

@@ -1,0 +1,457 @@
+"""CcaContingency: which object moves with the body (the paper's contingency
+check, Sec. III-B and Fig. 6).
+
+Over a sliding window, the first canonical correlation between the hand's
+motion, V_WG = (ẋ, ẏ, φ̇) of G in W, and each tracked object's motion (its
+centre's velocity and its principal axis' angular velocity, both by finite
+difference between frames) tells whether the object is held: any point of
+a held object moves as r_a = r_o + R_o l, linear in the hand's motion.
+"""
+
+import copy
+from dataclasses import dataclass, field, replace
+import math
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import EventStatus, LeafSystem
+
+from tbas_drake.core.messages import HAND_STATE_SIZE, Contingency, Observations
+
+# Nominal scales of (ẋ, ẏ, φ̇) in m/s, m/s, rad/s: channels are divided by
+# them before the ridge is added, so the ridge means the same for both.
+_VELOCITY_SCALE = np.array([0.1, 0.1, 1.0])
+# The same for a sample (hand and object velocities).
+_SAMPLE_SCALE = np.tile(_VELOCITY_SCALE, 2)
+
+
+def canonical_correlations(
+    X: np.ndarray, Y: np.ndarray, *, ridge: float = 0.0
+) -> np.ndarray:
+    """Canonical correlations of samples X (n, p) and Y (n, q), largest
+    first (min(p, q) values in [0, 1]).
+
+    The windows are centred; each block is factored by a QR decomposition
+    of the centred data stacked on sqrt(n·ridge)·I (so R'R = X'X + n·ridge·I,
+    a ridge in the units of the data's variance); the correlations are the
+    singular values of R_x^-T X'Y R_y^-1. A block without variance (a still
+    object) gives correlations near 0 when ridge > 0, never a failure."""
+    X = np.asarray(X, dtype=float)
+    Y = np.asarray(Y, dtype=float)
+    n, p = X.shape
+    q = Y.shape[1]
+    k = min(p, q)
+    if n < 2:
+        return np.zeros(k)
+    if ridge > 0.0:
+        return ridge_canonical_correlations([(X, Y)], ridge=ridge)[0]
+    Xc, Yc, floor_x, floor_y, cross = _centred(X, Y)
+    Rx = np.linalg.qr(
+        np.vstack([Xc, np.sqrt(n * ridge + floor_x) * np.eye(p)]), mode="r"
+    )
+    Ry = np.linalg.qr(
+        np.vstack([Yc, np.sqrt(n * ridge + floor_y) * np.eye(q)]), mode="r"
+    )
+    # M = Rx^-T (X'Y) Ry^-1; the blocks are tiny (3 x 3), so a general
+    # solve is as exact as a triangular one and much cheaper here.
+    left = np.linalg.solve(Rx.T, cross)
+    M = np.linalg.solve(Ry.T, left.T).T
+    rho = np.linalg.svd(M, compute_uv=False)[:k]
+    return np.clip(rho, 0.0, 1.0)
+
+
+def _centred(X: np.ndarray, Y: np.ndarray):
+    """The centred blocks, their floors and X'Y (see
+    canonical_correlations)."""
+    Xc = X - X.mean(axis=0)
+    Yc = Y - Y.mean(axis=0)
+    # A tiny relative floor keeps R invertible even with ridge = 0.
+    floor_x = 1e-12 * max(float(np.sum(Xc**2)), 1e-300)
+    floor_y = 1e-12 * max(float(np.sum(Yc**2)), 1e-300)
+    return Xc, Yc, floor_x, floor_y, Xc.T @ Yc
+
+
+def ridge_canonical_correlations(
+    pairs: list, *, ridge: float
+) -> list[np.ndarray]:
+    """canonical_correlations(X, Y, ridge=ridge) with ridge > 0 for each
+    (X, Y) of `pairs` (float arrays, n >= 2 rows; the blocks' shapes the
+    same in every pair), with one stacked call of each linear-algebra
+    routine for all of them (the same routine, matrix by matrix, so the
+    same values as one call per pair).
+
+    With a ridge the regularised Gram matrices X'X + n·ridge·I are well
+    conditioned, so their Cholesky factors (L L' = R'R, the same R up to
+    row signs) serve as well as the QR, for a fraction of the cost (this
+    runs per object at every camera frame)."""
+    gram_x, gram_y, crosses = [], [], []
+    for X, Y in pairs:
+        n, p = X.shape
+        q = Y.shape[1]
+        Xc, Yc, floor_x, floor_y, cross = _centred(X, Y)
+        gram_x.append(Xc.T @ Xc + (n * ridge + floor_x) * np.eye(p))
+        gram_y.append(Yc.T @ Yc + (n * ridge + floor_y) * np.eye(q))
+        crosses.append(cross)
+    Lx = np.linalg.cholesky(np.array(gram_x))
+    Ly = np.linalg.cholesky(np.array(gram_y))
+    left = np.linalg.solve(Lx, np.array(crosses)).transpose(0, 2, 1)
+    M = np.linalg.solve(Ly, left).transpose(0, 2, 1)
+    k = min(M.shape[1:])
+    rho = np.linalg.svd(M, compute_uv=False)[:, :k]
+    return list(np.clip(rho, 0.0, 1.0))
+
+
+def _wrap_half_turn(angle):
+    """An angle difference taken modulo π, into (-π/2, π/2]."""
+    return -((np.pi / 2 - angle) % np.pi) + np.pi / 2
+
+
+def _wrap_turn(angle):
+    return (angle + np.pi) % (2 * np.pi) - np.pi
+
+
+@dataclass
+class CcaState:
+    """Fixed-size windows, one slot per tracked object."""
+
+    # Recent hand poses, to pair each frame with the hand at its time.
+    hand_times: np.ndarray  # (K,)
+    hand_poses: np.ndarray  # (K, 3)
+    slot_ids: np.ndarray  # (M,) object id or -1
+    slot_is_self: np.ndarray  # (M,) bool
+    sample_times: np.ndarray  # (M, N), nan = empty
+    samples: np.ndarray  # (M, N, 6): hand (3) and object (3) velocities
+    head: np.ndarray  # (M,) next write index
+    last_time: np.ndarray  # (M,) time of the object's previous frame
+    last_center: np.ndarray  # (M, 2)
+    last_angle: np.ndarray  # (M,)
+    last_hand_pose: np.ndarray  # (M, 3)
+    above_since: np.ndarray  # (M,) nan while below the threshold
+    contingency: Contingency = field(default_factory=Contingency)
+    last_frame_s: float = -math.inf  # the last frame whose samples were added
+
+    def __deepcopy__(self, memo):
+        # Drake copies abstract state twice per update. step() copies every
+        # array before it writes and builds a new Contingency, so a copy
+        # may share the values (arrays included) with the original.
+        return copy.copy(self)
+
+
+class CcaContingency(LeafSystem):
+    """Judges which tracked object is the tool.
+
+    At each camera frame (same period and offset as the segmenter; the
+    observations read at t are the previous frame's, paired exactly with
+    the hand pose stored at that frame's time) each object gets a sample:
+    (hand velocity, object velocity) as finite differences over the same
+    interval, the object's axis angle unwrapped modulo π. Its correlation is
+    the first canonical correlation over the last `window_s` (after scaling
+    the channels and a ridge `ridge`, so a still object reads ~0).
+
+    CCA is computed on the velocity increments over `increment_s` (v(t) −
+    v(t − increment_s), for hand and object alike), not on the velocities
+    themselves: velocities are smooth, so a window of them holds few
+    independent samples and two unrelated motions (the hand's swing and the
+    distractor's circle) often correlate by chance at 0.6-0.8. Increments
+    pre-whiten the series (the classic remedy for spurious correlation of
+    autocorrelated series); a held object's increments are still linear in
+    the hand's (to first order), so the tool keeps ρ ≈ 1 while the
+    distractor's chance correlation falls to ~0.2.
+
+    The tool is the one object, not self, whose correlation stays at or
+    above `threshold` for `sustain_s` while no other object does; while two
+    objects qualify (e.g. a box moving in step with the hand) the judgement
+    waits. Once chosen, the tool stays chosen.
+
+    .. pydrake_system::
+
+        name: CcaContingency
+        input_ports:
+        - observations
+        - hand_state
+        output_ports:
+        - contingency
+    """
+
+    def __init__(
+        self,
+        *,
+        period_s: float,
+        window_s: float = 2.0,
+        threshold: float = 0.9,
+        sustain_s: float = 0.3,
+        ridge: float = 0.02,
+        increment_s: float = 0.1,
+        max_objects: int = 12,
+        max_gap_frames: int = 3,
+        min_samples: int = 8,
+        offset_s: float = 0.0,
+    ):
+        super().__init__()
+        self._period_s = period_s
+        self._window_s = window_s
+        self._threshold = threshold
+        self._sustain_s = sustain_s
+        self._ridge = ridge
+        self._max_gap_s = (max_gap_frames + 0.5) * period_s
+        self._min_samples = min_samples
+        self._increment_frames = max(1, int(round(increment_s / period_s)))
+        self._capacity = int(np.ceil(window_s / period_s)) + 2
+        self._max_objects = max_objects
+        self._observations = self.DeclareAbstractInputPort(
+            "observations", AbstractValue.Make(Observations())
+        )
+        self._hand_state = self.DeclareVectorInputPort(
+            "hand_state", HAND_STATE_SIZE
+        )
+        self._state = self.DeclareAbstractState(
+            AbstractValue.Make(self._initial_state())
+        )
+        self.DeclarePeriodicUnrestrictedUpdateEvent(
+            period_sec=period_s, offset_sec=offset_s, update=self._update
+        )
+        self.DeclareAbstractOutputPort(
+            "contingency",
+            lambda: AbstractValue.Make(Contingency()),
+            self._calc_contingency,
+            prerequisites_of_calc={self.all_state_ticket()},
+        )
+
+    def _initial_state(self) -> CcaState:
+        M, N, K = self._max_objects, self._capacity, 6
+        return CcaState(
+            hand_times=np.full(K, np.nan),
+            hand_poses=np.zeros((K, 3)),
+            slot_ids=np.full(M, -1),
+            slot_is_self=np.zeros(M, bool),
+            sample_times=np.full((M, N), np.nan),
+            samples=np.zeros((M, N, 6)),
+            head=np.zeros(M, int),
+            last_time=np.full(M, np.nan),
+            last_center=np.zeros((M, 2)),
+            last_angle=np.zeros(M),
+            last_hand_pose=np.zeros((M, 3)),
+            above_since=np.full(M, np.nan),
+        )
+
+    def _calc_contingency(self, context, output):
+        state = context.get_abstract_state(self._state).get_value()
+        output.set_value(state.contingency)
+
+    def _update(self, context, state):
+        s = context.get_abstract_state(self._state).get_value()
+        new = self.step(
+            s,
+            self._observations.Eval(context),
+            self._hand_state.Eval(context)[:3],
+            context.get_time(),
+        )
+        state.get_mutable_abstract_state(self._state).set_value(new)
+        return EventStatus.Succeeded()
+
+    # --- the pure step (tests call it) -----------------------------------
+
+    def step(
+        self,
+        s: CcaState,
+        observations: Observations,
+        hand_pose: np.ndarray,
+        t: float,
+    ) -> CcaState:
+        t_obs = observations.time_s
+        fresh = (t_obs >= 0 and not observations.frame_dropped
+                 and t_obs != s.last_frame_s)
+        if not fresh and s.contingency.tool_id >= 0:
+            # Once the tool is found the correlations change only with new
+            # frames (at the watch rate, a third of the updates): remember
+            # the hand and keep the judgement.
+            s = replace(s, hand_times=np.copy(s.hand_times),
+                        hand_poses=np.copy(s.hand_poses))
+            self._remember_hand(s, hand_pose, t)
+            return s
+        s = replace(
+            s,
+            **{
+                k: np.copy(getattr(s, k))
+                for k in (
+                    "hand_times",
+                    "hand_poses",
+                    "slot_ids",
+                    "slot_is_self",
+                    "sample_times",
+                    "samples",
+                    "head",
+                    "last_time",
+                    "last_center",
+                    "last_angle",
+                    "last_hand_pose",
+                    "above_since",
+                )
+            },
+        )
+        self._remember_hand(s, hand_pose, t)
+        if t_obs >= 0 and not observations.frame_dropped:
+            match = np.flatnonzero(np.abs(s.hand_times - t_obs) < 1e-6)
+            if match.size:
+                self._add_samples(s, observations, s.hand_poses[match[0]])
+                s.last_frame_s = t_obs
+        return self._judge(s, t)
+
+    @staticmethod
+    def _remember_hand(s: CcaState, hand_pose: np.ndarray, t: float):
+        """The hand at this update's time, over the oldest entry (in place:
+        the caller has copied the arrays)."""
+        oldest = int(np.argmin(np.nan_to_num(s.hand_times, nan=-np.inf)))
+        s.hand_times[oldest] = t
+        s.hand_poses[oldest] = hand_pose
+
+    def _slot(self, s: CcaState, obj_id: int, is_self: bool) -> int | None:
+        found = np.flatnonzero(s.slot_ids == obj_id)
+        if found.size:
+            return int(found[0])
+        free = np.flatnonzero(s.slot_ids < 0)
+        if not free.size:
+            return None
+        k = int(free[0])
+        s.slot_ids[k] = obj_id
+        s.slot_is_self[k] = is_self
+        return k
+
+    def _add_samples(
+        self, s: CcaState, observations: Observations, hand_pose: np.ndarray
+    ):
+        t = observations.time_s
+        for obj in observations.objects:
+            k = self._slot(s, obj.id, obj.is_self)
+            if k is None:
+                continue
+            gap = t - s.last_time[k]
+            if np.isfinite(gap) and 0 < gap <= self._max_gap_s:
+                hand_velocity = (
+                    np.array(
+                        [
+                            *(hand_pose[:2] - s.last_hand_pose[k, :2]),
+                            _wrap_turn(hand_pose[2] - s.last_hand_pose[k, 2]),
+                        ]
+                    )
+                    / gap
+                )
+                object_velocity = (
+                    np.array(
+                        [
+                            *(obj.center_W - s.last_center[k]),
+                            _wrap_half_turn(
+                                obj.axis_angle_rad - s.last_angle[k]
+                            ),
+                        ]
+                    )
+                    / gap
+                )
+                i = s.head[k]
+                s.samples[k, i] = (
+                    np.concatenate([hand_velocity, object_velocity])
+                    / _SAMPLE_SCALE
+                )
+                s.sample_times[k, i] = t
+                s.head[k] = (i + 1) % self._capacity
+            s.last_time[k] = t
+            s.last_center[k] = obj.center_W
+            s.last_angle[k] = obj.axis_angle_rad
+            s.last_hand_pose[k] = hand_pose
+
+    def correlation(self, s: CcaState, k: int, t: float) -> float:
+        """The first canonical correlation of object slot k's window: of
+        the velocity increments over `increment_s` (see the class doc)."""
+        increments = self._increments(s, k, t)
+        if increments is None:
+            return 0.0
+        rho = canonical_correlations(
+            increments[:, :3], increments[:, 3:], ridge=self._ridge
+        )
+        return float(rho[0])
+
+    def _increments(self, s: CcaState, k: int, t: float):
+        """Slot k's velocity increments over `increment_s` in the window,
+        or None when there are too few for a correlation (it reads 0)."""
+        times = s.sample_times[k]
+        recent = np.flatnonzero(times >= t - self._window_s - 1e-9)
+        if recent.size < self._min_samples:
+            return None
+        recent = recent[np.argsort(times[recent])]
+        window, times = s.samples[k][recent], times[recent]
+        lag = self._increment_frames
+        spans = times[lag:] - times[:-lag]
+        usable = np.abs(spans - lag * self._period_s) < 0.5 * self._period_s
+        increments = (window[lag:] - window[:-lag])[usable]
+        if len(increments) < self._min_samples:
+            return None
+        return increments
+
+    def _correlations(self, s: CcaState, slots, t: float) -> list[float]:
+        """correlation(s, k, t) for each slot k, the CCAs all at once."""
+        increments = [self._increments(s, k, t) for k in slots]
+        windows = [i for i in increments if i is not None]
+        if self._ridge > 0.0 and windows:
+            first = iter(
+                ridge_canonical_correlations(
+                    [(i[:, :3], i[:, 3:]) for i in windows], ridge=self._ridge
+                )
+            )
+        else:
+            first = (
+                canonical_correlations(i[:, :3], i[:, 3:], ridge=self._ridge)
+                for i in windows
+            )
+        return [0.0 if i is None else float(next(first)[0]) for i in increments]
+
+    def _judge(self, s: CcaState, t: float) -> CcaState:
+        previous = s.contingency
+        ids, correlations = [], []
+        slots = np.flatnonzero(s.slot_ids >= 0)
+        for k, rho in zip(slots, self._correlations(s, slots, t)):
+            ids.append(int(s.slot_ids[k]))
+            correlations.append(rho)
+            if rho >= self._threshold and not s.slot_is_self[k]:
+                if np.isnan(s.above_since[k]):
+                    s.above_since[k] = t
+            else:
+                s.above_since[k] = np.nan
+        tool_id, detected_at = previous.tool_id, previous.detected_at_s
+        if tool_id < 0:
+            qualifying = [
+                k
+                for k in np.flatnonzero(s.slot_ids >= 0)
+                if not np.isnan(s.above_since[k])
+            ]
+            sustained = [
+                k
+                for k in qualifying
+                if t - s.above_since[k] >= self._sustain_s - 1e-9
+            ]
+            if len(sustained) == 1 and len(qualifying) == 1:
+                tool_id, detected_at = int(s.slot_ids[sustained[0]]), t
+        s.contingency = Contingency(
+            time_s=t,
+            object_ids=ids,
+            correlations=correlations,
+            tool_id=tool_id,
+            detected_at_s=detected_at,
+        )
+        return s
+
+
+def AddCcaContingency(
+    builder,
+    observations_port,
+    hand_state_port,
+    *,
+    rate_hz: float,
+    name: str = "cca_contingency",
+    **parameters,
+) -> CcaContingency:
+    system = builder.AddNamedSystem(
+        name, CcaContingency(period_s=1.0 / rate_hz, **parameters)
+    )
+    builder.Connect(observations_port, system.GetInputPort("observations"))
+    builder.Connect(hand_state_port, system.GetInputPort("hand_state"))
+    return system
