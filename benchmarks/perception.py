@@ -20,7 +20,7 @@ import sys
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from tbas_drake.experiments.episode import run_perception_swing  # noqa: E402
-from tbas_drake.experiments.scoring import (  # noqa: E402
+from tbas_drake.experiments.scoring.assimilation import (  # noqa: E402
     polygon_iou,
     summarize_contingency,
 )

@@ -5,8 +5,8 @@ each tool's pull reach, and the no-target case.
 
 A far target is reachable when some face of the tool (its true outline, an
 oracle here) can pull it in from where it is (the evaluation's
-scoring.pull_reach_m, not the planner's own reach); each far line says
-which outcome that predicts.
+scoring.pull_reach.pull_reach_m, not the planner's own reach); each far
+line says which outcome that predicts.
 
     .venv/bin/python benchmarks/retrieval.py [--workers 2] [--quick]
 
@@ -49,7 +49,7 @@ FAR_TARGETS = ((-0.138, 0.844), (-0.275, 0.874))  # r 0.855 m, 0.916 m
 def pull_reach_m(tool_ref) -> float:
     """The oracle: how far from the base the tool's true outline can still
     pull a target in (the evaluation's)."""
-    from tbas_drake.experiments.evaluation import tool_pull_reach_m
+    from tbas_drake.experiments.scoring.outcome import tool_pull_reach_m
     from tbas_drake.world.tools import load_tool
 
     return tool_pull_reach_m(load_tool(tool_ref))

@@ -27,7 +27,8 @@ import platform
 import tempfile
 import time
 
-from tbas_drake.experiments import evaluation as ev
+from tbas_drake.experiments.evaluation.plan import BUILTIN_TOOLS, make_plan
+from tbas_drake.experiments.evaluation.run import run_evaluation
 
 
 def _burn(n: int = 40_000_000) -> float:
@@ -50,7 +51,7 @@ def machine_ratio(processes: int = 2) -> float:
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--tools", nargs="+", default=list(ev.BUILTIN_TOOLS))
+    parser.add_argument("--tools", nargs="+", default=list(BUILTIN_TOOLS))
     parser.add_argument("--seeds", type=int, default=2)
     parser.add_argument(
         "--mode", choices=("run", "identify"), default="identify"
@@ -69,7 +70,7 @@ def main():
         if args.time_limit is not None
         else None
     )
-    plan = ev.make_plan(
+    plan = make_plan(
         args.tools,
         random_targets_n=0,
         no_target_cases=1,
@@ -93,7 +94,7 @@ def main():
     with tempfile.TemporaryDirectory(prefix="tbas-scaling-") as tmp:
         for workers in args.workers:
             out = Path(tmp) / f"workers_{workers}"
-            summary = ev.run_evaluation(
+            summary = run_evaluation(
                 plan, out, workers=workers, progress=False, plots=False
             )
             throughput = summary["throughput"]

@@ -28,14 +28,14 @@ def no_episodes(monkeypatch):
     """Bad input (a malformed file, a tool beyond the payload) must be
     refused before any simulation starts."""
     import tbas_drake.experiments.episode
-    import tbas_drake.experiments.evaluation
+    import tbas_drake.experiments.evaluation.command
 
     def refuse(*args, **kwargs):
         raise AssertionError("an episode started on bad input")
 
     monkeypatch.setattr(tbas_drake.experiments.episode, "run_episode", refuse)
-    monkeypatch.setattr(tbas_drake.experiments.evaluation, "run_evaluation",
-                        refuse)
+    monkeypatch.setattr(tbas_drake.experiments.evaluation.command,
+                        "run_evaluation", refuse)
 
 
 @pytest.fixture

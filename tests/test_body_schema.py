@@ -20,7 +20,7 @@ from tbas_drake.core.messages import (
     ObservedObject,
 )
 from tbas_drake.experiments.episode import run_perception_swing
-from tbas_drake.experiments.scoring import polygon_iou
+from tbas_drake.experiments.scoring.assimilation import polygon_iou
 from tbas_drake.perception.body_schema import (
     BodySchemaSystem,
     bare_arm_link_polygons,

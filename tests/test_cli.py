@@ -47,7 +47,7 @@ def default_run(tmp_path_factory):
 
 def test_run_retrieves_the_default_target_and_writes_its_record(
         default_run):
-    from tbas_drake.experiments.evaluation import target_retrieved
+    from tbas_drake.experiments.scoring.outcome import target_retrieved
     from tbas_drake.world.scenario import load_scenario
 
     code, said, out, record = default_run

@@ -7,8 +7,10 @@ import json
 import numpy as np
 import pytest
 
-from tbas_drake.experiments import evaluation as ev
 from tbas_drake.experiments.episode import run_episode
+from tbas_drake.experiments.evaluation.plan import make_plan
+from tbas_drake.experiments.evaluation.run import record_path, run_evaluation
+from tbas_drake.experiments.evaluation.worker import run_spec_episode
 from tbas_drake.world.scenario import load_scenario
 import tbas_drake.world.scene
 from tbas_drake.world.tools import load_tool
@@ -46,7 +48,7 @@ def test_a_failing_simulation_ends_the_episode_with_error(failing_wrist_sensor):
 
 
 def test_evaluate_counts_the_error_and_goes_on(failing_wrist_sensor, tmp_path):
-    plan = ev.make_plan(
+    plan = make_plan(
         ["T"],
         targets=[(0.05, 0.78)],
         no_target_cases=1,
@@ -57,7 +59,7 @@ def test_evaluate_counts_the_error_and_goes_on(failing_wrist_sensor, tmp_path):
 
     def episode(spec):
         if spec == real:  # a real episode, whose simulation fails
-            return ev.run_spec_episode(spec)
+            return run_spec_episode(spec)
         return {
             "tool": spec.label,
             "seed": spec.seed,
@@ -68,7 +70,7 @@ def test_evaluate_counts_the_error_and_goes_on(failing_wrist_sensor, tmp_path):
             "contingency": {"tool_detected": True},
         }
 
-    summary = ev.run_evaluation(
+    summary = run_evaluation(
         plan,
         tmp_path,
         engine="inline",
@@ -78,10 +80,10 @@ def test_evaluate_counts_the_error_and_goes_on(failing_wrist_sensor, tmp_path):
         reaches={"T": 0.96},
     )
     assert summary["episodes"] == 2 and summary["errors"] == 1
-    failed = json.loads(ev.record_path(tmp_path, real).read_text())
+    failed = json.loads(record_path(tmp_path, real).read_text())
     assert failed["outcome"] == "error" and failed["success"] is False
     assert failed["message"] == "injected sensor failure"
-    went_on = json.loads(ev.record_path(tmp_path, other).read_text())
+    went_on = json.loads(record_path(tmp_path, other).read_text())
     assert went_on["success"] is True
 
 

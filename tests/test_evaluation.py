@@ -12,8 +12,33 @@ import statistics
 
 import pytest
 
-from tbas_drake.experiments import evaluation as ev
 from tbas_drake.experiments.cli import main
+from tbas_drake.experiments.evaluation.plan import (
+    EpisodeSpec,
+    grid_targets,
+    make_plan,
+    random_targets,
+    scenario_for,
+)
+from tbas_drake.experiments.evaluation.report import (
+    format_table,
+    summary_csv,
+    summary_markdown,
+)
+from tbas_drake.experiments.evaluation.run import record_path, run_evaluation
+from tbas_drake.experiments.evaluation.summary import summarise
+from tbas_drake.experiments.files import write_json_atomic
+from tbas_drake.experiments.scoring.outcome import (
+    TARGET_RADIUS_M as SCORING_TARGET_RADIUS_M,
+)
+from tbas_drake.experiments.scoring.outcome import (
+    expected_outcome,
+    outcome_is_right,
+    score_record,
+    target_retrieved,
+    tool_pull_reach_m,
+    tool_reach_m,
+)
 from tbas_drake.world.tools import load_tool
 
 # --------------------------------------------------------- fake episodes
@@ -69,23 +94,23 @@ REACH = {"I": 0.97, "T": 0.96}
 
 
 def test_grid_spans_the_region_corners_included():
-    grid = ev.grid_targets(3, 2)
+    grid = grid_targets(3, 2)
     assert len(grid) == 6
     assert sorted({x for x, _ in grid}) == [-0.3, 0.0, 0.3]
     assert sorted({y for _, y in grid}) == [0.6, 0.9]
-    assert ev.grid_targets(1, 1) == [(0.0, 0.75)]
+    assert grid_targets(1, 1) == [(0.0, 0.75)]
 
 
 def test_random_targets_are_seeded_under_the_blinder_and_rounded():
-    a, b = ev.random_targets(20, seed=5), ev.random_targets(20, seed=5)
-    assert a == b and a != ev.random_targets(20, seed=6)
+    a, b = random_targets(20, seed=5), random_targets(20, seed=5)
+    assert a == b and a != random_targets(20, seed=6)
     for x, y in a:
         assert -0.3 <= x <= 0.3 and 0.6 <= y <= 0.9
         assert x == round(x, 3) and y == round(y, 3)
 
 
 def test_plan_is_tools_by_targets_by_seeds_plus_no_target_cases():
-    plan = ev.make_plan(
+    plan = make_plan(
         ["I", "T"],
         random_targets_n=3,
         no_target_cases=2,
@@ -100,9 +125,9 @@ def test_plan_is_tools_by_targets_by_seeds_plus_no_target_cases():
     targeted = [s for s in plan if s.target_W is not None and s.tool == "T"]
     assert sorted({s.seed for s in targeted}) == [10, 11]
     assert plan[0].episode_id.startswith("I_x")
-    assert ev.EpisodeSpec("T", None, 4).episode_id == "T_none_4"
+    assert EpisodeSpec("T", None, 4).episode_id == "T_none_4"
     assert (
-        ev.EpisodeSpec("T", (-0.05, 0.7), 0).episode_id == "T_x-0.050y+0.700_0"
+        EpisodeSpec("T", (-0.05, 0.7), 0).episode_id == "T_x-0.050y+0.700_0"
     )
 
 
@@ -110,48 +135,48 @@ def test_reach_and_expected_outcome():
     tool = load_tool("I")
     coords = tool.shape_G.exterior.coords
     farthest = max(math.hypot(x, y) for x, y in coords)
-    assert ev.tool_reach_m(tool) == pytest.approx(0.65 + farthest)
-    reach = ev.tool_reach_m(tool)
-    near = ev.EpisodeSpec("I", (0.0, reach - 0.01), 0)
-    far = ev.EpisodeSpec("I", (0.0, reach + 0.01), 0)
-    assert ev.expected_outcome(near, reach) == "retrieved"
-    assert ev.expected_outcome(far, reach) == "not_found"
+    assert tool_reach_m(tool) == pytest.approx(0.65 + farthest)
+    reach = tool_reach_m(tool)
+    near = EpisodeSpec("I", (0.0, reach - 0.01), 0)
+    far = EpisodeSpec("I", (0.0, reach + 0.01), 0)
+    assert expected_outcome(near, reach) == "retrieved"
+    assert expected_outcome(far, reach) == "not_found"
     assert (
-        ev.expected_outcome(ev.EpisodeSpec("I", None, 0), reach) == "not_found"
+        expected_outcome(EpisodeSpec("I", None, 0), reach) == "not_found"
     )
-    identify = ev.EpisodeSpec("I", (0.0, 0.7), 0, mode="identify")
-    assert ev.expected_outcome(identify, reach) is None
+    identify = EpisodeSpec("I", (0.0, 0.7), 0, mode="identify")
+    assert expected_outcome(identify, reach) is None
 
 
 def test_between_the_pull_and_the_touch_reach_is_out_of_reach():
     tool = load_tool("T")
-    touch, pull = ev.tool_reach_m(tool), ev.tool_pull_reach_m(tool)
+    touch, pull = tool_reach_m(tool), tool_pull_reach_m(tool)
     # To pull, the cross piece (its near face at x = 0.26 m in G, 0.2 m
     # wide) must get behind the target (r 3 cm): the target's centre is then
     # within hypot(0.26 - 0.03, 0.1) of G, and G within 0.65 m of the base.
     assert 0.75 < pull <= 0.65 + math.hypot(0.26 - 0.03, 0.1) < touch
-    between = ev.EpisodeSpec("T", (0.0, (pull + touch) / 2), 0)
-    assert ev.expected_outcome(between, pull) == "not_found"
-    inside = ev.EpisodeSpec("T", (0.0, pull - 0.01), 0)
-    assert ev.expected_outcome(inside, pull) == "retrieved"
+    between = EpisodeSpec("T", (0.0, (pull + touch) / 2), 0)
+    assert expected_outcome(between, pull) == "not_found"
+    inside = EpisodeSpec("T", (0.0, pull - 0.01), 0)
+    assert expected_outcome(inside, pull) == "retrieved"
 
 
 def test_retrieved_is_scored_against_the_ground_truth():
     from tbas_drake.world.scene import TARGET_RADIUS_M
 
-    assert ev.TARGET_RADIUS_M == TARGET_RADIUS_M
+    assert SCORING_TARGET_RADIUS_M == TARGET_RADIUS_M
     blinder = (-0.35, 0.35), (0.55, 0.95)
     # Hand-computed: clear of the screen's near edge by the radius (3 cm)
     # and within 0.65 m of the base; or not.
-    assert ev.target_retrieved((0.1, 0.50), *blinder)
-    assert not ev.target_retrieved((0.1, 0.53), *blinder)  # under its edge
-    assert not ev.target_retrieved((0.3, 0.58), *blinder)  # under it
-    assert not ev.target_retrieved((0.40, 0.52), *blinder)  # 0.66 m out
-    assert ev.target_retrieved((-0.39, 0.50), *blinder)  # beside it
-    assert not ev.target_retrieved(None, *blinder)
+    assert target_retrieved((0.1, 0.50), *blinder)
+    assert not target_retrieved((0.1, 0.53), *blinder)  # under its edge
+    assert not target_retrieved((0.3, 0.58), *blinder)  # under it
+    assert not target_retrieved((0.40, 0.52), *blinder)  # 0.66 m out
+    assert target_retrieved((-0.39, 0.50), *blinder)  # beside it
+    assert not target_retrieved(None, *blinder)
     # A claimed retrieval needs the truth; beyond the oracle's reach a true
     # retrieval is as right as not_found; with no target only not_found.
-    right = ev.outcome_is_right
+    right = outcome_is_right
     assert right("retrieved", "retrieved", True, True)
     assert not right("retrieved", "retrieved", False, True)
     assert not right("not_found", "retrieved", False, True)
@@ -163,16 +188,16 @@ def test_retrieved_is_scored_against_the_ground_truth():
 
 
 def test_overrides_reach_the_scenario():
-    spec = ev.EpisodeSpec(
+    spec = EpisodeSpec(
         "T",
         (0.1, 0.7),
         3,
         overrides=(("time_limit_s", 12.5), ("target.mass_kg", 0.3)),
     )
-    scenario = ev.scenario_for(spec)
+    scenario = scenario_for(spec)
     assert scenario.time_limit_s == 12.5 and scenario.target.mass_kg == 0.3
     assert scenario.seed == 3 and scenario.target.position_W == [0.1, 0.7]
-    assert ev.scenario_for(ev.EpisodeSpec("T", None, 0)).target.present is False
+    assert scenario_for(EpisodeSpec("T", None, 0)).target.present is False
 
 
 # ------------------------------------------------- summary by hand
@@ -264,7 +289,7 @@ def test_summary_numbers_match_a_hand_count():
             rss=900.0,
         ),
     ]
-    summary = ev.summarise(records)
+    summary = summarise(records)
     assert summary["episodes"] == 5
     assert summary["success_rate"] == pytest.approx(3 / 5)
     assert summary["errors"] == 1
@@ -287,15 +312,15 @@ def test_summary_numbers_match_a_hand_count():
     assert summary["peak_rss_mb"] == {"max": 900.0, "median": 650.0}
     assert summary["actions_median"] == 4.0
     # Nothing to take a median of: None, not a crash.
-    empty = ev.summarise([_record("C", "error", None, actions=None, sim=None)])
+    empty = summarise([_record("C", "error", None, actions=None, sim=None)])
     assert empty["per_tool"]["C"]["actions_median"] is None
-    assert "C" in ev.format_table(empty)
+    assert "C" in format_table(empty)
 
 
 def _scored(outcome, target_W, final_W, *, reach=0.8, counts=None,
             errors=(), off_table=None):
     """A hand-made `run` record put through the evaluation's scoring."""
-    spec = ev.EpisodeSpec("T", target_W, 0)
+    spec = EpisodeSpec("T", target_W, 0)
     record = {
         "tool": "T",
         "outcome": outcome,
@@ -308,7 +333,7 @@ def _scored(outcome, target_W, final_W, *, reach=0.8, counts=None,
     }
     if off_table is not None:
         record["target_off_table"] = off_table
-    return ev._score(record, spec, reach, 0.95)
+    return score_record(record, spec, reach, 0.95)
 
 
 def test_beyond_reach_off_table_and_contact_counts_by_hand():
@@ -335,7 +360,7 @@ def test_beyond_reach_off_table_and_contact_counts_by_hand():
     assert [r["success"] for r in records] == [True, False, False, True,
                                                True, False]
     assert [r["beyond_reach"] for r in records] == [False] * 4 + [True] * 2
-    summary = ev.summarise(records)
+    summary = summarise(records)
     # Success over the four within reach or without a target.
     assert summary["scored_episodes"] == 4
     assert summary["success_rate"] == pytest.approx(2 / 4)
@@ -353,7 +378,7 @@ def test_beyond_reach_off_table_and_contact_counts_by_hand():
     # The median is over the scored contacts only.
     assert summary["module_errors_median"]["contact_error_m"] == (
         pytest.approx(0.004))
-    table = ev.format_table(summary)
+    table = format_table(summary)
     header = [c.strip() for c in table.splitlines()[0].strip("|").split("|")]
     assert header[:4] == ["tool", "episodes", "success", "beyond reach"]
     assert "false contacts" in header and "missed contacts" in header
@@ -362,10 +387,10 @@ def test_beyond_reach_off_table_and_contact_counts_by_hand():
     assert row[header.index("beyond reach")] == "2 (1 right)"
     assert row[header.index("false contacts")] == "2 of 7 felt"
     assert row[header.index("missed contacts")] == "4 of 9"
-    markdown = ev.summary_markdown({**summary, "machine": {},
+    markdown = summary_markdown({**summary, "machine": {},
                                     "throughput": {}})
     assert records[5]["episode_id"] in markdown
-    rows = list(csv.DictReader(io.StringIO(ev.summary_csv(records))))
+    rows = list(csv.DictReader(io.StringIO(summary_csv(records))))
     assert [r["beyond_reach"] for r in rows] == ["False"] * 4 + ["True"] * 2
     assert rows[0]["false_contacts"] == "1"
     assert rows[1]["missed_contacts"] == "2"
@@ -377,15 +402,15 @@ def test_beyond_reach_off_table_and_contact_counts_by_hand():
 
 
 def test_inline_run_records_errors_and_resumes(tmp_path):
-    plan = ev.make_plan(
+    plan = make_plan(
         ["I", "T"],
         targets=[(0.0, 0.7)],
         no_target_cases=1,
         seeds=1,
         first_seed=13,
-    ) + ev.make_plan(["T"], targets=[(0.1, 0.8)], no_target_cases=0, seeds=2)
+    ) + make_plan(["T"], targets=[(0.1, 0.8)], no_target_cases=0, seeds=2)
     fn = Counting()
-    summary = ev.run_evaluation(
+    summary = run_evaluation(
         plan,
         tmp_path,
         engine="inline",
@@ -398,13 +423,13 @@ def test_inline_run_records_errors_and_resumes(tmp_path):
     assert summary["episodes"] == 6
     assert summary["errors"] == 4  # every seed-13 episode raised
     assert summary["success_rate"] == pytest.approx(2 / 6)
-    error = json.loads(ev.record_path(tmp_path, plan[0]).read_text())
+    error = json.loads(record_path(tmp_path, plan[0]).read_text())
     assert error["outcome"] == "error" and error["success"] is False
     assert error["message"] == "RuntimeError: the simulation diverged"
     assert error["spec"]["seed"] == 13 and error["worker"]["peak_rss_mb"] > 0
 
     # Resumed: nothing runs again, the summary is the same.
-    again = ev.run_evaluation(
+    again = run_evaluation(
         plan,
         tmp_path,
         engine="inline",
@@ -419,11 +444,11 @@ def test_inline_run_records_errors_and_resumes(tmp_path):
     assert again["success_rate"] == summary["success_rate"]
 
     # A half-written record and a record of another spec are not finished.
-    ev.record_path(tmp_path, plan[4]).write_text('{"outcome": "retr')
+    record_path(tmp_path, plan[4]).write_text('{"outcome": "retr')
     changed = [
-        ev.EpisodeSpec("T", (0.1, 0.8), 1, overrides=(("time_limit_s", 30.0),))
+        EpisodeSpec("T", (0.1, 0.8), 1, overrides=(("time_limit_s", 30.0),))
     ]
-    ev.run_evaluation(
+    run_evaluation(
         plan[:5] + changed,
         tmp_path,
         engine="inline",
@@ -436,7 +461,7 @@ def test_inline_run_records_errors_and_resumes(tmp_path):
 
     # --retry-errors runs the error episodes again, and the last one whose
     # file the changed spec took.
-    ev.run_evaluation(
+    run_evaluation(
         plan,
         tmp_path,
         engine="inline",
@@ -457,9 +482,9 @@ def test_inline_run_records_errors_and_resumes(tmp_path):
 
 def test_atomic_write_leaves_the_old_file_whole(tmp_path):
     path = tmp_path / "record.json"
-    ev.write_json_atomic(path, {"outcome": "retrieved"})
+    write_json_atomic(path, {"outcome": "retrieved"})
     with pytest.raises(TypeError):
-        ev.write_json_atomic(path, {"outcome": object()})
+        write_json_atomic(path, {"outcome": object()})
     assert json.loads(path.read_text()) == {"outcome": "retrieved"}
     assert [p.name for p in tmp_path.iterdir()] == ["record.json"]
 
@@ -467,22 +492,22 @@ def test_atomic_write_leaves_the_old_file_whole(tmp_path):
 def test_local_workers_are_replaced_after_their_episodes(tmp_path):
     # pydrake keeps every finished diagram in memory: one worker, replaced
     # after every two of six episodes, is three processes.
-    plan = ev.make_plan(["I"], targets=[(0.0, 0.7), (0.2, 0.8)],
+    plan = make_plan(["I"], targets=[(0.0, 0.7), (0.2, 0.8)],
                         no_target_cases=1, seeds=2)
     assert len(plan) == 6
-    ev.run_evaluation(plan, tmp_path, workers=1, episode_fn=fake_episode,
+    run_evaluation(plan, tmp_path, workers=1, episode_fn=fake_episode,
                       progress=False, plots=False, reaches=REACH,
                       episodes_per_worker=2)
-    pids = [json.loads(ev.record_path(tmp_path, s).read_text())["worker"]
+    pids = [json.loads(record_path(tmp_path, s).read_text())["worker"]
             ["pid"] for s in plan]
     assert len(set(pids)) == 3
 
 
 def test_local_engine_two_workers_resumes_and_plots(tmp_path):
-    plan = ev.make_plan(
+    plan = make_plan(
         ["I", "T"], targets=[(0.0, 0.7), (0.2, 0.8)], no_target_cases=1, seeds=1
     )
-    summary = ev.run_evaluation(
+    summary = run_evaluation(
         plan,
         tmp_path,
         workers=2,
@@ -494,7 +519,7 @@ def test_local_engine_two_workers_resumes_and_plots(tmp_path):
     assert summary["throughput"]["workers"] == 2
     assert summary["throughput"]["episodes_per_minute"] > 0
     records = [
-        json.loads(ev.record_path(tmp_path, s).read_text()) for s in plan
+        json.loads(record_path(tmp_path, s).read_text()) for s in plan
     ]
     assert {r["worker"]["pid"] for r in records}.isdisjoint({os.getpid()})
     assert summary["peak_rss_mb"]["max"] > 10
@@ -506,7 +531,7 @@ def test_local_engine_two_workers_resumes_and_plots(tmp_path):
         "module_errors_per_tool.png",
     ):
         assert (tmp_path / name).stat().st_size > 100
-    again = ev.run_evaluation(
+    again = run_evaluation(
         plan,
         tmp_path,
         workers=2,
@@ -519,8 +544,8 @@ def test_local_engine_two_workers_resumes_and_plots(tmp_path):
 
 
 def test_a_dying_worker_costs_its_episode_only(tmp_path):
-    plan = ev.make_plan(["T"], targets=[(0.0, 0.7)], no_target_cases=0, seeds=3)
-    summary = ev.run_evaluation(
+    plan = make_plan(["T"], targets=[(0.0, 0.7)], no_target_cases=0, seeds=3)
+    summary = run_evaluation(
         plan,
         tmp_path,
         workers=2,
@@ -530,7 +555,7 @@ def test_a_dying_worker_costs_its_episode_only(tmp_path):
         reaches=REACH,
     )
     outcomes = {
-        s.seed: json.loads(ev.record_path(tmp_path, s).read_text())
+        s.seed: json.loads(record_path(tmp_path, s).read_text())
         for s in plan
     }
     assert outcomes[1]["outcome"] == "error"
@@ -541,14 +566,14 @@ def test_a_dying_worker_costs_its_episode_only(tmp_path):
 
 def test_dask_local_cluster_gives_the_same_records(tmp_path):
     pytest.importorskip("distributed")
-    plan = ev.make_plan(
+    plan = make_plan(
         ["I", "T"],
         targets=[(0.0, 0.7)],
         no_target_cases=1,
         seeds=1,
         first_seed=12,
-    ) + [ev.EpisodeSpec("T", None, 13)]
-    local = ev.run_evaluation(
+    ) + [EpisodeSpec("T", None, 13)]
+    local = run_evaluation(
         plan,
         tmp_path / "local",
         engine="inline",
@@ -557,7 +582,7 @@ def test_dask_local_cluster_gives_the_same_records(tmp_path):
         plots=False,
         reaches=REACH,
     )
-    dask = ev.run_evaluation(
+    dask = run_evaluation(
         plan,
         tmp_path / "dask",
         engine="dask",
@@ -570,7 +595,7 @@ def test_dask_local_cluster_gives_the_same_records(tmp_path):
     assert dask["episodes"] == 5 and dask["errors"] == 1
     for key in ("success_rate", "per_tool", "module_errors_median"):
         assert dask[key] == local[key]
-    record = json.loads(ev.record_path(tmp_path / "dask", plan[0]).read_text())
+    record = json.loads(record_path(tmp_path / "dask", plan[0]).read_text())
     assert record["worker"]["pid"] != os.getpid()
 
 

@@ -8,7 +8,7 @@ from pydrake.systems.framework import OutputPort
 
 from tbas_drake.core.camera_model import CameraModel
 from tbas_drake.experiments import diagram
-from tbas_drake.experiments.evaluation import target_retrieved
+from tbas_drake.experiments.scoring.outcome import target_retrieved
 from tbas_drake.sensation.associative_memory import AssociativeMemory
 from tbas_drake.world.scenario import load_scenario
 

@@ -12,12 +12,14 @@ from shapely.geometry import Point, Polygon, box
 from tbas_drake.action import retrieval_geometry as retrieval_strategy
 from tbas_drake.core.arm_model import ArmModel, ArmParameters
 from tbas_drake.core.messages import ContactEstimate
-from tbas_drake.experiments import evaluation as ev
-from tbas_drake.experiments.scoring import (
-    pull_reach_m,
-    pull_search,
+from tbas_drake.experiments.scoring.contacts import (
     score_contacts,
     tool_target_events,
+)
+from tbas_drake.experiments.scoring.outcome import tool_pull_reach_m
+from tbas_drake.experiments.scoring.pull_reach import (
+    pull_reach_m,
+    pull_search,
 )
 from tbas_drake.world.tools import load_tool
 
@@ -144,5 +146,5 @@ def test_the_scoring_reach_is_not_the_planners(monkeypatch):
 
     monkeypatch.setattr(retrieval_strategy, "inward_reach_m", planner_reach)
     tool = load_tool("T")
-    assert ev.tool_pull_reach_m(tool) == pytest.approx(
+    assert tool_pull_reach_m(tool) == pytest.approx(
         _reach(tool.shape_G))

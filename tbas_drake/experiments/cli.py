@@ -19,7 +19,18 @@ from tbas_drake.experiments.bad_input import (
     check_output_file,
 )
 
+# `tbas learn --pokes`: the memory's fit needs three pokes with an
+# impulse; more than MAX_POKES would only make the session long.
+MIN_POKES = 3
 MAX_POKES = 100
+DEFAULT_POKES = 16
+# Camera frames per second with the video, and without (enough for the
+# contact sheet and the contingency plot).
+VIDEO_FRAME_RATE_HZ = 5.0
+FRAME_RATE_HZ = 2.0
+# The contingency check is the swing's business: its figure ends this long
+# after the swing.
+CONTINGENCY_PLOT_AFTER_SWING_S = 0.5
 LEARN_SCENARIO = MODELS_DIR / "scenarios" / "learn.yaml"
 
 
@@ -28,25 +39,22 @@ class _Parser(argparse.ArgumentParser):
         raise BadInput(f"{self.prog}: {message}")
 
 
-def _build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="tbas", description=(
-        "Tool-body assimilation on a simulated planar robot (Drake)."))
-    commands = parser.add_subparsers(dest="command", required=True,
-                                     parser_class=_Parser)
+def _episode_options(p):
+    """The options that `tbas run` and `tbas identify` share."""
+    p.add_argument("--scenario", help="scenario YAML (overrides the "
+                   "default scenario's values that it names)")
+    p.add_argument("--tool", help="a tool name (I, T, F, branch, cloud) "
+                   "or a tool YAML file")
+    p.add_argument("--seed", type=int, help="random seed (>= 0)")
+    p.add_argument("--out", default="out/episode",
+                   help="output directory (default: out/episode)")
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress lines")
 
-    def episode_options(p):
-        p.add_argument("--scenario", help="scenario YAML (overrides the "
-                       "default scenario's values that it names)")
-        p.add_argument("--tool", help="a tool name (I, T, F, branch, cloud) "
-                       "or a tool YAML file")
-        p.add_argument("--seed", type=int, help="random seed (>= 0)")
-        p.add_argument("--out", default="out/episode",
-                       help="output directory (default: out/episode)")
-        p.add_argument("--quiet", action="store_true",
-                       help="no progress lines")
 
+def _add_run_command(commands):
     run = commands.add_parser("run", help="one blind-retrieval episode")
-    episode_options(run)
+    _episode_options(run)
     run.add_argument("--memory", help="associative memory file (default: "
                      "models/memory/default_memory.json, made by tbas learn)")
     run.add_argument("--baseline", action="store_true",
@@ -59,11 +67,17 @@ def _build_parser() -> argparse.ArgumentParser:
                         help="target position on the table (m)")
     target.add_argument("--no-target", action="store_true",
                         help="no target under the blinder")
+
+
+def _add_identify_command(commands):
     identify = commands.add_parser(
         "identify", help="swing and assimilation only")
-    episode_options(identify)
+    _episode_options(identify)
     identify.add_argument("--empty-hand", action="store_true",
                           help="swing with nothing in the hand")
+
+
+def _add_learn_command(commands):
     learn = commands.add_parser(
         "learn", help="learn the visual-haptic associative memory by poking "
         "a visible target")
@@ -72,17 +86,30 @@ def _build_parser() -> argparse.ArgumentParser:
                        "learn.yaml, the blinder away)")
     learn.add_argument("--tool", help="the tool to poke with")
     learn.add_argument("--seed", type=int, help="random seed (>= 0)")
-    learn.add_argument("--pokes", type=int, default=16,
-                       help="number of pokes (default 16)")
+    learn.add_argument("--pokes", type=int, default=DEFAULT_POKES,
+                       help=f"number of pokes (default {DEFAULT_POKES})")
     learn.add_argument("--out", default="out/memory.json",
                        help="memory file to write (default out/memory.json)")
     learn.add_argument("--quiet", action="store_true")
-    from tbas_drake.experiments.evaluation import add_evaluate_command
+
+
+def _build_parser() -> argparse.ArgumentParser:
+    from tbas_drake.experiments.evaluation.command import add_evaluate_command
+
+    parser = _Parser(prog="tbas", description=(
+        "Tool-body assimilation on a simulated planar robot (Drake)."))
+    commands = parser.add_subparsers(dest="command", required=True,
+                                     parser_class=_Parser)
+    _add_run_command(commands)
+    _add_identify_command(commands)
+    _add_learn_command(commands)
     add_evaluate_command(commands)
     return parser
 
 
 def _prepare_scenario(args):
+    """The scenario the command line asks for, validated, and the tool in
+    the hand (None with --empty-hand)."""
     from tbas_drake.experiments.payload import load_carryable_tool
     from tbas_drake.world.scenario import load_scenario, validate_scenario
     scenario = load_scenario(args.scenario)
@@ -133,7 +160,7 @@ def _run_episode_command(args) -> int:
         say(f"tbas {args.command}: tool {what}, seed {scenario.seed}, "
             f"time bound {scenario.time_limit_s:.0f} s")
     video = args.command == "run" and not getattr(args, "no_video", False)
-    frame_rate = 5.0 if video else 2.0
+    frame_rate = VIDEO_FRAME_RATE_HZ if video else FRAME_RATE_HZ
     result = run_episode(scenario, tool=tool, empty_hand=tool is None,
                          mode=args.command, memory=memory,
                          use_localization=not baseline, progress=say,
@@ -165,8 +192,7 @@ def _write_figures(result, scenario, staging: Path, command: str,
         figures.contact_sheet(log.frames, log.frame_times_s,
                               staging / "camera_contact_sheet.png",
                               title=f"camera, tool {record['tool']}")
-    # The contingency check is the swing's business: draw it to just after.
-    swing_end = result.handles.swing.end_s + 0.5
+    swing_end = result.handles.swing.end_s + CONTINGENCY_PLOT_AFTER_SWING_S
     samples = [value for t, value in log.tbas_values.get("contingency", [])
                if t <= swing_end]
     if samples:
@@ -184,23 +210,15 @@ def _write_figures(result, scenario, staging: Path, command: str,
 
 def _learn_command(args) -> int:
     from tbas_drake.experiments.episode import learn_from_episode, run_episode
-    from tbas_drake.experiments.payload import load_carryable_tool
     from tbas_drake.sensation.associative_memory import (
         MemoryFitError,
         save_memory,
     )
-    from tbas_drake.world.scenario import load_scenario, validate_scenario
 
-    if not 3 <= args.pokes <= MAX_POKES:
-        raise BadInput(f"tbas learn: --pokes {args.pokes}: need 3 to "
-                       f"{MAX_POKES} pokes")
-    scenario = load_scenario(args.scenario)
-    if args.tool is not None:
-        scenario.tool = args.tool
-    if args.seed is not None:
-        scenario.seed = args.seed
-    validate_scenario(scenario, "command line")
-    tool = load_carryable_tool(scenario.tool)
+    if not MIN_POKES <= args.pokes <= MAX_POKES:
+        raise BadInput(f"tbas learn: --pokes {args.pokes}: need {MIN_POKES} "
+                       f"to {MAX_POKES} pokes")
+    scenario, tool = _prepare_scenario(args)
     out = Path(args.out)
     check_output_file(out)
     say = None if args.quiet else (lambda line: print(line, flush=True))
@@ -239,7 +257,9 @@ def main(argv=None) -> int:
         if args.command == "learn":
             return _learn_command(args)
         if args.command == "evaluate":
-            from tbas_drake.experiments.evaluation import evaluate_command
+            from tbas_drake.experiments.evaluation.command import (
+                evaluate_command,
+            )
             return evaluate_command(args)
     except BadInput as e:
         print(str(e), file=sys.stderr)

@@ -15,11 +15,11 @@ from pydrake.systems.analysis import (
 from tbas_drake.experiments.diagram import TbasDiagram, build_tbas_diagram
 from tbas_drake.experiments.episode_monitor import EpisodeLog
 from tbas_drake.experiments.payload import load_carryable_tool
-from tbas_drake.experiments.scoring import (
+from tbas_drake.experiments.scoring.assimilation import (
     polygon_iou,
-    score_contacts,
     summarize_contingency,
 )
+from tbas_drake.experiments.scoring.contacts import score_contacts
 from tbas_drake.world.scenario import Scenario
 from tbas_drake.world.tools import ToolSpec
 
@@ -93,7 +93,7 @@ def _inertia_record(log: EpisodeLog, tool: ToolSpec | None) -> dict:
 
 def _contacts_record(log: EpisodeLog, period_s: float):
     """The felt contacts scored against Drake's tool–target contacts, and
-    the counts of false and missed contacts (scoring.score_contacts)."""
+    the counts of false and missed contacts (scoring.contacts)."""
     return score_contacts(log.contact_estimates, log.target_contacts,
                           period_s=period_s)
 

@@ -1,0 +1,188 @@
+"""An evaluation's summary (summary.json) from its scored records: overall
+and per tool, success, beyond-reach cases, medians, module errors, contact
+counts and the workers' peak memory."""
+
+import math
+import statistics
+
+SUMMARY_VERSION = 1
+# The module errors of an episode, in the summary, the CSV and the plots.
+MODULE_ERRORS = (
+    "inertia_mass_rel",
+    "inertia_com_rel",
+    "inertia_izz_rel",
+    "contact_error_m",
+    "iou_truth",
+    "detected_at_s",
+)
+# The counts of a record's contact_scoring that the summary sums.
+CONTACT_COUNTS = ("felt", "scored", "false_contacts", "target_contacts",
+                  "missed_contacts")
+
+
+def get_key(record, *keys):
+    """record[k1][k2]..., or None where a level is missing."""
+    value = record
+    for key in keys:
+        if not isinstance(value, dict):
+            return None
+        value = value.get(key)
+    return value
+
+
+def is_finite_number(value) -> bool:
+    return (
+        isinstance(value, (int, float))
+        and not isinstance(value, bool)
+        and math.isfinite(value)
+    )
+
+
+def median_of(values):
+    """The median of the finite numbers among `values`, or None."""
+    values = [float(v) for v in values if is_finite_number(v)]
+    return statistics.median(values) if values else None
+
+
+def tool_of(record: dict) -> str:
+    """The record's tool label (its group in the summary)."""
+    return get_key(record, "spec", "tool_label") or record.get("tool") or "?"
+
+
+def module_errors(record: dict) -> dict:
+    """One episode's module errors: lists, so that tools pool them."""
+    rel = get_key(record, "inertia", "rel_error") or {}
+    contacts = record.get("contacts") or []
+    return {
+        "inertia_mass_rel": [rel.get("mass")],
+        "inertia_com_rel": [rel.get("com")],
+        "inertia_izz_rel": [rel.get("izz")],
+        "contact_error_m": [
+            c.get("error_m") for c in contacts if isinstance(c, dict)
+        ],
+        "iou_truth": [get_key(record, "body_schema", "iou_truth")],
+        "detected_at_s": [get_key(record, "contingency", "detected_at_s")],
+    }
+
+
+def contact_counts(records: list[dict]) -> dict:
+    """The records' contact_scoring counts, summed (records without one,
+    e.g. errors and `identify` episodes, add nothing)."""
+    totals = {name: 0 for name in CONTACT_COUNTS}
+    for record in records:
+        counts = record.get("contact_scoring")
+        if isinstance(counts, dict):
+            for name in CONTACT_COUNTS:
+                value = counts.get(name)
+                if isinstance(value, int) and not isinstance(value, bool):
+                    totals[name] += value
+    return totals
+
+
+def _outcome_counts(records: list[dict]) -> dict:
+    outcomes = {}
+    for record in records:
+        key = str(record.get("outcome"))
+        outcomes[key] = outcomes.get(key, 0) + 1
+    return outcomes
+
+
+def _beyond_reach_summary(records: list[dict]) -> dict:
+    beyond = [r for r in records if r.get("beyond_reach")]
+    return {
+        "episodes": len(beyond),
+        "right": sum(bool(r.get("success")) for r in beyond),
+        "outcomes": _outcome_counts(beyond),
+    }
+
+
+def _group_summary(records: list[dict]) -> dict:
+    # Beyond-reach cases are counted apart, not in the success rate.
+    scored = [r.get("success") for r in records
+              if r.get("success") is not None and not r.get("beyond_reach")]
+    pooled = {name: [] for name in MODULE_ERRORS}
+    for record in records:
+        for name, values in module_errors(record).items():
+            pooled[name] += values
+    outcomes = _outcome_counts(records)
+    return {
+        "episodes": len(records),
+        "success_rate": (sum(scored) / len(scored)) if scored else None,
+        "scored_episodes": len(scored),
+        "beyond_reach": _beyond_reach_summary(records),
+        "errors": sum(r.get("outcome") == "error" for r in records),
+        "outcomes": outcomes,
+        "actions_median": median_of(r.get("actions") for r in records),
+        "sim_time_s_median": median_of(r.get("sim_time_s") for r in records),
+        "wall_time_s_median": median_of(
+            r.get("wall_time_s") for r in records),
+        "module_errors_median": {
+            name: median_of(values) for name, values in pooled.items()
+        },
+        "contact_scoring": contact_counts(records),
+    }
+
+
+def _beyond_reach_cases(records: list[dict]) -> list[dict]:
+    return [
+        {
+            "episode_id": r.get("episode_id"),
+            "tool": tool_of(r),
+            "target_W": get_key(r, "spec", "target_W"),
+            "distance_m": math.hypot(*get_key(r, "spec", "target_W")),
+            "pull_reach_m": r.get("pull_reach_m"),
+            "outcome": r.get("outcome"),
+            "target_out": r.get("target_out"),
+            "right": r.get("success"),
+        }
+        for r in records
+        if r.get("beyond_reach") and get_key(r, "spec", "target_W")
+    ]
+
+
+def summarise(records: list[dict]) -> dict:
+    """summary.json: overall and per-tool success, medians of actions and
+    sim time, and the module errors' medians (contact errors pooled over
+    every scored contact of the group's episodes), plus peak worker memory.
+
+    `success_rate` is over `scored_episodes`: every episode with a success
+    value except the beyond-reach cases, which `beyond_reach` counts apart
+    (episodes, right, outcomes) and `beyond_reach_cases` lists.
+    `contact_scoring` sums the records' counts: felt (located felt
+    contacts), scored (against a tool–target contact), false_contacts (felt,
+    no tool–target contact then), target_contacts (Drake's tool–target
+    contacts that count) and missed_contacts (of those, none felt)."""
+    overall = _group_summary(records)
+    tools = {}
+    for record in records:
+        tools.setdefault(tool_of(record), []).append(record)
+    memory = [get_key(r, "worker", "peak_rss_mb") for r in records]
+    memory = [m for m in memory if is_finite_number(m)]
+    return {
+        "version": SUMMARY_VERSION,
+        "episodes": overall["episodes"],
+        "success_rate": overall["success_rate"],
+        "scored_episodes": overall["scored_episodes"],
+        "beyond_reach": overall["beyond_reach"],
+        "beyond_reach_cases": _beyond_reach_cases(records),
+        "errors": overall["errors"],
+        "outcomes": overall["outcomes"],
+        "actions_median": overall["actions_median"],
+        "sim_time_s_median": overall["sim_time_s_median"],
+        "module_errors_median": overall["module_errors_median"],
+        "contact_scoring": overall["contact_scoring"],
+        "per_tool": {
+            tool: _group_summary(group) for tool, group in tools.items()
+        },
+        "peak_rss_mb": {
+            "max": max(memory) if memory else None,
+            "median": median_of(memory),
+        },
+        "error_messages": sorted(
+            {
+                str(r.get("message"))
+                for r in records
+                if r.get("outcome") == "error"
+            }
+        ),
+    }
