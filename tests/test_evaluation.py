@@ -8,6 +8,7 @@ import io
 import json
 import math
 import os
+from pathlib import Path
 import statistics
 
 import pytest
@@ -18,6 +19,7 @@ from tbas_drake.experiments.evaluation.plan import (
     grid_targets,
     make_plan,
     random_targets,
+    safe_label,
     scenario_for,
 )
 from tbas_drake.experiments.evaluation.report import (
@@ -25,9 +27,13 @@ from tbas_drake.experiments.evaluation.report import (
     summary_csv,
     summary_markdown,
 )
-from tbas_drake.experiments.evaluation.run import record_path, run_evaluation
+from tbas_drake.experiments.evaluation.run import (
+    _throughput,
+    record_path,
+    run_evaluation,
+)
 from tbas_drake.experiments.evaluation.summary import summarise
-from tbas_drake.experiments.files import write_json_atomic
+from tbas_drake.experiments.files import save_figure_atomic, write_json_atomic
 from tbas_drake.experiments.scoring.outcome import (
     TARGET_RADIUS_M as SCORING_TARGET_RADIUS_M,
 )
@@ -696,3 +702,43 @@ def test_real_two_episode_evaluation_with_two_workers(tmp_path, capsys):
     assert summary["module_errors_median"]["inertia_mass_rel"] < 0.2
     assert "| I |" in captured.out
     assert (out / "success_per_tool.png").exists()
+
+
+# ------------------------------------------ the pieces, worked by hand
+
+
+def test_labels_are_fit_for_file_names():
+    assert safe_label("my hook (v2)") == "my-hook-v2-"
+    assert safe_label("T.1-a") == "T.1-a"
+    assert safe_label("") == "tool"
+    assert EpisodeSpec("tools/my hook.yaml", None, 0).label == "my-hook"
+
+
+def test_targets_are_explicit_then_random_then_grid_and_unique():
+    plan = make_plan(["T"], targets=[(0.0, 0.7)], random_targets_n=1,
+                     grid=(1, 1), no_target_cases=0)
+    assert [s.target_W for s in plan] == [
+        (0.0, 0.7), random_targets(1)[0], (0.0, 0.75)]
+    with pytest.raises(ValueError, match="T_x\\+0.000y\\+0.700_0 twice"):
+        make_plan(["T"], targets=[(0.0, 0.7), (0.0, 0.7)])
+
+
+def test_throughput_counts_the_episodes_run_not_the_resumed():
+    plan, todo = list("abcde"), list("abc")
+    assert _throughput("local", 4, plan, todo, 30.0) == {
+        "engine": "local", "workers": 3, "episodes_run": 3,
+        "episodes_resumed": 2, "wall_s": 30.0,
+        "episodes_per_minute": 6.0}
+    resumed = _throughput("local", 4, plan, [], 0.5)
+    assert resumed["workers"] == 1 and resumed["episodes_per_minute"] is None
+
+
+def test_a_figure_that_fails_to_save_leaves_nothing(tmp_path):
+    class Failing:
+        def savefig(self, path, **kwargs):
+            Path(path).write_text("half a png")
+            raise OSError("disk full")
+
+    with pytest.raises(OSError):
+        save_figure_atomic(Failing(), tmp_path / "plot.png", dpi=110)
+    assert list(tmp_path.iterdir()) == []

@@ -13,11 +13,14 @@ from tbas_drake.action import retrieval_geometry as retrieval_strategy
 from tbas_drake.core.arm_model import ArmModel, ArmParameters
 from tbas_drake.core.messages import ContactEstimate
 from tbas_drake.experiments.scoring.contacts import (
+    _contact_entry,
+    _missed_contacts,
     score_contacts,
     tool_target_events,
 )
 from tbas_drake.experiments.scoring.outcome import tool_pull_reach_m
 from tbas_drake.experiments.scoring.pull_reach import (
+    _pose_grid,
     pull_reach_m,
     pull_search,
 )
@@ -148,3 +151,50 @@ def test_the_scoring_reach_is_not_the_planners(monkeypatch):
     tool = load_tool("T")
     assert tool_pull_reach_m(tool) == pytest.approx(
         _reach(tool.shape_G))
+
+
+# ------------------------------------------ the pieces, worked by hand
+
+
+def test_a_target_event_is_missed_without_a_felt_sample_near_it():
+    # Event 1 (1.00–1.10 s) is felt 20 ms after its end, within the 50 ms
+    # tolerance; event 2 (2.00 s) has its nearest felt sample 60 ms later.
+    events = [(1.00, 1.10, 0.02), (2.00, 2.00, 0.02)]
+    assert _missed_contacts(events, [1.12, 2.06], 0.05) == 1
+    assert _missed_contacts(events, [], 0.05) == 2
+    assert _missed_contacts([], [1.0], 0.05) == 0
+
+
+def test_a_felt_contact_is_scored_at_the_middle_of_its_nearest_samples():
+    # Felt at 1.00, 1.01, 1.02 s; Drake's contact samples at 1.00–1.02 s
+    # too: three ties, the middle one (1.01 s) is scored, against the
+    # nearer of that sample's two points.
+    truth_times = np.array([1.00, 1.01, 1.02])
+    points_at = {t: [np.array([0.1, 0.8]), np.array([0.2, 0.8])]
+                 for t in truth_times}
+    samples = [(t, np.array([0.1, 0.83])) for t in truth_times]
+    entry = _contact_entry(samples, truth_times, points_at, 0.05)
+    assert entry["t_s"] == 1.01 and not entry["false_contact"]
+    assert entry["truth_W"] == [0.1, 0.8]
+    assert entry["error_m"] == pytest.approx(0.03)
+    # 0.1 s away from any of Drake's samples: false, at its middle sample.
+    late = [(t + 0.1, p) for t, p in samples]
+    entry = _contact_entry(late, truth_times, points_at, 0.05)
+    assert entry["false_contact"] and entry["t_s"] == pytest.approx(1.11)
+    assert entry["truth_W"] is None and entry["error_m"] is None
+
+
+def test_the_pose_grid_has_the_straight_arm_on_both_branches():
+    # q2 in {-0.02, 0, 0.02}, q3 in {0, 0.02}: six poses, and the two with
+    # q2 = 0 again on the other elbow branch.
+    q2, q3, branch, phi, hand = _pose_grid(
+        (0.3, 0.2, 0.1), [0, -0.02, 0], [0, 0.02, 0.02], 0.02)
+    assert len(q2) == 8
+    assert branch.tolist() == [-1, -1, 1, 1, 1, 1, -1, -1]
+    assert q2[-2:].tolist() == [0.0, 0.0] and q3[-2:] == pytest.approx(
+        [0.0, 0.02])
+    assert phi == pytest.approx(q2 + q3)
+    # q2 = q3 = 0: the arm straight along x.
+    straight = np.nonzero((np.abs(q2) < 1e-12) & (np.abs(q3) < 1e-12))[0]
+    for i in straight:
+        assert hand[i] == pytest.approx([0.6, 0.0])

@@ -24,6 +24,17 @@ from tbas_drake.world.scenario import Scenario
 from tbas_drake.world.tools import ToolSpec
 
 _TERMINATED = SimulatorStatus.ReturnReason.kReachedTerminationCondition
+# The simulation advances this far between progress lines and checks of
+# the planner's end.
+CHUNK_S = 0.5
+# Pokes of a `learn` episode.
+LEARN_POKES = 16
+# Camera frames kept per second (for the figures and the video); the
+# perception runs keep none.
+FRAME_RATE_HZ = 2.0
+NO_FRAMES_HZ = 0.0
+# An end time reached but for rounding is reached.
+TIME_SLACK_S = 1e-9
 
 
 @dataclass
@@ -148,9 +159,9 @@ def make_record(scenario: Scenario, handles: TbasDiagram, log: EpisodeLog,
 def run_episode(scenario: Scenario, *, tool: ToolSpec | None = None,
                 empty_hand: bool = False, mode: str = "run",
                 memory=None, memory_path=None, use_localization: bool = True,
-                progress=None, chunk_s: float = 0.5,
-                learn_pokes: int = 16,
-                frame_rate_hz: float = 2.0) -> EpisodeResult:
+                progress=None, chunk_s: float = CHUNK_S,
+                learn_pokes: int = LEARN_POKES,
+                frame_rate_hz: float = FRAME_RATE_HZ) -> EpisodeResult:
     """Builds the diagram and simulates it until the planner is done or the
     time bound. A simulation that fails ends with outcome "error" and the
     failure's message."""
@@ -174,7 +185,7 @@ def run_episode(scenario: Scenario, *, tool: ToolSpec | None = None,
     said = 0
     try:
         simulator.Initialize()
-        while context.get_time() < end - 1e-9:
+        while context.get_time() < end - TIME_SLACK_S:
             target = min(end, context.get_time() + chunk_s)
             status = simulator.AdvanceTo(target)
             events = planner.status(planner_context).events
@@ -236,7 +247,7 @@ def run_perception_swing(scenario: Scenario, tool: ToolSpec | None = None,
     """`tbas identify` of the tool (the scenario's unless given; none with
     `empty_hand`), for the perception tests and benchmark."""
     result = run_episode(scenario, tool=tool, empty_hand=empty_hand,
-                         mode="identify", frame_rate_hz=0.0)
+                         mode="identify", frame_rate_hz=NO_FRAMES_HZ)
     log = result.log
     schema = _last(log, "body_schema")
     return PerceptionRun(

@@ -10,6 +10,21 @@ import numpy as np  # noqa: E402
 
 from tbas_drake.core.arm_model import BARE_REACH_M  # noqa: E402
 
+CONTACT_SHEET_DPI = 100
+FIGURE_DPI = 120
+# The scene's view (m): the table in front of the base, at the origin.
+SCENE_X_LIM_M = (-0.8, 0.8)
+SCENE_Y_LIM_M = (-0.1, 1.05)
+# The likelihood's view (m): the region under and around the blinder.
+LIKELIHOOD_X_LIM_M = (-0.5, 0.5)
+LIKELIHOOD_Y_LIM_M = (0.3, 1.05)
+# The tool's outline is drawn at every OUTLINE_EVERY-th logged hand pose.
+OUTLINE_EVERY = 5
+# The actions' colours run along viridis up to here (past it, yellow).
+ACTION_COLOR_SPAN = 0.9
+# The video's frames are enlarged this many times, pixels kept sharp.
+VIDEO_SCALE = 4
+
 
 def contact_sheet(frames: list[np.ndarray], times_s: list[float],
                   path: Path, *, columns: int = 6, max_frames: int = 24,
@@ -31,7 +46,7 @@ def contact_sheet(frames: list[np.ndarray], times_s: list[float],
     if title:
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    fig.savefig(path, dpi=CONTACT_SHEET_DPI)
     plt.close(fig)
     return Path(path)
 
@@ -52,8 +67,8 @@ def _scene(ax, scenario, *, reach_m: float | None = None):
                             color="0.6", label="tool reach"))
     ax.plot([0], [0], "ks", ms=6)
     ax.set_aspect("equal")
-    ax.set_xlim(-0.8, 0.8)
-    ax.set_ylim(-0.1, 1.05)
+    ax.set_xlim(*SCENE_X_LIM_M)
+    ax.set_ylim(*SCENE_Y_LIM_M)
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
 
@@ -82,7 +97,8 @@ def tool_paths(record: dict, log, handles, scenario, path: Path) -> Path:
     hands = np.array(log.hand_states)[:, :3] if log.hand_states else None
     actions = [] if status is None else list(status.action_log)
     ends = [a[0] for a in actions[1:]] + [times[-1] if len(times) else 0]
-    colors = plt.cm.viridis(np.linspace(0, 0.9, max(1, len(actions))))
+    colors = plt.cm.viridis(np.linspace(0, ACTION_COLOR_SPAN,
+                                         max(1, len(actions))))
     for k, ((t0, kind, _), t1) in enumerate(zip(actions, ends)):
         if hands is None:
             break
@@ -92,7 +108,7 @@ def tool_paths(record: dict, log, handles, scenario, path: Path) -> Path:
         ax.plot(hands[sel, 0], hands[sel, 1], "-", color=colors[k], lw=1,
                 label=f"{k + 1}: {kind}")
         if polygon is not None:
-            for x, y, phi in hands[sel][::5]:
+            for x, y, phi in hands[sel][::OUTLINE_EVERY]:
                 shape = affinity.translate(affinity.rotate(
                     polygon, phi, origin=(0, 0), use_radians=True), x, y)
                 xs, ys = shape.exterior.xy
@@ -107,7 +123,7 @@ def tool_paths(record: dict, log, handles, scenario, path: Path) -> Path:
                  f"outcome {record['outcome']}", fontsize=9)
     ax.legend(fontsize=6, loc="upper left", ncol=2)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=FIGURE_DPI)
     plt.close(fig)
     return Path(path)
 
@@ -133,8 +149,8 @@ def likelihood_snapshots(log, scenario, path: Path, *,
                   interpolation="nearest")
         if truth is not None:
             ax.plot(*truth, "c+", ms=8, mew=1.5)
-        ax.set_xlim(-0.5, 0.5)
-        ax.set_ylim(0.3, 1.05)
+        ax.set_xlim(*LIKELIHOOD_X_LIM_M)
+        ax.set_ylim(*LIKELIHOOD_Y_LIM_M)
         ax.set_title(f"t = {t:.0f} s, H = {likelihood.entropy_bits:.1f} b",
                      fontsize=7)
         ax.set_xticks([])
@@ -142,7 +158,7 @@ def likelihood_snapshots(log, scenario, path: Path, *,
     fig.suptitle("Likelihood of the target's position (+: truth)",
                  fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=FIGURE_DPI)
     plt.close(fig)
     return Path(path)
 
@@ -155,11 +171,11 @@ def camera_video(frames, times_s, path: Path, *, fps: float) -> Path | None:
         return None
     height, width = frames[0].shape[:2]
     writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"),
-                             fps, (4 * width, 4 * height))
+                             fps, (VIDEO_SCALE * width, VIDEO_SCALE * height))
     if not writer.isOpened():
         return None
     for frame in frames:
-        big = cv2.resize(frame, (4 * width, 4 * height),
+        big = cv2.resize(frame, (VIDEO_SCALE * width, VIDEO_SCALE * height),
                          interpolation=cv2.INTER_NEAREST)
         writer.write(cv2.cvtColor(big, cv2.COLOR_RGB2BGR))
     writer.release()

@@ -10,12 +10,15 @@ import matplotlib.pyplot as plt  # noqa: E402
 from tbas_drake.core.messages import Contingency  # noqa: E402
 from tbas_drake.perception.camera_segmenter import SELF_ID_BASE  # noqa: E402
 
+# The contingency check's default detection threshold, drawn as a line.
+DETECTION_THRESHOLD = 0.9
+
 
 def plot_contingency(
     samples: list[Contingency],
     path,
     *,
-    threshold: float | None = 0.9,
+    threshold: float | None = DETECTION_THRESHOLD,
     swing_start_s: float | None = None,
     labels: dict[int, str] | None = None,
     title: str = "Contingency check (canonical correlation)",

@@ -33,6 +33,13 @@ from tbas_drake.world.scenario import Scenario, WristSensorConfig
 from tbas_drake.world.scene import AddTbasWorld
 from tbas_drake.world.tools import ToolSpec
 
+# The swing source gives q_d, v_d and v̇_d (the controller's feed-forward).
+DESIRED_DERIVATIVES = 2
+# The arm's joint log for the tracking error: every 10 ms.
+ARM_LOG_PERIOD_S = 0.01
+# Simulated past the swing's end, so that the estimator's last report is in.
+EXTRA_TIME_S = 0.1
+
 
 @dataclass
 class IdentificationResult:
@@ -53,6 +60,71 @@ def body_schema_with(estimate: InertiaEstimate) -> BodySchema:
     return BodySchema(inertia=estimate, assimilated=True)
 
 
+def _add_swing_control(builder, world, swing: Swing, arm_model: ArmModel,
+                       body_schema: BodySchema | None) -> ArmController:
+    """The swing's desired trajectory into the arm controller, which is
+    fed `body_schema` when given (else it controls the bare arm)."""
+    source = builder.AddNamedSystem(
+        "swing", TrajectorySource(swing.trajectory(), DESIRED_DERIVATIVES)
+    )
+    schema_port = None
+    if body_schema is not None:
+        schema_source = builder.AddNamedSystem(
+            "fixed_body_schema",
+            ConstantValueSource(AbstractValue.Make(body_schema)),
+        )
+        schema_port = schema_source.get_output_port()
+    return AddArmController(
+        builder,
+        desired_state_port=source.get_output_port(),
+        arm_state_port=world.arm_state,
+        actuation_port=world.arm_actuation,
+        body_schema_port=schema_port,
+        arm_model=arm_model,
+    )
+
+
+def _reading_sigmas(scenario: Scenario) -> tuple[float, float]:
+    """The datasheet σ of one wrist reading, force and torque (the
+    scenario's, or the default's when noise is off)."""
+    sensor = scenario.wrist_sensor
+    default = WristSensorConfig()
+    return replace(
+        sensor, force_sigma_N=sensor.force_sigma_N or default.force_sigma_N,
+        torque_sigma_Nm=sensor.torque_sigma_Nm or default.torque_sigma_Nm,
+    ).report_sigma(scenario.plant.time_step)
+
+
+def _add_estimator(builder, world, hand, scenario: Scenario, swing: Swing,
+                   arm_model: ArmModel, period_s: float, use_encoders: bool,
+                   bias_model: str) -> InertiaEstimator:
+    force_sigma_N, torque_sigma_Nm = _reading_sigmas(scenario)
+    return AddInertiaEstimator(
+        builder,
+        wrist_wrench_port=world.wrist_wrench,
+        hand_state_port=hand.GetOutputPort("hand_state"),
+        arm_state_port=world.arm_state if use_encoders else None,
+        arm_model=arm_model,
+        period_s=period_s,
+        samples_per_period=scenario.wrist_sensor.samples_per_report(
+            scenario.plant.time_step),
+        end_s=swing.end_s,
+        force_sigma_N=force_sigma_N,
+        torque_sigma_Nm=torque_sigma_Nm,
+        bias_model=bias_model,
+    )
+
+
+def _tracking_error(logger, context, swing: Swing) -> np.ndarray:
+    """q − q_d over the swing, (joints, samples)."""
+    log = logger.FindLog(context)
+    times = log.sample_times()
+    in_swing = (times >= swing.rest_s) & (times <= swing.end_s)
+    q = log.data()[:NUM_JOINTS, in_swing]
+    q_desired, _, _ = swing.sample(times[in_swing])
+    return q - q_desired
+
+
 def run_identification_swing(
     scenario: Scenario,
     tool: ToolSpec,
@@ -60,7 +132,7 @@ def run_identification_swing(
     body_schema: BodySchema | None = None,
     use_encoders: bool = True,
     bias_model: str = "auto",
-    extra_time_s: float = 0.1,
+    extra_time_s: float = EXTRA_TIME_S,
 ) -> IdentificationResult:
     """Simulates the rest and swing of `scenario` with `tool` in the hand
     and returns the estimator's final estimate and the tracking error."""
@@ -81,48 +153,12 @@ def run_identification_swing(
     hand = AddHandKinematics(
         builder, world.arm_state, period_s=period_s, arm_model=arm_model
     )
-    source = builder.AddNamedSystem(
-        "swing", TrajectorySource(swing.trajectory(), 2)
-    )
-    schema_port = None
-    if body_schema is not None:
-        schema_source = builder.AddNamedSystem(
-            "fixed_body_schema",
-            ConstantValueSource(AbstractValue.Make(body_schema)),
-        )
-        schema_port = schema_source.get_output_port()
-    controller: ArmController = AddArmController(
-        builder,
-        desired_state_port=source.get_output_port(),
-        arm_state_port=world.arm_state,
-        actuation_port=world.arm_actuation,
-        body_schema_port=schema_port,
-        arm_model=arm_model,
-    )
-    sensor = scenario.wrist_sensor
-    time_step = scenario.plant.time_step
-    default = WristSensorConfig()
-    force_sigma_N, torque_sigma_Nm = replace(
-        sensor, force_sigma_N=sensor.force_sigma_N or default.force_sigma_N,
-        torque_sigma_Nm=sensor.torque_sigma_Nm or default.torque_sigma_Nm,
-    ).report_sigma(time_step)
-    estimator = AddInertiaEstimator(
-        builder,
-        wrist_wrench_port=world.wrist_wrench,
-        hand_state_port=hand.GetOutputPort("hand_state"),
-        arm_state_port=world.arm_state if use_encoders else None,
-        arm_model=arm_model,
-        period_s=period_s,
-        samples_per_period=sensor.samples_per_report(time_step),
-        end_s=swing.end_s,
-        # The datasheet σ of one reading (the scenario's, or the default's
-        # when noise is off).
-        force_sigma_N=force_sigma_N,
-        torque_sigma_Nm=torque_sigma_Nm,
-        bias_model=bias_model,
-    )
+    controller = _add_swing_control(builder, world, swing, arm_model,
+                                    body_schema)
+    estimator = _add_estimator(builder, world, hand, scenario, swing,
+                               arm_model, period_s, use_encoders, bias_model)
     logger = builder.AddNamedSystem(
-        "arm_log", VectorLogSink(2 * NUM_JOINTS, 0.01)
+        "arm_log", VectorLogSink(2 * NUM_JOINTS, ARM_LOG_PERIOD_S)
     )
     builder.Connect(world.arm_state, logger.get_input_port())
     diagram = builder.Build()
@@ -134,8 +170,8 @@ def run_identification_swing(
     world.plant.SetPositions(plant_context, world.arm, np.asarray(swing.home_q))
     simulator.AdvanceTo(swing.end_s + extra_time_s)
 
-    estimator_context = estimator.GetMyContextFromRoot(context)
-    estimate, reason = estimator.estimate(estimator_context)
+    estimate, reason = estimator.estimate(
+        estimator.GetMyContextFromRoot(context))
     truth = tool.mass_properties()
     rel_error = (
         relative_errors(
@@ -144,12 +180,7 @@ def run_identification_swing(
         if estimate.valid
         else None
     )
-    log = logger.FindLog(context)
-    times = log.sample_times()
-    in_swing = (times >= swing.rest_s) & (times <= swing.end_s)
-    q = log.data()[:NUM_JOINTS, in_swing]
-    q_desired, _, _ = swing.sample(times[in_swing])
-    error = q - q_desired
+    error = _tracking_error(logger, context, swing)
     return IdentificationResult(
         estimate=estimate,
         reason=reason,

@@ -2,6 +2,7 @@
 tbas_drake.experiments.cli), the plan it asks for, every input checked
 before anything is written (plan_from_args), and the command itself."""
 
+import argparse
 import dataclasses as dc
 import math
 from pathlib import Path
@@ -34,16 +35,19 @@ PROG = "tbas evaluate"
 DEFAULT_MEMORY = MODELS_DIR / "memory" / "default_memory.json"
 
 
-def _int_at_least(low):
-    import argparse
+def _number(text: str, convert):
+    """`convert(text)` (int or float), or argparse's error naming it."""
+    try:
+        return convert(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"invalid {convert.__name__} value: {text!r}"
+        ) from None
 
+
+def _int_at_least(low):
     def parse(text):
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(
-                f"invalid int value: {text!r}"
-            ) from None
+        value = _number(text, int)
         if value < low:
             raise argparse.ArgumentTypeError(f"must be >= {low}, got {value}")
         return value
@@ -52,14 +56,7 @@ def _int_at_least(low):
 
 
 def _positive_float(text):
-    import argparse
-
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"invalid float value: {text!r}"
-        ) from None
+    value = _number(text, float)
     if not (math.isfinite(value) and value > 0):
         raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
     return value
