@@ -48,8 +48,10 @@ class IdentificationResult:
     rel_error: dict | None
     # Joint tracking error q − q_d over the swing (rad): rms and max |·|,
     # per joint.
-    tracking_rms_rad: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    tracking_max_rad: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    tracking_rms_rad: np.ndarray = field(
+        default_factory=lambda: np.zeros(NUM_JOINTS))
+    tracking_max_rad: np.ndarray = field(
+        default_factory=lambda: np.zeros(NUM_JOINTS))
     controller_payload: object = None
     estimator: InertiaEstimator | None = None
     wall_s: float = 0.0
