@@ -51,19 +51,19 @@ HELD_OUT_SPEEDS = (0.34, 0.42, 0.5, 0.58)
 
 def session(tool_name: str, pokes: int, seed: int, speeds) -> dict:
     """One learn session; returns its pokes as rows [Jx, Jy, T, dx, dy]."""
+    from tbas_drake.action.planner.config import PlannerConfig
     from tbas_drake.experiments import diagram
     from tbas_drake.experiments.episode import run_episode
     from tbas_drake.world.scenario import load_scenario
     from tbas_drake.world.tools import load_tool
 
-    make_config = diagram.planner_config
+    add_planner = diagram.AddRetrievalPlanner
 
     def with_speeds(*args, **kwargs):
-        config = make_config(*args, **kwargs)
-        config.poke_speeds_m_s = tuple(speeds)
-        return config
+        kwargs["config"] = PlannerConfig(poke_speeds_m_s=list(speeds))
+        return add_planner(*args, **kwargs)
 
-    diagram.planner_config = with_speeds
+    diagram.AddRetrievalPlanner = with_speeds
     scenario = load_scenario(LEARN_SCENARIO)
     scenario.seed = seed
     start = time.perf_counter()

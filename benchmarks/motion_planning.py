@@ -16,12 +16,12 @@ import numpy as np
 import shapely
 from shapely.geometry import Point, Polygon
 
-from tbas_drake.action.motion_planning import (
+from tbas_drake.action.motion_planning.collision import (
     CollisionModel,
     CylinderObstacle,
-    plan_joint_path,
-    time_parameterize,
 )
+from tbas_drake.action.motion_planning.rrt_connect import plan_joint_path
+from tbas_drake.action.motion_planning.timing import time_parameterize
 from tbas_drake.core.arm_model import ArmModel, ArmParameters
 from tbas_drake.world.tools import builtin_tool_names, load_tool
 

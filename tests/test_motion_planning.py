@@ -11,26 +11,32 @@ import pytest
 import shapely
 from shapely.geometry import Point, Polygon
 
-from tbas_drake.action.motion_planning import (
-    MAX_STATE_CHECKS,
+from tbas_drake.action.motion_planning.cartesian import cartesian_pull
+from tbas_drake.action.motion_planning.collision import (
     CollisionModel,
     CylinderObstacle,
-    StateEvaluator,
-    cartesian_pull,
     convex_decomposition,
-    desired_state,
+)
+from tbas_drake.action.motion_planning.kinematics import (
     hand_pose_at_angle,
     hand_pose_for_tool_point,
     ik_solutions,
-    plan_joint_path,
-    plan_to_hand_pose,
     reachable,
     solve_ik,
-    time_parameterize,
     tool_point_W,
-    wrap_angle,
+)
+from tbas_drake.action.motion_planning.rrt_connect import (
+    MAX_STATE_CHECKS,
+    plan_joint_path,
+    plan_to_hand_pose,
+)
+from tbas_drake.action.motion_planning.timing import (
+    StateEvaluator,
+    desired_state,
+    time_parameterize,
 )
 from tbas_drake.core.arm_model import ArmModel, ArmParameters
+from tbas_drake.core.planar import wrap_angle
 from tbas_drake.world.tools import load_tool
 
 ARM = ArmModel()

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import yaml
 
-from tbas_drake.action import motion_planning as mp
+from tbas_drake.action.motion_planning import timing
 from tbas_drake.experiments.payload import (
     MAX_OVERLOAD,
     ArmWithPayload,
@@ -89,7 +89,7 @@ def test_planner_envelope_bounds_the_planners_own_trajectories():
     for _ in range(40):
         q0 = lower + (upper - lower) * rng.random(3)
         q1 = np.clip(q0 + rng.normal(scale=0.8, size=3), lower, upper)
-        trajectory = mp.time_parameterize([q0, q1])
+        trajectory = timing.time_parameterize([q0, q1])
         for t in np.linspace(trajectory.start_time(), trajectory.end_time(),
                              60):
             q = trajectory.value(t)[:, 0]
@@ -106,7 +106,7 @@ def test_planner_envelope_is_its_worst_segment():
     # and acceleration limits meet, and every phase of each).
     arm = ArmWithPayload(_payload())
     v_max = arm.velocity_limits
-    a_max = np.asarray(mp.DEFAULT_ACCELERATION_LIMITS_RAD_S2)
+    a_max = np.asarray(timing.DEFAULT_ACCELERATION_LIMITS_RAD_S2)
     phases = np.linspace(0.0, 1.0, 41)
     s = 10 * phases**3 - 15 * phases**4 + 6 * phases**5
     for q, d in (([0.0, -0.47, 0.26], [-1.0, -1.0, 1.0]),
@@ -121,7 +121,7 @@ def test_planner_envelope_is_its_worst_segment():
         for length in beta / alpha**2 * np.geomspace(1e-3, 1e3, 25):
             for k in range(len(phases)):
                 q0 = q - length * d * s[k]  # at phase k, the segment is at q
-                trajectory = mp.time_parameterize([q0, q0 + length * d],
+                trajectory = timing.time_parameterize([q0, q0 + length * d],
                                                   min_segment_s=0.0)
                 t = trajectory.end_time() * phases[k]
                 worst = np.maximum(worst, np.abs(arm.torques(

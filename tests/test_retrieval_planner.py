@@ -9,11 +9,24 @@ import pytest
 from shapely.geometry import Point, Polygon
 
 from tbas_drake.action import retrieval_geometry as strategy
-from tbas_drake.action.retrieval_planner import (
-    PlannerConfig,
-    RetrievalPlanner,
-    _pull_length,
+from tbas_drake.action.motion_planning import collision, kinematics
+from tbas_drake.action.motion_planning.timing import hold
+from tbas_drake.action.planner.config import PlannerConfig, PlannerSetup
+from tbas_drake.action.planner.estimates import out_from_under, target_seen
+from tbas_drake.action.planner.learning import learned_radius_m
+from tbas_drake.action.planner.motions import plan_look
+from tbas_drake.action.planner.retrieval import (
+    placements,
+    plan_retrieval,
+    pull_length,
+    swing_in_clearance,
 )
+from tbas_drake.action.planner.status import (
+    Motion,
+    PlannerStatus,
+)
+from tbas_drake.action.planner.system import RetrievalPlanner
+from tbas_drake.action.retrieval_geometry import FaceCandidate
 from tbas_drake.action.swing import Swing
 from tbas_drake.core.messages import BodySchema, InertiaEstimate, Likelihood
 
@@ -100,27 +113,28 @@ def test_radial_arm_points_the_hand_outward_at_the_radius():
 
 def test_pull_length_by_hand():
     # Straight in from 0.8 to 0.45: 0.35.
-    assert _pull_length(np.array([0.0, 0.8]), np.array([0.0, -1.0]), 0.45,
-                        0.58) == pytest.approx(0.35)
+    assert pull_length(np.array([0.0, 0.8]), np.array([0.0, -1.0]), 0.45,
+                       0.58) == pytest.approx(0.35)
     # Sideways from (0, 0.5): the closest point is (0, 0.5) itself → None.
-    assert _pull_length(np.array([0.0, 0.8]), np.array([1.0, 0.0]), 0.45,
-                        0.58) is None
+    assert pull_length(np.array([0.0, 0.8]), np.array([1.0, 0.0]), 0.45,
+                       0.58) is None
     # A slanted line that passes within 0.58 but not 0.45: to its closest
     # point, the projection.
     d = np.array([math.sin(0.8), -math.cos(0.8)])
     p = np.array([0.0, 0.8])
-    length = _pull_length(p, d, 0.45, 0.58)
+    length = pull_length(p, d, 0.45, 0.58)
     assert length == pytest.approx(-float(p @ d))
     assert np.linalg.norm(p + length * d) == pytest.approx(0.8 * math.sin(
         0.8))
 
 
-def _planner_with_inputs(config, *, schema=None, likelihood=None):
-    dut = RetrievalPlanner(config)
+def _planner_with_inputs(setup, *, config=None, schema=None,
+                         likelihood=None):
+    dut = RetrievalPlanner(config, setup)
     simulator = Simulator(dut)
     context = simulator.get_mutable_context()
     dut.GetInputPort("arm_state").FixValue(
-        context, np.concatenate([config.swing.home_q, np.zeros(3)]))
+        context, np.concatenate([setup.swing.home_q, np.zeros(3)]))
     dut.GetInputPort("body_schema").FixValue(context, schema or BodySchema())
     from tbas_drake.core.messages import Observations
     dut.GetInputPort("observations").FixValue(context, Observations())
@@ -137,15 +151,15 @@ def _assimilated():
 
 
 def test_phases_swing_assimilate_then_done_when_identifying():
-    config = PlannerConfig(**TARGET, swing=SHORT_SWING,
-                           identify_only=True)
+    setup = PlannerSetup(**TARGET, swing=SHORT_SWING,
+                         identify_only=True)
     dut, simulator, context = _planner_with_inputs(
-        config, schema=_assimilated())
+        setup, schema=_assimilated())
     simulator.AdvanceTo(0.3)
     assert dut.status(context).phase == "swing"
     # The desired state follows the swing while it lasts.
     desired = dut.GetOutputPort("desired_state").Eval(context)
-    q_d, _, _ = config.swing.sample(0.3)
+    q_d, _, _ = setup.swing.sample(0.3)
     np.testing.assert_allclose(desired[:3], q_d[:, 0], atol=1e-3)
     simulator.AdvanceTo(1.0)
     status = dut.status(context)
@@ -155,9 +169,9 @@ def test_phases_swing_assimilate_then_done_when_identifying():
 
 
 def test_assimilation_waits_for_the_body_schema_then_times_out():
-    config = PlannerConfig(**TARGET, swing=SHORT_SWING,
-                           identify_only=True, assimilate_timeout_s=1.0)
-    dut, simulator, context = _planner_with_inputs(config)  # never ready
+    setup = PlannerSetup(**TARGET, swing=SHORT_SWING, identify_only=True)
+    dut, simulator, context = _planner_with_inputs(
+        setup, config=PlannerConfig(assimilate_timeout_s=1.0))  # never ready
     simulator.AdvanceTo(1.2)
     assert dut.status(context).phase == "assimilate"
     simulator.AdvanceTo(1.7)
@@ -183,13 +197,13 @@ def _planner_with_no_mass_in_reach():
     mass beside the screen, out of the hook's reach (1.03 m), and no
     contact."""
     from tbas_drake.core.messages import ContactEstimate
-    config = PlannerConfig(**TARGET, swing=SHORT_SWING)
+    setup = PlannerSetup(**TARGET, swing=SHORT_SWING)
     empty = _grid(lambda X, Y: (np.hypot(X, Y) > 1.05) & (Y > 0.55)
                   & (np.abs(X) < 0.4))
     dut, simulator, context = _planner_with_inputs(
-        config, schema=_assimilated(), likelihood=empty)
+        setup, schema=_assimilated(), likelihood=empty)
     dut.GetInputPort("contact").FixValue(context, ContactEstimate())
-    return config, dut, simulator, context
+    return setup, dut, simulator, context
 
 
 def test_not_found_when_no_mass_is_left_within_reach():
@@ -205,8 +219,7 @@ def test_a_target_let_go_beside_the_screen_is_looked_for_before_not_found():
     # the last pull let go of it at (-0.53, 0.17), out in the open where
     # the camera has not seen it yet: the arm moves off to look, and only
     # when the camera still sees nothing is it not found.
-    from tbas_drake.action.retrieval_planner import PlannerStatus
-    config, dut, simulator, context = _planner_with_no_mass_in_reach()
+    setup, dut, simulator, context = _planner_with_no_mass_in_reach()
     released = np.array([-0.53, 0.17])
     context.get_mutable_abstract_state(0).set_value(PlannerStatus(
         phase="retrieve", actions=3, released_W=released))
@@ -229,16 +242,15 @@ def test_after_a_pull_a_target_let_go_in_the_open_is_looked_for(released,
     # the end of it. In the open, within the bare hand's reach, the arm
     # hides it: the arm moves off to look, and no action is counted. Under
     # the screen it is pulled again.
-    from tbas_drake.action.retrieval_planner import Motion, PlannerStatus, _hold
     from tbas_drake.core.messages import ContactEstimate
-    config = PlannerConfig(**TARGET, swing=SHORT_SWING)
+    setup = PlannerSetup(**TARGET, swing=SHORT_SWING)
     dut, simulator, context = _planner_with_inputs(
-        config, schema=_assimilated(), likelihood=Likelihood())
+        setup, schema=_assimilated(), likelihood=Likelihood())
     dut.GetInputPort("contact").FixValue(context, ContactEstimate())
-    q = np.asarray(config.swing.home_q)
+    q = np.asarray(setup.swing.home_q)
     context.get_mutable_abstract_state(0).set_value(PlannerStatus(
-        phase="retrieve", actions=2, motion=Motion("check", _hold(q, 0.0,
-                                                                  0.01)),
+        phase="retrieve", actions=2, motion=Motion("check", hold(q, 0.0,
+                                                                 0.01)),
         released_W=np.array(released)))
     simulator.AdvanceTo(0.06)
     status = dut.status(context)
@@ -258,21 +270,19 @@ def test_a_retrieval_from_against_the_target_backs_off_first():
     # round it.
     from shapely.geometry import Polygon
 
-    from tbas_drake.action import motion_planning as mp
     from tbas_drake.action import retrieval_geometry as strategy
-    from tbas_drake.action.retrieval_planner import PlannerStatus
-    config = PlannerConfig(**TARGET, swing=SHORT_SWING)
-    dut = RetrievalPlanner(config)
+    setup = PlannerSetup(**TARGET, swing=SHORT_SWING)
+    dut = RetrievalPlanner(setup=setup)
     q = np.array([3.018, -1.956, 0.216])  # where a cloud's pull ended
-    hand = dut._arm.hand_pose(q)
+    hand = dut.planning.arm.hand_pose(q)
     along = np.array([np.cos(hand[2]), np.sin(hand[2])])
     target = hand[:2] + 0.25 * along + 0.02 * np.array([-along[1],
                                                          along[0]])
     # The tool overlaps the target by 2 cm.
     assert strategy.polygon_in_W(Polygon(HOOK), hand).distance(
-        Point(*target)) < config.target_radius_m - 0.015
+        Point(*target)) < setup.target_radius_m - 0.015
     status = PlannerStatus(phase="retrieve", actions=2)
-    assert dut._plan_retrieval(status, 10.0, q, None, HOOK, target)
+    assert plan_retrieval(dut.planning, status, 10.0, q, None, HOOK, target)
     assert status.motion.kind == "back-off"
     assert not status.motion.stop_on_contact
     assert [m.kind for m in status.queue] == ["approach", "swing-in", "pull"]
@@ -281,15 +291,16 @@ def test_a_retrieval_from_against_the_target_backs_off_first():
     np.testing.assert_allclose(trajectory.value(trajectory.start_time())[:, 0],
                                q)
     end = trajectory.value(trajectory.end_time())[:, 0]
-    clear = mp.CollisionModel(HOOK, [(target[0], target[1],
-                                      config.target_radius_m + 0.01)])
+    clear = collision.CollisionModel(HOOK, [(target[0], target[1],
+                                             setup.target_radius_m + 0.01)])
     assert clear.is_free(end)
-    moved = dut._arm.hand_pose(end) - hand
+    moved = dut.planning.arm.hand_pose(end) - hand
     assert 0.04 < np.linalg.norm(moved[:2]) < 0.09 and abs(moved[2]) < 1e-3
     # Straight: the hand stays on the line from start to end.
     line = moved[:2] / np.linalg.norm(moved[:2])
     for s in np.linspace(trajectory.start_time(), trajectory.end_time(), 9):
-        offset = dut._arm.hand_pose(trajectory.value(s)[:, 0])[:2] - hand[:2]
+        offset = dut.planning.arm.hand_pose(
+            trajectory.value(s)[:, 0])[:2] - hand[:2]
         assert abs(offset[0] * line[1] - offset[1] * line[0]) < 2e-3
 
 
@@ -298,15 +309,14 @@ def test_a_target_that_slipped_off_during_a_pull_is_where_it_was_last_felt():
     # it felt it during the pull at (0.02, 0.70), pushed toward -y: the
     # target is one radius beyond that point along the push, and the arm
     # lets go and looks there.
-    from tbas_drake.action.retrieval_planner import Motion, PlannerStatus, _hold
     from tbas_drake.core.messages import ContactEstimate
-    config = PlannerConfig(**TARGET, swing=SHORT_SWING)
+    setup = PlannerSetup(**TARGET, swing=SHORT_SWING)
     dut, simulator, context = _planner_with_inputs(
-        config, schema=_assimilated(), likelihood=Likelihood())
-    q = np.asarray(config.swing.home_q)
+        setup, schema=_assimilated(), likelihood=Likelihood())
+    q = np.asarray(setup.swing.home_q)
     context.get_mutable_abstract_state(0).set_value(PlannerStatus(
         phase="retrieve", actions=2, contacts_seen=1,
-        motion=Motion("pull", _hold(q, 0.0, 0.01)),
+        motion=Motion("pull", hold(q, 0.0, 0.01)),
         pull_direction_W=np.array([0.0, -1.0])))
     dut.GetInputPort("contact").FixValue(context, ContactEstimate(
         time_s=0.04, in_contact=False, chosen_W=np.array([0.02, 0.70]),
@@ -315,19 +325,18 @@ def test_a_target_that_slipped_off_during_a_pull_is_where_it_was_last_felt():
     status = dut.status(context)
     assert status.motion.kind == "release"
     np.testing.assert_allclose(
-        status.released_W, [0.02, 0.70 - config.target_radius_m])
+        status.released_W, [0.02, 0.70 - setup.target_radius_m])
 
 
 def test_a_target_felt_in_the_last_pull_is_not_given_up():
     # The likelihood has no mass left within reach, but the last pull felt
     # the target (released_W, under the screen): the check after it plans
     # from there instead of ending not_found.
-    from tbas_drake.action.retrieval_planner import Motion, PlannerStatus, _hold
-    config, dut, simulator, context = _planner_with_no_mass_in_reach()
-    q = np.asarray(config.swing.home_q)
+    setup, dut, simulator, context = _planner_with_no_mass_in_reach()
+    q = np.asarray(setup.swing.home_q)
     context.get_mutable_abstract_state(0).set_value(PlannerStatus(
         phase="retrieve", actions=2, released_W=np.array([0.0, 0.75]),
-        motion=Motion("check", _hold(q, 0.0, 0.01))))
+        motion=Motion("check", hold(q, 0.0, 0.01))))
     simulator.AdvanceTo(0.06)
     status = dut.status(context)
     assert status.phase == "retrieve" and status.outcome is None
@@ -343,23 +352,22 @@ def test_a_touch_the_likelihood_holds_is_placed_at_its_peak(felt_how):
     # at its peak, not at the touch.
     import re
 
-    from tbas_drake.action.retrieval_planner import Motion, PlannerStatus, _hold
     from tbas_drake.core.messages import ContactEstimate
-    config = PlannerConfig(**TARGET, swing=SHORT_SWING)
+    setup = PlannerSetup(**TARGET, swing=SHORT_SWING)
     peak = np.array([0.0, 0.74])
     likelihood = _grid(lambda X, Y: np.hypot(X - peak[0], Y - peak[1])
                        <= 0.02)
     dut, simulator, context = _planner_with_inputs(
-        config, schema=_assimilated(), likelihood=likelihood)
+        setup, schema=_assimilated(), likelihood=likelihood)
     dut.GetInputPort("contact").FixValue(context, ContactEstimate())
-    q = np.asarray(config.swing.home_q)
+    q = np.asarray(setup.swing.home_q)
     felt = np.array([0.05, 0.74])
     if felt_how == "on the way in":
         status = PlannerStatus(phase="retrieve", actions=2, touched_W=felt,
-                               motion=Motion("hold", _hold(q, 0.0, 0.01)))
+                               motion=Motion("hold", hold(q, 0.0, 0.01)))
     else:
         status = PlannerStatus(phase="retrieve", actions=2, released_W=felt,
-                               motion=Motion("check", _hold(q, 0.0, 0.01)))
+                               motion=Motion("check", hold(q, 0.0, 0.01)))
     context.get_mutable_abstract_state(0).set_value(status)
     simulator.AdvanceTo(0.06)
     said = [text for _, text in dut.status(context).events
@@ -372,12 +380,12 @@ def test_a_touch_the_likelihood_holds_is_placed_at_its_peak(felt_how):
 def test_time_bound_ends_the_task():
     # The planner ends the task 1 s before the episode's time bound, so the
     # episode always closes with an outcome.
-    config = PlannerConfig(**TARGET, swing=SHORT_SWING,
-                           time_limit_s=3.0)
+    setup = PlannerSetup(**TARGET, swing=SHORT_SWING,
+                         time_limit_s=3.0)
     # Spread over the whole screen: a sweep, no concentration.
     full = _grid(lambda X, Y: (np.abs(X) < 0.35) & (Y > 0.55) & (Y < 0.95))
     dut, simulator, context = _planner_with_inputs(
-        config, schema=_assimilated(), likelihood=full)
+        setup, schema=_assimilated(), likelihood=full)
     from tbas_drake.core.messages import ContactEstimate
     dut.GetInputPort("contact").FixValue(context, ContactEstimate())
     simulator.AdvanceTo(1.5)
@@ -457,12 +465,11 @@ def test_release_leaves_a_pocket_through_its_opening():
 
 
 def _plan_retrieval_at(polygon, target):
-    from tbas_drake.action.retrieval_planner import PlannerStatus
-    dut = RetrievalPlanner(PlannerConfig(**TARGET))
+    dut = RetrievalPlanner(setup=PlannerSetup(**TARGET))
     status = PlannerStatus(phase="search")
-    planned = dut._plan_retrieval(status, 0.0,
-                                  np.asarray(dut.config.swing.home_q),
-                                  None, polygon, np.asarray(target))
+    planned = plan_retrieval(dut.planning, status, 0.0,
+                             np.asarray(dut.setup.swing.home_q),
+                             None, polygon, np.asarray(target))
     return dut, status, planned
 
 
@@ -470,28 +477,27 @@ def test_a_target_no_holding_face_gets_behind_is_dragged_in():
     # At 0.86 m no face of the fork gets behind the target with the margin
     # a retrieval keeps; the pocket between the prongs still fits it, and a
     # drag pulls it in as far as the arm can.
-    from tbas_drake.action import motion_planning as mp
     from tbas_drake.core.arm_model import ArmModel
     target = np.array([0.05, 0.86])
-    config = PlannerConfig(**TARGET)
-    assert not RetrievalPlanner(PlannerConfig(**TARGET))._placements(
-        FORK, target, drag=False)
+    assert not placements(RetrievalPlanner(setup=PlannerSetup(
+        **TARGET)).planning, FORK, target, drag=False)
     dut, status, planned = _plan_retrieval_at(FORK, target)
     assert planned
     assert status.action_log[-1][1] == "drag"
     assert [m.kind for m in status.queue] == ["swing-in", "pull"]
     pull = status.queue[-1].trajectory
     q_end = pull.value(pull.end_time())[:, 0]
-    held = mp.tool_point_W(ArmModel().hand_pose(q_end),
-                           status.face["target_G"])
+    held = kinematics.tool_point_W(ArmModel().hand_pose(q_end),
+                           status.face.target_G)
     assert np.linalg.norm(held) <= np.linalg.norm(target) - (
-        config.min_drag_gain_m)
+        PlannerConfig().min_drag_gain_m)
     # The face sits behind the target: its push points toward the base.
     assert float(status.pull_direction_W @ target) < 0
     # Beyond the fork's pull reach nothing is planned, and the planner says
     # so.
-    reach = strategy.inward_reach_m(FORK, 0.03, reachable=mp.reachable,
-                                    gap_m=config.face_gap_m)
+    reach = strategy.inward_reach_m(FORK, 0.03,
+                                    reachable=kinematics.reachable,
+                                    gap_m=PlannerConfig().face_gap_m)
     assert 0.86 < reach < 0.95
     _, status, planned = _plan_retrieval_at(FORK, [0.0, reach + 0.03])
     assert not planned and status.actions == 0
@@ -501,17 +507,17 @@ def test_a_target_no_holding_face_gets_behind_is_dragged_in():
 def test_not_found_when_the_mass_left_is_beyond_the_pull_reach():
     # The hook can touch a target up to 1.03 m from the base but pull one
     # in only from about 0.96 m: mass between the two does not count.
-    from tbas_drake.action import motion_planning as mp
-    pull = strategy.inward_reach_m(HOOK, 0.03, reachable=mp.reachable,
-                                   gap_m=PlannerConfig(**TARGET).face_gap_m)
+    pull = strategy.inward_reach_m(HOOK, 0.03,
+                                   reachable=kinematics.reachable,
+                                   gap_m=PlannerConfig().face_gap_m)
     touch = 0.65 + float(np.max(np.hypot(HOOK[:, 0], HOOK[:, 1])))
     assert pull + 0.04 < touch - 0.01
-    config = PlannerConfig(**TARGET, swing=SHORT_SWING)
+    setup = PlannerSetup(**TARGET, swing=SHORT_SWING)
     beyond = _grid(lambda X, Y: (np.hypot(X, Y) > pull + 0.04)
                    & (np.hypot(X, Y) < touch - 0.01) & (Y > 0.55)
                    & (np.abs(X) < 0.35))
     dut, simulator, context = _planner_with_inputs(
-        config, schema=_assimilated(), likelihood=beyond)
+        setup, schema=_assimilated(), likelihood=beyond)
     from tbas_drake.core.messages import ContactEstimate
     dut.GetInputPort("contact").FixValue(context, ContactEstimate())
     simulator.AdvanceTo(1.0)
@@ -529,16 +535,16 @@ def test_a_target_seen_beyond_the_bare_hand_is_retrieved_from_there():
         Observations,
         ObservedObject,
     )
-    config = PlannerConfig(**TARGET, swing=SHORT_SWING)
+    setup = PlannerSetup(**TARGET, swing=SHORT_SWING)
     dut, simulator, context = _planner_with_inputs(
-        config, schema=_assimilated())
+        setup, schema=_assimilated())
     dut.GetInputPort("contact").FixValue(context, ContactEstimate())
     seen = np.array([0.45, 0.6])  # beside the screen, 0.75 m from the base
     disk = np.array([seen + 0.03 * np.array([math.cos(a), math.sin(a)])
                      for a in np.linspace(0, 2 * math.pi, 16)])
     dut.GetInputPort("observations").FixValue(context, Observations(
         time_s=0.5, objects=[ObservedObject(
-            id=7, color=config.target_color, center_W=seen,
+            id=7, color=setup.target_color, center_W=seen,
             axis_angle_rad=0.0, contour_W=disk, area_m2=math.pi * 0.03**2)]))
     simulator.AdvanceTo(1.0)
     status = dut.status(context)
@@ -554,28 +560,26 @@ def test_looking_for_a_target_let_go_beside_the_arm_moves_the_arm_off():
     # Pulled in close to the base, the target may hide in the arm's
     # outline in the camera's view: the arm moves off (round the target,
     # no action counted) and looks again.
-    from tbas_drake.action import motion_planning as mp
-    from tbas_drake.action.retrieval_planner import PlannerStatus
-    dut = RetrievalPlanner(PlannerConfig(**TARGET))
+    dut = RetrievalPlanner(setup=PlannerSetup(**TARGET))
     target = np.array([0.1, 0.45])
     # The hook's corner just behind the target, as at the end of a pull
     # (0.5 rad off the line to the base).
     inward = -target / np.linalg.norm(target)
     c, s = math.cos(0.5), math.sin(0.5)
-    q = mp.solve_ik_nearest(strategy.hand_pose_for_face(
+    q = kinematics.solve_ik_nearest(strategy.hand_pose_for_face(
         strategy.face_candidates(HOOK, 0.03)[0], target,
         np.array([c * inward[0] - s * inward[1],
-                  s * inward[0] + c * inward[1]])), dut.config.swing.home_q)
+                  s * inward[0] + c * inward[1]])), dut.setup.swing.home_q)
     assert q is not None
     status = PlannerStatus(phase="retrieve", actions=3)
-    assert dut._plan_look(status, 10.0, q, HOOK, target)
+    assert plan_look(dut.planning, status, 10.0, q, HOOK, target)
     assert status.motion.kind == "look" and status.actions == 3
     assert [m.kind for m in status.queue] == ["check"]
     trajectory = status.motion.trajectory
     look = trajectory.value(trajectory.end_time())[:, 0]
     # Where it looks from, the arm and tool keep clear of the target.
-    clear = mp.CollisionModel(HOOK, [(target[0], target[1], 0.05)],
-                              padding_m=0.0)
+    clear = collision.CollisionModel(HOOK, [(target[0], target[1], 0.05)],
+                                     padding_m=0.0)
     assert clear.is_free(look)
 
 
@@ -589,29 +593,27 @@ def test_looking_for_a_target_held_in_a_pocket_still_moves_the_arm_off():
     # A pull left the target in the fork's pocket, against its back: the
     # tool is closer to the target's centre than the planner's "round the
     # target itself" margin allows, so the arm plans round its middle.
-    from tbas_drake.action import motion_planning as mp
-    from tbas_drake.action.retrieval_planner import PlannerStatus
-    dut = RetrievalPlanner(PlannerConfig(**TARGET))
-    radius = dut.config.target_radius_m
+    dut = RetrievalPlanner(setup=PlannerSetup(**TARGET))
+    radius = dut.setup.target_radius_m
     target = np.array([0.05, 0.55])
     outward = target / np.linalg.norm(target)
     # The target's centre one radius in front of the pocket's back (x =
     # 0.22 in G), the tool pointing away from the base.
     hand = np.array([*(target - (0.22 + radius) * outward),
                      math.atan2(outward[1], outward[0])])
-    q = mp.solve_ik_nearest(hand, dut.config.swing.home_q)
+    q = kinematics.solve_ik_nearest(hand, dut.setup.swing.home_q)
     assert q is not None
     shape = strategy.polygon_in_W(Polygon(POCKET), hand)
     assert shape.distance(Point(*target)) == pytest.approx(radius, abs=1e-9)
-    assert not mp.CollisionModel(POCKET, [(target[0], target[1],
-                                         radius - 0.008)]).is_free(q)
+    assert not collision.CollisionModel(POCKET, [(target[0], target[1],
+                                                radius - 0.008)]).is_free(q)
     status = PlannerStatus(phase="retrieve", actions=2)
-    assert dut._plan_look(status, 10.0, q, POCKET, target)
+    assert plan_look(dut.planning, status, 10.0, q, POCKET, target)
     assert status.motion.kind == "look" and status.actions == 2
     trajectory = status.motion.trajectory
     look = trajectory.value(trajectory.end_time())[:, 0]
-    clear = mp.CollisionModel(POCKET, [(target[0], target[1], radius + 0.02)],
-                              padding_m=0.0)
+    clear = collision.CollisionModel(
+        POCKET, [(target[0], target[1], radius + 0.02)], padding_m=0.0)
     assert clear.is_free(look)
 
 
@@ -622,22 +624,21 @@ TEE = np.asarray(Polygon([(0.0, -0.012), (0.26, -0.012), (0.26, -0.1),
 
 
 def test_a_place_on_the_tool_the_target_stopped_twice_is_tried_last():
-    from tbas_drake.action.retrieval_planner import PlannerStatus
     tee = TEE
     target = np.array([0.05, 0.7])
     dut, first, planned = _plan_retrieval_at(tee, target)
     assert planned
-    missed = tuple(first.face["target_G"])
+    missed = tuple(first.face.target_G)
     # One stopped swing-in there: the same place is still the best.
     status = PlannerStatus(phase="retrieve", swing_in_misses=[missed])
-    assert dut._plan_retrieval(status, 0.0, np.asarray(
-        dut.config.swing.home_q), None, tee, target)
-    assert tuple(status.face["target_G"]) == missed
+    assert plan_retrieval(dut.planning, status, 0.0, np.asarray(
+        dut.setup.swing.home_q), None, tee, target)
+    assert tuple(status.face.target_G) == missed
     # Two: a face at another place on the tool (> 2 cm away) goes first.
     status = PlannerStatus(phase="retrieve", swing_in_misses=[missed] * 2)
-    assert dut._plan_retrieval(status, 0.0, np.asarray(
-        dut.config.swing.home_q), None, tee, target)
-    assert np.hypot(*(np.asarray(status.face["target_G"])
+    assert plan_retrieval(dut.planning, status, 0.0, np.asarray(
+        dut.setup.swing.home_q), None, tee, target)
+    assert np.hypot(*(np.asarray(status.face.target_G)
                       - missed)) >= 0.02
 
 
@@ -657,21 +658,21 @@ def test_the_swing_in_comes_from_the_side_that_keeps_clear_of_the_target():
         approach.value(approach.end_time())[:, 0], q_pre, atol=1e-9)
     side = np.sign(q_pre[0] - q_behind[0])
     shape = Polygon(tee)
-    chosen = dut._swing_in_clearance(shape, target, q_behind, side)
-    other = dut._swing_in_clearance(shape, target, q_behind, -side)
-    assert chosen > dut.config.target_radius_m > other
+    arm = dut.planning.arm
+    chosen = swing_in_clearance(arm, shape, target, q_behind, side)
+    other = swing_in_clearance(arm, shape, target, q_behind, -side)
+    assert chosen > dut.setup.target_radius_m > other
 
 
 def test_a_check_on_a_lost_frame_looks_at_the_next_one():
-    from tbas_drake.action.retrieval_planner import Motion, PlannerStatus, _hold
     from tbas_drake.core.messages import Observations, ObservedObject
-    config = PlannerConfig(**TARGET)
+    setup = PlannerSetup(**TARGET)
     dut, simulator, context = _planner_with_inputs(
-        config, schema=_assimilated(), likelihood=Likelihood())
-    q = np.asarray(config.swing.home_q)
+        setup, schema=_assimilated(), likelihood=Likelihood())
+    q = np.asarray(setup.swing.home_q)
     context.get_mutable_abstract_state(0).set_value(PlannerStatus(
-        phase="retrieve", actions=2, motion=Motion("check", _hold(q, 0.0,
-                                                                  0.01))))
+        phase="retrieve", actions=2, motion=Motion("check", hold(q, 0.0,
+                                                                 0.01))))
     observations = dut.GetInputPort("observations")
     observations.FixValue(context, Observations(time_s=0.0, objects=[],
                                                 frame_dropped=True))
@@ -679,7 +680,7 @@ def test_a_check_on_a_lost_frame_looks_at_the_next_one():
     status = dut.status(context)
     assert status.phase == "retrieve" and status.motion.kind == "check"
     # The next frame shows the target out in the open: retrieved.
-    target = ObservedObject(id=3, color=tuple(config.target_color),
+    target = ObservedObject(id=3, color=tuple(setup.target_color),
                             center_W=np.array([0.05, 0.45]),
                             axis_angle_rad=0.0, contour_W=np.zeros((0, 2)),
                             area_m2=0.003)
@@ -693,39 +694,39 @@ def test_a_check_on_a_lost_frame_looks_at_the_next_one():
 def test_a_retrieval_leaves_the_target_wholly_clear_of_the_screen():
     # Screen x in [-0.35, 0.35], y in [0.55, 0.95]; the target's radius
     # 3 cm and a 1 cm margin: its centre must be 4 cm beyond an edge.
-    dut = RetrievalPlanner(PlannerConfig(**TARGET))
-    assert dut._out_from_under([0.0, 0.50])
-    assert not dut._out_from_under([0.0, 0.52])
-    assert dut._out_from_under([-0.40, 0.70])
-    assert not dut._out_from_under([-0.37, 0.70])
+    dut = RetrievalPlanner(setup=PlannerSetup(**TARGET))
+    assert out_from_under(dut.setup, [0.0, 0.50])
+    assert not out_from_under(dut.setup, [0.0, 0.52])
+    assert out_from_under(dut.setup, [-0.40, 0.70])
+    assert not out_from_under(dut.setup, [-0.37, 0.70])
     # A pull the arm cannot finish past the edge is not a retrieval: the
     # T's retrievals from just inside the screen's near edge all end clear.
     tee = TEE
     _, status, planned = _plan_retrieval_at(tee, [-0.18, 0.57])
     assert planned and status.action_log[-1][1] == "retrieve"
     pull = status.queue[-1].trajectory
-    from tbas_drake.action import motion_planning as mp
     from tbas_drake.core.arm_model import ArmModel
-    end = mp.tool_point_W(ArmModel().hand_pose(
-        pull.value(pull.end_time())[:, 0]), status.face["target_G"])
-    assert dut._out_from_under(end)
+    end = kinematics.tool_point_W(ArmModel().hand_pose(
+        pull.value(pull.end_time())[:, 0]), status.face.target_G)
+    assert out_from_under(dut.setup, end)
 
 
 def test_the_plan_tells_the_contact_solver_which_face_pulls():
     # During a pull the target is expected on the face the pull holds it
     # with; on the way there (or in any other motion) nowhere.
-    from tbas_drake.action.retrieval_planner import Motion, PlannerStatus, _hold
-    config = PlannerConfig(**TARGET, swing=SHORT_SWING)
-    dut, _, context = _planner_with_inputs(config, schema=_assimilated())
+    setup = PlannerSetup(**TARGET, swing=SHORT_SWING)
+    dut, _, context = _planner_with_inputs(setup, schema=_assimilated())
     port = dut.GetOutputPort("expected_contact_G")
     assert np.all(np.isnan(port.Eval(context)))
-    q = np.asarray(config.swing.home_q)
-    face = {"edge": 3, "point_G": [0.25, 0.04], "target_G": [0.25, 0.07],
-            "enclosure": 0.6}
+    q = np.asarray(setup.swing.home_q)
+    face = FaceCandidate(edge_index=3, point_G=np.array([0.25, 0.04]),
+                         normal_G=np.array([0.0, -1.0]),
+                         target_G=np.array([0.25, 0.07]), enclosure=0.6)
     for kind, expected in (("swing-in", None), ("pull", [0.25, 0.04]),
                            ("release", None)):
         context.get_mutable_abstract_state(0).set_value(PlannerStatus(
-            phase="retrieve", face=face, motion=Motion(kind, _hold(q, 0.0))))
+            phase="retrieve", face=face,
+            motion=Motion(kind, hold(q, 0.0, 0.3))))
         if expected is None:
             assert np.all(np.isnan(port.Eval(context)))
         else:
@@ -749,19 +750,18 @@ def test_whatever_the_body_schema_holds_is_never_the_target(seen):
     # Out in the open within the bare hand's reach, of the target's colour:
     # the tool's own track (as the body schema names it) or an is_self
     # object is never taken for the target; an object on another track is.
-    from tbas_drake.action.retrieval_planner import Motion, PlannerStatus, _hold
     from tbas_drake.core.messages import Observations, ObservedObject
-    config = PlannerConfig(**TARGET)
+    setup = PlannerSetup(**TARGET)
     schema = _assimilated()
     schema.tool_id = 4
     dut, simulator, context = _planner_with_inputs(
-        config, schema=schema, likelihood=Likelihood())
-    q = np.asarray(config.swing.home_q)
+        setup, schema=schema, likelihood=Likelihood())
+    q = np.asarray(setup.swing.home_q)
     # The last action's check, with the action budget spent: what the
     # camera shows decides between retrieved and not_found.
     context.get_mutable_abstract_state(0).set_value(PlannerStatus(
-        phase="retrieve", actions=config.max_actions,
-        motion=Motion("check", _hold(q, 0.0, 0.01))))
+        phase="retrieve", actions=PlannerConfig().max_actions,
+        motion=Motion("check", hold(q, 0.0, 0.01))))
     red = ObservedObject(id={"tool track": 4, "self": 103, "target": 5}[seen],
                          color=(0.9, 0.1, 0.1), center_W=np.array([0.05, 0.45]),
                          axis_angle_rad=0.0, contour_W=np.zeros((0, 2)),
@@ -778,12 +778,12 @@ def test_whatever_the_body_schema_holds_is_never_the_target(seen):
 def test_the_task_needs_the_target_as_the_memory_knows_it():
     # No true-value defaults: a task without the memory's radius is refused;
     # identification and `tbas learn` (which measures it) need none.
-    assert PlannerConfig().target_radius_m is None
-    assert PlannerConfig().target_color is None
+    assert PlannerSetup().target_radius_m is None
+    assert PlannerSetup().target_color is None
     with pytest.raises(ValueError, match="radius"):
-        RetrievalPlanner(PlannerConfig())
-    RetrievalPlanner(PlannerConfig(identify_only=True))
-    RetrievalPlanner(PlannerConfig(learn_pokes=4))
+        RetrievalPlanner(setup=PlannerSetup())
+    RetrievalPlanner(setup=PlannerSetup(identify_only=True))
+    RetrievalPlanner(setup=PlannerSetup(learn_pokes=4))
 
 
 def test_learn_takes_the_target_radius_from_the_camera():
@@ -795,9 +795,9 @@ def test_learn_takes_the_target_radius_from_the_camera():
         Observations,
         ObservedObject,
     )
-    config = PlannerConfig(swing=SHORT_SWING, learn_pokes=1)
+    setup = PlannerSetup(swing=SHORT_SWING, learn_pokes=1)
     dut, simulator, context = _planner_with_inputs(
-        config, schema=_assimilated())
+        setup, schema=_assimilated())
     dut.GetInputPort("contact").FixValue(context, ContactEstimate())
     target = ObservedObject(id=2, color=(0.2, 0.8, 0.2),
                             center_W=np.array([0.1, 0.5]),
@@ -805,11 +805,11 @@ def test_learn_takes_the_target_radius_from_the_camera():
                             area_m2=math.pi * 0.025**2)
     dut.GetInputPort("observations").FixValue(
         context, Observations(time_s=0.5, objects=[target]))
-    simulator.AdvanceTo(config.swing.end_s + 0.2)
+    simulator.AdvanceTo(setup.swing.end_s + 0.2)
     status = dut.status(context)
     assert status.phase in ("learn", "done")
     assert status.seen_radius_m == pytest.approx(0.025, rel=1e-9)
-    assert dut._learn_config(status).target_radius_m == pytest.approx(0.025)
+    assert learned_radius_m(dut.setup, status) == pytest.approx(0.025)
 
 
 @pytest.mark.parametrize("area_m2, found", [(math.pi * 0.03**2, True),
@@ -818,9 +818,9 @@ def test_with_no_colour_known_the_target_is_told_by_its_size(area_m2, found):
     # A memory that recorded no colour: an object of about the target's
     # area (≤ 2.5 times the disc's) is the target, a larger one is not.
     from tbas_drake.core.messages import Observations, ObservedObject
-    dut = RetrievalPlanner(PlannerConfig(target_radius_m=0.03))
+    dut = RetrievalPlanner(setup=PlannerSetup(target_radius_m=0.03))
     obj = ObservedObject(id=5, color=(0.2, 0.2, 0.9),
                          center_W=np.array([0.05, 0.45]), axis_angle_rad=0.0,
                          contour_W=np.zeros((0, 2)), area_m2=area_m2)
-    seen = dut._target_seen(Observations(objects=[obj]), BodySchema())
+    seen = target_seen(dut.setup, Observations(objects=[obj]), BodySchema())
     assert (seen is not None) == found

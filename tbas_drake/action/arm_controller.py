@@ -1,6 +1,8 @@
 """ArmController: computed-torque control of the arm from the robot's own
 model, extended with the tool once the body schema holds its inertia."""
 
+from dataclasses import dataclass, field
+
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
@@ -18,6 +20,37 @@ def payload_from_schema(schema: BodySchema) -> PlanarBody | None:
     return PlanarBody(float(inertia.mass_kg),
                       (float(inertia.com_G[0]), float(inertia.com_G[1])),
                       float(inertia.izz_com_kgm2))
+
+
+@dataclass
+class ArmControllerConfig:
+    """The controller's gains (pydrake.common.yaml.yaml_load_typed loads
+    it): Kp, Kd of the acceleration the computed torque asks for (the same
+    for every joint) and the joint-level PD's Kp_joint, Kd_joint (one per
+    joint); `use_body_schema` False keeps the bare-arm model even once the
+    body schema holds the tool's inertia."""
+
+    kp: float = 100.0
+    kd: float = 20.0
+    # kd·h/I < 2 keeps the joint PD stable at the 1 ms step for the bare
+    # hand (I ≈ 1e-3 kg·m² about joint 3).
+    kp_joint: list[float] = field(default_factory=lambda: [60.0, 40.0, 25.0])
+    kd_joint: list[float] = field(default_factory=lambda: [6.0, 4.0, 1.5])
+    use_body_schema: bool = True
+
+    def problems(self) -> list[str]:
+        """One line per invalid field, naming it; empty when valid."""
+        found = []
+        for name in ("kp", "kd"):
+            value = getattr(self, name)
+            if not value >= 0:
+                found.append(f"{name}: must not be negative, got {value}")
+        for name in ("kp_joint", "kd_joint"):
+            values = list(getattr(self, name))
+            if len(values) != NUM_JOINTS or not all(v >= 0 for v in values):
+                found.append(f"{name}: must be {NUM_JOINTS} gains, none "
+                             f"negative, got {values}")
+        return found
 
 
 class ArmController(LeafSystem):
@@ -40,17 +73,15 @@ class ArmController(LeafSystem):
     """
 
     def __init__(self, arm_model: ArmModel | None = None, *,
-                 kp: float = 100.0, kd: float = 20.0,
-                 # kd·h/I < 2 keeps the joint PD stable at the 1 ms step
-                 # for the bare hand (I ≈ 1e-3 kg·m² about joint 3).
-                 kp_joint=(60.0, 40.0, 25.0), kd_joint=(6.0, 4.0, 1.5),
-                 use_body_schema: bool = True):
+                 config: ArmControllerConfig | None = None):
         super().__init__()
+        config = config or ArmControllerConfig()
+        self._config = config
         self._arm = arm_model or ArmModel()
-        self._kp, self._kd = kp, kd
-        self._kp_joint = np.asarray(kp_joint, dtype=float)
-        self._kd_joint = np.asarray(kd_joint, dtype=float)
-        self._use_body_schema = use_body_schema
+        self._kp, self._kd = config.kp, config.kd
+        self._kp_joint = np.asarray(config.kp_joint, dtype=float)
+        self._kd_joint = np.asarray(config.kd_joint, dtype=float)
+        self._use_body_schema = config.use_body_schema
         self._limits = np.asarray(self._arm.parameters.effort_limit_Nm)
         # Plain floats for the 1 kHz torque calc (numpy's per-call overhead
         # on 3-vectors is most of its cost).
@@ -106,8 +137,9 @@ class ArmController(LeafSystem):
 def AddArmController(builder, *, desired_state_port, arm_state_port,
                      actuation_port, body_schema_port=None,
                      arm_model: ArmModel | None = None,
-                     **gains) -> ArmController:
-    controller = builder.AddSystem(ArmController(arm_model, **gains))
+                     config: ArmControllerConfig | None = None
+                     ) -> ArmController:
+    controller = builder.AddSystem(ArmController(arm_model, config=config))
     controller.set_name("arm_controller")
     builder.Connect(desired_state_port,
                     controller.GetInputPort("desired_state"))

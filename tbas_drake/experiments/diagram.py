@@ -29,11 +29,9 @@ from pathlib import Path
 from pydrake.systems.framework import Diagram, DiagramBuilder
 
 from tbas_drake.action.arm_controller import AddArmController, ArmController
-from tbas_drake.action.retrieval_planner import (
-    AddRetrievalPlanner,
-    PlannerConfig,
-    PlannerStatus,
-)
+from tbas_drake.action.planner.config import PlannerSetup
+from tbas_drake.action.planner.status import PlannerStatus
+from tbas_drake.action.planner.system import AddRetrievalPlanner
 from tbas_drake.action.swing import Swing
 from tbas_drake.core.arm_model import ArmModel
 from tbas_drake.core.messages import (
@@ -145,17 +143,21 @@ def make_swing(scenario: Scenario) -> Swing:
 def planner_config(scenario: Scenario, swing: Swing,
                    memory: AssociativeMemory | None, *,
                    identify_only: bool = False,
-                   use_localization: bool = True) -> PlannerConfig:
-    config = PlannerConfig(
+                   use_localization: bool = True,
+                   learn_pokes: int = 0) -> PlannerSetup:
+    """What the diagram tells the planner: the swing, the screen, the time
+    bound, the seed, the mode and the target as the memory knows it."""
+    setup = PlannerSetup(
         swing=swing, blinder_x=tuple(scenario.blinder.x_range),
         blinder_y=tuple(scenario.blinder.y_range),
         time_limit_s=scenario.time_limit_s, seed=scenario.seed,
-        use_localization=use_localization, identify_only=identify_only)
+        use_localization=use_localization, identify_only=identify_only,
+        learn_pokes=learn_pokes)
     if memory is not None:
-        config.target_radius_m = memory.target_radius_m
+        setup.target_radius_m = memory.target_radius_m
         if memory.target_color is not None:
-            config.target_color = tuple(memory.target_color)
-    return config
+            setup.target_color = tuple(memory.target_color)
+    return setup
 
 
 def build_tbas_diagram(scenario: Scenario, tool: ToolSpec | None = None, *,
@@ -257,15 +259,14 @@ def build_tbas_diagram(scenario: Scenario, tool: ToolSpec | None = None, *,
         systems["memory"] = memory_system
         planner_ports["likelihood_port"] = memory_system.GetOutputPort(
             "likelihood")
-    config = planner_config(scenario, swing, memory,
-                            identify_only=mode == "identify",
-                            use_localization=use_localization)
-    if mode == "learn":
-        config.learn_pokes = learn_pokes
+    setup = planner_config(scenario, swing, memory,
+                           identify_only=mode == "identify",
+                           use_localization=use_localization,
+                           learn_pokes=learn_pokes if mode == "learn" else 0)
     planner = AddRetrievalPlanner(
         builder, arm_state_port=world.arm_state,
         body_schema_port=body_schema, observations_port=observations,
-        config=config, arm_model=arm_model, **planner_ports)
+        setup=setup, arm_model=arm_model, **planner_ports)
     systems["planner"] = planner
     if "contact" in systems and systems["contact"].HasInputPort(
             "expected_contact_G"):

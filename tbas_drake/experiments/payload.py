@@ -55,7 +55,9 @@ import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import MultibodyForces
 
-from tbas_drake.action.motion_planning import DEFAULT_ACCELERATION_LIMITS_RAD_S2
+from tbas_drake.action.motion_planning.timing import (
+    DEFAULT_ACCELERATION_LIMITS_RAD_S2,
+)
 from tbas_drake.action.swing import Swing
 from tbas_drake.core.arm_plant import AddArm
 from tbas_drake.world.tools import (

@@ -1,0 +1,118 @@
+"""The retrieval planner's settings (PlannerConfig, loadable from YAML), what
+the diagram tells it (PlannerSetup: the swing, the screen, the target as
+the memory knows it, the time bound, the seed and the mode) and the bundle
+every rule and motion builder plans with (Planning)."""
+
+from dataclasses import dataclass, field
+
+from tbas_drake.action.swing import Swing
+from tbas_drake.core.arm_model import BARE_REACH_M, ArmModel
+
+
+@dataclass
+class PlannerConfig:
+    """The planner's thresholds, speeds and margins: what a user may set
+    (pydrake.common.yaml.yaml_load_typed loads it). The defaults are the
+    planner's own."""
+
+    max_actions: int = 16
+    max_sweeps_per_lane: int = 2
+    retrieved_radius_m: float = 0.45  # pull the target to this radius
+    # Not found below this probability mass within the pull reach.
+    not_found_mass: float = 0.05
+    # The likelihood is concentrated when this mass lies within
+    # concentrated_radius_m of its peak; a retrieval aims at the mean of
+    # the mass within peak_radius_m of the peak.
+    concentrated_mass: float = 0.3
+    concentrated_radius_m: float = 0.05
+    peak_radius_m: float = 0.08
+    # The task ends this long before the episode's time bound, so the
+    # episode always closes with an outcome.
+    time_bound_margin_s: float = 1.0
+    assimilate_timeout_s: float = 3.0
+    sweep_speed_rad_s: float = 0.25  # slow: a touch, not a blow
+    swing_in_speed_scale: float = 0.3  # the last move in behind the target
+    pull_speed_m_s: float = 0.08
+    rate_hz: float = 20.0
+    # Cruise speeds of `tbas learn`'s strikes; the face meets the target at
+    # about half of them (joint velocity limits may lower them further).
+    poke_speeds_m_s: list[float] = field(
+        default_factory=lambda: [0.3, 0.38, 0.46, 0.54, 0.62])
+    settle_s: float = 1.5  # after a poke, before the camera measures
+    baseline_spacing_m: float = 0.07  # between the baseline's pulls
+    face_gap_m: float = 0.012  # face to target when placed behind it
+    face_fit_margin_m: float = 0.012  # error a placement must tolerate
+    # A drag (a target no holding face gets behind) may use a face that
+    # holds it this little, and must bring it this much closer.
+    drag_min_enclosure: float = 0.15
+    min_drag_gain_m: float = 0.04
+    reach_margin_m: float = 0.02  # beyond the pull reach, for the estimate
+
+    def problems(self) -> list[str]:
+        """One line per invalid field, naming it; empty when valid."""
+        found = []
+        for name in ("max_actions", "max_sweeps_per_lane"):
+            value = getattr(self, name)
+            if value < 1:
+                found.append(f"{name}: must be at least 1, got {value}")
+        for name in ("retrieved_radius_m", "concentrated_radius_m",
+                     "peak_radius_m", "assimilate_timeout_s",
+                     "sweep_speed_rad_s", "pull_speed_m_s", "rate_hz",
+                     "baseline_spacing_m"):
+            value = getattr(self, name)
+            if not value > 0:
+                found.append(f"{name}: must be positive, got {value}")
+        for name in ("time_bound_margin_s", "settle_s", "face_gap_m",
+                     "face_fit_margin_m", "min_drag_gain_m",
+                     "reach_margin_m"):
+            value = getattr(self, name)
+            if not value >= 0:
+                found.append(f"{name}: must not be negative, got {value}")
+        for name in ("not_found_mass", "concentrated_mass",
+                     "swing_in_speed_scale"):
+            value = getattr(self, name)
+            if not 0 < value <= 1:
+                found.append(f"{name}: must be in (0, 1], got {value}")
+        if not 0 <= self.drag_min_enclosure <= 1:
+            found.append("drag_min_enclosure: must be in [0, 1], got "
+                         f"{self.drag_min_enclosure}")
+        if not self.poke_speeds_m_s or not all(
+                speed > 0 for speed in self.poke_speeds_m_s):
+            found.append("poke_speeds_m_s: must be one or more positive "
+                         f"speeds, got {list(self.poke_speeds_m_s)}")
+        return found
+
+
+@dataclass
+class PlannerSetup:
+    """What the diagram tells the planner, not settings: the swing, the
+    screen's ranges, the target as the robot knows it from the associative
+    memory (as `tbas learn` saw it; None: unknown, `tbas learn` measures
+    the radius from the camera's view and, with no colour, the target is
+    told by its size), the bare hand's reach, the episode's time bound, the
+    seed, and the mode: `identify_only` (stop after assimilation),
+    `learn_pokes` > 0 (`tbas learn`: poke the visible target) or the task,
+    with the localisation or (`use_localization` False) the innate sweep
+    alone, the baseline."""
+
+    swing: Swing = field(default_factory=Swing)
+    blinder_x: tuple[float, float] = (-0.35, 0.35)
+    blinder_y: tuple[float, float] = (0.55, 0.95)
+    target_radius_m: float | None = None
+    target_color: tuple[float, float, float] | None = None
+    bare_reach_m: float = BARE_REACH_M
+    time_limit_s: float = 120.0
+    seed: int = 0
+    use_localization: bool = True
+    identify_only: bool = False
+    learn_pokes: int = 0
+
+
+@dataclass(frozen=True)
+class Planning:
+    """What every task rule and motion builder plans with: the settings,
+    the setup and the robot's own arm model."""
+
+    config: PlannerConfig
+    setup: PlannerSetup
+    arm: ArmModel
