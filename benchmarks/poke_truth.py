@@ -52,7 +52,7 @@ def run(
     )
     planner = handles.systems["planner"]
     if speeds:
-        planner._config.poke_speeds_m_s = tuple(speeds)
+        planner.config.poke_speeds_m_s = list(speeds)
     solver = handles.systems["contact"]
     plant = handles.world.plant
     tool_index = handles.world.tool_body.index()

@@ -36,6 +36,17 @@ _TOOL_MASS_KG = 0.1
 _TOOL_RADIUS_M = 0.05
 # A joint value this far outside its limit still counts as within it.
 _LIMIT_TOLERANCE_RAD = 1e-9
+# The outline's simplification is doubled until the triangles are few
+# enough, up to this tolerance.
+_MAX_SIMPLIFY_TOLERANCE_M = 0.05
+# Slivers of less area than this are no pieces.
+_MIN_PIECE_AREA_M2 = 1e-12
+# Pieces that share less boundary than this (and overlap by less area
+# than _NO_AREA_M2) are no neighbours; a union within a relative
+# _HULL_RTOL of its hull's area (or _NO_AREA_M2) is convex already.
+_NO_LENGTH_M = 1e-9
+_NO_AREA_M2 = 1e-14
+_HULL_RTOL = 1e-9
 
 
 @dataclass(frozen=True)
@@ -85,20 +96,22 @@ def convex_decomposition(
     while True:
         simple = shape.simplify(tolerance, preserve_topology=True)
         pieces = list(shapely.constrained_delaunay_triangles(simple).geoms)
-        if len(pieces) <= 2 * max_pieces or tolerance > 0.05:
+        if len(pieces) <= 2 * max_pieces or tolerance > (
+                _MAX_SIMPLIFY_TOLERANCE_M):
             break
         tolerance *= 2
-    pieces = [p for p in pieces if p.area > 1e-12]
+    pieces = [p for p in pieces if p.area > _MIN_PIECE_AREA_M2]
 
     def merge_cost(a: Polygon, b: Polygon) -> float:
         """How far the hull of a ∪ b departs from a ∪ b; inf if a and b
         are not neighbours (no common edge, no overlap)."""
         shared = a.boundary.intersection(b.boundary)
-        if shared.length < 1e-9 and a.intersection(b).area < 1e-14:
+        if shared.length < _NO_LENGTH_M and a.intersection(b).area < (
+                _NO_AREA_M2):
             return np.inf
         union = shapely.union(a, b)
         hull = union.convex_hull
-        if union.area >= hull.area * (1 - 1e-9) - 1e-14:
+        if union.area >= hull.area * (1 - _HULL_RTOL) - _NO_AREA_M2:
             return 0.0
         return float(hull.hausdorff_distance(union))
 

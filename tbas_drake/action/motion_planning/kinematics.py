@@ -15,6 +15,10 @@ from tbas_drake.core.planar import rotation, wrap_angle
 _TWO_PI = 2.0 * np.pi
 # A q2 = acos(c) argument this far beyond ±1 still counts as the boundary.
 _IK_TOLERANCE = 1e-9
+# An angle this far above a joint's upper limit is at the limit.
+_LIMIT_TOLERANCE_RAD = 1e-12
+# Two IK solutions this close in every joint are one.
+_SAME_SOLUTION_RAD = 1e-9
 
 
 def tool_point_W(hand_pose, point_G) -> np.ndarray:
@@ -51,7 +55,7 @@ def _in_range(angle: float, lower: float, upper: float) -> float | None:
     """The representative angle + 2πk inside [lower, upper], or None."""
     k = np.ceil((lower - angle) / _TWO_PI)
     candidate = angle + k * _TWO_PI
-    if candidate <= upper + 1e-12:
+    if candidate <= upper + _LIMIT_TOLERANCE_RAD:
         return float(min(candidate, upper))
     return None
 
@@ -97,7 +101,8 @@ def ik_solutions(
     for elbow in (1, -1):
         q = solve_ik(hand_pose, elbow, parameters)
         if q is not None and not any(
-            np.allclose(q, other, atol=1e-9) for other in solutions
+            np.allclose(q, other, atol=_SAME_SOLUTION_RAD)
+            for other in solutions
         ):
             solutions.append(q)
     return solutions

@@ -25,8 +25,8 @@ CLEAR_OF_SCREEN_M = 0.01
 # A push may move the target this far beyond the screen's edges: the mass
 # there still counts as searchable.
 _PUSHED_BEYOND_SCREEN_M = 0.05
-# With no colour known, an object up to this many times the target's disc
-# area is the target (the segmenter's outline of a disc is larger).
+# With no colour known, an object of up to this many times the target's
+# disc area is taken for it; a larger one is something else.
 _TARGET_AREA_FACTOR = 2.5
 # An object's colour within this (per channel) of the target's is it.
 _COLOUR_TOLERANCE = 0.25

@@ -80,8 +80,8 @@ _TOUCH_STEP_M = 0.002
 _TOUCH_SEARCH_GAPS = 2
 _TOUCH_TOLERANCE_M = 5e-4
 _DISK_QUAD_SEGMENTS = 16
-# The camera sees the target as an object smaller than this (the screen,
-# the table's parts are larger).
+# An object the camera sees this large or larger is not the target the
+# pokes are for.
 _MAX_TARGET_AREA_M2 = 0.02
 
 
