@@ -61,6 +61,9 @@ class ActionKind(StrEnum):
 
 @dataclass
 class Motion:
+    """One motion of the arm: what it is for, its q(t), and whether a new
+    contact stops it. A kind given as its string is made the MotionKind."""
+
     kind: MotionKind
     trajectory: PiecewisePolynomial
     stop_on_contact: bool = False
