@@ -38,7 +38,7 @@ from tbas_drake.perception.body_schema import (  # noqa: E402
     OccupancyGridSpec,
     polygon_from_occupancy,
 )
-from tbas_drake.sensation.contact_line_solver import (  # noqa: E402
+from tbas_drake.sensation.contact.config import (  # noqa: E402
     ContactLineSolverConfig,
     PruningConfig,
 )

@@ -24,12 +24,12 @@ from tbas_drake.action.arm_controller import AddArmController
 from tbas_drake.core.arm_model import ArmModel
 from tbas_drake.core.messages import BodySchema, InertiaEstimate
 from tbas_drake.perception.hand_kinematics import AddHandKinematics
-from tbas_drake.sensation.contact_line_solver import (
-    AddContactLineSolver,
-    ContactLineSolverConfig,
+from tbas_drake.sensation.contact.config import ContactLineSolverConfig
+from tbas_drake.sensation.contact.geometry import (
     edge_outward_normals,
     polygon_from_shape,
 )
+from tbas_drake.sensation.contact.solver import AddContactLineSolver
 from tbas_drake.world.scenario import default_scenario
 from tbas_drake.world.scene import AddTbasWorld
 from tbas_drake.world.tools import ToolSpec, load_tool

@@ -19,24 +19,32 @@ from tbas_drake.core.messages import (
     InertiaEstimate,
     TactileContacts,
 )
-from tbas_drake.sensation.contact_line_solver import (
-    Candidate,
-    ContactLineSolver,
+from tbas_drake.sensation.contact.config import (
     ContactLineSolverConfig,
     DetectionConfig,
-    DetectorState,
     PruningConfig,
-    ToolInertia,
-    best_candidate,
+)
+from tbas_drake.sensation.contact.detection import (
+    DetectorState,
+    update_detector,
+)
+from tbas_drake.sensation.contact.geometry import (
     edge_outward_normals,
+    polygon_from_shape,
+)
+from tbas_drake.sensation.contact.line import (
+    Candidate,
+    best_candidate,
     line_of_action,
     line_polygon_candidates,
     near_line_corners,
-    polygon_from_shape,
+)
+from tbas_drake.sensation.contact.pruning import prune_candidates
+from tbas_drake.sensation.contact.solver import ContactLineSolver
+from tbas_drake.sensation.contact.wrench import (
+    ToolInertia,
     predicted_tool_wrench_G,
-    prune_candidates,
     residual_wrench_G,
-    update_detector,
 )
 from tbas_drake.world.tools import builtin_tool_names, load_tool
 
@@ -585,7 +593,7 @@ def test_poke_against_post_scored_by_contact_results(name):
 def test_float_prediction_agrees_with_the_numpy_formula():
     """The step's plain-float predicted wrench (with and without a sensor
     offset) is predicted_tool_wrench_G to rounding."""
-    from tbas_drake.sensation.contact_line_solver import _predicted_wrench
+    from tbas_drake.sensation.contact.wrench import predicted_wrench_floats
 
     rng = np.random.default_rng(7)
     inertia = _inertia(load_tool("F"))
@@ -596,7 +604,7 @@ def test_float_prediction_agrees_with_the_numpy_formula():
         for _ in range(200):
             hs = rng.normal(size=9) * [0.3, 0.3, 3, 0.5, 0.5, 2, 5, 5, 20]
             fast = np.array(
-                _predicted_wrench(
+                predicted_wrench_floats(
                     inertia.mass_kg,
                     *inertia.com_G,
                     inertia.izz_com_kgm2,
@@ -650,7 +658,7 @@ def test_free_motion_shortcut_is_the_general_path():
     path gives, through a push, a touch on the arm and free motion."""
     import dataclasses
 
-    from tbas_drake.sensation.contact_line_solver import _SolverState
+    from tbas_drake.sensation.contact.state import SolverState
 
     tool = load_tool("T")
     fast, general = ContactLineSolver(), ContactLineSolver()
@@ -660,7 +668,7 @@ def test_free_motion_shortcut_is_the_general_path():
     fast._free_motion_step = lambda *args: (
         shortcuts.append(1) or shortcut(*args)
     )
-    a, b = _SolverState(), _SolverState()
+    a, b = SolverState(), SolverState()
     events = set()
     for inputs in _solver_sequence(tool, np.random.default_rng(8)):
         a, b = fast.step(a, *inputs), general.step(b, *inputs)
@@ -681,14 +689,12 @@ def test_free_motion_shortcut_is_the_general_path():
 def test_polygon_geometry_is_computed_once_and_read_only():
     """The cached shapely objects and arrays behind the pruning are those a
     fresh computation gives, and cannot be changed by a caller."""
-    from tbas_drake.sensation.contact_line_solver import (
-        _geometry,
-        occupied_before,
-    )
+    from tbas_drake.sensation.contact.geometry import polygon_geometry
+    from tbas_drake.sensation.contact.pruning import occupied_before
 
     polygon = polygon_from_shape(load_tool("F").shape_G)
-    geometry = _geometry(polygon)
-    assert _geometry(polygon.copy()) is geometry
+    geometry = polygon_geometry(polygon)
+    assert polygon_geometry(polygon.copy()) is geometry
     np.testing.assert_array_equal(
         geometry.normals, edge_outward_normals(polygon)
     )

@@ -56,10 +56,8 @@ from tbas_drake.sensation.associative_memory import (
     AssociativeMemory,
     load_memory,
 )
-from tbas_drake.sensation.contact_line_solver import (
-    AddContactLineSolver,
-    ContactLineSolverConfig,
-)
+from tbas_drake.sensation.contact.config import ContactLineSolverConfig
+from tbas_drake.sensation.contact.solver import AddContactLineSolver
 from tbas_drake.sensation.inertia_estimator import AddInertiaEstimator
 from tbas_drake.sensation.visual_haptic_memory import (
     AddVisualHapticMemory,
