@@ -16,8 +16,8 @@ from tbas_drake.experiments.identification import (
     body_schema_with,
     run_identification_swing,
 )
-from tbas_drake.sensation.inertia_estimator import (
-    InertiaEstimator,
+from tbas_drake.sensation.inertia_estimator import InertiaEstimator
+from tbas_drake.sensation.inertia_least_squares import (
     make_estimate,
     parameters_from_mass_properties,
     tool_regressor,

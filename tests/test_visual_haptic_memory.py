@@ -20,16 +20,19 @@ from tbas_drake.core.messages import (
     ObservedObject,
 )
 from tbas_drake.sensation.associative_memory import AssociativeMemory
-from tbas_drake.sensation.visual_haptic_memory import (
-    AddVisualHapticMemory,
-    GridSpec,
-    Occluder,
-    VisualHapticMemory,
-    mass_within,
-    occluders_from_blinder,
-    push_convolve,
+from tbas_drake.sensation.likelihood.evidence import push_convolve
+from tbas_drake.sensation.likelihood.grid import GridSpec, mass_within
+from tbas_drake.sensation.likelihood.sweep import (
     swept_mask,
     transform_polygon,
+)
+from tbas_drake.sensation.likelihood.visibility import (
+    Occluder,
+    occluders_from_blinder,
+)
+from tbas_drake.sensation.visual_haptic_memory import (
+    AddVisualHapticMemory,
+    VisualHapticMemory,
 )
 from tbas_drake.world.scenario import load_scenario
 

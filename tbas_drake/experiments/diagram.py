@@ -59,10 +59,8 @@ from tbas_drake.sensation.associative_memory import (
 from tbas_drake.sensation.contact.config import ContactLineSolverConfig
 from tbas_drake.sensation.contact.solver import AddContactLineSolver
 from tbas_drake.sensation.inertia_estimator import AddInertiaEstimator
-from tbas_drake.sensation.visual_haptic_memory import (
-    AddVisualHapticMemory,
-    occluders_from_blinder,
-)
+from tbas_drake.sensation.likelihood.visibility import occluders_from_blinder
+from tbas_drake.sensation.visual_haptic_memory import AddVisualHapticMemory
 from tbas_drake.world.scenario import (
     TABLE_X_RANGE,
     TABLE_Y_RANGE,

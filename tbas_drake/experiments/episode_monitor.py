@@ -13,7 +13,7 @@ from pydrake.systems.framework import EventStatus, LeafSystem
 from pydrake.systems.sensors import ImageRgba8U
 
 from tbas_drake.core.messages import HAND_STATE_SIZE
-from tbas_drake.sensation.visual_haptic_memory import mass_within
+from tbas_drake.sensation.likelihood.grid import mass_within
 from tbas_drake.world.scenario import TABLE_X_RANGE, TABLE_Y_RANGE
 
 

@@ -34,6 +34,14 @@ from scipy.optimize import nnls
 
 FORMAT_NAME = "tbas-associative-memory"
 FORMAT_VERSION = 1
+# The columns of the learning samples kept in the file.
+POKE_COLUMNS = ("Jx_Ns", "Jy_Ns", "T_Nms", "dx_m", "dy_m")
+# Pokes a fit needs: the spread's two parameters (σ0, σ1) and one more.
+MIN_POKES = 3
+# The column scale's floor (an all-zero column stays unscaled).
+_MIN_COLUMN_SCALE = 1e-300
+# A colour is RGB.
+_COLOR_CHANNELS = 3
 _REPO_ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -85,8 +93,10 @@ class AssociativeMemory:
     created_utc: str = ""
     code_version: str = ""
     # The learning samples, kept in the file for plots and re-fits:
-    # rows [Jx, Jy, T, dx, dy].
-    pokes: np.ndarray = field(default_factory=lambda: np.zeros((0, 5)))
+    # rows of POKE_COLUMNS [Jx, Jy, T, dx, dy].
+    pokes: np.ndarray = field(
+        default_factory=lambda: np.zeros((0, len(POKE_COLUMNS)))
+    )
 
 
 def poke_features(impulse_W, torque_impulse_Nms, displacement_W=None):
@@ -170,7 +180,8 @@ def learn_memory(
 ) -> AssociativeMemory:
     """Fits the memory to pokes: a list of Poke or (impulse vector, torque
     impulse, displacement vector) records. Pokes with no impulse are
-    ignored. Raises MemoryFitError with fewer than 3 usable pokes."""
+    ignored. Raises MemoryFitError with fewer than MIN_POKES usable
+    pokes."""
     records = [_as_poke(r) for r in pokes]
     rows, features = [], []
     for p in records:
@@ -181,9 +192,10 @@ def learn_memory(
             continue
         rows.append([*p.impulse_W, p.torque_impulse_Nms, *p.displacement_W])
         features.append((J2, T2, along, across))
-    if len(features) < 3:
+    if len(features) < MIN_POKES:
         raise MemoryFitError(
-            f"need at least 3 pokes with an impulse, got {len(features)}"
+            f"need at least {MIN_POKES} pokes with an impulse, "
+            f"got {len(features)}"
         )
     F = np.array(features)
     J2, T2, s, lateral = F[:, 0], F[:, 1], F[:, 2], F[:, 3]
@@ -192,7 +204,7 @@ def learn_memory(
     else:
         A = J2[:, None]
     # Scale columns so that NNLS is well conditioned.
-    scale = np.maximum(np.abs(A).max(axis=0), 1e-300)
+    scale = np.maximum(np.abs(A).max(axis=0), _MIN_COLUMN_SCALE)
     coefficients, _ = nnls(A / scale, s)
     coefficients = coefficients / scale
     a = float(coefficients[0])
@@ -259,7 +271,7 @@ def memory_to_dict(memory: AssociativeMemory) -> dict:
             "lateral_sigma_m": memory.lateral_sigma_m,
         },
         "pokes": {
-            "columns": ["Jx_Ns", "Jy_Ns", "T_Nms", "dx_m", "dy_m"],
+            "columns": list(POKE_COLUMNS),
             "rows": np.asarray(memory.pokes, float).tolist(),
         },
     }
@@ -304,8 +316,8 @@ def _number(
     return value
 
 
-def memory_from_dict(data, source: str = "memory") -> AssociativeMemory:
-    """Strict validation; raises MemoryFileError naming the first problem."""
+def _check_format(data, source: str) -> None:
+    """The file is an associative memory of the version this code reads."""
     if not isinstance(data, dict):
         raise MemoryFileError(f"{source}: not a JSON object")
     if data.get("format") != FORMAT_NAME:
@@ -319,6 +331,11 @@ def memory_from_dict(data, source: str = "memory") -> AssociativeMemory:
             f"{source}: incompatible format_version {version!r}; this code "
             f"reads version {FORMAT_VERSION} (regenerate with `tbas learn`)"
         )
+
+
+def _read_provenance(data: dict, source: str) -> int:
+    """Checks the strings saying where the memory came from; returns the
+    number of pokes it was fitted to."""
     for key in ("created_utc", "code_version", "tool"):
         if not isinstance(_get(data, key, "", source), str):
             raise MemoryFileError(f"{source}: '{key}' must be a string")
@@ -331,24 +348,39 @@ def memory_from_dict(data, source: str = "memory") -> AssociativeMemory:
         raise MemoryFileError(
             f"{source}: 'num_pokes' must be a positive integer"
         )
+    return num_pokes
+
+
+def _is_unit_color(color) -> bool:
+    """_COLOR_CHANNELS numbers (not booleans) in [0, 1]."""
+    return (
+        isinstance(color, list)
+        and len(color) == _COLOR_CHANNELS
+        and all(
+            isinstance(c, (int, float))
+            and not isinstance(c, bool)
+            and 0.0 <= c <= 1.0
+            for c in color
+        )
+    )
+
+
+def _read_target(data: dict, source: str):
+    """(radius, colour or None) of the object the memory was learned on."""
     target = _get(data, "target", "", source)
     radius = _number(target, "radius_m", "target.", source, positive=True)
     color = _get(target, "color", "target.", source)
     if color is not None:
-        if not (
-            isinstance(color, list)
-            and len(color) == 3
-            and all(
-                isinstance(c, (int, float))
-                and not isinstance(c, bool)
-                and 0.0 <= c <= 1.0
-                for c in color
-            )
-        ):
+        if not _is_unit_color(color):
             raise MemoryFileError(
                 f"{source}: 'target.color' must be null or 3 numbers in [0, 1]"
             )
         color = tuple(float(c) for c in color)
+    return radius, color
+
+
+def _read_fit(data: dict, source: str) -> dict:
+    """The fit's AssociativeMemory fields; it must predict a displacement."""
     fit = _get(data, "fit", "", source)
     a = _number(fit, "a_m_per_N2s2", "fit.", source, minimum=0.0)
     b = _number(fit, "b_m_per_N2m2s2", "fit.", source, minimum=0.0)
@@ -365,35 +397,59 @@ def memory_from_dict(data, source: str = "memory") -> AssociativeMemory:
         raise MemoryFileError(
             f"{source}: the fit predicts no displacement at all (a = 0)"
         )
+    return dict(
+        a_m_per_N2s2=a,
+        b_m_per_N2m2s2=b,
+        use_torque_impulse=use_torque,
+        r_squared=r_squared,
+        median_abs_error_m=median_error,
+    )
+
+
+def _read_spread(data: dict, source: str) -> dict:
+    """The spread's AssociativeMemory fields."""
     spread = _get(data, "spread", "", source)
     sigma0 = _number(spread, "sigma0_m", "spread.", source, positive=True)
     slope = _number(spread, "slope", "spread.", source, minimum=0.0)
     lateral = _number(
         spread, "lateral_sigma_m", "spread.", source, positive=True
     )
+    return dict(sigma0_m=sigma0, sigma_slope=slope, lateral_sigma_m=lateral)
+
+
+def _read_pokes(data: dict, source: str) -> np.ndarray:
+    """The learning samples, rows of POKE_COLUMNS."""
     pokes = _get(data, "pokes", "", source)
     rows = _get(pokes, "rows", "pokes.", source)
     try:
-        rows = np.array(rows, dtype=float).reshape(-1, 5)
+        rows = np.array(rows, dtype=float).reshape(-1, len(POKE_COLUMNS))
     except (TypeError, ValueError):
         raise MemoryFileError(
-            f"{source}: 'pokes.rows' must be rows of 5 numbers"
+            f"{source}: 'pokes.rows' must be rows of {len(POKE_COLUMNS)} "
+            "numbers"
         ) from None
     if not np.all(np.isfinite(rows)):
         raise MemoryFileError(f"{source}: 'pokes.rows' must be finite")
+    return rows
+
+
+def memory_from_dict(data, source: str = "memory") -> AssociativeMemory:
+    """Strict validation; raises MemoryFileError naming the first problem
+    (checked in the file's order: format, provenance, target, fit, spread,
+    pokes)."""
+    _check_format(data, source)
+    num_pokes = _read_provenance(data, source)
+    radius, color = _read_target(data, source)
+    fit = _read_fit(data, source)
+    spread = _read_spread(data, source)
+    rows = _read_pokes(data, source)
     return AssociativeMemory(
-        a_m_per_N2s2=a,
-        b_m_per_N2m2s2=b,
-        sigma0_m=sigma0,
-        sigma_slope=slope,
-        lateral_sigma_m=lateral,
-        use_torque_impulse=use_torque,
+        **fit,
+        **spread,
         target_radius_m=radius,
         target_color=color,
         tool=data["tool"],
         num_pokes=num_pokes,
-        r_squared=r_squared,
-        median_abs_error_m=median_error,
         created_utc=data["created_utc"],
         code_version=data["code_version"],
         pokes=rows,

@@ -1,57 +1,15 @@
 """InertiaEstimator: the tool's mass, centre of gravity and moment of inertia
 from the wrist wrench and the hand's kinematics during the swing (the paper's
 Sec. II-E), by linear least squares on the tool's Newton–Euler equations.
-
-Frames: W is the world (z up, gravity g = 9.81 m/s² along −Wz); G is the grip
-frame (origin Go at the grip point, x along the hand, Gz = Wz). The tool's
-parameters are θ = [m, m·cx, m·cy, Izz about Go], with p_GoGcm_G = (cx, cy).
-
-The wrench the hand applies on the tool at Go, in G, is linear in θ:
-
-    τx = g·(m cy)                       fx = m ax − ω²(m cx) − α(m cy)
-    τy = −g·(m cx)                      fy = m ay + α(m cx) − ω²(m cy)
-    τz = ay(m cx) − ax(m cy) + α Izz_Go fz = g·m
-
-with (ax, ay) the acceleration of Go expressed in G, ω = φ̇, α = φ̈. With a
-constant sensor bias b (6, in G) the reading is w = Y(t) θ + b + noise.
-
-Identifiability of the bias. The in-plane components (τz, fx, fy) carry no
-gravity (G's z is W's z), so their bias is what they read at rest and is
-separable from the dynamics whatever the tool. The out-of-plane components
-(τx, τy, fz) read the constant g·(m cy, −m cx, m) + b at rest and throughout
-the swing (the hand only turns about z), so their bias is separable from
-m·g and m·g·c only through θ identified by the in-plane dynamics, which
-throws away the very precise gravity rows. Hence the bias models:
-"in_plane" (estimate the in-plane bias; the out-of-plane channels are taken
-as tared before the tool was grasped), "full" (estimate all six; the gravity
-rows then only yield the out-of-plane bias, and m, c come from the dynamics
-alone), "none", and "auto" (default): "in_plane" unless a likelihood-ratio
-test on the residuals (χ² with 3 degrees of freedom, threshold
-AUTO_CHI2_THRESHOLD) shows the gravity rows to be inconsistent with the
-dynamics, i.e. an out-of-plane bias, in which case "full".
-
-Timing. In the discrete plant the wrench reported at t is the weld's reaction
-over the step t − h → t, evaluated by Drake at the configuration and
-velocity of t − h with v̇ = (v(t) − v(t − h))/h. Given the encoders
-(`arm_state`) the estimator rebuilds exactly those kinematics from the
-bare-arm model; the regressor then matches the noise-free wrench to machine
-precision. From `hand_state` alone (A_WG = (V_WG(t) − V_WG(t − h))/h) the
-best alignment is the whole hand state at t; the remaining mismatch of the
-centripetal terms, O(h), leaves parameter errors of a few 1e-4.
-
-The regressor is noise-free (exact encoders), so ordinary least squares on
-the raw 1 kHz samples, weighted by the sensor's noise σ, is the best linear
-unbiased estimator: no filter, no total least squares is needed (filtering
-the wrench and the regressor through the same filter would leave the
-estimate unchanged up to the lost bandwidth).
+The model, the bias models and the timing are in
+sensation/inertia_least_squares.py.
 
 State: the augmented normal matrix [A w]ᵀ[A w] of the weighted rows (11×11),
 the previous encoder sample and a sample count; never the history.
 """
 
 import copy
-from dataclasses import dataclass
-import functools
+from dataclasses import dataclass, replace
 import math
 
 import numpy as np
@@ -60,307 +18,77 @@ from pydrake.systems.framework import EventStatus, LeafSystem
 
 from tbas_drake.core.arm_model import NUM_JOINTS, ArmModel
 from tbas_drake.core.messages import HAND_STATE_SIZE, InertiaEstimate
+from tbas_drake.sensation.config_checks import at_least, one_of, positive
+from tbas_drake.sensation.inertia_least_squares import (
+    AUTO_CHI2_THRESHOLD,
+    BIAS_MODELS,
+    GRAVITY_M_S2,
+    NUM_PARAMETERS,
+    NUM_UNKNOWNS,
+    NUM_WRENCH,
+    Solution,
+    cached_estimate,
+    hand_state_kinematics,
+    solve_normal_equations,
+    step_kinematics,
+    tool_regressor,
+    wrench_sigma,
+)
 
-GRAVITY_M_S2 = 9.81
-NUM_PARAMETERS = 4  # [m, m cx, m cy, Izz about Go]
-NUM_WRENCH = 6  # [τx, τy, τz, fx, fy, fz]
-NUM_UNKNOWNS = NUM_PARAMETERS + NUM_WRENCH  # parameters + bias
-IN_PLANE = np.array([False, False, True, True, True, False])
-BIAS_MODELS = ("auto", "in_plane", "full", "none")
-# χ²(3) exceeds this with probability ~1e-6 when there is no out-of-plane
-# bias.
-AUTO_CHI2_THRESHOLD = 30.0
-
-
-# ---------------------------------------------------------------------------
-# Pure functions.
-
-
-def parameters_from_mass_properties(
-    mass_kg: float, com_G, izz_com_kgm2: float
-) -> np.ndarray:
-    """θ = [m, m cx, m cy, Izz about Go] (parallel-axis theorem)."""
-    cx, cy = float(com_G[0]), float(com_G[1])
-    return np.array(
-        [
-            mass_kg,
-            mass_kg * cx,
-            mass_kg * cy,
-            izz_com_kgm2 + mass_kg * (cx * cx + cy * cy),
-        ]
-    )
-
-
-def mass_properties_from_parameters(theta) -> tuple[float, np.ndarray, float]:
-    """(m, p_GoGcm_G (2,), Izz about Gcm) from θ; m must be non-zero."""
-    m = float(theta[0])
-    com = np.array([theta[1], theta[2]], dtype=float) / m
-    return m, com, float(theta[3] - m * com @ com)
-
-
-def physical_violation(mass_kg: float, izz_com_kgm2: float) -> str | None:
-    """Why an estimate cannot be a physical planar tool, or None."""
-    if not np.isfinite(mass_kg) or mass_kg <= 0:
-        return f"mass {mass_kg:.4g} kg is not positive"
-    if not np.isfinite(izz_com_kgm2) or izz_com_kgm2 <= 0:
-        return (
-            f"moment of inertia about the COG {izz_com_kgm2:.4g} kg m² "
-            "is not positive"
-        )
-    return None
-
-
-def tool_regressor(
-    phi: float,
-    omega: float,
-    alpha: float,
-    a_WGo_W,
-    gravity: float = GRAVITY_M_S2,
-) -> np.ndarray:
-    """Y (6, 4) with [τ; f]_G = Y θ for a tool at Go whose grip frame has
-    angle `phi`, angular velocity `omega`, angular acceleration `alpha` about
-    z and linear acceleration `a_WGo_W` (2,) in W."""
-    c, s = np.cos(phi), np.sin(phi)
-    ax = c * a_WGo_W[0] + s * a_WGo_W[1]  # R_WGᵀ a, in G
-    ay = -s * a_WGo_W[0] + c * a_WGo_W[1]
-    w2 = omega * omega
-    g = gravity
-    return np.array(
-        [
-            [0.0, 0.0, g, 0.0],
-            [0.0, -g, 0.0, 0.0],
-            [0.0, ay, -ax, alpha],
-            [ax, -w2, -alpha, 0.0],
-            [ay, alpha, -w2, 0.0],
-            [g, 0.0, 0.0, 0.0],
-        ]
-    )
-
-
-def mean_start_weight(samples: int) -> float:
-    """Where the plant steps that one sensor reading averages start, on
-    average, as a fraction of the way from the previous reading to this
-    one: (samples − 1) / (2 samples), 0 for a single step."""
-    return (samples - 1) / (2.0 * samples)
-
-
-def step_kinematics(
-    arm: ArmModel, x_previous, x_now, period_s: float, samples: int = 1
-) -> tuple[float, float, float, np.ndarray]:
-    """(φ, ω, α, a_WGo_W) of G over the sensor period previous → now, paired
-    with the wrench averaged over its `samples` plant steps. The discrete
-    plant evaluates each step at the configuration and velocity where the
-    step starts, with v̇ = Δv/h; over the period, v̇ = (v_now −
-    v_previous)/period, and the steps' start states average to the
-    previous sample moved (samples − 1)/(2 samples) of the way to now
-    (exactly the previous sample for one step)."""
-    n = NUM_JOINTS
-    # Plain floats: this runs at the sensor rate during the swing.
-    previous = [float(x) for x in x_previous[: 2 * n]]
-    now_x = [float(x) for x in x_now[: 2 * n]]
-    now = now_x[n:]
-    v_previous = previous[n:]
-    w = mean_start_weight(samples)
-    start = [p + w * (c - p) for p, c in zip(previous, now_x)]
-    q0, v0 = start[:n], start[n:]
-    vdot = [(now[i] - v_previous[i]) / period_s for i in range(n)]
-    a = arm.hand_acceleration(q0, v0, vdot)
-    return float(sum(q0)), float(sum(v0)), float(a[2]), a[:2]
-
-
-def hand_state_kinematics(hand_state) -> tuple[float, float, float, np.ndarray]:
-    """(φ, ω, α, a_WGo_W) read from hand_state at the wrench's time."""
-    h = np.asarray(hand_state)
-    return float(h[2]), float(h[5]), float(h[8]), h[6:8].copy()
-
-
-def wrench_sigma(force_sigma_N: float, torque_sigma_Nm: float) -> np.ndarray:
-    return np.array([torque_sigma_Nm] * 3 + [force_sigma_N] * 3, float)
-
-
-def weighted_rows(regressor: np.ndarray, wrench, sigma) -> np.ndarray:
-    """The sample's rows [Y, I₆, w] / σ (6, 11): parameters, bias, data."""
-    sigma = np.asarray(sigma, float)[:, None]
-    return (
-        np.hstack(
-            [regressor, np.eye(NUM_WRENCH), np.asarray(wrench, float)[:, None]]
-        )
-        / sigma
-    )
-
-
-def active_unknowns(bias_model: str) -> np.ndarray:
-    """Boolean mask over [θ (4), b (6)] of what is estimated."""
-    if bias_model not in BIAS_MODELS:
-        raise ValueError(
-            f"bias_model must be one of {BIAS_MODELS}, got {bias_model!r}"
-        )
-    bias = {
-        "in_plane": IN_PLANE,
-        "auto": IN_PLANE,
-        "full": np.ones(NUM_WRENCH, bool),
-        "none": np.zeros(NUM_WRENCH, bool),
-    }[bias_model]
-    return np.concatenate([np.ones(NUM_PARAMETERS, bool), bias])
+# A sensor σ of 0 (noise off) still needs a finite weight.
+_MIN_SIGMA = 1e-6
+# Sampling stops once the time is past end_s by this many periods (the
+# update just after end_s still runs, so that the estimate reads final).
+_PERIODS_AFTER_END = 1.5
+# A sample at end_s counts even when rounding puts it just past end_s.
+_TIME_TOLERANCE_S = 1e-9
+# A new sample needs the previous one at least this many periods back (the
+# sampled reaction port reads zero before the first plant step).
+_MIN_SAMPLE_GAP_PERIODS = 0.5
 
 
 @dataclass
-class Solution:
-    theta: np.ndarray  # (4,)
-    bias: np.ndarray  # (6,) in G, zeros where not estimated
-    covariance: np.ndarray  # (4, 4) of θ
-    condition_number: float  # of the column-scaled weighted regressor
-    residual_variance: float  # a-posteriori variance factor s²
-    residual_sum_of_squares: float
-    bias_model: str  # the model used ("auto" resolved)
+class InertiaEstimatorConfig:
+    """The estimator's settings, loadable from YAML."""
 
+    # The wrist sensor's report period: one sample (six rows) each.
+    period_s: float = 1e-3
+    # Plant steps the wrist sensor averages into one reading.
+    samples_per_period: int = 1
+    # The swing: samples from start_s to end_s; after end_s the estimate
+    # is frozen and marked final.
+    start_s: float = 0.0
+    end_s: float = math.inf
+    # The datasheet σ of one reading, which weights the rows.
+    force_sigma_N: float = 0.05
+    torque_sigma_Nm: float = 0.005
+    # One of BIAS_MODELS (see the module docstring).
+    bias_model: str = "auto"
+    # An estimate whose column-scaled regressor is worse conditioned than
+    # this is not valid.
+    max_condition_number: float = 1e6
+    # "auto" takes the full bias model above this likelihood-ratio
+    # statistic.
+    auto_chi2_threshold: float = AUTO_CHI2_THRESHOLD
+    gravity_m_s2: float = GRAVITY_M_S2
 
-def solve_normal_equations(
-    gram: np.ndarray, num_samples: int, *, bias_model: str = "auto"
-) -> Solution | None:
-    """Least squares from the augmented normal matrix [A w]ᵀ[A w]; None
-    when the active columns are rank deficient."""
-    if bias_model == "auto":
-        partial = solve_normal_equations(
-            gram, num_samples, bias_model="in_plane"
-        )
-        full = solve_normal_equations(gram, num_samples, bias_model="full")
-        if partial is None or full is None:
-            return partial
-        # The rows are weighted by the sensor's datasheet σ, so the noise
-        # variance factor is at least 1 (noise off: the test is on model
-        # error alone, judged against the datasheet noise).
-        statistic = (
-            partial.residual_sum_of_squares - full.residual_sum_of_squares
-        ) / max(full.residual_variance, 1.0)
-        return full if statistic > AUTO_CHI2_THRESHOLD else partial
-    mask = active_unknowns(bias_model)
-    idx = np.flatnonzero(mask)
-    AtA = gram[np.ix_(idx, idx)]
-    Atw = gram[idx, -1]
-    diagonal = np.diag(AtA)
-    if num_samples == 0 or np.any(diagonal <= 0):
-        return None
-    scale = 1.0 / np.sqrt(diagonal)
-    scaled = AtA * scale[:, None] * scale[None, :]
-    eigenvalues = np.linalg.eigvalsh(scaled)
-    if eigenvalues[0] <= eigenvalues[-1] * 1e-14:
-        return None
-    condition = float(np.sqrt(eigenvalues[-1] / eigenvalues[0]))
-    inverse = scale[:, None] * np.linalg.inv(scaled) * scale[None, :]
-    x = inverse @ Atw
-    rss = float(gram[-1, -1] - 2 * x @ Atw + x @ AtA @ x)
-    dof = NUM_WRENCH * num_samples - len(idx)
-    s2 = max(rss, 0.0) / dof if dof > 0 else float("nan")
-    full = np.zeros(NUM_UNKNOWNS)
-    full[idx] = x
-    return Solution(
-        theta=full[:NUM_PARAMETERS],
-        bias=full[NUM_PARAMETERS:],
-        covariance=s2 * inverse[:NUM_PARAMETERS, :NUM_PARAMETERS],
-        condition_number=condition,
-        residual_variance=s2,
-        residual_sum_of_squares=max(rss, 0.0),
-        bias_model=bias_model,
-    )
-
-
-def make_estimate(
-    gram: np.ndarray,
-    num_samples: int,
-    *,
-    bias_model: str = "auto",
-    max_condition_number: float = 1e6,
-    final: bool = False,
-) -> tuple[InertiaEstimate, str | None]:
-    """The InertiaEstimate for the accumulated normal equations, and why it
-    is not valid (None when it is)."""
-    estimate = InertiaEstimate(num_samples=int(num_samples))
-    estimate.final = final
-    solution = solve_normal_equations(gram, num_samples, bias_model=bias_model)
-    if solution is None:
-        return estimate, "not enough excitation yet (rank deficient)"
-    estimate.condition_number = solution.condition_number
-    estimate.covariance = solution.covariance
-    estimate.wrench_bias = solution.bias
-    m = float(solution.theta[0])
-    if m <= 0 or not np.isfinite(m):
-        return estimate, physical_violation(m, 1.0)
-    m, com, izz = mass_properties_from_parameters(solution.theta)
-    estimate.mass_kg, estimate.com_G, estimate.izz_com_kgm2 = m, com, izz
-    reason = physical_violation(m, izz)
-    if reason is None and solution.condition_number > max_condition_number:
-        reason = (
-            f"regressor condition number "
-            f"{solution.condition_number:.3g} exceeds "
-            f"{max_condition_number:.3g}"
-        )
-    estimate.valid = reason is None
-    return estimate, reason
-
-
-@functools.lru_cache(maxsize=4)
-def _cached_estimate(
-    gram_bytes: bytes,
-    num_samples: int,
-    bias_model: str,
-    max_condition_number: float,
-    final: bool,
-) -> tuple[InertiaEstimate, str | None]:
-    """make_estimate memoised on the normal equations' bytes (the caller
-    copies the estimate it returns)."""
-    gram = np.frombuffer(gram_bytes, dtype=float)
-    size = int(round(math.sqrt(gram.size)))
-    return make_estimate(
-        gram.reshape(size, size).copy(),
-        num_samples,
-        bias_model=bias_model,
-        max_condition_number=max_condition_number,
-        final=final,
-    )
-
-
-def relative_errors(
-    estimate: InertiaEstimate, mass_kg: float, com_G, izz_com_kgm2: float
-) -> dict:
-    """The record's rel_error (docs/design.md): mass,
-    |c_est − c_true| / |c_true|, izz."""
-    com_true = np.asarray(com_G, float)[:2]
-    return {
-        "mass": abs(estimate.mass_kg - mass_kg) / mass_kg,
-        "com": float(
-            np.linalg.norm(np.asarray(estimate.com_G) - com_true)
-            / np.linalg.norm(com_true)
-        ),
-        "izz": abs(estimate.izz_com_kgm2 - izz_com_kgm2) / izz_com_kgm2,
-    }
-
-
-def inertia_record(estimate: InertiaEstimate | None, truth) -> dict:
-    """The episode record's `inertia` entry; `truth` is a
-    tools.MassProperties (or None)."""
-    record = {"estimate": None, "truth": None, "rel_error": None}
-    if truth is not None:
-        record["truth"] = {
-            "mass_kg": float(truth.mass_kg),
-            "com_G": [float(c) for c in truth.com_G[:2]],
-            "izz_com_kgm2": float(truth.izz_com_kgm2),
-        }
-    if estimate is not None and estimate.valid:
-        record["estimate"] = {
-            "mass_kg": float(estimate.mass_kg),
-            "com_G": [float(c) for c in estimate.com_G],
-            "izz_com_kgm2": float(estimate.izz_com_kgm2),
-        }
-        if truth is not None:
-            record["rel_error"] = relative_errors(
-                estimate, truth.mass_kg, truth.com_G, truth.izz_com_kgm2
+    def problems(self) -> list[str]:
+        found = positive("period_s", self.period_s)
+        found += at_least("samples_per_period", self.samples_per_period, 1)
+        if not self.start_s <= self.end_s:
+            found.append(
+                f"end_s: must be at least start_s ({self.start_s}), "
+                f"got {self.end_s!r}"
             )
-    return record
-
-
-# ---------------------------------------------------------------------------
-# The system.
+        found += at_least("force_sigma_N", self.force_sigma_N, 0.0)
+        found += at_least("torque_sigma_Nm", self.torque_sigma_Nm, 0.0)
+        found += one_of("bias_model", self.bias_model, BIAS_MODELS)
+        found += at_least(
+            "max_condition_number", self.max_condition_number, 1.0
+        )
+        found += positive("auto_chi2_threshold", self.auto_chi2_threshold)
+        found += positive("gravity_m_s2", self.gravity_m_s2)
+        return found
 
 
 class InertiaEstimator(LeafSystem):
@@ -372,7 +100,9 @@ class InertiaEstimator(LeafSystem):
     `end_s` the estimate is frozen and marked final. With `arm_state`
     connected the kinematics are rebuilt from the encoders as the discrete
     plant steps, over the `samples_per_period` plant steps whose wrenches
-    the wrist sensor averages; otherwise they come from `hand_state`.
+    the wrist sensor averages; otherwise they come from `hand_state`. The
+    settings are an InertiaEstimatorConfig (`config`), whose fields
+    `overrides` may replace by name.
 
     .. pydrake_system::
 
@@ -389,31 +119,30 @@ class InertiaEstimator(LeafSystem):
         self,
         arm_model: ArmModel | None = None,
         *,
-        period_s: float = 1e-3,
-        samples_per_period: int = 1,
-        start_s: float = 0.0,
-        end_s: float = float("inf"),
-        force_sigma_N: float = 0.05,
-        torque_sigma_Nm: float = 0.005,
-        bias_model: str = "auto",
-        max_condition_number: float = 1e6,
-        gravity: float = GRAVITY_M_S2,
+        config: InertiaEstimatorConfig | None = None,
+        **overrides,
     ):
         super().__init__()
-        active_unknowns(bias_model)  # validates
+        config = replace(config or InertiaEstimatorConfig(), **overrides)
+        problems = config.problems()
+        if problems:
+            raise ValueError("; ".join(problems))
+        self._config = config
         self._arm = arm_model or ArmModel()
-        self._period_s = float(period_s)
-        self._samples = int(samples_per_period)
-        self._start_s, self._end_s = float(start_s), float(end_s)
-        # A sensor σ of 0 (noise off) still needs a finite weight.
+        self._period_s = float(config.period_s)
+        self._samples = int(config.samples_per_period)
+        self._start_s = float(config.start_s)
+        self._end_s = float(config.end_s)
         self._sigma = np.maximum(
-            wrench_sigma(force_sigma_N, torque_sigma_Nm), 1e-6
+            wrench_sigma(config.force_sigma_N, config.torque_sigma_Nm),
+            _MIN_SIGMA,
         )
         self._sigma_column = self._sigma[:, None]
         self._identity = np.eye(NUM_WRENCH)
-        self._bias_model = bias_model
-        self._max_condition = float(max_condition_number)
-        self._gravity = float(gravity)
+        self._bias_model = config.bias_model
+        self._max_condition = float(config.max_condition_number)
+        self._chi2_threshold = float(config.auto_chi2_threshold)
+        self._gravity = float(config.gravity_m_s2)
 
         self._wrench = self.DeclareVectorInputPort("wrist_wrench", NUM_WRENCH)
         self._hand_state = self.DeclareVectorInputPort(
@@ -445,6 +174,10 @@ class InertiaEstimator(LeafSystem):
         )
 
     @property
+    def config(self) -> InertiaEstimatorConfig:
+        return self._config
+
+    @property
     def end_s(self) -> float:
         return self._end_s
 
@@ -467,7 +200,7 @@ class InertiaEstimator(LeafSystem):
     def _update(self, context, state):
         discrete_state = state.get_mutable_discrete_state()
         t = context.get_time()
-        if t > self._end_s + 1.5 * self._period_s:
+        if t > self._end_s + _PERIODS_AFTER_END * self._period_s:
             # Past the swing nothing is sampled again. The update just after
             # end_s still changed the state, so every later evaluation of
             # `inertia` happens after end_s and reads final = True.
@@ -479,10 +212,10 @@ class InertiaEstimator(LeafSystem):
             else None
         )
         sampling = (
-            self._start_s <= t <= self._end_s + 1e-9
+            self._start_s <= t <= self._end_s + _TIME_TOLERANCE_S
             # The sampled reaction port reads zero before the first
             # plant step, and a step needs a previous sample.
-            and t - previous[0] > 0.5 * self._period_s
+            and t - previous[0] > _MIN_SAMPLE_GAP_PERIODS * self._period_s
         )
         if sampling:
             kinematics = self._kinematics(context, previous, arm_state)
@@ -516,12 +249,13 @@ class InertiaEstimator(LeafSystem):
         # The output is evaluated at the camera rate while the state changes
         # at 1 kHz (and, past the swing, not at all): the two least-squares
         # solves run once per distinct set of normal equations.
-        estimate, reason = _cached_estimate(
+        estimate, reason = cached_estimate(
             gram.tobytes(),
             int(count),
             self._bias_model,
             self._max_condition,
             context.get_time() > self._end_s,
+            self._chi2_threshold,
         )
         return copy.deepcopy(estimate), reason
 
@@ -529,7 +263,12 @@ class InertiaEstimator(LeafSystem):
         """The least-squares solution behind the estimate (which bias model
         "auto" chose, residual variance), or None while rank deficient."""
         gram, count = self.normal_equations(context)
-        return solve_normal_equations(gram, count, bias_model=self._bias_model)
+        return solve_normal_equations(
+            gram,
+            count,
+            bias_model=self._bias_model,
+            chi2_threshold=self._chi2_threshold,
+        )
 
     def _calc_inertia(self, context, output):
         output.set_value(self.estimate(context)[0])
@@ -542,14 +281,16 @@ def AddInertiaEstimator(
     hand_state_port,
     arm_state_port=None,
     arm_model: ArmModel | None = None,
-    **options,
+    config: InertiaEstimatorConfig | None = None,
+    **overrides,
 ) -> InertiaEstimator:
     """Adds an InertiaEstimator fed by the wrist sensor and hand kinematics
-    (and the encoders, if `arm_state_port` is given). `options` go to the
-    constructor: period_s, samples_per_period (plant steps the wrist sensor
-    averages into one reading), start_s, end_s, force_sigma_N, torque_sigma_Nm,
-    bias_model, max_condition_number."""
-    estimator = builder.AddSystem(InertiaEstimator(arm_model, **options))
+    (and the encoders, if `arm_state_port` is given). `config` (default
+    InertiaEstimatorConfig()) with `overrides`, fields of it by name
+    (period_s, samples_per_period, start_s, end_s, force_sigma_N, ...)."""
+    estimator = builder.AddSystem(
+        InertiaEstimator(arm_model, config=config, **overrides)
+    )
     estimator.set_name("inertia_estimator")
     builder.Connect(wrist_wrench_port, estimator.GetInputPort("wrist_wrench"))
     builder.Connect(hand_state_port, estimator.GetInputPort("hand_state"))

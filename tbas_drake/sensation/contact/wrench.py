@@ -27,9 +27,10 @@ import numpy as np
 from tbas_drake.core.messages import InertiaEstimate
 from tbas_drake.core.planar import cross2, perp, rotation
 from tbas_drake.sensation.contact.config import ContactLineSolverConfig
-from tbas_drake.sensation.inertia_estimator import mean_start_weight
-
-GRAVITY_M_S2 = 9.81
+from tbas_drake.sensation.inertia_least_squares import (
+    GRAVITY_M_S2,
+    mean_start_weight,
+)
 
 
 @dataclass(frozen=True)
