@@ -217,3 +217,29 @@ def test_spread_grows_with_the_prediction():
     assert large.mean_m == pytest.approx(25 * small.mean_m)
     assert large.sigma_m > small.sigma_m
     assert math.isfinite(large.lateral_sigma_m)
+
+
+def test_the_first_problem_in_file_order_is_named():
+    # The readers go format, provenance, target, fit, spread, pokes: with a
+    # bad radius, a bad fit and bad rows, the radius is named; without it,
+    # the fit; then the rows (their 5 columns).
+    from tbas_drake.sensation.associative_memory import memory_from_dict
+
+    data = _valid_dict()
+    data["target"]["radius_m"] = -0.03
+    data["fit"]["use_torque_impulse"] = "yes"
+    data["pokes"]["rows"] = [[1, 2]]
+    with pytest.raises(MemoryFileError, match="'target.radius_m' must be > 0"):
+        memory_from_dict(data, "m.json")
+    data["target"]["radius_m"] = 0.03
+    with pytest.raises(MemoryFileError,
+                       match="'fit.use_torque_impulse' must be true or false"):
+        memory_from_dict(data, "m.json")
+    data["fit"]["use_torque_impulse"] = False
+    with pytest.raises(MemoryFileError,
+                       match="m.json: 'pokes.rows' must be rows of 5 numbers"):
+        memory_from_dict(data, "m.json")
+    data["pokes"]["rows"] = [[0.1, 0.0, 0.0, 0.02, 0.0]]
+    loaded = memory_from_dict(data, "m.json")
+    assert loaded.target_radius_m == 0.03 and loaded.tool == "T"
+    assert not loaded.use_torque_impulse and loaded.pokes.shape == (1, 5)

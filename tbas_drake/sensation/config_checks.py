@@ -37,3 +37,15 @@ def interval(name: str, values: list[float]) -> list[str]:
 def within(prefix: str, problems: list[str]) -> list[str]:
     """A nested config's problems, their field names under `prefix`."""
     return [f"{prefix}.{problem}" for problem in problems]
+
+
+def positive_fields(config, *names: str) -> list[str]:
+    """positive() for each named field of `config`."""
+    return [p for name in names for p in positive(name, getattr(config, name))]
+
+
+def non_negative_fields(config, *names: str) -> list[str]:
+    """at_least(0) for each named field of `config`."""
+    return [
+        p for name in names for p in at_least(name, getattr(config, name), 0.0)
+    ]

@@ -18,7 +18,13 @@ from pydrake.systems.framework import EventStatus, LeafSystem
 
 from tbas_drake.core.arm_model import NUM_JOINTS, ArmModel
 from tbas_drake.core.messages import HAND_STATE_SIZE, InertiaEstimate
-from tbas_drake.sensation.config_checks import at_least, one_of, positive
+from tbas_drake.sensation.config_checks import (
+    at_least,
+    non_negative_fields,
+    one_of,
+    positive,
+    positive_fields,
+)
 from tbas_drake.sensation.inertia_least_squares import (
     AUTO_CHI2_THRESHOLD,
     BIAS_MODELS,
@@ -80,14 +86,12 @@ class InertiaEstimatorConfig:
                 f"end_s: must be at least start_s ({self.start_s}), "
                 f"got {self.end_s!r}"
             )
-        found += at_least("force_sigma_N", self.force_sigma_N, 0.0)
-        found += at_least("torque_sigma_Nm", self.torque_sigma_Nm, 0.0)
+        found += non_negative_fields(self, "force_sigma_N", "torque_sigma_Nm")
         found += one_of("bias_model", self.bias_model, BIAS_MODELS)
         found += at_least(
             "max_condition_number", self.max_condition_number, 1.0
         )
-        found += positive("auto_chi2_threshold", self.auto_chi2_threshold)
-        found += positive("gravity_m_s2", self.gravity_m_s2)
+        found += positive_fields(self, "auto_chi2_threshold", "gravity_m_s2")
         return found
 
 

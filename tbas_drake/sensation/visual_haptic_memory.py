@@ -26,7 +26,11 @@ from tbas_drake.core.messages import (
     Observations,
 )
 from tbas_drake.sensation.associative_memory import AssociativeMemory, predict
-from tbas_drake.sensation.config_checks import interval, positive, within
+from tbas_drake.sensation.config_checks import (
+    interval,
+    positive_fields,
+    within,
+)
 from tbas_drake.sensation.likelihood.evidence import (
     EvidenceParameters,
     contact_likelihood,
@@ -90,8 +94,7 @@ class GridConfig:
     def problems(self) -> list[str]:
         found = interval("x_range_m", self.x_range_m)
         found += interval("y_range_m", self.y_range_m)
-        found += positive("cell_m", self.cell_m)
-        found += positive("table_radius_m", self.table_radius_m)
+        found += positive_fields(self, "cell_m", "table_radius_m")
         return found
 
 
@@ -106,8 +109,7 @@ class VisualHapticMemoryConfig:
 
     def problems(self) -> list[str]:
         found = within("grid", self.grid.problems())
-        found += positive("update_period_s", self.update_period_s)
-        found += positive("bare_reach_m", self.bare_reach_m)
+        found += positive_fields(self, "update_period_s", "bare_reach_m")
         found += within("evidence", self.evidence.problems())
         return found
 

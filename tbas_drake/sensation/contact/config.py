@@ -5,7 +5,13 @@ own, loadable from YAML (pydrake.common.yaml.yaml_load_typed); each has
 from dataclasses import dataclass, field
 import math
 
-from tbas_drake.sensation.config_checks import at_least, positive, within
+from tbas_drake.sensation.config_checks import (
+    at_least,
+    non_negative_fields,
+    positive,
+    positive_fields,
+    within,
+)
 
 
 @dataclass
@@ -33,10 +39,9 @@ class DetectionConfig:
                 f"release_N: must be at most onset_N ({self.onset_N}), "
                 f"got {self.release_N!r}"
             )
-        found += at_least("min_duration_s", self.min_duration_s, 0.0)
-        found += at_least("release_duration_s", self.release_duration_s, 0.0)
-        found += at_least(
-            "filter_time_constant_s", self.filter_time_constant_s, 0.0
+        found += non_negative_fields(
+            self, "min_duration_s", "release_duration_s",
+            "filter_time_constant_s",
         )
         return found
 
@@ -83,20 +88,15 @@ class PruningConfig:
     tie_distance_m: float = 1e-6
 
     def problems(self) -> list[str]:
-        found = at_least("friction_coefficient", self.friction_coefficient, 0)
-        for name in (
-            "friction_margin_rad",
-            "vertex_tolerance_m",
-            "approach_speed_tolerance_m_s",
-            "free_space_margin_m",
-            "clearance_m",
-            "near_line_m",
-            "tie_alignment",
-            "tie_distance_m",
-        ):
-            found += at_least(name, getattr(self, name), 0.0)
-        for name in ("continuity_m", "expected_m", "normal_arc_m"):
-            found += positive(name, getattr(self, name))
+        found = non_negative_fields(
+            self, "friction_coefficient", "friction_margin_rad",
+            "vertex_tolerance_m", "approach_speed_tolerance_m_s",
+            "free_space_margin_m", "clearance_m", "near_line_m",
+            "tie_alignment", "tie_distance_m",
+        )
+        found += positive_fields(
+            self, "continuity_m", "expected_m", "normal_arc_m"
+        )
         if self.object_radius_m is not None:
             found += positive("object_radius_m", self.object_radius_m)
         return found
@@ -132,20 +132,13 @@ class ContactLineSolverConfig:
     samples_per_period: int = 1
 
     def problems(self) -> list[str]:
-        found = []
-        for name in (
-            "period_s",
-            "line_time_constant_s",
-            "solve_period_s",
+        found = positive_fields(
+            self, "period_s", "line_time_constant_s", "solve_period_s",
             "history_period_s",
-        ):
-            found += positive(name, getattr(self, name))
-        for name in (
-            "commit_after_s",
-            "history_duration_s",
-            "tactile_threshold_N",
-        ):
-            found += at_least(name, getattr(self, name), 0.0)
+        )
+        found += non_negative_fields(
+            self, "commit_after_s", "history_duration_s", "tactile_threshold_N"
+        )
         found += at_least("samples_per_period", self.samples_per_period, 1)
         found += within("detection", self.detection.problems())
         found += within("pruning", self.pruning.problems())

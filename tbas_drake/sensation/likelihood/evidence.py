@@ -28,7 +28,11 @@ from tbas_drake.core.messages import (
     ContactEstimate,
     Observations,
 )
-from tbas_drake.sensation.config_checks import at_least, at_most, positive
+from tbas_drake.sensation.config_checks import (
+    at_most,
+    non_negative_fields,
+    positive_fields,
+)
 from tbas_drake.sensation.likelihood.grid import (
     GridSpec,
     cell_geometry,
@@ -80,28 +84,18 @@ class EvidenceParameters:
     target_top_z_m: float = TARGET_TOP_Z_M  # where the camera sees its top
 
     def problems(self) -> list[str]:
-        found = []
-        for name in (
-            "camera_miss_probability",
-            "sweep_pass_probability",
-        ):
-            found += at_least(name, getattr(self, name), 0.0)
+        probabilities = ("camera_miss_probability", "sweep_pass_probability")
+        found = non_negative_fields(self, *probabilities)
+        for name in probabilities:
             found += at_most(name, getattr(self, name), 1.0)
-        for name in (
-            "seen_sigma_m",
-            "contact_radial_sigma_m",
-            "contact_along_sigma_m",
-            "floor",
-            "color_tolerance",
-        ):
-            found += positive(name, getattr(self, name))
-        for name in (
-            "sweep_margin_m",
-            "tracking_blur_fraction",
-            "tracking_blur_m",
-            "target_top_z_m",
-        ):
-            found += at_least(name, getattr(self, name), 0.0)
+        found += positive_fields(
+            self, "seen_sigma_m", "contact_radial_sigma_m",
+            "contact_along_sigma_m", "floor", "color_tolerance",
+        )
+        found += non_negative_fields(
+            self, "sweep_margin_m", "tracking_blur_fraction",
+            "tracking_blur_m", "target_top_z_m",
+        )
         return found
 
 
