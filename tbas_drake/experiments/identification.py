@@ -140,7 +140,7 @@ def run_identification_swing(
     and returns the estimator's final estimate and the tracking error."""
     import time
 
-    from tbas_drake.sensation.inertia_least_squares import relative_errors
+    from tbas_drake.experiments.scoring.assimilation import relative_errors
 
     wall_start = time.perf_counter()
     swing = Swing(

@@ -5,7 +5,7 @@ tool's true outline."""
 import numpy as np
 from shapely.geometry import Polygon
 
-from tbas_drake.core.messages import Contingency
+from tbas_drake.core.messages import Contingency, InertiaEstimate
 from tbas_drake.perception.camera_segmenter import SELF_ID_BASE
 
 # A sample at an end of the scored interval counts despite rounding.
@@ -63,3 +63,19 @@ def polygon_iou(polygon_G: np.ndarray | None, shape_G) -> float:
     learned = Polygon(polygon_G).buffer(0)
     union = learned.union(shape_G).area
     return float(learned.intersection(shape_G).area / union) if union else 0.0
+
+
+def relative_errors(
+    estimate: InertiaEstimate, mass_kg: float, com_G, izz_com_kgm2: float
+) -> dict:
+    """The record's rel_error (docs/design.md): mass,
+    |c_est − c_true| / |c_true|, izz."""
+    com_true = np.asarray(com_G, float)[:2]
+    return {
+        "mass": abs(estimate.mass_kg - mass_kg) / mass_kg,
+        "com": float(
+            np.linalg.norm(np.asarray(estimate.com_G) - com_true)
+            / np.linalg.norm(com_true)
+        ),
+        "izz": abs(estimate.izz_com_kgm2 - izz_com_kgm2) / izz_com_kgm2,
+    }
