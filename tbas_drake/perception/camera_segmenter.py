@@ -2,51 +2,128 @@
 background subtraction and connected components, tracked by colour, with
 the arm's own links and the assimilated tool recognised as self.
 
+The image operations are plain functions (segmentation: colours, masks,
+components, tracks, descriptions; self_masks: the links and the tool); this
+system holds the ports, the state and the frame's order of work.
+
 Frames: W is the world; image coordinates are (u, v) = (column, row) with
 pixel centres at index + 0.5 (the CameraModel's convention).
 """
 
 import copy
 from dataclasses import dataclass, field, replace
-import functools
-import math
 
-import cv2
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import EventStatus, LeafSystem
 from pydrake.systems.sensors import ImageRgba8U
-from scipy.cluster.vq import kmeans2
-import shapely
 
 from tbas_drake.core.arm_model import NUM_JOINTS, WORKING_PLANE_Z, ArmModel
 from tbas_drake.core.camera_model import CameraModel
 from tbas_drake.core.messages import BodySchema, Observations, ObservedObject
-
-# Touching objects whose colours lie this far apart (seen from the table's
-# colour) are split (a red target against a brown branch: about 30°).
-_SPLIT_ANGLE_RAD = np.radians(15.0)
+from tbas_drake.perception.image_plane import ImagePlane
+from tbas_drake.perception.segmentation import (
+    COLOR_SCALE,
+    BackgroundModel,
+    bounding_box,
+    color_difference,
+    colored_parts,
+    describe_object,
+    describe_self,
+    label_components,
+    learn_background,
+    match_track,
+    object_crop,
+)
+from tbas_drake.perception.self_masks import (
+    arm_self_mask,
+    assimilated_tool_polygon,
+    base_disc,
+    learn_arm_color,
+    link_masks,
+    tool_mask,
+)
 
 # Ids of the arm's own links (is_self objects); tracked objects count up
 # from 0 and never reach them.
 SELF_ID_BASE = 100
 # The assimilated tool's id once it is seen as self (after the links').
 SELF_TOOL_ID = SELF_ID_BASE + NUM_JOINTS
-# Error of a learned tool polygon (mm-level fits, and the top face seen a
-# few mm off the working plane away from the optical axis).
-_TOOL_MARGIN_M = 0.003
-# Upsampling of an object's mask before contour extraction, so that the
-# contour follows the pixel squares' outline, not their centres.
-_CONTOUR_UPSAMPLE = 4
+# No colour track is closed (before the tool is assimilated).
+_NO_TRACK = -1
+# The frame_dropped input reads 1 for a dropped frame, 0 otherwise.
+_DROPPED_ABOVE = 0.5
+# Frame times are sums of periods: a watched frame is due within half a
+# period of the watch period.
+_WATCH_SLACK_PERIODS = 0.5
 
 
 @dataclass
-class BackgroundModel:
-    """The bare table's colour statistics (0..255 per channel)."""
+class CameraSegmenterConfig:
+    """The segmenter's tunable numbers (see CameraSegmenter)."""
 
-    color: np.ndarray  # (3,) median colour of the table
-    sigma: np.ndarray  # (3,) robust spread per channel (noise included)
-    threshold: float  # foreground distance threshold (colour units)
+    # The arm's base disc, masked with link 1.
+    base_radius_m: float = 0.05
+    # The smallest component (and part of a split one), in pixels.
+    min_area_px: int = 3
+    # A colour (0..1) this near a track's continues it.
+    color_tolerance: float = 0.15
+    # The band around the links whose arm-coloured pixels are self.
+    self_band_px: int = 2
+    # The largest residual (0..255) of a band pixel's colour off a blend of
+    # the arm's (or the assimilated tool's) with the table's.
+    arm_color_tolerance: float = 30.0
+    # Touching objects whose colours lie this far apart (seen from the
+    # table's colour) are split (a red target against a brown branch:
+    # about 30°).
+    split_angle_deg: float = 15.0
+    # Error of a learned tool polygon (mm-level fits, and the top face seen
+    # a few mm off the working plane away from the optical axis).
+    tool_margin_m: float = 0.003
+    # Upsampling of an object's mask before contour extraction, so that the
+    # contour follows the pixel squares' outline, not their centres.
+    contour_upsample: int = 4
+    # The foreground threshold: at least this colour distance (0..255) ...
+    background_min_contrast: float = 25.0
+    # ... and at least this many times the table's spread.
+    background_noise_factor: float = 5.0
+    # A track's colour moves this fraction of the way to each frame's.
+    track_color_rate: float = 0.1
+
+    def problems(self) -> list[str]:
+        """One line per invalid field (empty when all are valid)."""
+        found = []
+        positive = {
+            "color_tolerance": self.color_tolerance,
+            "arm_color_tolerance": self.arm_color_tolerance,
+            "background_noise_factor": self.background_noise_factor,
+        }
+        not_negative = {
+            "base_radius_m": self.base_radius_m,
+            "self_band_px": self.self_band_px,
+            "tool_margin_m": self.tool_margin_m,
+            "background_min_contrast": self.background_min_contrast,
+        }
+        at_least_one = {
+            "min_area_px": self.min_area_px,
+            "contour_upsample": self.contour_upsample,
+        }
+        for name, value in positive.items():
+            if not value > 0:
+                found.append(f"{name}: must be positive, got {value}")
+        for name, value in not_negative.items():
+            if not value >= 0:
+                found.append(f"{name}: must be at least 0, got {value}")
+        for name, value in at_least_one.items():
+            if not value >= 1:
+                found.append(f"{name}: must be at least 1, got {value}")
+        if not 0 < self.split_angle_deg < 90:
+            found.append("split_angle_deg: must be in (0, 90), got "
+                         f"{self.split_angle_deg}")
+        if not 0 < self.track_color_rate <= 1:
+            found.append("track_color_rate: must be in (0, 1], got "
+                         f"{self.track_color_rate}")
+        return found
 
 
 @dataclass
@@ -69,92 +146,19 @@ class SegmenterState:
         return copy.copy(self)
 
 
-def learn_background(
-    rgb: np.ndarray, *, min_contrast: float = 25.0, noise_factor: float = 5.0
-) -> BackgroundModel:
-    """The table's colour from one image of the work space: the table fills
-    most of the view, so its colour is the image's dominant colour (the
-    mode of a coarse colour histogram, refined by a median); its spread
-    (robust, from the median absolute deviation) sets the threshold."""
-    pixels = rgb.reshape(-1, 3).astype(np.float32)
-    bins = np.clip(pixels // 16, 0, 15).astype(np.int64)
-    keys = bins[:, 0] * 256 + bins[:, 1] * 16 + bins[:, 2]
-    mode = np.bincount(keys).argmax()
-    center = np.array([mode // 256, (mode // 16) % 16, mode % 16]) * 16 + 8.0
-    for radius in (40.0, 30.0):
-        near = np.linalg.norm(pixels - center, axis=1) < radius
-        center = np.median(pixels[near], axis=0)
-    deviation = np.median(np.abs(pixels[near] - center), axis=0)
-    sigma = np.maximum(1.4826 * deviation, 1.0)
-    threshold = max(min_contrast, noise_factor * float(np.linalg.norm(sigma)))
-    return BackgroundModel(color=center, sigma=sigma, threshold=threshold)
+@dataclass(frozen=True)
+class _Frame:
+    """One image and its colour change against the table's."""
 
+    rgb: np.ndarray  # (h, w, 3) uint8
+    pixels: np.ndarray  # the same as float32
+    difference: np.ndarray  # (h, w, 3) pixels minus the table's colour
+    distance: np.ndarray  # (h, w) |difference|
+    background: BackgroundModel
 
-def _inside_convex(x: np.ndarray, y: np.ndarray, polygon: np.ndarray):
-    """Which of the points (x, y) (two arrays of one shape) lie inside the
-    counter-clockwise convex `polygon` (n, 2)."""
-    # All edges at once (edges first, so the reduction runs over whole
-    # planes), each cross product term for term as an edge loop's.
-    a = polygon[:, :, None, None]
-    edge = np.concatenate([polygon[1:], polygon[:1]])[:, :, None, None] - a
-    cross = edge[:, 0] * (y - a[:, 1]) - edge[:, 1] * (x - a[:, 0])
-    return np.logical_and.reduce(cross >= 0, axis=0)
-
-
-def _median(values: np.ndarray):
-    """np.median(values, axis=0), bit for bit, for a non-empty array
-    without NaNs, at a fraction of its overhead (it runs several times per
-    object and frame): the middle value, or the mean of the two middle
-    values in the array's own precision, as np.median takes it."""
-    half = len(values) // 2
-    if len(values) % 2:
-        return np.partition(values, half, axis=0)[half]
-    part = np.partition(values, (half - 1, half), axis=0)
-    return (part[half - 1] + part[half]) / 2
-
-
-def _masked(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """values[mask] for (h, w, k) values and an (h, w) mask, several times
-    faster than numpy's boolean index over trailing channels."""
-    flat = values.reshape(-1, values.shape[-1])
-    return np.take(flat, np.flatnonzero(mask), axis=0)
-
-
-def _union_box(a, b):
-    """The smallest (r0, r1, c0, c1) box holding boxes a and b (None for
-    an empty box)."""
-    if a is None or b is None:
-        return a if b is None else b
-    return min(a[0], b[0]), max(a[1], b[1]), min(a[2], b[2]), max(a[3], b[3])
-
-
-def _bounding_slices(mask: np.ndarray, margin: int = 0):
-    """Row and column slices of the smallest box holding `mask`'s pixels,
-    grown by `margin` and clipped to the image (None when it is empty).
-    Crops keep the pixels' row-major order, so sums and medians over a
-    crop's pixels equal those over the whole image's."""
-    rows = np.flatnonzero(mask.any(axis=1))
-    if not rows.size:
-        return None
-    cols = np.flatnonzero(mask.any(axis=0))
-    r0, c0 = max(rows[0] - margin, 0), max(cols[0] - margin, 0)
-    r1 = min(rows[-1] + 1 + margin, mask.shape[0])
-    c1 = min(cols[-1] + 1 + margin, mask.shape[1])
-    return slice(r0, r1), slice(c0, c1)
-
-
-def principal_axis_angle(points: np.ndarray, weights: np.ndarray) -> float:
-    """The principal axis of weighted points (n, 2), in (-π/2, π/2]."""
-    w = weights / weights.sum()
-    mean = w @ points
-    d = points - mean
-    m20 = w @ (d[:, 0] ** 2)
-    m02 = w @ (d[:, 1] ** 2)
-    m11 = w @ (d[:, 0] * d[:, 1])
-    angle = 0.5 * np.arctan2(2 * m11, m20 - m02)
-    if angle <= -np.pi / 2:
-        angle += np.pi
-    return float(angle)
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.rgb.shape[:2]
 
 
 class CameraSegmenter(LeafSystem):
@@ -178,8 +182,8 @@ class CameraSegmenter(LeafSystem):
     The assimilated tool is self too: once `body_schema` holds it, its
     polygon carried to the hand pose (from the encoders) masks the pixels
     whose centres it covers, and the tool-coloured pixels of the band where
-    a pixel may still touch it (half a pixel's diagonal plus
-    `_TOOL_MARGIN_M`); it is reported as one is_self object (id
+    a pixel may still touch it (half a pixel's diagonal plus the config's
+    `tool_margin_m`); it is reported as one is_self object (id
     SELF_TOOL_ID), and its colour track is closed. A target of the tool's
     colour, even touching it, is then its own object on a track of its own:
     whatever the body schema holds is never taken for the target. (The body
@@ -220,51 +224,22 @@ class CameraSegmenter(LeafSystem):
         period_s: float,
         arm_model: ArmModel | None = None,
         plane_z_W: float = WORKING_PLANE_Z,
-        base_radius_m: float = 0.05,
-        min_area_px: int = 3,
-        color_tolerance: float = 0.15,
-        self_band_px: int = 2,
-        arm_color_tolerance: float = 30.0,
         offset_s: float = 0.0,
         watch_period_s: float | None = None,
+        config: CameraSegmenterConfig | None = None,
     ):
         super().__init__()
-        self._camera = camera_model
+        config = config or CameraSegmenterConfig()
+        if config.problems():
+            raise ValueError("; ".join(config.problems()))
+        self._config = config
+        self._split_angle_rad = np.radians(config.split_angle_deg)
         self._watch_period_s = watch_period_s
         self._arm = arm_model or ArmModel()
-        self._plane_z = plane_z_W
-        self._base_radius = base_radius_m
-        self._min_area = min_area_px
-        self._color_tolerance = color_tolerance
-        self._band = self_band_px
-        self._arm_color_tolerance = arm_color_tolerance
         self._period_s = period_s
-        # The pixel centres' positions in W, once.
-        u, v = np.meshgrid(
-            np.arange(camera_model.width) + 0.5,
-            np.arange(camera_model.height) + 0.5,
-        )
-        self._pixel_W = camera_model.pixel_to_plane(
-            np.column_stack([u.ravel(), v.ravel()]), plane_z_W
-        ).reshape(camera_model.height, camera_model.width, 2)
-        # The base disc never moves.
-        self._base_mask = np.linalg.norm(self._pixel_W, axis=2) < (
-            base_radius_m
-        )
-        base = _bounding_slices(self._base_mask)
-        self._base_box = (
-            None
-            if base is None
-            else (base[0].start, base[0].stop, base[1].start, base[1].stop)
-        )
-        # The same, as contiguous x and y planes.
-        self._pixel_x = np.ascontiguousarray(self._pixel_W[..., 0])
-        self._pixel_y = np.ascontiguousarray(self._pixel_W[..., 1])
-        # W to C, for the pixel boxes of the links' outlines.
-        X_CW = camera_model.X_WC.inverse()
-        self._R_CW = X_CW.rotation().matrix()
-        self._p_CW = X_CW.translation()
-        self._pixel_area_m2 = camera_model.meters_per_pixel(plane_z_W) ** 2
+        # The pixel centres' positions in W, once; the base disc never moves.
+        self._plane = ImagePlane.build(camera_model, plane_z_W)
+        self._base = base_disc(self._plane, config.base_radius_m)
         self._image = self.DeclareAbstractInputPort(
             "color_image", AbstractValue.Make(ImageRgba8U())
         )
@@ -292,11 +267,13 @@ class CameraSegmenter(LeafSystem):
     def period_s(self) -> float:
         return self._period_s
 
+    @property
+    def config(self) -> CameraSegmenterConfig:
+        return self._config
+
     def _calc_observations(self, context, output):
         state = context.get_abstract_state(self._state).get_value()
         output.set_value(state.observations)
-
-    # --- the arm as self -------------------------------------------------
 
     def self_masks(self, q: np.ndarray) -> list[np.ndarray]:
         """One boolean mask per link (the base disc joins link 1): the
@@ -305,43 +282,8 @@ class CameraSegmenter(LeafSystem):
         return [mask for mask, _ in self._link_masks(q)]
 
     def _link_masks(self, q: np.ndarray) -> list:
-        """self_masks with, per mask, a box (r0, r1, c0, c1) holding all of
-        its pixels (None when it has none)."""
-        masks = []
-        height, width = self._pixel_W.shape[:2]
-        outlines_W = self._arm.link_outlines_W(q)
-        # Only the pixels in an outline's bounding box (plus one pixel) can
-        # have their centre inside it: test those alone. (The box only
-        # bounds the test, so the projection, all outlines at once, need
-        # not be the camera model's to the last bit.)
-        p_C = np.concatenate(outlines_W) @ self._R_CW[:, :2].T + (
-            self._plane_z * self._R_CW[:, 2] + self._p_CW
-        )
-        u = self._camera.focal_x * p_C[:, 0] / p_C[:, 2] + self._camera.center_x
-        v = self._camera.focal_y * p_C[:, 1] / p_C[:, 2] + self._camera.center_y
-        first = 0
-        for i, outline_W in enumerate(outlines_W):
-            corners = slice(first, first + len(outline_W))
-            first += len(outline_W)
-            c0 = max(math.floor(u[corners].min()) - 1, 0)
-            r0 = max(math.floor(v[corners].min()) - 1, 0)
-            c1 = min(math.ceil(u[corners].max()) + 2, width)
-            r1 = min(math.ceil(v[corners].max()) + 2, height)
-            mask = (
-                self._base_mask.copy()
-                if i == 0
-                else np.zeros((height, width), bool)
-            )
-            box = self._base_box if i == 0 else None
-            if r1 > r0 and c1 > c0:
-                mask[r0:r1, c0:c1] |= _inside_convex(
-                    self._pixel_x[r0:r1, c0:c1],
-                    self._pixel_y[r0:r1, c0:c1],
-                    outline_W,
-                )
-                box = _union_box(box, (r0, r1, c0, c1))
-            masks.append((mask, box))
-        return masks
+        return link_masks(self._plane, self._arm.link_outlines_W(q),
+                          self._base)
 
     # --- the update ------------------------------------------------------
 
@@ -352,10 +294,11 @@ class CameraSegmenter(LeafSystem):
         if self._watch_period_s is None or not self._schema.HasValue(context):
             return False
         last = previous.observations.time_s
+        slack = _WATCH_SLACK_PERIODS * self._period_s
         return (
             self._schema.Eval(context).assimilated
             and last >= 0.0
-            and t - last < self._watch_period_s - 0.5 * self._period_s
+            and t - last < self._watch_period_s - slack
         )
 
     def _update(self, context, state):
@@ -365,7 +308,7 @@ class CameraSegmenter(LeafSystem):
             return EventStatus.DidNothing()
         dropped = (
             self._dropped.HasValue(context)
-            and self._dropped.Eval(context)[0] > 0.5
+            and self._dropped.Eval(context)[0] > _DROPPED_ABOVE
         )
         if dropped:
             new = replace(
@@ -400,112 +343,137 @@ class CameraSegmenter(LeafSystem):
         """One frame: (h, w, 3) uint8 image and joint angles q to the next
         state (pure; the update event and tests call it). With
         `body_schema` assimilated, its tool is self."""
+        config = self._config
         background = previous.background
         if background is None:
-            background = learn_background(rgb)
-        height, width = rgb.shape[:2]
-        pixels = rgb.astype(np.float32)
-        # pixels - colour, broadcast along whole rows (a 3-channel inner
-        # loop costs several times more for the same values).
-        difference = (
-            pixels.reshape(height, -1) - np.tile(background.color, width)
-        ).reshape(pixels.shape)
-        # |difference| per pixel, term for term as np.linalg.norm(axis=2).
-        squares = difference * difference
-        distance = np.sqrt(squares[..., 0] + squares[..., 1] + squares[..., 2])
-        foreground = distance > background.threshold
-
+            background = learn_background(
+                rgb,
+                min_contrast=config.background_min_contrast,
+                noise_factor=config.background_noise_factor,
+            )
+        frame = _Frame(rgb, *color_difference(rgb, background.color),
+                       background)
+        foreground = frame.distance > background.threshold
         links = self._link_masks(q)
         core = np.logical_or.reduce([mask for mask, _ in links])
         arm_color = previous.arm_color
         if arm_color is None:
-            inner = cv2.erode(core.astype(np.uint8), np.ones((3, 3))) > 0
-            inner &= foreground
-            if inner.sum() >= 5:
-                arm_color = np.median(pixels[inner], axis=0)
-        self_mask = core.copy()
-        if self._band > 0:
-            kernel = np.ones((2 * self._band + 1,) * 2, np.uint8)
-            band = cv2.dilate(core.astype(np.uint8), kernel) > 0
-            if arm_color is not None:
-                # The arm's colour, or a blend of it with the table's (edge
-                # pixels and the links' shaded sides).
-                # Only the band's pixels can join the self mask: test those.
-                towards_arm = arm_color - background.color
-                # (np.take: a boolean index of the whole image is slow.)
-                band_index = np.flatnonzero(band)
-                in_band = np.take(difference.reshape(-1, 3), band_index, axis=0)
-                share = np.clip(
-                    in_band
-                    @ towards_arm
-                    / max(towards_arm @ towards_arm, 1e-9),
-                    0.0,
-                    1.0,
-                )
-                residual = in_band - share[:, None] * towards_arm
-                # |residual| per pixel, term for term as np.linalg.norm.
-                squares = residual * residual
-                arm_like = np.sqrt(
-                    squares[:, 0] + squares[:, 1] + squares[:, 2]
-                ) < (self._arm_color_tolerance)
-                self_mask.reshape(-1)[band_index] |= arm_like
-        tool = self._tool_mask(q, body_schema, previous, difference, background)
-        closed_track = -1
+            arm_color = learn_arm_color(core, foreground, frame.pixels)
+        self_mask = arm_self_mask(
+            core, frame.difference, arm_color, background.color,
+            band_px=config.self_band_px,
+            tolerance=config.arm_color_tolerance,
+        )
+        tool = self._tool_mask(q, body_schema, previous.track_colors, frame)
+        closed_track = _NO_TRACK
         if tool is not None:
             self_mask |= tool
             closed_track = body_schema.tool_id
-        candidates = foreground & ~self_mask
-
-        objects = []
         track_colors = [c.copy() for c in previous.track_colors]
-        # 16-bit labels when they cannot overflow (the same labels, three
-        # times faster than OpenCV's 32-bit path).
-        max_labels = ((height + 1) // 2) * ((width + 1) // 2) + 1
-        count, labels, stats, _ = cv2.connectedComponentsWithStats(
-            candidates.astype(np.uint8),
-            connectivity=8,
-            ltype=cv2.CV_16U if max_labels <= 0xFFFF else cv2.CV_32S,
+        results = {}
+        groups = self._components_by_track(
+            frame, foreground & ~self_mask, track_colors, closed_track,
+            previous.results, results,
         )
-        last_results, results = previous.results, {}
-        table_key = background.color.tobytes()
-        # By track: the components' parts, each as its label's box (r0,
-        # r1, c0, c1) and its mask in that box (no full-image masks).
-        groups: dict[int, list] = {}
-        group_colors: dict[int, np.ndarray] = {}
+        objects = self._tracked_objects(
+            frame, groups, track_colors, previous.results, results
+        )
+        objects += self._self_objects(links, tool, foreground, frame.pixels)
+        return SegmenterState(
+            background=background,
+            arm_color=arm_color,
+            track_colors=track_colors,
+            observations=Observations(time_s=t, objects=objects),
+            frames_seen=previous.frames_seen + 1,
+            results=results,
+        )
+
+    def _tool_mask(self, q, body_schema, track_colors, frame: _Frame):
+        """The pixels of the assimilated tool (see self_masks.tool_mask),
+        its band tested against its track's colour; None while the body
+        schema holds none."""
+        polygon_G = assimilated_tool_polygon(body_schema)
+        if polygon_G is None:
+            return None
+        tool_id = body_schema.tool_id
+        tool_color = (
+            track_colors[tool_id] if 0 <= tool_id < len(track_colors) else None
+        )
+        return tool_mask(
+            self._plane,
+            self._arm.hand_pose(q),
+            polygon_G,
+            tool_color,
+            frame.difference,
+            frame.background.color,
+            margin_m=self._config.tool_margin_m,
+            tolerance=self._config.arm_color_tolerance,
+        )
+
+    def _components_by_track(
+        self, frame: _Frame, candidates, track_colors, closed_track,
+        last_results: dict, results: dict,
+    ) -> dict[int, tuple[list, np.ndarray]]:
+        """The components of `candidates`, split by colour, grouped by the
+        track their colour continues (or opens, in `track_colors`): track
+        -> (parts, each as its label's box and its mask in that box; the
+        last part's colour). A component's parts are looked up in
+        `last_results` and stored in `results`."""
+        config = self._config
+        count, labels, stats = label_components(candidates)
+        table_key = frame.background.color.tobytes()
+        groups: dict[int, tuple[list, np.ndarray]] = {}
         for label in range(1, count):
-            x, y, w, h, area = stats[label, :5]
-            if area < self._min_area:
+            x, y, w, h, area = stats[label]  # (left, top, width, height, area)
+            if area < config.min_area_px:
                 continue
             box = slice(y, y + h), slice(x, x + w)
             component = labels[box] == label
             key = (table_key, y, x, h, w, component.tobytes())
-            key += (rgb[box].tobytes(),)
-            colored_parts = last_results.get(key)
-            if colored_parts is None:
-                colored_parts = self._colored_parts(
-                    pixels[box], difference[box], distance[box], component
+            key += (frame.rgb[box].tobytes(),)
+            parts = last_results.get(key)
+            if parts is None:
+                parts = colored_parts(
+                    frame.pixels[box], frame.difference[box],
+                    frame.distance[box], component,
+                    min_area=config.min_area_px,
+                    split_angle_rad=self._split_angle_rad,
                 )
-            results[key] = colored_parts
-            for part, color in colored_parts:
-                index = self._match_track(
-                    color / 255.0, track_colors, closed=closed_track
+            results[key] = parts
+            for part, color in parts:
+                index = match_track(
+                    color / COLOR_SCALE, track_colors,
+                    config.color_tolerance, closed=closed_track,
                 )
-                groups.setdefault(index, []).append(
-                    ((y, y + h, x, x + w), part)
-                )
-                group_colors[index] = color
-        for index, parts in sorted(groups.items()):
-            color = group_colors[index]
+                group = groups.setdefault(index, ([], None))[0]
+                group.append(((y, y + h, x, x + w), part))
+                groups[index] = (group, color)
+        return groups
+
+    def _tracked_objects(
+        self, frame: _Frame, groups: dict, track_colors: list,
+        last_results: dict, results: dict,
+    ) -> list[ObservedObject]:
+        """One object per track seen (in track order), each track's colour
+        moved towards its object's; an object is looked up in
+        `last_results` and stored in `results`."""
+        rate = self._config.track_color_rate
+        table_key = frame.background.color.tobytes()
+        objects = []
+        for index, (parts, color) in sorted(groups.items()):
             track_colors[index] = (
-                0.9 * track_colors[index] + 0.1 * color / 255.0
+                (1.0 - rate) * track_colors[index] + rate * color / COLOR_SCALE
             )
-            rows, cols, mask = self._object_crop(parts, (height, width))
+            rows, cols, mask = object_crop(parts, frame.shape)
             key = (table_key, rows.start, rows.stop, cols.start, cols.stop)
-            key += (mask.tobytes(), color.tobytes(), rgb[rows, cols].tobytes())
+            key += (mask.tobytes(), color.tobytes(),
+                    frame.rgb[rows, cols].tobytes())
             obj = last_results.get(key, False)
             if obj is False:
-                obj = self._describe(
-                    index, rows, cols, mask, color, difference, background
+                obj = describe_object(
+                    self._plane, (rows, cols, mask), color, frame.difference,
+                    frame.background.color, object_id=index,
+                    upsample=self._config.contour_upsample,
                 )
             results[key] = obj
             if obj is not None:
@@ -518,278 +486,28 @@ class CameraSegmenter(LeafSystem):
                         contour_W=obj.contour_W.copy(),
                     )
                 )
+        return objects
+
+    def _self_objects(self, links, tool, foreground, pixels) -> list:
+        """The links (ids SELF_ID_BASE + i) and the assimilated tool (id
+        SELF_TOOL_ID) as is_self objects, each where it is foreground."""
         selves = [
             (SELF_ID_BASE + i, mask, box)
             for i, (mask, box) in enumerate(links)
         ]
         if tool is not None:
-            tool_box = _bounding_slices(tool)
+            tool_box = bounding_box(tool)
             if tool_box is not None:
-                selves.append((
-                    SELF_TOOL_ID,
-                    tool,
-                    (tool_box[0].start, tool_box[0].stop,
-                     tool_box[1].start, tool_box[1].stop),
-                ))
-        for self_id, link_mask, box in selves:
-            if box is None:
-                continue
-            # The box holds all of the link's pixels, in row-major order:
-            # sums and medians over them are the whole image's.
-            box = slice(box[0], box[1]), slice(box[2], box[3])
-            mask = link_mask[box] & foreground[box]
-            area = int(np.count_nonzero(mask))
-            if area >= self._min_area:
-                weights = np.ones(area)
-                points = _masked(self._pixel_W[box], mask)
-                objects.append(
-                    ObservedObject(
-                        id=self_id,
-                        color=tuple(
-                            _median(_masked(pixels[box], mask)) / 255.0
-                        ),
-                        center_W=weights @ points / weights.sum(),
-                        axis_angle_rad=principal_axis_angle(points, weights),
-                        contour_W=np.zeros((0, 2)),
-                        area_m2=float(area) * self._pixel_area_m2,
-                        is_self=True,
-                    )
-                )
-        return SegmenterState(
-            background=background,
-            arm_color=arm_color,
-            track_colors=track_colors,
-            observations=Observations(time_s=t, objects=objects),
-            frames_seen=previous.frames_seen + 1,
-            results=results,
-        )
-
-    def _pixel_area(self) -> float:
-        return self._pixel_area_m2
-
-    def _tool_mask(self, q, body_schema, previous, difference, background):
-        """The pixels of the assimilated tool (None while the body schema
-        holds none): its polygon carried to the hand pose X_WG, the pixels
-        whose centres it covers, and, in the band around it where a
-        pixel's square may still overlap it (polygon error included), the
-        pixels whose colour is a blend of the tool's (its track's) and the
-        table's."""
-        if (
-            body_schema is None
-            or not body_schema.assimilated
-            or body_schema.tool_polygon_G is None
-            or len(body_schema.tool_polygon_G) < 3
-        ):
-            return None
-        x, y, phi = self._arm.hand_pose(q)
-        c, s = math.cos(phi), math.sin(phi)
-        polygon_G = np.asarray(body_schema.tool_polygon_G, float)
-        polygon_W = polygon_G @ np.array([[c, s], [-s, c]]) + (x, y)
-        shape = shapely.Polygon(polygon_W)
-        if not shape.is_valid:
-            shape = shape.buffer(0)
-        pixel_m = math.sqrt(self._pixel_area_m2)
-        reach = shape.buffer(pixel_m * math.sqrt(0.5) + _TOOL_MARGIN_M)
-        height, width = difference.shape[:2]
-        # Only the pixels whose centres fall in the band's box (plus one
-        # pixel) are tested.
-        uv = self._camera.plane_to_pixel(
-            np.asarray(reach.exterior.coords), self._plane_z
-        )
-        c0 = max(math.floor(uv[:, 0].min()) - 1, 0)
-        r0 = max(math.floor(uv[:, 1].min()) - 1, 0)
-        c1 = min(math.ceil(uv[:, 0].max()) + 2, width)
-        r1 = min(math.ceil(uv[:, 1].max()) + 2, height)
-        mask = np.zeros((height, width), bool)
-        if r1 <= r0 or c1 <= c0:
-            return mask
-        box = slice(r0, r1), slice(c0, c1)
-        px, py = self._pixel_x[box], self._pixel_y[box]
-        core = shapely.contains_xy(shape, px, py)
-        band = shapely.contains_xy(reach, px, py) & ~core
-        mask[box] = core
-        tool_id = body_schema.tool_id
-        if 0 <= tool_id < len(previous.track_colors) and band.any():
-            # The tool's colour, or a blend of it with the table's (as the
-            # links' band).
-            towards_tool = previous.track_colors[tool_id] * 255.0 - (
-                background.color
+                selves.append((SELF_TOOL_ID, tool, tool_box))
+        objects = []
+        for self_id, mask, box in selves:
+            obj = describe_self(
+                self._plane, self_id, mask, box, foreground, pixels,
+                min_area=self._config.min_area_px,
             )
-            in_band = difference[box][band]
-            share = np.clip(
-                in_band @ towards_tool
-                / max(towards_tool @ towards_tool, 1e-9),
-                0.0,
-                1.0,
-            )
-            residual = in_band - share[:, None] * towards_tool
-            tool_like = np.linalg.norm(residual, axis=1) < (
-                self._arm_color_tolerance
-            )
-            mask[box][band] = tool_like
-        return mask
-
-    def _colored_parts(self, pixels, difference, distance, component) -> list:
-        """The component split by colour (see _split_by_colour), as (part,
-        colour) pairs: the colour of a part is the median of its more
-        contrasted half (edge pixels blend with the table)."""
-        solid = self._solid_half(distance, component)
-        parts = self._split_by_colour(difference, distance, component, solid)
-        colored = []
-        for part in parts:
-            if part is not component:
-                solid = self._solid_half(distance, part)
-            colored.append((part, _median(_masked(pixels, solid))))
-        return colored
-
-    @staticmethod
-    def _solid_half(distance, component) -> np.ndarray:
-        """The component's more contrasted half: its pixels at least as far
-        from the table's colour as their median."""
-        return component & (distance >= _median(distance[component]))
-
-    def _split_by_colour(self, difference, distance, component, solid) -> list:
-        """The component as one mask per colour in it: two objects of
-        different colours that touch (a target against the tool) make one
-        connected component. A pixel's colour is a blend of an object's and
-        the table's, so its direction away from the table's colour is the
-        object's whatever the blend: the directions of the component's more
-        contrasted half (`solid`, see _solid_half) are split in two by
-        k-means, and when the two differ by more than `_SPLIT_ANGLE_RAD`
-        each pixel goes to the nearer. Unsplit, the list holds `component`
-        itself."""
-        if np.count_nonzero(solid) < 2 * self._min_area:
-            return [component]
-        # The directions channel by channel (reductions over a trailing
-        # axis of 3 are slow).
-        solid_distance = distance[solid]
-        channels = [
-            difference[..., c][solid] / solid_distance for c in range(3)
-        ]
-        spread = 0.5 * np.sin(_SPLIT_ANGLE_RAD)
-        # A standard deviation is at most half the range (Popoviciu), so a
-        # range well below twice the spread settles the test for a
-        # fraction of np.std's cost.
-        half_range = max(0.5 * (c.max() - c.min()) for c in channels)
-        if half_range < (1 - 1e-3) * spread:
-            return [component]
-        samples = np.column_stack(channels)
-        if samples.std(axis=0).max() < spread:
-            return [component]
-        samples = samples.astype(float)
-        directions = difference / np.maximum(distance, 1e-9)[..., None]
-        centers, _ = kmeans2(samples, 2, minit="++", seed=0)
-        centers /= np.linalg.norm(centers, axis=1, keepdims=True)
-        if centers[0] @ centers[1] > np.cos(_SPLIT_ANGLE_RAD):
-            return [component]
-        near_first = directions @ centers[0] >= directions @ centers[1]
-        parts = [component & near_first, component & ~near_first]
-        if min(part.sum() for part in parts) < self._min_area:
-            return [component]
-        return parts
-
-    def _match_track(
-        self, color: np.ndarray, track_colors: list, closed: int = -1
-    ) -> int:
-        """The track of the nearest colour within tolerance (never the
-        `closed` one: the assimilated tool's), else a new track."""
-        if track_colors:
-            distances = [
-                math.inf if k == closed else np.linalg.norm(color - c)
-                for k, c in enumerate(track_colors)
-            ]
-            best = int(np.argmin(distances))
-            if distances[best] < self._color_tolerance:
-                return best
-        track_colors.append(color.copy())
-        return len(track_colors) - 1
-
-    @staticmethod
-    def _object_crop(parts: list, image_shape: tuple[int, int]):
-        """The rows and columns of the image holding the object made of
-        `parts` ((r0, r1, c0, c1) box, mask in it), with one pixel of
-        margin for the outline, and its mask there."""
-        r0, r1, c0, c1 = functools.reduce(_union_box, [b for b, _ in parts])
-        r0, c0 = max(r0 - 1, 0), max(c0 - 1, 0)
-        r1, c1 = min(r1 + 1, image_shape[0]), min(c1 + 1, image_shape[1])
-        mask = np.zeros((r1 - r0, c1 - c0), bool)
-        for (p0, p1, q0, q1), part in parts:
-            mask[p0 - r0 : p1 - r0, q0 - c0 : q1 - c0] |= part
-        return slice(r0, r1), slice(c0, c1), mask
-
-    def _describe(
-        self,
-        index: int,
-        rows: slice,
-        cols: slice,
-        mask: np.ndarray,
-        color: np.ndarray,
-        difference: np.ndarray,
-        background: BackgroundModel,
-    ) -> ObservedObject | None:
-        """The object whose pixels are `mask` in the image's crop `rows`,
-        `cols` (the same pixels, in the same order, as the whole
-        image's)."""
-        difference = difference[rows, cols]
-        pixel_W = self._pixel_W[rows, cols]
-        # Coverage of each pixel by the object: the projection of its colour
-        # change onto the object's own contrast against the table.
-        contrast = color - background.color
-        coverage = np.clip(
-            _masked(difference, mask)
-            @ contrast
-            / max(contrast @ contrast, 1e-9),
-            0.0,
-            1.0,
-        )
-        if coverage.sum() <= 0:
-            return None
-        points = _masked(pixel_W, mask)
-        center = coverage @ points / coverage.sum()
-        solid = np.zeros(mask.shape, np.uint8)
-        solid[mask] = coverage >= 0.5
-        contour = self._contour_W(
-            solid if solid.any() else mask.astype(np.uint8),
-            offset_px=(cols.start, rows.start),
-        )
-        return ObservedObject(
-            id=index,
-            color=tuple(float(c) for c in color / 255.0),
-            center_W=center,
-            axis_angle_rad=principal_axis_angle(points, coverage),
-            contour_W=contour,
-            area_m2=float(coverage.sum()) * self._pixel_area_m2,
-        )
-
-    def _contour_W(self, mask: np.ndarray, offset_px=(0, 0)) -> np.ndarray:
-        """The outer outline of the largest piece of `mask`, in W,
-        following the pixel squares' edges (to 1/8 pixel); `mask` is the
-        image's crop whose corner is at (column, row) `offset_px`."""
-        k = _CONTOUR_UPSAMPLE
-        # The mask's bounding box with a one-pixel margin (the same outline,
-        # shifted, for a fraction of the work).
-        x, y, w, h = cv2.boundingRect(mask)
-        if not w:
-            return np.zeros((0, 2))
-        r0, c0 = max(y - 1, 0), max(x - 1, 0)
-        r1 = min(y + h + 1, mask.shape[0])
-        c1 = min(x + w + 1, mask.shape[1])
-        big = cv2.resize(
-            np.ascontiguousarray(mask[r0:r1, c0:c1]),
-            None,
-            fx=k,
-            fy=k,
-            interpolation=cv2.INTER_NEAREST,
-        )
-        contours, _ = cv2.findContours(
-            big, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE
-        )
-        if not contours:
-            return np.zeros((0, 2))
-        largest = max(contours, key=cv2.contourArea)[:, 0, :]
-        uv = (largest.astype(float) + 0.5) / k + (c0, r0)
-        uv = uv + offset_px
-        return self._camera.pixel_to_plane(uv, self._plane_z)
+            if obj is not None:
+                objects.append(obj)
+        return objects
 
 
 def AddCameraSegmenter(
@@ -803,6 +521,7 @@ def AddCameraSegmenter(
     arm_model: ArmModel | None = None,
     name: str = "camera_segmenter",
     watch_rate_hz: float | None = None,
+    config: CameraSegmenterConfig | None = None,
 ) -> CameraSegmenter:
     system = builder.AddNamedSystem(
         name,
@@ -811,6 +530,7 @@ def AddCameraSegmenter(
             period_s=1.0 / rate_hz,
             arm_model=arm_model,
             watch_period_s=None if watch_rate_hz is None else 1 / watch_rate_hz,
+            config=config,
         ),
     )
     builder.Connect(color_image_port, system.GetInputPort("color_image"))
