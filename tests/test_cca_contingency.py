@@ -10,6 +10,7 @@ import scipy.linalg
 from tbas_drake.core.messages import Observations, ObservedObject
 from tbas_drake.perception.cca_contingency import (
     CcaContingency,
+    CcaContingencyConfig,
     canonical_correlations,
     ridge_canonical_correlations,
 )
@@ -138,11 +139,11 @@ def observed(obj_id, pose, rng):
     )
 
 
-def simulate(objects_at, duration_s=4.0, **parameters):
+def simulate(objects_at, duration_s=4.0, config=None):
     """Runs the system; objects_at(t) lists the ObservedObjects of the
     frame taken at t. The observations read at t are the previous
     frame's, as in the diagram. Returns Contingency samples."""
-    dut = CcaContingency(period_s=1 / RATE_HZ, **parameters)
+    dut = CcaContingency(period_s=1 / RATE_HZ, config=config)
     context = dut.CreateDefaultContext()
     simulator = Simulator(dut, context)
     samples = []
@@ -280,7 +281,8 @@ def test_dropped_frames_only_thin_the_samples():
 
 
 def test_windows_are_fixed_size_arrays():
-    dut = CcaContingency(period_s=0.1, window_s=2.0)
+    dut = CcaContingency(period_s=0.1,
+                         config=CcaContingencyConfig(window_s=2.0))
     state = dut._initial_state()
     assert state.samples.shape == (12, 22, 6)
     assert np.isnan(state.above_since).all()

@@ -7,6 +7,7 @@ hand), L_i the frame of link i (origin at its joint, x along the link).
 
 import copy
 from dataclasses import dataclass, field, replace
+import math
 
 import cv2
 import numpy as np
@@ -24,6 +25,25 @@ from tbas_drake.core.messages import (
     InertiaEstimate,
     Observations,
 )
+from tbas_drake.perception.hand_history import (
+    HAND_POSE_SIZE,
+    empty_hand_history,
+    hand_pose_at,
+    remember_hand,
+)
+
+# A cell is tool where it was covered in at least this fraction of frames.
+OCCUPIED_FRACTION = 0.5
+# The fused outline is simplified to within this (a fraction of a cell).
+SIMPLIFY_M = 0.002
+# The freeze time is reached within this (times are sums of periods).
+_TIME_TOLERANCE_S = 1e-9
+# The optional `assimilate` input freezes the schema at or above this.
+_ASSIMILATE_AT_OR_ABOVE = 0.5
+# A contour is filled with this many bits of sub-cell precision.
+_SUBPIXEL_BITS = 4
+# A contour needs three points to enclose cells.
+_MIN_CONTOUR_POINTS = 3
 
 
 def bare_arm_link_polygons(
@@ -39,7 +59,7 @@ def bare_arm_link_polygons(
     ]
 
 
-@dataclass(frozen=True)
+@dataclass
 class OccupancyGridSpec:
     """A square grid in G: cell (row r, column c) has its centre at
     (x_min + (c + 0.5)·cell, y_min + (r + 0.5)·cell)."""
@@ -48,6 +68,20 @@ class OccupancyGridSpec:
     y_min: float = -0.40
     size_m: float = 0.80
     cell_m: float = 0.0025
+
+    def problems(self) -> list[str]:
+        """One line per invalid field (empty when all are valid)."""
+        found = []
+        for name in ("x_min", "y_min"):
+            if not math.isfinite(getattr(self, name)):
+                found.append(
+                    f"{name}: must be finite, got {getattr(self, name)}")
+        if not self.cell_m > 0:
+            found.append(f"cell_m: must be positive, got {self.cell_m}")
+        elif not self.size_m >= self.cell_m:
+            found.append(f"size_m: must be at least cell_m ({self.cell_m}), "
+                         f"got {self.size_m}")
+        return found
 
     @property
     def cells(self) -> int:
@@ -76,8 +110,8 @@ def polygon_from_occupancy(
     occupancy: np.ndarray,
     grid: OccupancyGridSpec,
     *,
-    threshold: float = 0.5,
-    simplify_m: float = 0.002,
+    threshold: float = OCCUPIED_FRACTION,
+    simplify_m: float = SIMPLIFY_M,
 ) -> np.ndarray | None:
     """The outline (n, 2) in G, counter-clockwise, of the cells occupied in
     at least `threshold` of the frames: the connected piece nearest the grip
@@ -95,7 +129,7 @@ def polygon_from_occupancy(
         piece, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE
     )
     contour = max(contours, key=cv2.contourArea)[:, 0, :].astype(float)
-    if len(contour) < 3:
+    if len(contour) < _MIN_CONTOUR_POINTS:
         shape = shapely.Point(grid.to_G(contour)[0]).buffer(
             grid.cell_m / 2, cap_style="square"
         )
@@ -109,6 +143,38 @@ def polygon_from_occupancy(
         shape = max(shape.geoms, key=lambda g: g.area)
     shape = orient(shape.simplify(simplify_m, preserve_topology=True), 1.0)
     return np.asarray(shape.exterior.coords)[:-1]
+
+
+@dataclass
+class BodySchemaConfig:
+    """The body schema's tunable numbers (see BodySchemaSystem)."""
+
+    # The occupancy grid in G the tool's contours are fused into.
+    grid: OccupancyGridSpec = field(default_factory=OccupancyGridSpec)
+    # The polygon is extracted this often (and at the freeze) ...
+    extract_period_s: float = 0.5
+    # ... once at least this many frames are fused.
+    min_frames: int = 5
+    # See polygon_from_occupancy.
+    occupied_fraction: float = OCCUPIED_FRACTION
+    simplify_m: float = SIMPLIFY_M
+
+    def problems(self) -> list[str]:
+        """One line per invalid field (empty when all are valid)."""
+        found = [f"grid.{line}" for line in self.grid.problems()]
+        if not self.extract_period_s > 0:
+            found.append("extract_period_s: must be positive, got "
+                         f"{self.extract_period_s}")
+        if not self.min_frames >= 1:
+            found.append(
+                f"min_frames: must be at least 1, got {self.min_frames}")
+        if not 0 < self.occupied_fraction <= 1:
+            found.append("occupied_fraction: must be in (0, 1], got "
+                         f"{self.occupied_fraction}")
+        if not self.simplify_m >= 0:
+            found.append(
+                f"simplify_m: must be at least 0, got {self.simplify_m}")
+        return found
 
 
 @dataclass
@@ -134,10 +200,10 @@ class BodySchemaSystem(LeafSystem):
     Once CcaContingency names the tool, every frame's tool contour (from
     the observations, paired with the hand pose X_WG stored at that frame's
     time) is carried into G and rasterised into an occupancy grid; a cell is
-    tool where it was covered in at least half of the frames (a bar 2-3
-    pixels wide is sampled at many sub-pixel offsets and angles, so the
-    fused outline is far finer than one frame). The polygon is extracted
-    every `extract_period_s` and at the freeze.
+    tool where it was covered in at least half of the frames (the config's
+    `occupied_fraction`; a bar 2-3 pixels wide is sampled at many sub-pixel
+    offsets and angles, so the fused outline is far finer than one frame).
+    The polygon is extracted every `extract_period_s` and at the freeze.
 
     The freeze: at `assimilate_at_s` (or when the optional `assimilate`
     input reads ≥ 0.5) the polygon is fixed and `assimilated` turns true;
@@ -165,18 +231,20 @@ class BodySchemaSystem(LeafSystem):
         period_s: float,
         assimilate_at_s: float | None = None,
         arm_parameters: ArmParameters | None = None,
-        grid: OccupancyGridSpec | None = None,
-        extract_period_s: float = 0.5,
-        min_frames: int = 5,
         offset_s: float = 0.0,
+        config: BodySchemaConfig | None = None,
     ):
         super().__init__()
+        config = config or BodySchemaConfig()
+        if config.problems():
+            raise ValueError("; ".join(config.problems()))
+        self._config = config
         self._period_s = period_s
         self._assimilate_at_s = assimilate_at_s
         self._links = bare_arm_link_polygons(arm_parameters)
-        self._grid = grid or OccupancyGridSpec()
-        self._extract_period_s = extract_period_s
-        self._min_frames = min_frames
+        self._grid = config.grid
+        self._extract_period_s = config.extract_period_s
+        self._min_frames = config.min_frames
         self._observations = self.DeclareAbstractInputPort(
             "observations", AbstractValue.Make(Observations())
         )
@@ -191,11 +259,12 @@ class BodySchemaSystem(LeafSystem):
         )
         self._assimilate = self.DeclareVectorInputPort("assimilate", 1)
         n = self._grid.cells
+        hand_times, hand_poses = empty_hand_history()
         self._state = self.DeclareAbstractState(
             AbstractValue.Make(
                 BodySchemaState(
-                    hand_times=np.full(6, np.nan),
-                    hand_poses=np.zeros((6, 3)),
+                    hand_times=hand_times,
+                    hand_poses=hand_poses,
                     hits=np.zeros((n, n), np.float32),
                     schema=BodySchema(link_polygons_L=self._links),
                 )
@@ -215,6 +284,10 @@ class BodySchemaSystem(LeafSystem):
     def grid(self) -> OccupancyGridSpec:
         return self._grid
 
+    @property
+    def config(self) -> BodySchemaConfig:
+        return self._config
+
     def _calc_body_schema(self, context, output):
         state = context.get_abstract_state(self._state).get_value()
         output.set_value(state.schema)
@@ -231,10 +304,13 @@ class BodySchemaSystem(LeafSystem):
         t = context.get_time()
         freeze = (
             self._assimilate_at_s is not None
-            and t >= self._assimilate_at_s - 1e-9
+            and t >= self._assimilate_at_s - _TIME_TOLERANCE_S
         )
         if self._assimilate.HasValue(context):
-            freeze = freeze or self._assimilate.Eval(context)[0] >= 0.5
+            freeze = (
+                freeze
+                or self._assimilate.Eval(context)[0] >= _ASSIMILATE_AT_OR_ABOVE
+            )
         inertia = None
         if self._inertia.HasValue(context):
             inertia = self._inertia.Eval(context)
@@ -242,7 +318,7 @@ class BodySchemaSystem(LeafSystem):
             s,
             self._observations.Eval(context),
             self._contingency.Eval(context),
-            self._hand_state.Eval(context)[:3],
+            self._hand_state.Eval(context)[:HAND_POSE_SIZE],
             inertia,
             t,
             freeze=freeze,
@@ -263,8 +339,7 @@ class BodySchemaSystem(LeafSystem):
     ) -> BodySchemaState:
         schema = s.schema
         hand_times, hand_poses = s.hand_times.copy(), s.hand_poses.copy()
-        oldest = int(np.argmin(np.nan_to_num(hand_times, nan=-np.inf)))
-        hand_times[oldest], hand_poses[oldest] = t, hand_pose
+        remember_hand(hand_times, hand_poses, hand_pose, t)
         s = replace(s, hand_times=hand_times, hand_poses=hand_poses)
         if schema.assimilated:
             if (
@@ -283,17 +358,23 @@ class BodySchemaSystem(LeafSystem):
                 (
                     o
                     for o in observations.objects
-                    if o.id == tool_id and len(o.contour_W) >= 3
+                    if o.id == tool_id
+                    and len(o.contour_W) >= _MIN_CONTOUR_POINTS
                 ),
                 None,
             )
-        match = np.flatnonzero(np.abs(hand_times - observations.time_s) < 1e-6)
-        if tool is not None and match.size:
-            hits = hits + self._rasterise(tool.contour_W, hand_poses[match[0]])
+        X_WG = hand_pose_at(hand_times, hand_poses, observations.time_s)
+        if tool is not None and X_WG is not None:
+            hits = hits + self._rasterise(tool.contour_W, X_WG)
             frames += 1
         polygon, next_extract = s.polygon_G, s.next_extract_s
         if frames >= self._min_frames and (freeze or t >= next_extract):
-            polygon = polygon_from_occupancy(hits / frames, self._grid)
+            polygon = polygon_from_occupancy(
+                hits / frames,
+                self._grid,
+                threshold=self._config.occupied_fraction,
+                simplify_m=self._config.simplify_m,
+            )
             next_extract = t + self._extract_period_s
         have_tool = tool_id >= 0 and polygon is not None
         new_inertia = schema.inertia
@@ -327,10 +408,10 @@ class BodySchemaSystem(LeafSystem):
         mask = np.zeros((n, n), np.float32)
         cv2.fillPoly(
             mask,
-            [np.round(cells * 16).astype(np.int32)],
+            [np.round(cells * (1 << _SUBPIXEL_BITS)).astype(np.int32)],
             1.0,
             lineType=cv2.LINE_8,
-            shift=4,
+            shift=_SUBPIXEL_BITS,
         )
         return mask
 
@@ -345,14 +426,14 @@ def AddBodySchema(
     assimilate_at_s: float | None = None,
     inertia_port=None,
     name: str = "body_schema",
-    **parameters,
+    config: BodySchemaConfig | None = None,
 ) -> BodySchemaSystem:
     system = builder.AddNamedSystem(
         name,
         BodySchemaSystem(
             period_s=1.0 / rate_hz,
             assimilate_at_s=assimilate_at_s,
-            **parameters,
+            config=config,
         ),
     )
     builder.Connect(observations_port, system.GetInputPort("observations"))

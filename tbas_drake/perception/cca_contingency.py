@@ -17,12 +17,31 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import EventStatus, LeafSystem
 
 from tbas_drake.core.messages import HAND_STATE_SIZE, Contingency, Observations
+from tbas_drake.perception.hand_history import (
+    HAND_POSE_SIZE,
+    empty_hand_history,
+    hand_pose_at,
+    remember_hand,
+)
 
-# Nominal scales of (ẋ, ẏ, φ̇) in m/s, m/s, rad/s: channels are divided by
-# them before the ridge is added, so the ridge means the same for both.
-_VELOCITY_SCALE = np.array([0.1, 0.1, 1.0])
-# The same for a sample (hand and object velocities).
-_SAMPLE_SCALE = np.tile(_VELOCITY_SCALE, 2)
+# A sample: the hand's velocity (ẋ, ẏ, φ̇), then the object's.
+_SAMPLE_SIZE = 2 * HAND_POSE_SIZE
+# A slot of the window that holds no object.
+_EMPTY_SLOT = -1
+# The window holds this many samples beyond window_s / period_s, so that a
+# full window is never short of one (the oldest is overwritten first).
+_SPARE_SAMPLES = 2
+# An object unseen for max_gap_frames frames and this much more is lost
+# (frame times are sums of periods).
+_GAP_SLACK_FRAMES = 0.5
+# An increment spans its lag within this fraction of a period.
+_SPAN_TOLERANCE_PERIODS = 0.5
+# Times are sums of periods: compared with this tolerance.
+_TIME_TOLERANCE_S = 1e-9
+# A tiny floor relative to a block's variance keeps R invertible even with
+# ridge = 0; a block of zeros still gets the smallest positive floor.
+_RELATIVE_FLOOR = 1e-12
+_SMALLEST_VARIANCE = 1e-300
 
 
 def canonical_correlations(
@@ -65,9 +84,8 @@ def _centred(X: np.ndarray, Y: np.ndarray):
     canonical_correlations)."""
     Xc = X - X.mean(axis=0)
     Yc = Y - Y.mean(axis=0)
-    # A tiny relative floor keeps R invertible even with ridge = 0.
-    floor_x = 1e-12 * max(float(np.sum(Xc**2)), 1e-300)
-    floor_y = 1e-12 * max(float(np.sum(Yc**2)), 1e-300)
+    floor_x = _RELATIVE_FLOOR * max(float(np.sum(Xc**2)), _SMALLEST_VARIANCE)
+    floor_y = _RELATIVE_FLOOR * max(float(np.sum(Yc**2)), _SMALLEST_VARIANCE)
     return Xc, Yc, floor_x, floor_y, Xc.T @ Yc
 
 
@@ -107,7 +125,82 @@ def _wrap_half_turn(angle):
 
 
 def _wrap_turn(angle):
+    """An angle difference into [-π, π). (Not planar.wrap_angle: its
+    interval and arithmetic differ in the last bit, and the samples must
+    stay as they were.)"""
     return (angle + np.pi) % (2 * np.pi) - np.pi
+
+
+def _hand_and_object(samples: np.ndarray):
+    """A window's (n, 6) samples (or increments) as the hand's (n, 3) and
+    the object's (n, 3)."""
+    return samples[:, :HAND_POSE_SIZE], samples[:, HAND_POSE_SIZE:]
+
+
+@dataclass
+class CcaContingencyConfig:
+    """The contingency check's tunable numbers (see CcaContingency)."""
+
+    # The correlation is taken over the samples of the last window_s.
+    window_s: float = 2.0
+    # An object correlates with the hand at or above this ...
+    threshold: float = 0.9
+    # ... and is the tool once it has for sustain_s, alone.
+    sustain_s: float = 0.3
+    # The ridge added to each block's (scaled) variance: a still object
+    # reads ~0.
+    ridge: float = 0.02
+    # The velocity increments are taken over this interval.
+    increment_s: float = 0.1
+    # Objects tracked at once (the window's slots).
+    max_objects: int = 12
+    # Frames an object may go unseen and still give a sample across them.
+    max_gap_frames: int = 3
+    # The fewest samples (and increments) a correlation is taken of.
+    min_samples: int = 8
+    # Nominal scales of (ẋ, ẏ) and of φ̇: channels are divided by them
+    # before the ridge is added, so the ridge means the same for both.
+    linear_speed_scale_m_s: float = 0.1
+    angular_speed_scale_rad_s: float = 1.0
+
+    def problems(self) -> list[str]:
+        """One line per invalid field (empty when all are valid)."""
+        found = []
+        positive = {
+            "window_s": self.window_s,
+            "increment_s": self.increment_s,
+            "linear_speed_scale_m_s": self.linear_speed_scale_m_s,
+            "angular_speed_scale_rad_s": self.angular_speed_scale_rad_s,
+        }
+        not_negative = {
+            "sustain_s": self.sustain_s,
+            "ridge": self.ridge,
+            "max_gap_frames": self.max_gap_frames,
+        }
+        at_least = {"max_objects": 1, "min_samples": 2}
+        for name, value in positive.items():
+            if not value > 0:
+                found.append(f"{name}: must be positive, got {value}")
+        for name, value in not_negative.items():
+            if not value >= 0:
+                found.append(f"{name}: must be at least 0, got {value}")
+        for name, least in at_least.items():
+            value = getattr(self, name)
+            if not value >= least:
+                found.append(f"{name}: must be at least {least}, got {value}")
+        if not 0 < self.threshold <= 1:
+            found.append(
+                f"threshold: must be in (0, 1], got {self.threshold}")
+        return found
+
+    def sample_scale(self) -> np.ndarray:
+        """The scale of each of a sample's channels (hand, then object)."""
+        velocity_scale = np.array([
+            self.linear_speed_scale_m_s,
+            self.linear_speed_scale_m_s,
+            self.angular_speed_scale_rad_s,
+        ])
+        return np.tile(velocity_scale, 2)
 
 
 @dataclass
@@ -177,27 +270,31 @@ class CcaContingency(LeafSystem):
         self,
         *,
         period_s: float,
-        window_s: float = 2.0,
-        threshold: float = 0.9,
-        sustain_s: float = 0.3,
-        ridge: float = 0.02,
-        increment_s: float = 0.1,
-        max_objects: int = 12,
-        max_gap_frames: int = 3,
-        min_samples: int = 8,
         offset_s: float = 0.0,
+        config: CcaContingencyConfig | None = None,
     ):
         super().__init__()
+        config = config or CcaContingencyConfig()
+        if config.problems():
+            raise ValueError("; ".join(config.problems()))
+        self._config = config
         self._period_s = period_s
-        self._window_s = window_s
-        self._threshold = threshold
-        self._sustain_s = sustain_s
-        self._ridge = ridge
-        self._max_gap_s = (max_gap_frames + 0.5) * period_s
-        self._min_samples = min_samples
-        self._increment_frames = max(1, int(round(increment_s / period_s)))
-        self._capacity = int(np.ceil(window_s / period_s)) + 2
-        self._max_objects = max_objects
+        self._window_s = config.window_s
+        self._threshold = config.threshold
+        self._sustain_s = config.sustain_s
+        self._ridge = config.ridge
+        self._sample_scale = config.sample_scale()
+        self._max_gap_s = (
+            (config.max_gap_frames + _GAP_SLACK_FRAMES) * period_s
+        )
+        self._min_samples = config.min_samples
+        self._increment_frames = max(
+            1, int(round(config.increment_s / period_s))
+        )
+        self._capacity = (
+            int(np.ceil(config.window_s / period_s)) + _SPARE_SAMPLES
+        )
+        self._max_objects = config.max_objects
         self._observations = self.DeclareAbstractInputPort(
             "observations", AbstractValue.Make(Observations())
         )
@@ -217,20 +314,25 @@ class CcaContingency(LeafSystem):
             prerequisites_of_calc={self.all_state_ticket()},
         )
 
+    @property
+    def config(self) -> CcaContingencyConfig:
+        return self._config
+
     def _initial_state(self) -> CcaState:
-        M, N, K = self._max_objects, self._capacity, 6
+        M, N = self._max_objects, self._capacity
+        hand_times, hand_poses = empty_hand_history()
         return CcaState(
-            hand_times=np.full(K, np.nan),
-            hand_poses=np.zeros((K, 3)),
-            slot_ids=np.full(M, -1),
+            hand_times=hand_times,
+            hand_poses=hand_poses,
+            slot_ids=np.full(M, _EMPTY_SLOT),
             slot_is_self=np.zeros(M, bool),
             sample_times=np.full((M, N), np.nan),
-            samples=np.zeros((M, N, 6)),
+            samples=np.zeros((M, N, _SAMPLE_SIZE)),
             head=np.zeros(M, int),
             last_time=np.full(M, np.nan),
             last_center=np.zeros((M, 2)),
             last_angle=np.zeros(M),
-            last_hand_pose=np.zeros((M, 3)),
+            last_hand_pose=np.zeros((M, HAND_POSE_SIZE)),
             above_since=np.full(M, np.nan),
         )
 
@@ -243,7 +345,7 @@ class CcaContingency(LeafSystem):
         new = self.step(
             s,
             self._observations.Eval(context),
-            self._hand_state.Eval(context)[:3],
+            self._hand_state.Eval(context)[:HAND_POSE_SIZE],
             context.get_time(),
         )
         state.get_mutable_abstract_state(self._state).set_value(new)
@@ -267,7 +369,7 @@ class CcaContingency(LeafSystem):
             # the hand and keep the judgement.
             s = replace(s, hand_times=np.copy(s.hand_times),
                         hand_poses=np.copy(s.hand_poses))
-            self._remember_hand(s, hand_pose, t)
+            remember_hand(s.hand_times, s.hand_poses, hand_pose, t)
             return s
         s = replace(
             s,
@@ -289,21 +391,13 @@ class CcaContingency(LeafSystem):
                 )
             },
         )
-        self._remember_hand(s, hand_pose, t)
+        remember_hand(s.hand_times, s.hand_poses, hand_pose, t)
         if t_obs >= 0 and not observations.frame_dropped:
-            match = np.flatnonzero(np.abs(s.hand_times - t_obs) < 1e-6)
-            if match.size:
-                self._add_samples(s, observations, s.hand_poses[match[0]])
+            frame_hand_pose = hand_pose_at(s.hand_times, s.hand_poses, t_obs)
+            if frame_hand_pose is not None:
+                self._add_samples(s, observations, frame_hand_pose)
                 s.last_frame_s = t_obs
         return self._judge(s, t)
-
-    @staticmethod
-    def _remember_hand(s: CcaState, hand_pose: np.ndarray, t: float):
-        """The hand at this update's time, over the oldest entry (in place:
-        the caller has copied the arrays)."""
-        oldest = int(np.argmin(np.nan_to_num(s.hand_times, nan=-np.inf)))
-        s.hand_times[oldest] = t
-        s.hand_poses[oldest] = hand_pose
 
     def _slot(self, s: CcaState, obj_id: int, is_self: bool) -> int | None:
         found = np.flatnonzero(s.slot_ids == obj_id)
@@ -350,7 +444,7 @@ class CcaContingency(LeafSystem):
                 i = s.head[k]
                 s.samples[k, i] = (
                     np.concatenate([hand_velocity, object_velocity])
-                    / _SAMPLE_SCALE
+                    / self._sample_scale
                 )
                 s.sample_times[k, i] = t
                 s.head[k] = (i + 1) % self._capacity
@@ -365,23 +459,26 @@ class CcaContingency(LeafSystem):
         increments = self._increments(s, k, t)
         if increments is None:
             return 0.0
-        rho = canonical_correlations(
-            increments[:, :3], increments[:, 3:], ridge=self._ridge
-        )
+        rho = canonical_correlations(*_hand_and_object(increments),
+                                     ridge=self._ridge)
         return float(rho[0])
 
     def _increments(self, s: CcaState, k: int, t: float):
         """Slot k's velocity increments over `increment_s` in the window,
         or None when there are too few for a correlation (it reads 0)."""
         times = s.sample_times[k]
-        recent = np.flatnonzero(times >= t - self._window_s - 1e-9)
+        recent = np.flatnonzero(
+            times >= t - self._window_s - _TIME_TOLERANCE_S
+        )
         if recent.size < self._min_samples:
             return None
         recent = recent[np.argsort(times[recent])]
         window, times = s.samples[k][recent], times[recent]
         lag = self._increment_frames
         spans = times[lag:] - times[:-lag]
-        usable = np.abs(spans - lag * self._period_s) < 0.5 * self._period_s
+        usable = np.abs(spans - lag * self._period_s) < (
+            _SPAN_TOLERANCE_PERIODS * self._period_s
+        )
         increments = (window[lag:] - window[:-lag])[usable]
         if len(increments) < self._min_samples:
             return None
@@ -394,12 +491,13 @@ class CcaContingency(LeafSystem):
         if self._ridge > 0.0 and windows:
             first = iter(
                 ridge_canonical_correlations(
-                    [(i[:, :3], i[:, 3:]) for i in windows], ridge=self._ridge
+                    [_hand_and_object(i) for i in windows], ridge=self._ridge
                 )
             )
         else:
             first = (
-                canonical_correlations(i[:, :3], i[:, 3:], ridge=self._ridge)
+                canonical_correlations(*_hand_and_object(i),
+                                       ridge=self._ridge)
                 for i in windows
             )
         return [0.0 if i is None else float(next(first)[0]) for i in increments]
@@ -426,7 +524,7 @@ class CcaContingency(LeafSystem):
             sustained = [
                 k
                 for k in qualifying
-                if t - s.above_since[k] >= self._sustain_s - 1e-9
+                if t - s.above_since[k] >= self._sustain_s - _TIME_TOLERANCE_S
             ]
             if len(sustained) == 1 and len(qualifying) == 1:
                 tool_id, detected_at = int(s.slot_ids[sustained[0]]), t
@@ -447,10 +545,10 @@ def AddCcaContingency(
     *,
     rate_hz: float,
     name: str = "cca_contingency",
-    **parameters,
+    config: CcaContingencyConfig | None = None,
 ) -> CcaContingency:
     system = builder.AddNamedSystem(
-        name, CcaContingency(period_s=1.0 / rate_hz, **parameters)
+        name, CcaContingency(period_s=1.0 / rate_hz, config=config)
     )
     builder.Connect(observations_port, system.GetInputPort("observations"))
     builder.Connect(hand_state_port, system.GetInputPort("hand_state"))
