@@ -10,7 +10,7 @@ import pytest
 from tbas_drake.experiments import evaluation as ev
 from tbas_drake.experiments.episode import run_episode
 from tbas_drake.world.scenario import load_scenario
-import tbas_drake.world.scene
+import tbas_drake.world.sensors
 from tbas_drake.world.tools import load_tool
 
 FAILURE_TIME_S = 0.3
@@ -20,7 +20,7 @@ FAILURE_TIME_S = 0.3
 def failing_wrist_sensor(monkeypatch):
     """The wrist sensor's output throws from inside the simulation (as a
     Drake system does when the plant fails) once the time passes 0.3 s."""
-    original = tbas_drake.world.scene.WristWrenchSensor._calc_wrench
+    original = tbas_drake.world.sensors.WristWrenchSensor._calc_wrench
 
     def calc(self, context, output):
         if context.get_time() > FAILURE_TIME_S:
@@ -28,7 +28,7 @@ def failing_wrist_sensor(monkeypatch):
         original(self, context, output)
 
     monkeypatch.setattr(
-        tbas_drake.world.scene.WristWrenchSensor, "_calc_wrench", calc
+        tbas_drake.world.sensors.WristWrenchSensor, "_calc_wrench", calc
     )
 
 

@@ -214,8 +214,8 @@ def test_tactile_skin_reports_drakes_contacts_on_the_links():
 def test_wrist_sensor_reports_the_mean_of_the_last_window_of_samples():
     # Read between steps, the mean covers the inputs of the last five
     # steps: the step that produced the current state and four before it.
-    from tbas_drake.world.scene import _window_mean
-    mean = _window_mean(6, 5, 1e-3)
+    from tbas_drake.world.sensors import window_mean
+    mean = window_mean(6, 5, 1e-3)
     context = mean.CreateDefaultContext()
     rng = np.random.default_rng(0)
     samples = rng.normal(size=(12, 6))

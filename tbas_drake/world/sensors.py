@@ -1,0 +1,218 @@
+"""The robot's sensors on the plant: the wrist force/torque sensor (the
+weld's reaction, seeded noise, the mean of each report period, a bias), the
+tactile skin on the links, and the overhead camera.
+
+Sensor models turn plant state into what a real sensor reports; they live
+in the world, apart from the TBAS modules, which see only their output
+ports. (The camera's pixel noise and dropped frames: camera_noise.)
+"""
+
+import numpy as np
+from pydrake.common import RandomDistribution
+from pydrake.common.value import AbstractValue, Value
+from pydrake.geometry import MakeRenderEngineVtk, RenderEngineVtkParams
+from pydrake.multibody.math import SpatialForce
+from pydrake.multibody.plant import ContactResults, MultibodyPlant
+from pydrake.multibody.tree import RigidBody
+from pydrake.systems.framework import (
+    BasicVector,
+    DiagramBuilder,
+    LeafSystem,
+    OutputPort,
+)
+from pydrake.systems.primitives import (
+    Adder,
+    ConstantVectorSource,
+    Gain,
+    LinearSystem,
+    RandomSource,
+)
+from pydrake.systems.sensors import RgbdSensor
+
+from tbas_drake.core.camera_model import CameraModel
+from tbas_drake.core.messages import TactileContacts
+from tbas_drake.world.scenario import Scenario
+
+# A wrench [τx, τy, τz, fx, fy, fz]: three torques, then three forces.
+WRENCH_SIZE = 6
+_TORQUES = 3
+_FORCES = 3
+# The wrist's report: the ideal mean, the noise's mean and the bias.
+_WRIST_SUMMANDS = 3
+# What the renderer shows where nothing is (the table fills the view).
+_CLEAR_COLOR = [0.0, 0.0, 0.0]
+
+
+class WristWrenchSensor(LeafSystem):
+    """The wrist force/torque sensor's ideal reading: the reaction wrench of
+    the weld between the hand and the tool, F_CJc_Jc (on the tool, at G,
+    expressed in G), as [τx, τy, τz, fx, fy, fz]. Zero with no tool.
+
+    .. pydrake_system::
+
+        name: WristWrenchSensor
+        input_ports:
+        - reaction_forces
+        output_ports:
+        - wrench
+    """
+
+    def __init__(self, weld_index: int | None):
+        super().__init__()
+        self._weld_index = weld_index
+        self._reaction_forces = self.DeclareAbstractInputPort(
+            "reaction_forces", Value[list[SpatialForce]]([]))
+        self.DeclareVectorOutputPort("wrench", WRENCH_SIZE,
+                                     self._calc_wrench)
+
+    def _calc_wrench(self, context, output: BasicVector):
+        # The one Python step of the sensor (noise and bias are Drake
+        # primitives): pick the weld's entry. Most of its cost is pydrake
+        # converting the plant's std::vector<SpatialForce> into a list.
+        if self._weld_index is None:
+            output.SetZero()
+            return
+        forces = self._reaction_forces.Eval(context)
+        output.SetFromVector(forces[self._weld_index].get_coeffs())
+
+
+class TactileSkin(LeafSystem):
+    """The tactile skin on the arm's links: the contacts the links feel, with
+    point, normal force and the skin's outward normal there (from the
+    plant's contact results, as a real skin reports pressure where it is
+    touched and knows which way each of its patches faces).
+
+    .. pydrake_system::
+
+        name: TactileSkin
+        input_ports:
+        - contact_results
+        output_ports:
+        - tactile_contacts
+    """
+
+    def __init__(self, plant: MultibodyPlant, link_bodies: list[RigidBody]):
+        super().__init__()
+        self._link_of_body = {
+            body.index(): i for i, body in enumerate(link_bodies)}
+        self._contact_results = self.DeclareAbstractInputPort(
+            "contact_results", AbstractValue.Make(ContactResults()))
+        self.DeclareAbstractOutputPort(
+            "tactile_contacts", lambda: AbstractValue.Make(TactileContacts()),
+            self._calc_contacts)
+        self._plant = plant
+
+    def _calc_contacts(self, context, output):
+        # This runs at every plant step: most contacts are not on the arm
+        # (the target's and the distractor's feet on the table), so each
+        # costs only its two body lookups.
+        results = self._contact_results.Eval(context)
+        touched = TactileContacts(time_s=context.get_time())
+        links = self._link_of_body
+        for k in range(results.num_point_pair_contacts()):
+            info = results.point_pair_contact_info(k)
+            link_a = links.get(info.bodyA_index())
+            link_b = links.get(info.bodyB_index())
+            if link_a is None and link_b is None:
+                continue
+            point = np.array(info.contact_point()[:2])
+            nhat_BA = np.asarray(info.point_pair().nhat_BA_W)
+            force = float(abs(np.dot(info.contact_force(), nhat_BA)))
+            # nhat_BA_W points from B into A: out of B, into A.
+            for link, outward in ((link_a, -nhat_BA), (link_b, nhat_BA)):
+                if link is not None:
+                    touched.link_indices.append(link)
+                    touched.points_W.append(point.copy())
+                    touched.normal_forces_N.append(force)
+                    touched.normals_W.append(outward[:2].copy())
+        output.set_value(touched)
+
+
+def window_mean(size: int, samples: int, time_step: float) -> LinearSystem:
+    """A discrete LinearSystem whose output is the mean of the last
+    `samples` values its input had at the plant's steps: its state holds
+    them, shifted each step. Read before the next step (an unrestricted
+    update or a publish event), the window ends with the reaction of the
+    step that produced the current state: it spans the same steps as the
+    encoders' change since `samples` steps ago."""
+    stored = size * samples
+    A = np.zeros((stored, stored))
+    A[size:, :-size] = np.eye(stored - size)
+    B = np.zeros((stored, size))
+    B[:size] = np.eye(size)
+    C = np.tile(np.eye(size), (1, samples)) / samples
+    D = np.zeros((size, size))
+    return LinearSystem(A, B, C, D, time_period=time_step)
+
+
+def AddWristWrenchSensor(
+    builder: DiagramBuilder, plant: MultibodyPlant, weld_index: int | None,
+    scenario: Scenario,
+) -> tuple[OutputPort, OutputPort]:
+    """The wrench sampled at every plant step with seeded white noise,
+    reported as the mean of the last report period, plus a constant bias.
+    Returns (the mean of the ideal samples, the sensor's report)."""
+    config = scenario.wrist_sensor
+    time_step = scenario.plant.time_step
+    samples = config.samples_per_report(time_step)
+    ideal = builder.AddNamedSystem(
+        "wrist_wrench_sensor", WristWrenchSensor(weld_index))
+    builder.Connect(plant.get_reaction_forces_output_port(),
+                    ideal.get_input_port())
+    noise = builder.AddNamedSystem("wrist_noise", RandomSource(
+        RandomDistribution.kGaussian, WRENCH_SIZE, time_step))
+    sigma = np.array([config.torque_sigma_Nm] * _TORQUES
+                     + [config.force_sigma_N] * _FORCES)
+    scale = builder.AddNamedSystem("wrist_noise_sigma", Gain(sigma))
+    builder.Connect(noise.get_output_port(), scale.get_input_port())
+    # The ideal and the noise part are averaged apart, so that the
+    # noise-free port is the same filter without the noise.
+    ideal_mean = builder.AddNamedSystem(
+        "wrist_mean", window_mean(WRENCH_SIZE, samples, time_step))
+    noise_mean = builder.AddNamedSystem(
+        "wrist_noise_mean", window_mean(WRENCH_SIZE, samples, time_step))
+    builder.Connect(ideal.get_output_port(), ideal_mean.get_input_port())
+    builder.Connect(scale.get_output_port(), noise_mean.get_input_port())
+    ideal_port = ideal_mean.get_output_port()
+    noise_port = noise_mean.get_output_port()
+    bias = builder.AddNamedSystem(
+        "wrist_bias", ConstantVectorSource(np.asarray(config.bias, float)))
+    total = builder.AddNamedSystem(
+        "wrist_wrench", Adder(_WRIST_SUMMANDS, WRENCH_SIZE))
+    builder.Connect(ideal_port, total.get_input_port(0))
+    builder.Connect(noise_port, total.get_input_port(1))
+    builder.Connect(bias.get_output_port(), total.get_input_port(2))
+    return ideal_port, total.get_output_port()
+
+
+def AddTactileSkin(
+    builder: DiagramBuilder, plant: MultibodyPlant,
+    link_bodies: list[RigidBody],
+) -> TactileSkin:
+    """The skin on `link_bodies`, reading the plant's contact results."""
+    skin = builder.AddNamedSystem("tactile_skin",
+                                  TactileSkin(plant, link_bodies))
+    builder.Connect(plant.get_contact_results_output_port(),
+                    skin.get_input_port())
+    return skin
+
+
+def AddOverheadCamera(
+    builder: DiagramBuilder, scene_graph, scenario: Scenario
+) -> tuple[CameraModel, OutputPort]:
+    """The scenario's camera (an RgbdSensor on the world frame, rendered by
+    VTK): the robot's calibration of it and its colour image port."""
+    config = scenario.camera
+    renderer = config.renderer_name
+    if not scene_graph.HasRenderer(renderer):
+        scene_graph.AddRenderer(
+            renderer, MakeRenderEngineVtk(RenderEngineVtkParams(
+                default_clear_color=_CLEAR_COLOR)))
+    color_camera, depth_camera = config.MakeCameras()
+    X_PB = config.X_PB.GetDeterministicValue()
+    sensor = builder.AddNamedSystem("camera", RgbdSensor(
+        parent_id=scene_graph.world_frame_id(), X_PB=X_PB,
+        color_camera=color_camera, depth_camera=depth_camera))
+    builder.Connect(scene_graph.get_query_output_port(),
+                    sensor.query_object_input_port())
+    return CameraModel.from_config(config), sensor.color_image_output_port()
