@@ -11,6 +11,14 @@ from pydrake.systems.sensors import ImageRgba8U
 
 # Two uniform numbers per frame: [drop decision, seed of the pixel noise].
 _NUM_RANDOM = 2
+_DROP_DRAW = 0
+_SEED_DRAW = 1
+# The seed draw, in [0, 1), scaled to a 31-bit seed.
+_SEED_RANGE = 2**31
+# An image's first three channels are colour (the fourth is alpha), each
+# 0..255.
+_COLOR_CHANNELS = 3
+_MAX_INTENSITY = 255
 
 
 class CameraNoise(LeafSystem):
@@ -59,7 +67,8 @@ class CameraNoise(LeafSystem):
     def _is_dropped(self, context) -> bool:
         if self._drop_probability <= 0:
             return False
-        return bool(self._random.Eval(context)[0] < self._drop_probability)
+        draw = self._random.Eval(context)[_DROP_DRAW]
+        return bool(draw < self._drop_probability)
 
     def _calc_dropped(self, context, output: BasicVector):
         output.SetAtIndex(0, 1.0 if self._is_dropped(context) else 0.0)
@@ -69,15 +78,15 @@ class CameraNoise(LeafSystem):
         if self._pixel_sigma <= 0 or self._is_dropped(context):
             output.set_value(ideal)
             return
-        seed = int(self._random.Eval(context)[1] * 2**31)
+        seed = int(self._random.Eval(context)[_SEED_DRAW] * _SEED_RANGE)
         generator = np.random.default_rng(seed)
         pixels = np.array(ideal.data, dtype=np.float32)
-        noise = generator.normal(0.0, self._pixel_sigma, pixels[..., :3].shape)
-        pixels[..., :3] += noise
+        color = pixels[..., :_COLOR_CHANNELS]
+        color += generator.normal(0.0, self._pixel_sigma, color.shape)
         noisy = ImageRgba8U(ideal.width(), ideal.height())
-        noisy.mutable_data[:] = np.clip(np.rint(pixels), 0, 255).astype(
-            np.uint8
-        )
+        noisy.mutable_data[:] = np.clip(
+            np.rint(pixels), 0, _MAX_INTENSITY
+        ).astype(np.uint8)
         output.set_value(noisy)
 
 

@@ -24,6 +24,7 @@ import shapely
 from shapely.geometry import Point, Polygon
 import yaml
 
+from tbas_drake.core.arm_model import WORKING_PLANE_Z
 from tbas_drake.core.paths import MODELS_DIR
 
 TOOLS_DIR = MODELS_DIR / "tools"
@@ -37,6 +38,11 @@ _GEOMETRY_TOLERANCE_M = 1e-6
 MAX_THICKNESS_M = 0.05
 MIN_AREA_M2 = 1e-4
 MAX_REACH_M = 1.0
+# A part whose vertices stray off its first edge's line by less than this
+# fraction of the edge's length times the part's extent has no area.
+_COLLINEAR_FRACTION = 1e-9
+# A turn this slightly clockwise between edges is rounding, not a dent.
+_CONVEX_TOLERANCE = 1e-12
 
 
 class ToolFileError(ValueError):
@@ -164,8 +170,8 @@ def _validate_part(raw, index: int, source: str) -> np.ndarray:
     first_edge = points[1] - points[0]
     offsets = points - points[0]
     spread = offsets[:, 0] * first_edge[1] - offsets[:, 1] * first_edge[0]
-    if np.abs(spread).max() <= 1e-9 * np.linalg.norm(first_edge) * np.ptp(
-            points, axis=0).max():
+    if np.abs(spread).max() <= _COLLINEAR_FRACTION * np.linalg.norm(
+            first_edge) * np.ptp(points, axis=0).max():
         _fail(source, f"{where} has no area (its vertices are collinear)")
     polygon = Polygon(points)
     if not polygon.is_valid:
@@ -175,7 +181,7 @@ def _validate_part(raw, index: int, source: str) -> np.ndarray:
         _fail(source, f"{where} is clockwise; list vertices counter-clockwise")
     following = np.roll(edges, -1, axis=0)
     turns = edges[:, 0] * following[:, 1] - edges[:, 1] * following[:, 0]
-    if np.any(turns < -1e-12):
+    if np.any(turns < -_CONVEX_TOLERANCE):
         _fail(source, f"{where} is not convex")
     return points
 
@@ -208,7 +214,8 @@ def parse_tool(data, source: str) -> ToolSpec:
         _fail(source, f"thickness must be positive, got {thickness}")
     if thickness > MAX_THICKNESS_M:
         _fail(source, f"thickness must be at most {MAX_THICKNESS_M} m (the "
-              f"tool is centred 0.03 m above the table), got {thickness}")
+              f"tool is centred {WORKING_PLANE_Z} m above the table), got "
+              f"{thickness}")
     if ("mass" in data) == ("density" in data):
         _fail(source, "give exactly one of 'mass' and 'density'")
     if not isinstance(data["parts"], list) or not data["parts"]:
