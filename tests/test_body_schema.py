@@ -6,6 +6,7 @@ import copy
 
 import numpy as np
 from pydrake.common.value import AbstractValue
+from pydrake.common.yaml import yaml_load_typed
 from pydrake.systems.analysis import Simulator
 import pytest
 import shapely
@@ -22,7 +23,9 @@ from tbas_drake.core.messages import (
 from tbas_drake.experiments.episode import run_perception_swing
 from tbas_drake.experiments.scoring import polygon_iou
 from tbas_drake.perception.body_schema import (
+    BodySchemaConfig,
     BodySchemaSystem,
+    OccupancyGridSpec,
     bare_arm_link_polygons,
 )
 from tbas_drake.world.scenario import MODELS_DIR, load_scenario
@@ -270,3 +273,19 @@ def test_without_a_tool_the_schema_is_the_bare_arm():
         schema.link_polygons_L, params.link_lengths_m, params.link_half_widths_m
     ):
         assert Polygon(polygon).area == pytest.approx(2 * half * length)
+
+
+def test_the_config_loads_from_yaml_names_bad_fields_and_is_used():
+    default = yaml_load_typed(schema=BodySchemaConfig, data="{}")
+    assert default == BodySchemaConfig() and default.problems() == []
+    bad = yaml_load_typed(schema=BodySchemaConfig,
+                          data="{grid: {cell_m: 0.0}, min_frames: 0}")
+    assert bad.problems() == ["grid.cell_m: must be positive, got 0.0",
+                              "min_frames: must be at least 1, got 0"]
+    with pytest.raises(ValueError, match="cell_m"):
+        BodySchemaSystem(period_s=0.1, config=bad)
+    # A 0.4 m grid of 1 cm cells has 40 × 40 cells.
+    config = BodySchemaConfig(grid=OccupancyGridSpec(size_m=0.4, cell_m=0.01))
+    dut = BodySchemaSystem(period_s=0.1, config=config)
+    assert dut.grid.cells == 40
+    assert dut.occupancy(dut.CreateDefaultContext()).shape == (40, 40)

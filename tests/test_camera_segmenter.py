@@ -7,6 +7,7 @@ import cv2
 from matplotlib.path import Path
 import numpy as np
 from pydrake.common.value import AbstractValue
+from pydrake.common.yaml import yaml_load_typed
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.sensors import ImageRgba8U
@@ -20,6 +21,7 @@ from tbas_drake.perception.camera_segmenter import (
     SELF_ID_BASE,
     SELF_TOOL_ID,
     CameraSegmenter,
+    CameraSegmenterConfig,
     SegmenterState,
 )
 from tbas_drake.world.scenario import load_scenario
@@ -363,3 +365,22 @@ def test_the_assimilated_tool_is_self_and_a_red_target_against_it_is_not(
     tool_center_W = _in_W(np.array(tool.centroid.coords), X_WG)[0]
     assert np.linalg.norm(seen_tool.center_W - tool_center_W) < 0.01
     assert seen_tool.area_m2 == pytest.approx(tool_area, rel=0.3)
+
+
+def test_the_config_loads_from_yaml_names_bad_fields_and_is_used(camera):
+    default = yaml_load_typed(schema=CameraSegmenterConfig, data="{}")
+    assert default == CameraSegmenterConfig() and default.problems() == []
+    bad = yaml_load_typed(schema=CameraSegmenterConfig,
+                          data="{min_area_px: 0, split_angle_deg: 20.0}")
+    assert bad.split_angle_deg == 20.0
+    assert bad.problems() == ["min_area_px: must be at least 1, got 0"]
+    with pytest.raises(ValueError, match="min_area_px"):
+        CameraSegmenter(camera, period_s=0.1, config=bad)
+    # A minimum area above the box's (about 40 pixels) leaves no object.
+    image = blank()
+    draw_box(image, camera, np.array([0.2, 0.4]), 0.0, (0.1, 0.04),
+             (240, 80, 80))
+    dut = CameraSegmenter(camera, period_s=0.1,
+                          config=CameraSegmenterConfig(min_area_px=1000))
+    (observations,) = run(dut, [image])
+    assert [o for o in observations.objects if not o.is_self] == []

@@ -4,7 +4,9 @@ tool judgement on synthetic object motions."""
 
 import numpy as np
 from pydrake.common.value import AbstractValue
+from pydrake.common.yaml import yaml_load_typed
 from pydrake.systems.analysis import Simulator
+import pytest
 import scipy.linalg
 
 from tbas_drake.core.messages import Observations, ObservedObject
@@ -299,3 +301,18 @@ def test_stacked_ridge_correlations_are_each_pairs_own():
     for (X, Y), rho in zip(pairs, stacked):
         np.testing.assert_array_equal(
             rho, canonical_correlations(X, Y, ridge=0.02))
+
+
+def test_the_config_loads_from_yaml_names_bad_fields_and_is_used():
+    default = yaml_load_typed(schema=CcaContingencyConfig, data="{}")
+    assert default == CcaContingencyConfig() and default.problems() == []
+    bad = yaml_load_typed(schema=CcaContingencyConfig,
+                          data="{max_objects: 0, threshold: 1.5}")
+    assert bad.problems() == ["max_objects: must be at least 1, got 0",
+                              "threshold: must be in (0, 1], got 1.5"]
+    with pytest.raises(ValueError, match="max_objects"):
+        CcaContingency(period_s=0.1, config=bad)
+    # The window holds window_s / period_s samples and two more.
+    dut = CcaContingency(period_s=0.1, config=CcaContingencyConfig(
+        window_s=1.0, max_objects=3))
+    assert dut._initial_state().samples.shape == (3, 12, 6)

@@ -83,9 +83,10 @@ class ImagePlane:
 
 def pixel_box(u: np.ndarray, v: np.ndarray, shape: tuple[int, int]):
     """The (r0, r1, c0, c1) box of the pixels whose centres may lie in a
-    shape whose image points are `u`, `v`: their bounding box grown by
-    _BOX_MARGIN_PX, clipped to the image of (height, width) `shape`; it is
-    empty (r1 <= r0 or c1 <= c0) when the shape lies outside."""
+    shape whose image points are `u`, `v`: the pixels from floor(min) to
+    ceil(max) in each direction, grown by _BOX_MARGIN_PX, clipped to the
+    image of (height, width) `shape`; it is empty (r1 <= r0 or c1 <= c0)
+    when the shape lies outside."""
     height, width = shape
     c0 = max(math.floor(u.min()) - _BOX_MARGIN_PX, 0)
     r0 = max(math.floor(v.min()) - _BOX_MARGIN_PX, 0)
