@@ -25,6 +25,11 @@ from tbas_drake.core.messages import (
     InertiaEstimate,
     Observations,
 )
+from tbas_drake.perception.config_checks import (
+    must_be_at_least,
+    must_be_positive,
+    must_be_within,
+)
 from tbas_drake.perception.hand_history import (
     HAND_POSE_SIZE,
     empty_hand_history,
@@ -71,16 +76,14 @@ class OccupancyGridSpec:
 
     def problems(self) -> list[str]:
         """One line per invalid field (empty when all are valid)."""
-        found = []
-        for name in ("x_min", "y_min"):
-            if not math.isfinite(getattr(self, name)):
-                found.append(
-                    f"{name}: must be finite, got {getattr(self, name)}")
-        if not self.cell_m > 0:
-            found.append(f"cell_m: must be positive, got {self.cell_m}")
-        elif not self.size_m >= self.cell_m:
-            found.append(f"size_m: must be at least cell_m ({self.cell_m}), "
-                         f"got {self.size_m}")
+        found = [
+            f"{name}: must be finite, got {getattr(self, name)}"
+            for name in ("x_min", "y_min")
+            if not math.isfinite(getattr(self, name))
+        ]
+        found += must_be_positive(self, "cell_m")
+        if not found:
+            found += must_be_at_least(self, self.cell_m, "size_m")
         return found
 
     @property
@@ -161,20 +164,14 @@ class BodySchemaConfig:
 
     def problems(self) -> list[str]:
         """One line per invalid field (empty when all are valid)."""
-        found = [f"grid.{line}" for line in self.grid.problems()]
-        if not self.extract_period_s > 0:
-            found.append("extract_period_s: must be positive, got "
-                         f"{self.extract_period_s}")
-        if not self.min_frames >= 1:
-            found.append(
-                f"min_frames: must be at least 1, got {self.min_frames}")
-        if not 0 < self.occupied_fraction <= 1:
-            found.append("occupied_fraction: must be in (0, 1], got "
-                         f"{self.occupied_fraction}")
-        if not self.simplify_m >= 0:
-            found.append(
-                f"simplify_m: must be at least 0, got {self.simplify_m}")
-        return found
+        return [
+            *(f"grid.{line}" for line in self.grid.problems()),
+            *must_be_positive(self, "extract_period_s"),
+            *must_be_at_least(self, 1, "min_frames"),
+            *must_be_at_least(self, 0, "simplify_m"),
+            *must_be_within(self, "occupied_fraction", 0, 1,
+                            high_included=True),
+        ]
 
 
 @dataclass
@@ -283,10 +280,6 @@ class BodySchemaSystem(LeafSystem):
     @property
     def grid(self) -> OccupancyGridSpec:
         return self._grid
-
-    @property
-    def config(self) -> BodySchemaConfig:
-        return self._config
 
     def _calc_body_schema(self, context, output):
         state = context.get_abstract_state(self._state).get_value()

@@ -21,6 +21,11 @@ from pydrake.systems.sensors import ImageRgba8U
 from tbas_drake.core.arm_model import NUM_JOINTS, WORKING_PLANE_Z, ArmModel
 from tbas_drake.core.camera_model import CameraModel
 from tbas_drake.core.messages import BodySchema, Observations, ObservedObject
+from tbas_drake.perception.config_checks import (
+    must_be_at_least,
+    must_be_positive,
+    must_be_within,
+)
 from tbas_drake.perception.image_plane import ImagePlane
 from tbas_drake.perception.segmentation import (
     COLOR_SCALE,
@@ -92,38 +97,17 @@ class CameraSegmenterConfig:
 
     def problems(self) -> list[str]:
         """One line per invalid field (empty when all are valid)."""
-        found = []
-        positive = {
-            "color_tolerance": self.color_tolerance,
-            "arm_color_tolerance": self.arm_color_tolerance,
-            "background_noise_factor": self.background_noise_factor,
-        }
-        not_negative = {
-            "base_radius_m": self.base_radius_m,
-            "self_band_px": self.self_band_px,
-            "tool_margin_m": self.tool_margin_m,
-            "background_min_contrast": self.background_min_contrast,
-        }
-        at_least_one = {
-            "min_area_px": self.min_area_px,
-            "contour_upsample": self.contour_upsample,
-        }
-        for name, value in positive.items():
-            if not value > 0:
-                found.append(f"{name}: must be positive, got {value}")
-        for name, value in not_negative.items():
-            if not value >= 0:
-                found.append(f"{name}: must be at least 0, got {value}")
-        for name, value in at_least_one.items():
-            if not value >= 1:
-                found.append(f"{name}: must be at least 1, got {value}")
-        if not 0 < self.split_angle_deg < 90:
-            found.append("split_angle_deg: must be in (0, 90), got "
-                         f"{self.split_angle_deg}")
-        if not 0 < self.track_color_rate <= 1:
-            found.append("track_color_rate: must be in (0, 1], got "
-                         f"{self.track_color_rate}")
-        return found
+        return [
+            *must_be_at_least(self, 1, "min_area_px", "contour_upsample"),
+            *must_be_at_least(self, 0, "base_radius_m", "self_band_px",
+                              "tool_margin_m", "background_min_contrast"),
+            *must_be_positive(self, "color_tolerance", "arm_color_tolerance",
+                              "background_noise_factor"),
+            *must_be_within(self, "split_angle_deg", 0, 90,
+                            high_included=False),
+            *must_be_within(self, "track_color_rate", 0, 1,
+                            high_included=True),
+        ]
 
 
 @dataclass
@@ -266,10 +250,6 @@ class CameraSegmenter(LeafSystem):
     @property
     def period_s(self) -> float:
         return self._period_s
-
-    @property
-    def config(self) -> CameraSegmenterConfig:
-        return self._config
 
     def _calc_observations(self, context, output):
         state = context.get_abstract_state(self._state).get_value()

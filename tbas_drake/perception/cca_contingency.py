@@ -17,6 +17,11 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import EventStatus, LeafSystem
 
 from tbas_drake.core.messages import HAND_STATE_SIZE, Contingency, Observations
+from tbas_drake.perception.config_checks import (
+    must_be_at_least,
+    must_be_positive,
+    must_be_within,
+)
 from tbas_drake.perception.hand_history import (
     HAND_POSE_SIZE,
     empty_hand_history,
@@ -165,33 +170,17 @@ class CcaContingencyConfig:
 
     def problems(self) -> list[str]:
         """One line per invalid field (empty when all are valid)."""
-        found = []
-        positive = {
-            "window_s": self.window_s,
-            "increment_s": self.increment_s,
-            "linear_speed_scale_m_s": self.linear_speed_scale_m_s,
-            "angular_speed_scale_rad_s": self.angular_speed_scale_rad_s,
-        }
-        not_negative = {
-            "sustain_s": self.sustain_s,
-            "ridge": self.ridge,
-            "max_gap_frames": self.max_gap_frames,
-        }
-        at_least = {"max_objects": 1, "min_samples": 2}
-        for name, value in positive.items():
-            if not value > 0:
-                found.append(f"{name}: must be positive, got {value}")
-        for name, value in not_negative.items():
-            if not value >= 0:
-                found.append(f"{name}: must be at least 0, got {value}")
-        for name, least in at_least.items():
-            value = getattr(self, name)
-            if not value >= least:
-                found.append(f"{name}: must be at least {least}, got {value}")
-        if not 0 < self.threshold <= 1:
-            found.append(
-                f"threshold: must be in (0, 1], got {self.threshold}")
-        return found
+        return [
+            *must_be_positive(self, "window_s", "increment_s",
+                              "linear_speed_scale_m_s",
+                              "angular_speed_scale_rad_s"),
+            *must_be_at_least(self, 0, "sustain_s", "ridge",
+                              "max_gap_frames"),
+            *must_be_at_least(self, 1, "max_objects"),
+            # (A correlation needs two samples.)
+            *must_be_at_least(self, 2, "min_samples"),
+            *must_be_within(self, "threshold", 0, 1, high_included=True),
+        ]
 
     def sample_scale(self) -> np.ndarray:
         """The scale of each of a sample's channels (hand, then object)."""
@@ -313,10 +302,6 @@ class CcaContingency(LeafSystem):
             self._calc_contingency,
             prerequisites_of_calc={self.all_state_ticket()},
         )
-
-    @property
-    def config(self) -> CcaContingencyConfig:
-        return self._config
 
     def _initial_state(self) -> CcaState:
         M, N = self._max_objects, self._capacity
