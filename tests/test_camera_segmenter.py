@@ -17,10 +17,10 @@ from shapely.geometry import Polygon
 from tbas_drake.core.arm_model import WORKING_PLANE_Z, ArmModel
 from tbas_drake.core.camera_model import CameraModel
 from tbas_drake.core.messages import BodySchema
-from tbas_drake.perception.camera_segmenter import (
+from tbas_drake.perception.camera_segmenter import CameraSegmenter
+from tbas_drake.perception.frame_segmentation import (
     SELF_ID_BASE,
     SELF_TOOL_ID,
-    CameraSegmenter,
     CameraSegmenterConfig,
     SegmenterState,
 )

@@ -8,7 +8,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from tbas_drake.core.messages import Contingency  # noqa: E402
-from tbas_drake.perception.camera_segmenter import SELF_ID_BASE  # noqa: E402
+from tbas_drake.perception.frame_segmentation import SELF_ID_BASE  # noqa: E402
 
 
 def plot_contingency(

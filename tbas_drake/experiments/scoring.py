@@ -6,7 +6,7 @@ import numpy as np
 from shapely.geometry import Polygon
 
 from tbas_drake.core.messages import Contingency
-from tbas_drake.perception.camera_segmenter import SELF_ID_BASE
+from tbas_drake.perception.frame_segmentation import SELF_ID_BASE
 
 
 def summarize_contingency(
