@@ -4,12 +4,15 @@ tool judgement on synthetic object motions."""
 
 import numpy as np
 from pydrake.common.value import AbstractValue
+from pydrake.common.yaml import yaml_load_typed
 from pydrake.systems.analysis import Simulator
+import pytest
 import scipy.linalg
 
 from tbas_drake.core.messages import Observations, ObservedObject
 from tbas_drake.perception.cca_contingency import (
     CcaContingency,
+    CcaContingencyConfig,
     canonical_correlations,
     ridge_canonical_correlations,
 )
@@ -138,11 +141,11 @@ def observed(obj_id, pose, rng):
     )
 
 
-def simulate(objects_at, duration_s=4.0, **parameters):
+def simulate(objects_at, duration_s=4.0, config=None):
     """Runs the system; objects_at(t) lists the ObservedObjects of the
     frame taken at t. The observations read at t are the previous
     frame's, as in the diagram. Returns Contingency samples."""
-    dut = CcaContingency(period_s=1 / RATE_HZ, **parameters)
+    dut = CcaContingency(period_s=1 / RATE_HZ, config=config)
     context = dut.CreateDefaultContext()
     simulator = Simulator(dut, context)
     samples = []
@@ -280,7 +283,8 @@ def test_dropped_frames_only_thin_the_samples():
 
 
 def test_windows_are_fixed_size_arrays():
-    dut = CcaContingency(period_s=0.1, window_s=2.0)
+    dut = CcaContingency(period_s=0.1,
+                         config=CcaContingencyConfig(window_s=2.0))
     state = dut._initial_state()
     assert state.samples.shape == (12, 22, 6)
     assert np.isnan(state.above_since).all()
@@ -297,3 +301,18 @@ def test_stacked_ridge_correlations_are_each_pairs_own():
     for (X, Y), rho in zip(pairs, stacked):
         np.testing.assert_array_equal(
             rho, canonical_correlations(X, Y, ridge=0.02))
+
+
+def test_the_config_loads_from_yaml_names_bad_fields_and_is_used():
+    default = yaml_load_typed(schema=CcaContingencyConfig, data="{}")
+    assert default == CcaContingencyConfig() and default.problems() == []
+    bad = yaml_load_typed(schema=CcaContingencyConfig,
+                          data="{max_objects: 0, threshold: 1.5}")
+    assert bad.problems() == ["max_objects: must be at least 1, got 0",
+                              "threshold: must be in (0, 1], got 1.5"]
+    with pytest.raises(ValueError, match="max_objects"):
+        CcaContingency(period_s=0.1, config=bad)
+    # The window holds window_s / period_s samples and two more.
+    dut = CcaContingency(period_s=0.1, config=CcaContingencyConfig(
+        window_s=1.0, max_objects=3))
+    assert dut._initial_state().samples.shape == (3, 12, 6)

@@ -12,7 +12,7 @@ from tbas_drake.experiments.evaluation.plan import make_plan
 from tbas_drake.experiments.evaluation.run import record_path, run_evaluation
 from tbas_drake.experiments.evaluation.worker import run_spec_episode
 from tbas_drake.world.scenario import load_scenario
-import tbas_drake.world.scene
+import tbas_drake.world.sensors
 from tbas_drake.world.tools import load_tool
 
 FAILURE_TIME_S = 0.3
@@ -22,7 +22,7 @@ FAILURE_TIME_S = 0.3
 def failing_wrist_sensor(monkeypatch):
     """The wrist sensor's output throws from inside the simulation (as a
     Drake system does when the plant fails) once the time passes 0.3 s."""
-    original = tbas_drake.world.scene.WristWrenchSensor._calc_wrench
+    original = tbas_drake.world.sensors.WristWrenchSensor._calc_wrench
 
     def calc(self, context, output):
         if context.get_time() > FAILURE_TIME_S:
@@ -30,7 +30,7 @@ def failing_wrist_sensor(monkeypatch):
         original(self, context, output)
 
     monkeypatch.setattr(
-        tbas_drake.world.scene.WristWrenchSensor, "_calc_wrench", calc
+        tbas_drake.world.sensors.WristWrenchSensor, "_calc_wrench", calc
     )
 
 
