@@ -6,7 +6,7 @@ import numpy as np
 from shapely.geometry import Polygon
 
 from tbas_drake.core.messages import Contingency, InertiaEstimate
-from tbas_drake.perception.camera_segmenter import SELF_ID_BASE
+from tbas_drake.perception.frame_segmentation import SELF_ID_BASE
 
 # A sample at an end of the scored interval counts despite rounding.
 TIME_SLACK_S = 1e-9
