@@ -34,6 +34,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import contact_pokes  # noqa: E402
 
 from tbas_drake.core.camera_model import CameraModel  # noqa: E402
+from tbas_drake.experiments.scenario import default_scenario  # noqa: E402
 from tbas_drake.perception.body_schema import (  # noqa: E402
     OccupancyGridSpec,
     polygon_from_occupancy,
@@ -42,7 +43,6 @@ from tbas_drake.sensation.contact.config import (  # noqa: E402
     ContactLineSolverConfig,
     PruningConfig,
 )
-from tbas_drake.world.scenario import default_scenario  # noqa: E402
 from tbas_drake.world.tools import load_tool  # noqa: E402
 
 NOISE_LEVELS = {"0": (0.0, 0.0), "default": (0.05, 0.005), "2x": (0.10, 0.010)}

@@ -23,6 +23,7 @@ from shapely.geometry import Point, Polygon
 from tbas_drake.action.arm_controller import AddArmController
 from tbas_drake.core.arm_model import ArmModel
 from tbas_drake.core.messages import BodySchema, InertiaEstimate
+from tbas_drake.experiments.scenario import default_scenario
 from tbas_drake.perception.hand_kinematics import AddHandKinematics
 from tbas_drake.sensation.contact.config import ContactLineSolverConfig
 from tbas_drake.sensation.contact.geometry import (
@@ -30,7 +31,6 @@ from tbas_drake.sensation.contact.geometry import (
     polygon_from_shape,
 )
 from tbas_drake.sensation.contact.solver import AddContactLineSolver
-from tbas_drake.world.scenario import default_scenario
 from tbas_drake.world.scene import AddTbasWorld
 from tbas_drake.world.tools import ToolSpec, load_tool
 

@@ -36,7 +36,7 @@ FAULTS = (
 def run_one(spec):
     """One episode in a worker: (fault, seed) -> a short row."""
     from tbas_drake.experiments.episode import run_episode
-    from tbas_drake.world.scenario import load_scenario
+    from tbas_drake.experiments.scenario import load_scenario
 
     fault, seed = spec
     path = None if fault == "none" else FAULTS_DIR / f"{fault}.yaml"

@@ -29,7 +29,7 @@ from tbas_drake.experiments.identification import (  # noqa: E402
     body_schema_with,
     run_identification_swing,
 )
-from tbas_drake.world.scenario import load_scenario  # noqa: E402
+from tbas_drake.experiments.scenario import load_scenario  # noqa: E402
 from tbas_drake.world.tools import builtin_tool_names, load_tool  # noqa: E402
 
 BIAS = [0.01, -0.02, 0.02, 0.3, -0.2, 0.5]

@@ -54,7 +54,7 @@ def session(tool_name: str, pokes: int, seed: int, speeds) -> dict:
     from tbas_drake.action.planner.config import PlannerConfig
     from tbas_drake.experiments import diagram
     from tbas_drake.experiments.episode import run_episode
-    from tbas_drake.world.scenario import load_scenario
+    from tbas_drake.experiments.scenario import load_scenario
     from tbas_drake.world.tools import load_tool
 
     add_planner = diagram.AddRetrievalPlanner
@@ -181,7 +181,7 @@ def main():
     p.add_argument("--jobs", type=int, default=2)
     args = p.parse_args()
     memory = load_memory(args.memory)
-    from tbas_drake.world.scenario import load_scenario
+    from tbas_drake.experiments.scenario import load_scenario
 
     scenario = load_scenario(LEARN_SCENARIO)
     m, mu = scenario.target.mass_kg, scenario.target.friction

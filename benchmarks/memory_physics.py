@@ -35,8 +35,8 @@ from pydrake.systems.analysis import Simulator  # noqa: E402
 from pydrake.systems.framework import DiagramBuilder, LeafSystem  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+from tbas_drake.experiments.scenario import load_scenario  # noqa: E402
 from tbas_drake.sensation.associative_memory import learn_memory, predict  # noqa: E402
-from tbas_drake.world.scenario import load_scenario  # noqa: E402
 from tbas_drake.world.scene import TARGET_HEIGHT_M, AddTbasWorld  # noqa: E402
 
 OUT = Path(__file__).resolve().parent / "out"

@@ -43,7 +43,7 @@ from tbas_drake.core.arm_model import ArmModel  # noqa: E402
 from tbas_drake.core.arm_plant import AddArm  # noqa: E402
 from tbas_drake.experiments.diagram import WATCH_RATE_HZ, make_swing  # noqa: E402
 from tbas_drake.experiments.episode import run_episode  # noqa: E402
-from tbas_drake.world.scenario import load_scenario  # noqa: E402
+from tbas_drake.experiments.scenario import load_scenario  # noqa: E402
 from tbas_drake.world.scene import AddTbasWorld  # noqa: E402
 from tbas_drake.world.tools import load_tool  # noqa: E402
 

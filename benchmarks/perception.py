@@ -19,12 +19,13 @@ import sys
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from tbas_drake.core.paths import MODELS_DIR  # noqa: E402
 from tbas_drake.experiments.episode import run_perception_swing  # noqa: E402
+from tbas_drake.experiments.scenario import load_scenario  # noqa: E402
 from tbas_drake.experiments.scoring.assimilation import (  # noqa: E402
     polygon_iou,
     summarize_contingency,
 )
-from tbas_drake.world.scenario import MODELS_DIR, load_scenario  # noqa: E402
 from tbas_drake.world.tools import builtin_tool_names, load_tool, parse_tool  # noqa: E402,E501
 
 UNSEEN_TOOLS = {

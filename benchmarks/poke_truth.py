@@ -30,7 +30,7 @@ from pydrake.systems.analysis import (
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from tbas_drake.experiments.diagram import build_tbas_diagram  # noqa: E402
-from tbas_drake.world.scenario import load_scenario  # noqa: E402
+from tbas_drake.experiments.scenario import load_scenario  # noqa: E402
 from tbas_drake.world.tools import load_tool  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -57,7 +57,7 @@ def pull_reach_m(tool_ref) -> float:
 
 def run_one(spec):
     from tbas_drake.experiments.episode import run_episode
-    from tbas_drake.world.scenario import load_scenario
+    from tbas_drake.experiments.scenario import load_scenario
     from tbas_drake.world.tools import load_tool
 
     tool_ref, target, baseline, label = spec

@@ -19,7 +19,7 @@ from pydrake.systems.primitives import TrajectorySource
 from tbas_drake.action.arm_controller import AddArmController
 from tbas_drake.action.swing import Swing
 from tbas_drake.experiments.episode import run_episode
-from tbas_drake.world.scenario import load_scenario
+from tbas_drake.experiments.scenario import load_scenario
 from tbas_drake.world.scene import AddTbasWorld
 from tbas_drake.world.tools import load_tool
 

@@ -34,7 +34,7 @@ from pydrake.systems.framework import LeafSystem
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from tbas_drake.experiments.episode import run_episode  # noqa: E402
-from tbas_drake.world.scenario import load_scenario  # noqa: E402
+from tbas_drake.experiments.scenario import load_scenario  # noqa: E402
 from tbas_drake.world.tools import load_tool  # noqa: E402
 
 _DECLARATIONS = (

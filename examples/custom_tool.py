@@ -8,7 +8,7 @@ from pathlib import Path
 import tempfile
 
 from tbas_drake.experiments.episode import run_episode
-from tbas_drake.world.scenario import load_scenario
+from tbas_drake.experiments.scenario import load_scenario
 from tbas_drake.world.tools import load_tool
 
 RAKE = """\

@@ -11,7 +11,7 @@ from pydrake.common import RandomGenerator
 from pydrake.systems.analysis import Simulator
 
 from tbas_drake.experiments.diagram import build_tbas_diagram
-from tbas_drake.world.scenario import load_scenario
+from tbas_drake.experiments.scenario import load_scenario
 
 
 def main(argv=None):

@@ -16,7 +16,7 @@ from pydrake.systems.framework import LeafSystem
 
 from tbas_drake.core.messages import ContactEstimate
 from tbas_drake.experiments.diagram import build_tbas_diagram
-from tbas_drake.world.scenario import load_scenario
+from tbas_drake.experiments.scenario import load_scenario
 
 
 class NeverTouches(LeafSystem):

@@ -20,7 +20,9 @@ from tbas_drake.core.messages import (
     Observations,
     ObservedObject,
 )
+from tbas_drake.core.paths import MODELS_DIR
 from tbas_drake.experiments.episode import run_perception_swing
+from tbas_drake.experiments.scenario import load_scenario
 from tbas_drake.experiments.scoring.assimilation import polygon_iou
 from tbas_drake.perception.body_schema import (
     BodySchemaConfig,
@@ -28,7 +30,6 @@ from tbas_drake.perception.body_schema import (
     OccupancyGridSpec,
     bare_arm_link_polygons,
 )
-from tbas_drake.world.scenario import MODELS_DIR, load_scenario
 from tbas_drake.world.tools import builtin_tool_names, load_tool, parse_tool
 
 # Tool files the code has never seen, written here.

@@ -17,6 +17,7 @@ from shapely.geometry import Polygon
 from tbas_drake.core.arm_model import WORKING_PLANE_Z, ArmModel
 from tbas_drake.core.camera_model import CameraModel
 from tbas_drake.core.messages import BodySchema
+from tbas_drake.experiments.scenario import load_scenario
 from tbas_drake.perception.camera_segmenter import CameraSegmenter
 from tbas_drake.perception.frame_segmentation import (
     SELF_ID_BASE,
@@ -24,7 +25,6 @@ from tbas_drake.perception.frame_segmentation import (
     CameraSegmenterConfig,
     SegmenterState,
 )
-from tbas_drake.world.scenario import load_scenario
 from tbas_drake.world.scene import AddTbasWorld
 from tbas_drake.world.tools import load_tool
 

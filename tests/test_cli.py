@@ -47,8 +47,8 @@ def default_run(tmp_path_factory):
 
 def test_run_retrieves_the_default_target_and_writes_its_record(
         default_run):
+    from tbas_drake.experiments.scenario import load_scenario
     from tbas_drake.experiments.scoring.outcome import target_retrieved
-    from tbas_drake.world.scenario import load_scenario
 
     code, said, out, record = default_run
     assert code == 0
@@ -101,8 +101,8 @@ def test_run_same_seed_same_record_under_load(default_run):
     # loop, RRT-Connect included, is bounded by time.
     from tbas_drake.experiments.diagram import DEFAULT_MEMORY
     from tbas_drake.experiments.episode import run_episode
+    from tbas_drake.experiments.scenario import load_scenario
     from tbas_drake.sensation.associative_memory import load_memory
-    from tbas_drake.world.scenario import load_scenario
 
     *_, first = default_run
     hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"])

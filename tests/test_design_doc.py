@@ -6,7 +6,7 @@ from pathlib import Path
 import re
 
 from tbas_drake.experiments.diagram import build_tbas_diagram
-from tbas_drake.world.scenario import load_scenario
+from tbas_drake.experiments.scenario import load_scenario
 
 DESIGN = Path(__file__).resolve().parent.parent / "docs" / "design.md"
 

@@ -8,7 +8,7 @@ import pytest
 
 from tbas_drake.core.arm_model import ArmParameters
 from tbas_drake.experiments.episode import run_episode
-from tbas_drake.world.scenario import load_scenario
+from tbas_drake.experiments.scenario import load_scenario
 from tbas_drake.world.scene import TARGET_RADIUS_M
 from tbas_drake.world.tools import load_tool
 

@@ -158,7 +158,7 @@ def _table_top_extent_W():
     geometry of the world (models/table.sdf welded by world.py)."""
     from pydrake.systems.framework import DiagramBuilder
 
-    from tbas_drake.world.scenario import load_scenario
+    from tbas_drake.experiments.scenario import load_scenario
     from tbas_drake.world.scene import AddTbasWorld
 
     builder = DiagramBuilder()

@@ -11,7 +11,7 @@ from tbas_drake.experiments.episode import run_episode
 from tbas_drake.experiments.evaluation.plan import make_plan
 from tbas_drake.experiments.evaluation.run import record_path, run_evaluation
 from tbas_drake.experiments.evaluation.worker import run_spec_episode
-from tbas_drake.world.scenario import load_scenario
+from tbas_drake.experiments.scenario import load_scenario
 import tbas_drake.world.sensors
 from tbas_drake.world.tools import load_tool
 

@@ -8,9 +8,11 @@ from pydrake.systems.framework import OutputPort
 
 from tbas_drake.core.camera_model import CameraModel
 from tbas_drake.experiments import diagram
+from tbas_drake.experiments.scenario import load_scenario
 from tbas_drake.experiments.scoring.outcome import target_retrieved
 from tbas_drake.sensation.associative_memory import AssociativeMemory
-from tbas_drake.world.scenario import load_scenario
+from tbas_drake.sensation.contact.config import ContactLineSolverConfig
+from tbas_drake.sensation.visual_haptic_memory import VisualHapticMemoryConfig
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 
@@ -26,7 +28,7 @@ def test_replace_module_swaps_the_contact_solver(capsys):
     handles = _load("replace_module").main()
     assert handles.systems["contact"].get_name() == "never_touches"
     said = capsys.readouterr().out
-    assert "handed: arm_state, body_schema, hand_state" in said
+    assert "handed: arm_state, body_schema, config, hand_state" in said
     assert "x (-0.35, 0.35), y (0.55, 0.95)" in said
 
 
@@ -45,11 +47,14 @@ def test_replacements_are_handed_sensors_not_the_truth():
     for name in ("contact", "memory"):
         assert sorted(handed[name]) == sorted(diagram.MODULE_PORTS[name])
         for key, value in handed[name].items():
-            # Ports, numbers, the robot's own models and what it is told:
-            # no World, Scenario, plant, body or tool file.
+            # Ports, numbers, the robot's own models, what it is told and
+            # the module's own settings: no World, Scenario, plant, body or
+            # tool file.
             assert isinstance(value, (OutputPort, float, int, type(None),
                                       diagram.SceneFacts, CameraModel,
-                                      AssociativeMemory)), (name, key)
+                                      AssociativeMemory,
+                                      ContactLineSolverConfig,
+                                      VisualHapticMemoryConfig)), (name, key)
     scene = handed["memory"]["scene"]
     assert scene.screen.x_range == tuple(scenario.blinder.x_range)
     assert scene.screen.y_range == tuple(scenario.blinder.y_range)

@@ -16,6 +16,7 @@ from tbas_drake.experiments.identification import (
     body_schema_with,
     run_identification_swing,
 )
+from tbas_drake.experiments.scenario import load_scenario
 from tbas_drake.sensation.inertia_estimator import InertiaEstimator
 from tbas_drake.sensation.inertia_least_squares import (
     make_estimate,
@@ -24,7 +25,6 @@ from tbas_drake.sensation.inertia_least_squares import (
     weighted_rows,
     wrench_sigma,
 )
-from tbas_drake.world.scenario import load_scenario
 from tbas_drake.world.tools import builtin_tool_names, load_tool
 
 G = 9.81

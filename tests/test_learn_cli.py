@@ -13,8 +13,8 @@ from pydrake.multibody.plant import (
 )
 
 from tbas_drake.experiments.cli import LEARN_SCENARIO
+from tbas_drake.experiments.scenario import load_scenario
 from tbas_drake.sensation.associative_memory import load_memory
-from tbas_drake.world.scenario import load_scenario
 
 # The fitted gain over the physics' J²/(2m²μg) that a few strikes of the T
 # may give (see test_learn_fits_the_sliding_physics).

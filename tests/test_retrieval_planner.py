@@ -735,7 +735,7 @@ def test_the_plan_tells_the_contact_solver_which_face_pulls():
 
 def test_the_diagram_wires_the_plan_to_the_contact_solver():
     from tbas_drake.experiments.diagram import build_tbas_diagram
-    from tbas_drake.world.scenario import load_scenario
+    from tbas_drake.experiments.scenario import load_scenario
     handles = build_tbas_diagram(load_scenario())
     context = handles.diagram.CreateDefaultContext()
     solver = handles.systems["contact"]

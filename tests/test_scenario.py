@@ -5,12 +5,9 @@ from pathlib import Path
 
 import pytest
 
-from tbas_drake.world.scenario import (
-    MODELS_DIR,
-    ScenarioError,
-    load_scenario,
-    validate_scenario,
-)
+from tbas_drake.core.paths import MODELS_DIR
+from tbas_drake.experiments.scenario import load_scenario, validate_scenario
+from tbas_drake.world.scenario import ScenarioError
 
 SHIPPED = sorted((MODELS_DIR / "scenarios").rglob("*.yaml"))
 
@@ -180,6 +177,36 @@ BAD = {
         "post: {present: true, position_W: [0.05, 0.78]}\n",
         "overlaps the target",
     ),
+    # The TBAS modules' settings, each under its system's name.
+    "planner unknown setting": (
+        "retrieval_planner: {max_action: 8}\n",
+        "unknown key 'retrieval_planner.max_action'",
+    ),
+    "planner no actions": (
+        "retrieval_planner: {max_actions: 0}\n",
+        "retrieval_planner.max_actions: must be at least 1, got 0",
+    ),
+    "planner actions as text": (
+        "retrieval_planner: {max_actions: many}\n",
+        "'retrieval_planner.max_actions' must be an integer",
+    ),
+    "solver onset below release": (
+        "contact_line_solver: {detection: {onset_N: 0.01}}\n",
+        "contact_line_solver.detection.",
+    ),
+    "solver period is the sensor's": (
+        "contact_line_solver: {period_s: 0.002}\n",
+        "contact_line_solver.period_s is set from wrist_sensor.rate_hz",
+    ),
+    "estimator noise is the sensor's": (
+        "inertia_estimator: {force_sigma_N: 0.2}\n",
+        "inertia_estimator.force_sigma_N is set from "
+        "wrist_sensor.force_sigma_N",
+    ),
+    "contingency threshold": (
+        "cca_contingency: {threshold: 1.5}\n",
+        "cca_contingency.threshold",
+    ),
 }
 
 
@@ -203,3 +230,22 @@ def test_missing_file_and_command_line_source(tmp_path: Path):
     scenario.target.position_W = [float("inf"), 0.7]
     with pytest.raises(ScenarioError, match="^command line: target"):
         validate_scenario(scenario, "command line")
+
+
+def test_module_settings_reach_the_diagram(tmp_path: Path):
+    # A setting in YAML is the value the system in the Diagram runs with;
+    # what the file does not name keeps the module's own default.
+    from tbas_drake.action.planner.config import PlannerConfig
+    from tbas_drake.experiments.diagram import build_tbas_diagram
+
+    path = tmp_path / "settings.yaml"
+    path.write_text("retrieval_planner: {max_actions: 8}\n"
+                    "contact_line_solver: {detection: {onset_N: 0.5}}\n")
+    scenario = load_scenario(path)
+    handles = build_tbas_diagram(scenario)
+    planner = handles.systems["planner"]
+    assert planner.config.max_actions == 8
+    assert planner.config.pull_speed_m_s == PlannerConfig().pull_speed_m_s
+    solver = handles.systems["contact"]
+    assert solver.config.detection.onset_N == 0.5
+    assert solver.config.detection.release_N == 0.12  # the default

@@ -7,7 +7,7 @@ from shapely import affinity
 from shapely.geometry import box
 
 from tbas_drake.experiments.episode import run_episode
-from tbas_drake.world.scenario import load_scenario
+from tbas_drake.experiments.scenario import load_scenario
 from tbas_drake.world.tools import load_tool
 
 

@@ -19,6 +19,7 @@ from tbas_drake.core.messages import (
     Observations,
     ObservedObject,
 )
+from tbas_drake.experiments.scenario import load_scenario
 from tbas_drake.sensation.associative_memory import AssociativeMemory
 from tbas_drake.sensation.likelihood.evidence import push_convolve
 from tbas_drake.sensation.likelihood.grid import GridSpec, mass_within
@@ -34,7 +35,6 @@ from tbas_drake.sensation.visual_haptic_memory import (
     AddVisualHapticMemory,
     VisualHapticMemory,
 )
-from tbas_drake.world.scenario import load_scenario
 
 RED = (0.9, 0.1, 0.1)
 RADIUS = 0.03

@@ -8,7 +8,7 @@ from pydrake.systems.primitives import ConstantVectorSource
 import pytest
 
 from tbas_drake.action.swing import HOME_Q
-from tbas_drake.world.scenario import load_scenario
+from tbas_drake.experiments.scenario import load_scenario
 from tbas_drake.world.scene import AddTbasWorld
 from tbas_drake.world.tools import builtin_tool_names, load_tool
 

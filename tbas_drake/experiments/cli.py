@@ -111,7 +111,7 @@ def _prepare_scenario(args):
     """The scenario the command line asks for, validated, and the tool in
     the hand (None with --empty-hand)."""
     from tbas_drake.experiments.payload import load_carryable_tool
-    from tbas_drake.world.scenario import load_scenario, validate_scenario
+    from tbas_drake.experiments.scenario import load_scenario, validate_scenario
     scenario = load_scenario(args.scenario)
     if args.tool is not None:
         scenario.tool = args.tool

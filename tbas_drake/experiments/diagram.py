@@ -46,6 +46,7 @@ from tbas_drake.core.paths import MODELS_DIR
 from tbas_drake.experiments.episode_monitor import EpisodeMonitor
 from tbas_drake.experiments.payload import load_carryable_tool
 from tbas_drake.experiments.perception_stage import AddPerception
+from tbas_drake.experiments.scenario import Scenario
 from tbas_drake.perception.hand_kinematics import (
     AddHandKinematics,
     HandKinematics,
@@ -54,16 +55,11 @@ from tbas_drake.sensation.associative_memory import (
     AssociativeMemory,
     load_memory,
 )
-from tbas_drake.sensation.contact.config import ContactLineSolverConfig
 from tbas_drake.sensation.contact.solver import AddContactLineSolver
 from tbas_drake.sensation.inertia_estimator import AddInertiaEstimator
 from tbas_drake.sensation.likelihood.visibility import occluders_from_blinder
 from tbas_drake.sensation.visual_haptic_memory import AddVisualHapticMemory
-from tbas_drake.world.scenario import (
-    TABLE_X_RANGE,
-    TABLE_Y_RANGE,
-    Scenario,
-)
+from tbas_drake.world.scenario import TABLE_X_RANGE, TABLE_Y_RANGE
 from tbas_drake.world.scene import AddTbasWorld, World
 from tbas_drake.world.tools import ToolSpec
 
@@ -106,9 +102,9 @@ class SceneFacts:
 MODULE_PORTS = {
     "contact": ("wrist_wrench", "tactile_contacts", "arm_state",
                 "hand_state", "body_schema", "period_s",
-                "samples_per_period", "object_radius_m", "scene"),
+                "samples_per_period", "object_radius_m", "scene", "config"),
     "memory": ("arm_state", "hand_state", "body_schema", "observations",
-               "contact", "memory", "camera_model", "scene"),
+               "contact", "memory", "camera_model", "scene", "config"),
 }
 
 
@@ -212,8 +208,8 @@ def build_tbas_diagram(scenario: Scenario, tool: ToolSpec | None = None, *,
     inertia = AddInertiaEstimator(
         builder, wrist_wrench_port=world.wrist_wrench,
         hand_state_port=hand_state, arm_state_port=world.arm_state,
-        arm_model=arm_model, period_s=sensor_period_s,
-        samples_per_period=samples,
+        arm_model=arm_model, config=scenario.inertia_estimator,
+        period_s=sensor_period_s, samples_per_period=samples,
         start_s=0.0, end_s=swing.end_s,
         force_sigma_N=force_sigma_N, torque_sigma_Nm=torque_sigma_Nm)
     systems["inertia"] = inertia
@@ -242,7 +238,8 @@ def build_tbas_diagram(scenario: Scenario, tool: ToolSpec | None = None, *,
             body_schema=body_schema, period_s=sensor_period_s,
             samples_per_period=samples,
             object_radius_m=None if memory is None
-            else memory.target_radius_m, scene=scene))
+            else memory.target_radius_m, scene=scene,
+            config=scenario.contact_line_solver))
         systems["contact"] = contact
         planner_ports["contact_port"] = contact.GetOutputPort("contact")
     if mode == "run" and use_localization:
@@ -251,7 +248,8 @@ def build_tbas_diagram(scenario: Scenario, tool: ToolSpec | None = None, *,
             arm_state=world.arm_state, hand_state=hand_state,
             body_schema=body_schema, observations=observations,
             contact=contact.GetOutputPort("contact"), memory=memory,
-            camera_model=world.camera_model, scene=scene))
+            camera_model=world.camera_model, scene=scene,
+            config=scenario.visual_haptic_memory))
         systems["memory"] = memory_system
         planner_ports["likelihood_port"] = memory_system.GetOutputPort(
             "likelihood")
@@ -262,7 +260,8 @@ def build_tbas_diagram(scenario: Scenario, tool: ToolSpec | None = None, *,
     planner = AddRetrievalPlanner(
         builder, arm_state_port=world.arm_state,
         body_schema_port=body_schema, observations_port=observations,
-        setup=setup, arm_model=arm_model, **planner_ports)
+        config=scenario.retrieval_planner, setup=setup, arm_model=arm_model,
+        **planner_ports)
     systems["planner"] = planner
     if "contact" in systems and systems["contact"].HasInputPort(
             "expected_contact_G"):
@@ -273,7 +272,8 @@ def build_tbas_diagram(scenario: Scenario, tool: ToolSpec | None = None, *,
     controller = AddArmController(
         builder, desired_state_port=planner.GetOutputPort("desired_state"),
         arm_state_port=world.arm_state, actuation_port=world.arm_actuation,
-        body_schema_port=body_schema, arm_model=arm_model)
+        body_schema_port=body_schema, arm_model=arm_model,
+        config=scenario.arm_controller)
     systems["controller"] = controller
 
     monitor = _add_monitor(builder, world, hand, systems,
@@ -288,7 +288,7 @@ def build_tbas_diagram(scenario: Scenario, tool: ToolSpec | None = None, *,
 
 
 def _add_contact(builder, ports):
-    config = ContactLineSolverConfig()
+    config = ports["config"]
     # The solver knows the target's size as `tbas learn` saw it.
     config = replace_fields(config, pruning=replace_fields(
         config.pruning, object_radius_m=ports.get("object_radius_m")))
@@ -307,7 +307,7 @@ def _add_memory(builder, ports):
         observations_port=ports["observations"],
         hand_state_port=ports["hand_state"],
         body_schema_port=ports["body_schema"], memory=ports["memory"],
-        camera_model=ports["camera_model"],
+        camera_model=ports["camera_model"], config=ports["config"],
         occluders=occluders_from_blinder(ports["scene"].screen))
 
 

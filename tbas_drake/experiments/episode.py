@@ -15,12 +15,12 @@ from pydrake.systems.analysis import (
 from tbas_drake.experiments.diagram import TbasDiagram, build_tbas_diagram
 from tbas_drake.experiments.episode_monitor import EpisodeLog
 from tbas_drake.experiments.payload import load_carryable_tool
+from tbas_drake.experiments.scenario import Scenario
 from tbas_drake.experiments.scoring.assimilation import (
     polygon_iou,
     summarize_contingency,
 )
 from tbas_drake.experiments.scoring.contacts import score_contacts
-from tbas_drake.world.scenario import Scenario
 from tbas_drake.world.tools import ToolSpec
 
 _TERMINATED = SimulatorStatus.ReturnReason.kReachedTerminationCondition

@@ -24,12 +24,13 @@ from tbas_drake.action.arm_controller import AddArmController, ArmController
 from tbas_drake.action.swing import Swing
 from tbas_drake.core.arm_model import NUM_JOINTS, ArmModel
 from tbas_drake.core.messages import BodySchema, InertiaEstimate
+from tbas_drake.experiments.scenario import Scenario
 from tbas_drake.perception.hand_kinematics import AddHandKinematics
 from tbas_drake.sensation.inertia_estimator import (
     AddInertiaEstimator,
     InertiaEstimator,
 )
-from tbas_drake.world.scenario import Scenario, WristSensorConfig
+from tbas_drake.world.scenario import WristSensorConfig
 from tbas_drake.world.scene import AddTbasWorld
 from tbas_drake.world.tools import ToolSpec
 
@@ -107,6 +108,7 @@ def _add_estimator(builder, world, hand, scenario: Scenario, swing: Swing,
         hand_state_port=hand.GetOutputPort("hand_state"),
         arm_state_port=world.arm_state if use_encoders else None,
         arm_model=arm_model,
+        config=scenario.inertia_estimator,
         period_s=period_s,
         samples_per_period=scenario.wrist_sensor.samples_per_report(
             scenario.plant.time_step),

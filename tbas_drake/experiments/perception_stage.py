@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from pydrake.systems.framework import DiagramBuilder
 
 from tbas_drake.core.arm_model import ArmModel
+from tbas_drake.experiments.scenario import Scenario
 from tbas_drake.perception.body_schema import AddBodySchema, BodySchemaSystem
 from tbas_drake.perception.camera_segmenter import (
     AddCameraSegmenter,
@@ -25,7 +26,6 @@ from tbas_drake.perception.cca_contingency import (
 )
 from tbas_drake.perception.hand_kinematics import HandKinematics
 from tbas_drake.world.camera_noise import AddCameraNoise, CameraNoise
-from tbas_drake.world.scenario import Scenario
 from tbas_drake.world.scene import World
 
 
@@ -47,7 +47,6 @@ def AddPerception(
     assimilate_at_s: float | None = None,
     inertia_port=None,
     arm_model: ArmModel | None = None,
-    contingency_parameters: dict | None = None,
     watch_rate_hz: float | None = None,
 ) -> Perception:
     """Adds and wires the perception systems. `rate_hz` defaults to the
@@ -71,6 +70,7 @@ def AddPerception(
         frame_dropped_port=noise.GetOutputPort("frame_dropped"),
         arm_model=arm_model,
         watch_rate_hz=watch_rate_hz,
+        config=scenario.camera_segmenter,
     )
     hand_state = hand_kinematics.GetOutputPort("hand_state")
     contingency = AddCcaContingency(
@@ -78,7 +78,7 @@ def AddPerception(
         segmenter.GetOutputPort("observations"),
         hand_state,
         rate_hz=rate_hz,
-        **(contingency_parameters or {}),
+        config=scenario.cca_contingency,
     )
     body_schema = AddBodySchema(
         builder,
@@ -88,6 +88,7 @@ def AddPerception(
         rate_hz=rate_hz,
         assimilate_at_s=assimilate_at_s,
         inertia_port=inertia_port,
+        config=scenario.body_schema,
     )
     # The segmenter sees the assimilated tool as self (and, with a watch
     # rate, looks less often); the schema's output depends on its state

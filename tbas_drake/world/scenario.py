@@ -1,7 +1,8 @@
-"""The scenario: everything that defines one episode, loaded from YAML.
+"""The world's part of a scenario: the plant, the camera, the sensors, the
+target, the screen, the distractor and the swing, with their validation.
 
-`load_scenario(path)` reads models/scenarios/default.yaml and then the given
-file on top of it, so a scenario file overrides only what it names.
+The whole scenario, with each TBAS module's settings, and its loading from
+YAML are experiments.scenario's.
 """
 
 import dataclasses as dc
@@ -9,15 +10,10 @@ import math
 from pathlib import Path
 
 import numpy as np
-from pydrake.common.yaml import yaml_load_typed
 from pydrake.multibody.plant import MultibodyPlantConfig
 from pydrake.systems.analysis import SimulatorConfig
 from pydrake.systems.sensors import CameraConfig
 import yaml
-
-from tbas_drake.core.paths import MODELS_DIR
-
-DEFAULT_SCENARIO = MODELS_DIR / "scenarios" / "default.yaml"
 
 
 class ScenarioError(ValueError):
@@ -105,7 +101,10 @@ class SwingConfig:
 
 
 @dc.dataclass
-class Scenario:
+class WorldScenario:
+    """What the world is built from (experiments.scenario.Scenario adds the
+    TBAS modules' settings)."""
+
     tool: str = "T"
     seed: int = 0
     time_limit_s: float = 120.0
@@ -163,7 +162,7 @@ def _first_line(text: str) -> str:
     return " ".join(line for line in lines if line).split("Failure at")[0]
 
 
-def _validate_drake_configs(s: Scenario, source: str):
+def _validate_drake_configs(s: WorldScenario, source: str):
     """The Drake config structs, checked by Drake itself where it can."""
     from pydrake.multibody.plant import AddMultibodyPlant
     from pydrake.systems.analysis import GetIntegrationSchemes
@@ -224,7 +223,8 @@ def _validate_drake_configs(s: Scenario, source: str):
            "near clipping distance")
 
 
-def validate_scenario(s: Scenario, source: str = "scenario") -> Scenario:
+def validate_world(s: WorldScenario, source: str = "scenario"
+                   ) -> WorldScenario:
     """Raise ScenarioError naming the first value that cannot be run."""
     _check(s.plant.time_step > 0, f"{source}: plant.time_step must be > 0")
     _check(s.plant.time_step <= MAX_TIME_STEP_S,
@@ -402,8 +402,8 @@ def _type_problem(value, kind) -> str | None:
     return None
 
 
-def _locate_schema_problem(path: Path, raw=None, schema=Scenario,
-                           prefix: str = "") -> str | None:
+def locate_schema_problem(path: Path, schema, raw=None,
+                          prefix: str = "") -> str | None:
     """The dotted key of the first unknown key or wrongly typed value in a
     scenario file, for a one-line message that names where (Drake's own
     message names neither the key's parent nor, for a bad number, the
@@ -427,7 +427,7 @@ def _locate_schema_problem(path: Path, raw=None, schema=Scenario,
         if _schema_fields(kind) is not None:
             if not isinstance(value, dict):
                 return f"'{where}' must be a mapping, got {value!r}"
-            found = _locate_schema_problem(path, value, kind, f"{where}.")
+            found = locate_schema_problem(path, kind, value, f"{where}.")
             if found:
                 return found
             continue
@@ -435,32 +435,3 @@ def _locate_schema_problem(path: Path, raw=None, schema=Scenario,
         if problem:
             return f"'{where}' {problem}"
     return None
-
-
-def default_scenario() -> Scenario:
-    return yaml_load_typed(schema=Scenario, filename=str(DEFAULT_SCENARIO),
-                           defaults=Scenario())
-
-
-def load_scenario(path: str | Path | None = None) -> Scenario:
-    """The default scenario with `path`'s values on top; raise ScenarioError
-    for a missing, malformed or invalid file."""
-    scenario = default_scenario()
-    if path is not None:
-        path = Path(path)
-        if not path.is_file():
-            raise ScenarioError(f"{path}: no such scenario file")
-        try:
-            scenario = yaml_load_typed(schema=Scenario, filename=str(path),
-                                       defaults=scenario)
-        except yaml.YAMLError as e:
-            mark = getattr(e, "problem_mark", None)
-            where = f" at line {mark.line + 1}" if mark else ""
-            raise ScenarioError(f"{path}: malformed YAML{where}") from None
-        except (OSError, UnicodeDecodeError) as e:
-            raise ScenarioError(f"{path}: cannot read ({e})") from None
-        except (RuntimeError, ValueError, TypeError, AttributeError) as e:
-            first_line = str(e).strip().splitlines()[0] if str(e) else ""
-            located = _locate_schema_problem(path)
-            raise ScenarioError(f"{path}: {located or first_line}") from None
-    return validate_scenario(scenario, str(path or DEFAULT_SCENARIO))

@@ -29,7 +29,7 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from tbas_drake.core.arm_plant import AddArm
 from tbas_drake.core.camera_model import CameraModel
-from tbas_drake.world.scenario import Scenario
+from tbas_drake.world.scenario import WorldScenario
 from tbas_drake.world.sensors import (
     AddOverheadCamera,
     AddTactileSkin,
@@ -110,7 +110,7 @@ class World:
         return slice(start, start + 2)
 
 
-def distractor_trajectory(scenario: Scenario,
+def distractor_trajectory(scenario: WorldScenario,
                           hand_path=None) -> PiecewisePolynomial:
     """The distractor's (x, y, yaw) against time: its circle, or first the
     hand's own path (shifted) when the scenario asks for an in-step phase.
@@ -138,7 +138,7 @@ def distractor_trajectory(scenario: Scenario,
     return PiecewisePolynomial.CubicShapePreserving(times, samples, True)
 
 
-def AddTbasWorld(builder: DiagramBuilder, scenario: Scenario,
+def AddTbasWorld(builder: DiagramBuilder, scenario: WorldScenario,
                  tool: ToolSpec | None, *, hand_path=None,
                  initial_arm_q=None) -> World:
     """Adds the plant, scene graph, sensors and distractor drive to
@@ -231,7 +231,7 @@ def _add_distractor_drive(builder: DiagramBuilder, plant: MultibodyPlant,
                     plant.get_actuation_input_port(distractor))
 
 
-def _add_blinder(plant: MultibodyPlant, scenario: Scenario):
+def _add_blinder(plant: MultibodyPlant, scenario: WorldScenario):
     """The screen: a thin grey box over the blinder region, visual only,
     so the camera cannot see below it and nothing collides with it."""
     config = scenario.blinder
@@ -243,7 +243,7 @@ def _add_blinder(plant: MultibodyPlant, scenario: Scenario):
         np.array(_BLINDER_RGBA))
 
 
-def _add_target(plant: MultibodyPlant, scenario: Scenario) -> RigidBody:
+def _add_target(plant: MultibodyPlant, scenario: WorldScenario) -> RigidBody:
     """The target: a cylinder (r 3 cm, h 6 cm) standing on the table, free to
     slide, red so that the camera sees it when it is not hidden."""
     config = scenario.target
@@ -277,7 +277,7 @@ def _add_target(plant: MultibodyPlant, scenario: Scenario) -> RigidBody:
     return body
 
 
-def _add_post(plant: MultibodyPlant, scenario: Scenario) -> RigidBody:
+def _add_post(plant: MultibodyPlant, scenario: WorldScenario) -> RigidBody:
     """A fixed post: a grey cylinder welded to the world, standing on the
     table, tall enough to meet the tool in the working plane."""
     config = scenario.post

@@ -31,7 +31,7 @@ from pydrake.systems.sensors import RgbdSensor
 
 from tbas_drake.core.camera_model import CameraModel
 from tbas_drake.core.messages import TactileContacts
-from tbas_drake.world.scenario import Scenario
+from tbas_drake.world.scenario import WorldScenario
 
 # A wrench [τx, τy, τz, fx, fy, fz]: three torques, then three forces.
 WRENCH_SIZE = 6
@@ -147,7 +147,7 @@ def window_mean(size: int, samples: int, time_step: float) -> LinearSystem:
 
 def AddWristWrenchSensor(
     builder: DiagramBuilder, plant: MultibodyPlant, weld_index: int | None,
-    scenario: Scenario,
+    scenario: WorldScenario,
 ) -> tuple[OutputPort, OutputPort]:
     """The wrench sampled at every plant step with seeded white noise,
     reported as the mean of the last report period, plus a constant bias.
@@ -198,7 +198,7 @@ def AddTactileSkin(
 
 
 def AddOverheadCamera(
-    builder: DiagramBuilder, scene_graph, scenario: Scenario
+    builder: DiagramBuilder, scene_graph, scenario: WorldScenario
 ) -> tuple[CameraModel, OutputPort]:
     """The scenario's camera (an RgbdSensor on the world frame, rendered by
     VTK): the robot's calibration of it and its colour image port."""

@@ -233,7 +233,7 @@ def _with_absolute_tool_files(plan: list[EpisodeSpec]) -> list[EpisodeSpec]:
 def plan_from_args(args) -> list[EpisodeSpec]:
     """The plan the command line asks for, every input checked (raises
     BadInput, ToolFileError or ScenarioError)."""
-    from tbas_drake.world.scenario import load_scenario
+    from tbas_drake.experiments.scenario import load_scenario
 
     load_scenario(args.scenario)  # a bad file fails here, once
     labels = _tool_labels(args.tools)

@@ -197,7 +197,7 @@ def apply_overrides(scenario, overrides):
 
 def scenario_for(spec: EpisodeSpec):
     """The spec's validated scenario (raises ScenarioError)."""
-    from tbas_drake.world.scenario import load_scenario, validate_scenario
+    from tbas_drake.experiments.scenario import load_scenario, validate_scenario
 
     scenario = load_scenario(spec.scenario)
     scenario.tool = spec.tool
