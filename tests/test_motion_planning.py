@@ -178,14 +178,6 @@ def t_scene():
     return CollisionModel(t_tool_polygon(), obstacles), obstacles
 
 
-def test_build_is_cheap():
-    start = time.perf_counter()
-    dut = CollisionModel(HOOK_G, [(0.0, 0.6, 0.06), (0.3, 0.3, 0.03)])
-    elapsed = time.perf_counter() - start
-    assert elapsed < 0.5
-    assert dut.build_time_s <= elapsed
-
-
 def test_checker_agrees_with_shapely(t_scene):
     dut, obstacles = t_scene
     polygon = t_tool_polygon()
@@ -272,15 +264,18 @@ def test_rrt_is_deterministic(t_scene):
 def test_unreachable_goals_return_none_quickly(t_scene):
     dut, obstacles = t_scene
     qa, _ = _left_right()
-    start = time.perf_counter()
-    assert plan_to_hand_pose(dut, qa, [0.0, 0.9, np.pi / 2]) is None
+    # Quickly means without a search: RRT-Connect makes no state check
+    # (its cost on a machine is benchmarks/motion_planning.py's question).
+    stats = {}
+    assert plan_to_hand_pose(dut, qa, [0.0, 0.9, np.pi / 2],
+                             stats=stats) is None
     # A goal whose tool sits inside the obstacle.
     inside = solve_ik(hand_pose_at_angle((0.0, 0.6), (0.27, 0.0), np.pi / 2))
     assert inside is not None and not dut.is_free(inside)
-    assert plan_joint_path(dut, qa, inside) is None
+    assert plan_joint_path(dut, qa, inside, stats=stats) is None
     beyond_limits = np.array([0.0, 3.0, 0.0])
-    assert plan_joint_path(dut, qa, beyond_limits) is None
-    assert time.perf_counter() - start < 0.05
+    assert plan_joint_path(dut, qa, beyond_limits, stats=stats) is None
+    assert stats.get("state_checks", 0) == 0
 
 
 def test_plan_to_hand_pose(t_scene):

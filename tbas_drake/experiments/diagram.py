@@ -67,6 +67,9 @@ DEFAULT_MEMORY = MODELS_DIR / "memory" / "default_memory.json"
 # Once the tool is assimilated the robot only watches for the target coming
 # out from under the screen: 10 frames a second serve (docs/design.md: rates).
 WATCH_RATE_HZ = 10.0
+# `identify` runs this long past the swing: the body schema's last
+# extraction and the estimate's freeze fall well inside it.
+IDENTIFY_AFTER_SWING_S = 4.0
 
 
 @dataclass(frozen=True)
@@ -132,11 +135,11 @@ def make_swing(scenario: Scenario) -> Swing:
                  duration_s=scenario.swing.duration_s)
 
 
-def planner_config(scenario: Scenario, swing: Swing,
-                   memory: AssociativeMemory | None, *,
-                   identify_only: bool = False,
-                   use_localization: bool = True,
-                   learn_pokes: int = 0) -> PlannerSetup:
+def planner_setup(scenario: Scenario, swing: Swing,
+                  memory: AssociativeMemory | None, *,
+                  identify_only: bool = False,
+                  use_localization: bool = True,
+                  learn_pokes: int = 0) -> PlannerSetup:
     """What the diagram tells the planner: the swing, the screen, the time
     bound, the seed, the mode and the target as the memory knows it."""
     setup = PlannerSetup(
@@ -150,6 +153,23 @@ def planner_config(scenario: Scenario, swing: Swing,
         if memory.target_color is not None:
             setup.target_color = tuple(memory.target_color)
     return setup
+
+
+@dataclass
+class _Wiring:
+    """What the steps of build_tbas_diagram share."""
+
+    builder: DiagramBuilder
+    scenario: Scenario
+    world: World
+    swing: Swing
+    arm_model: ArmModel
+    systems: dict
+    sensor_period_s: float = 0.0
+    samples_per_period: int = 1
+    hand_state: object = None  # the output ports the modules read
+    body_schema: object = None
+    observations: object = None
 
 
 def build_tbas_diagram(scenario: Scenario, tool: ToolSpec | None = None, *,
@@ -189,102 +209,129 @@ def build_tbas_diagram(scenario: Scenario, tool: ToolSpec | None = None, *,
                          hand_path=swing.hand_path(arm_model),
                          initial_arm_q=swing.home_q)
     if mode == "identify":
-        end_time_s = min(swing.end_s + 4.0, scenario.time_limit_s)
+        end_time_s = min(swing.end_s + IDENTIFY_AFTER_SWING_S,
+                         scenario.time_limit_s)
     else:
         end_time_s = scenario.time_limit_s
-    systems = {}
-    # Kinematics and haptics run at the wrist sensor's report rate.
-    sensor = scenario.wrist_sensor
-    sensor_period_s = 1.0 / sensor.rate_hz
-    hand = AddHandKinematics(
-        builder, world.arm_state, period_s=sensor_period_s,
-        arm_model=arm_model)
-    systems["hand_kinematics"] = hand
-    hand_state = hand.GetOutputPort("hand_state")
-
-    samples = sensor.samples_per_report(scenario.plant.time_step)
-    force_sigma_N, torque_sigma_Nm = sensor.report_sigma(
-        scenario.plant.time_step)
-    inertia = AddInertiaEstimator(
-        builder, wrist_wrench_port=world.wrist_wrench,
-        hand_state_port=hand_state, arm_state_port=world.arm_state,
-        arm_model=arm_model, config=scenario.inertia_estimator,
-        period_s=sensor_period_s, samples_per_period=samples,
-        start_s=0.0, end_s=swing.end_s,
-        force_sigma_N=force_sigma_N, torque_sigma_Nm=torque_sigma_Nm)
-    systems["inertia"] = inertia
-    perception = AddPerception(
-        builder, world, hand, scenario=scenario,
-        assimilate_at_s=swing.end_s,
-        inertia_port=inertia.GetOutputPort("inertia"), arm_model=arm_model,
-        watch_rate_hz=watch_rate_hz if mode == "run" else None)
-    systems.update(camera_noise=perception.camera_noise,
-                   segmenter=perception.segmenter,
-                   contingency=perception.contingency,
-                   body_schema=perception.body_schema)
-    observations = perception.segmenter.GetOutputPort("observations")
-    body_schema = perception.body_schema.GetOutputPort("body_schema")
-
-    planner_ports = {}
-    # What a module builder is handed: the robot's sensors and what it is
-    # told, never the world's handles or the scenario (the target's place).
-    scene = SceneFacts.of(scenario)
-    if mode == "learn" or (mode == "run" and use_localization):
-        builder_of = replace.get("contact", MODULE_BUILDERS["contact"])
-        contact = builder_of(builder, dict(
-            wrist_wrench=world.wrist_wrench,
-            tactile_contacts=world.tactile_contacts,
-            arm_state=world.arm_state, hand_state=hand_state,
-            body_schema=body_schema, period_s=sensor_period_s,
-            samples_per_period=samples,
-            object_radius_m=None if memory is None
-            else memory.target_radius_m, scene=scene,
-            config=scenario.contact_line_solver))
-        systems["contact"] = contact
-        planner_ports["contact_port"] = contact.GetOutputPort("contact")
-    if mode == "run" and use_localization:
-        builder_of = replace.get("memory", MODULE_BUILDERS["memory"])
-        memory_system = builder_of(builder, dict(
-            arm_state=world.arm_state, hand_state=hand_state,
-            body_schema=body_schema, observations=observations,
-            contact=contact.GetOutputPort("contact"), memory=memory,
-            camera_model=world.camera_model, scene=scene,
-            config=scenario.visual_haptic_memory))
-        systems["memory"] = memory_system
-        planner_ports["likelihood_port"] = memory_system.GetOutputPort(
-            "likelihood")
-    setup = planner_config(scenario, swing, memory,
-                           identify_only=mode == "identify",
-                           use_localization=use_localization,
-                           learn_pokes=learn_pokes if mode == "learn" else 0)
-    planner = AddRetrievalPlanner(
-        builder, arm_state_port=world.arm_state,
-        body_schema_port=body_schema, observations_port=observations,
-        config=scenario.retrieval_planner, setup=setup, arm_model=arm_model,
-        **planner_ports)
-    systems["planner"] = planner
-    if "contact" in systems and systems["contact"].HasInputPort(
-            "expected_contact_G"):
-        # The plan tells the solver which face a pull holds the target
-        # with (the action history picks among the line's crossings).
-        builder.Connect(planner.GetOutputPort("expected_contact_G"),
-                        systems["contact"].GetInputPort("expected_contact_G"))
-    controller = AddArmController(
-        builder, desired_state_port=planner.GetOutputPort("desired_state"),
-        arm_state_port=world.arm_state, actuation_port=world.arm_actuation,
-        body_schema_port=body_schema, arm_model=arm_model,
-        config=scenario.arm_controller)
-    systems["controller"] = controller
-
-    monitor = _add_monitor(builder, world, hand, systems,
-                           end_time_s=end_time_s,
+    # Added in this order: kinematics, inertia, perception, contact,
+    # memory, planner, controller, monitor.
+    wiring = _Wiring(builder, scenario, world, swing, arm_model, systems={})
+    _add_proprioception(wiring)
+    _add_perception(wiring, watch_rate_hz if mode == "run" else None)
+    localize = mode == "run" and use_localization
+    planner_ports = _add_localization(
+        wiring, memory, replace, contact=mode == "learn" or localize,
+        likelihood=localize)
+    setup = planner_setup(scenario, swing, memory,
+                          identify_only=mode == "identify",
+                          use_localization=use_localization,
+                          learn_pokes=learn_pokes if mode == "learn" else 0)
+    controller = _add_planner_and_controller(wiring, setup, planner_ports)
+    monitor = _add_monitor(builder, world, wiring.systems["hand_kinematics"],
+                           wiring.systems, end_time_s=end_time_s,
                            frame_rate_hz=frame_rate_hz)
     diagram = builder.Build()
     diagram.set_name("tbas")
     return TbasDiagram(diagram=diagram, world=world, swing=swing,
-                       hand_kinematics=hand, controller=controller,
-                       monitor=monitor, end_time_s=end_time_s,
-                       systems=systems, mode=mode)
+                       hand_kinematics=wiring.systems["hand_kinematics"],
+                       controller=controller, monitor=monitor,
+                       end_time_s=end_time_s, systems=wiring.systems,
+                       mode=mode)
+
+
+def _add_proprioception(w: _Wiring):
+    """Hand kinematics and the inertia estimator, at the wrist sensor's
+    report rate."""
+    sensor = w.scenario.wrist_sensor
+    w.sensor_period_s = 1.0 / sensor.rate_hz
+    hand = AddHandKinematics(
+        w.builder, w.world.arm_state, period_s=w.sensor_period_s,
+        arm_model=w.arm_model)
+    w.systems["hand_kinematics"] = hand
+    w.hand_state = hand.GetOutputPort("hand_state")
+    time_step = w.scenario.plant.time_step
+    w.samples_per_period = sensor.samples_per_report(time_step)
+    force_sigma_N, torque_sigma_Nm = sensor.report_sigma(time_step)
+    w.systems["inertia"] = AddInertiaEstimator(
+        w.builder, wrist_wrench_port=w.world.wrist_wrench,
+        hand_state_port=w.hand_state, arm_state_port=w.world.arm_state,
+        arm_model=w.arm_model, config=w.scenario.inertia_estimator,
+        period_s=w.sensor_period_s, samples_per_period=w.samples_per_period,
+        start_s=0.0, end_s=w.swing.end_s,
+        force_sigma_N=force_sigma_N, torque_sigma_Nm=torque_sigma_Nm)
+
+
+def _add_perception(w: _Wiring, watch_rate_hz: float | None):
+    perception = AddPerception(
+        w.builder, w.world, w.systems["hand_kinematics"],
+        scenario=w.scenario, assimilate_at_s=w.swing.end_s,
+        inertia_port=w.systems["inertia"].GetOutputPort("inertia"),
+        arm_model=w.arm_model, watch_rate_hz=watch_rate_hz)
+    w.systems.update(camera_noise=perception.camera_noise,
+                     segmenter=perception.segmenter,
+                     contingency=perception.contingency,
+                     body_schema=perception.body_schema)
+    w.observations = perception.segmenter.GetOutputPort("observations")
+    w.body_schema = perception.body_schema.GetOutputPort("body_schema")
+
+
+def _add_localization(w: _Wiring, memory, replace: dict, *, contact: bool,
+                      likelihood: bool) -> dict:
+    """The contact solver (and, with `likelihood`, the memory's map), each
+    from its builder in MODULE_BUILDERS or `replace`; returns the planner's
+    ports they feed."""
+    planner_ports = {}
+    # What a module builder is handed: the robot's sensors and what it is
+    # told, never the world's handles or the scenario (the target's place).
+    scene = SceneFacts.of(w.scenario)
+    if contact:
+        builder_of = replace.get("contact", MODULE_BUILDERS["contact"])
+        solver = builder_of(w.builder, dict(
+            wrist_wrench=w.world.wrist_wrench,
+            tactile_contacts=w.world.tactile_contacts,
+            arm_state=w.world.arm_state, hand_state=w.hand_state,
+            body_schema=w.body_schema, period_s=w.sensor_period_s,
+            samples_per_period=w.samples_per_period,
+            object_radius_m=None if memory is None
+            else memory.target_radius_m, scene=scene,
+            config=w.scenario.contact_line_solver))
+        w.systems["contact"] = solver
+        planner_ports["contact_port"] = solver.GetOutputPort("contact")
+    if likelihood:
+        builder_of = replace.get("memory", MODULE_BUILDERS["memory"])
+        memory_system = builder_of(w.builder, dict(
+            arm_state=w.world.arm_state, hand_state=w.hand_state,
+            body_schema=w.body_schema, observations=w.observations,
+            contact=w.systems["contact"].GetOutputPort("contact"),
+            memory=memory, camera_model=w.world.camera_model, scene=scene,
+            config=w.scenario.visual_haptic_memory))
+        w.systems["memory"] = memory_system
+        planner_ports["likelihood_port"] = memory_system.GetOutputPort(
+            "likelihood")
+    return planner_ports
+
+
+def _add_planner_and_controller(w: _Wiring, setup: PlannerSetup,
+                                planner_ports: dict) -> ArmController:
+    planner = AddRetrievalPlanner(
+        w.builder, arm_state_port=w.world.arm_state,
+        body_schema_port=w.body_schema, observations_port=w.observations,
+        config=w.scenario.retrieval_planner, setup=setup,
+        arm_model=w.arm_model, **planner_ports)
+    w.systems["planner"] = planner
+    solver = w.systems.get("contact")
+    if solver is not None and solver.HasInputPort("expected_contact_G"):
+        # The plan tells the solver which face a pull holds the target
+        # with (the action history picks among the line's crossings).
+        w.builder.Connect(planner.GetOutputPort("expected_contact_G"),
+                          solver.GetInputPort("expected_contact_G"))
+    controller = AddArmController(
+        w.builder, desired_state_port=planner.GetOutputPort("desired_state"),
+        arm_state_port=w.world.arm_state, actuation_port=w.world.arm_actuation,
+        body_schema_port=w.body_schema, arm_model=w.arm_model,
+        config=w.scenario.arm_controller)
+    w.systems["controller"] = controller
+    return controller
 
 
 def _add_contact(builder, ports):

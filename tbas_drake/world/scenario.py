@@ -223,9 +223,8 @@ def _validate_drake_configs(s: WorldScenario, source: str):
            "near clipping distance")
 
 
-def validate_world(s: WorldScenario, source: str = "scenario"
-                   ) -> WorldScenario:
-    """Raise ScenarioError naming the first value that cannot be run."""
+def _validate_episode(s: WorldScenario, source: str):
+    """The time step, the seed, the tool and the time limit."""
     _check(s.plant.time_step > 0, f"{source}: plant.time_step must be > 0")
     _check(s.plant.time_step <= MAX_TIME_STEP_S,
            f"{source}: plant.time_step must be <= {MAX_TIME_STEP_S} s, got "
@@ -246,6 +245,10 @@ def validate_world(s: WorldScenario, source: str = "scenario"
     _check(s.time_limit_s > swing_end,
            f"{source}: time_limit_s {s.time_limit_s} ends before the swing "
            f"does (rest_s + duration_s = {swing_end} s)")
+
+
+def _validate_sensors(s: WorldScenario, source: str):
+    """The wrist sensor, the camera's noise and the camera's size."""
     _check(_finite_numbers(s.wrist_sensor.bias, 6),
            f"{source}: wrist_sensor.bias must be 6 finite numbers "
            "[tx, ty, tz, fx, fy, fz]")
@@ -278,6 +281,10 @@ def validate_world(s: WorldScenario, source: str = "scenario"
            f"{source}: camera_noise.drop_probability must be in [0, 1)")
     _check(s.camera.width > 0 and s.camera.height > 0 and s.camera.fps > 0,
            f"{source}: camera width, height and fps must be > 0")
+
+
+def _validate_swing_and_target(s: WorldScenario, source: str):
+    """The swing, the target and the friction coefficients."""
     _check(s.swing.duration_s > 0 and s.swing.rest_s >= 0,
            f"{source}: swing.duration_s must be > 0, rest_s >= 0")
     _check(len(s.target.position_W) == 2,
@@ -299,6 +306,10 @@ def validate_world(s: WorldScenario, source: str = "scenario"
         _check(np.hypot(x, y) > _BASE_RADIUS_M + _TARGET_RADIUS_M + 0.02,
                f"{source}: target {s.target.position_W} overlaps the arm's "
                "base")
+
+
+def _validate_distractor(s: WorldScenario, source: str):
+    """The distractor's circle, on the table."""
     distractor = s.distractor
     _check(_finite_numbers([distractor.radius_m, distractor.period_s,
                             distractor.in_step_until_s]),
@@ -319,6 +330,10 @@ def validate_world(s: WorldScenario, source: str = "scenario"
                f"{source}: the distractor's circle (center "
                f"{distractor.center_W}, radius {distractor.radius_m}) "
                "leaves the table")
+
+
+def _validate_blinder(s: WorldScenario, source: str):
+    """The screen: over the table, clear of the arm's base."""
     for name in ("x_range", "y_range"):
         r = getattr(s.blinder, name)
         _check(_finite_numbers(r, 2) and r[0] < r[1],
@@ -335,6 +350,10 @@ def validate_world(s: WorldScenario, source: str = "scenario"
         _check(not (x0 < 0 < x1 and y0 < 0 < y1) and y0 > 0,
                f"{source}: the blinder must not cover the arm's base "
                "(need y_range low > 0)")
+
+
+def _validate_post(s: WorldScenario, source: str):
+    """The post, on the table and clear of the base and the target."""
     post = s.post
     _check(_finite_numbers(post.position_W, 2)
            and _finite_numbers([post.radius_m, post.height_m]),
@@ -354,6 +373,17 @@ def validate_world(s: WorldScenario, source: str = "scenario"
                            py - s.target.position_W[1])
             _check(gap > post.radius_m + _TARGET_RADIUS_M,
                    f"{source}: post {post.position_W} overlaps the target")
+
+
+def validate_world(s: WorldScenario, source: str = "scenario"
+                   ) -> WorldScenario:
+    """Raise ScenarioError naming the first value that cannot be run."""
+    _validate_episode(s, source)
+    _validate_sensors(s, source)
+    _validate_swing_and_target(s, source)
+    _validate_distractor(s, source)
+    _validate_blinder(s, source)
+    _validate_post(s, source)
     _validate_drake_configs(s, source)
     return s
 
