@@ -1,11 +1,14 @@
-"""The checks behind the perception configs' problems()."""
+"""The checks behind the module configs' problems() (core/config_checks)."""
 
 from dataclasses import dataclass
 
-from tbas_drake.perception.config_checks import (
-    must_be_at_least,
-    must_be_positive,
-    must_be_within,
+from tbas_drake.core.config_checks import (
+    at_least_fields,
+    interval,
+    one_of,
+    positive_fields,
+    within,
+    within_range,
 )
 
 
@@ -18,18 +21,24 @@ class Example:
 
 def test_each_check_names_the_field_the_rule_and_the_value():
     config = Example()
-    assert must_be_positive(config, "a") == []
-    assert must_be_positive(config, "a", "b") == [
+    assert positive_fields(config, "a") == []
+    assert positive_fields(config, "a", "b") == [
         "b: must be positive, got 0.0"]
-    assert must_be_at_least(config, 0, "a", "b") == []
-    assert must_be_at_least(config, 3, "n") == ["n: must be at least 3, got 2"]
-    assert must_be_within(config, "a", 0, 1, high_included=True) == []
-    assert must_be_within(config, "a", 0, 1, high_included=False) == [
+    assert at_least_fields(config, 0, "a", "b") == []
+    assert at_least_fields(config, 3, "n") == ["n: must be at least 3, got 2"]
+    assert within_range("a", 1.0, 0, 1, high_included=True) == []
+    assert within_range("a", 1.0, 0, 1, high_included=False) == [
         "a: must be in (0, 1), got 1.0"]
-    assert must_be_within(config, "b", 0, 1, high_included=True) == [
+    assert within_range("b", 0.0, 0, 1, high_included=True) == [
         "b: must be in (0, 1], got 0.0"]
+    assert interval("x_range", [0.2, 0.1]) == [
+        "x_range: must be [low, high] with low < high, got [0.2, 0.1]"]
+    assert one_of("bias_model", "x", ("auto", "none")) == [
+        "bias_model: must be one of auto, none, got 'x'"]
+    assert within("grid", ["cell_m: must be positive, got 0"]) == [
+        "grid.cell_m: must be positive, got 0"]
     # NaN fails every rule.
     config.a = float("nan")
-    assert must_be_positive(config, "a") == ["a: must be positive, got nan"]
-    assert must_be_at_least(config, 0, "a") == [
+    assert positive_fields(config, "a") == ["a: must be positive, got nan"]
+    assert at_least_fields(config, 0, "a") == [
         "a: must be at least 0, got nan"]

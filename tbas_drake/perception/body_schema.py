@@ -18,17 +18,17 @@ from shapely.geometry import Polygon
 from shapely.geometry.polygon import orient
 
 from tbas_drake.core.arm_model import ArmParameters
+from tbas_drake.core.config_checks import (
+    at_least_fields,
+    positive_fields,
+    within_range,
+)
 from tbas_drake.core.messages import (
     HAND_STATE_SIZE,
     BodySchema,
     Contingency,
     InertiaEstimate,
     Observations,
-)
-from tbas_drake.perception.config_checks import (
-    must_be_at_least,
-    must_be_positive,
-    must_be_within,
 )
 from tbas_drake.perception.hand_history import (
     HAND_POSE_SIZE,
@@ -81,9 +81,9 @@ class OccupancyGridSpec:
             for name in ("x_min", "y_min")
             if not math.isfinite(getattr(self, name))
         ]
-        found += must_be_positive(self, "cell_m")
+        found += positive_fields(self, "cell_m")
         if not found:
-            found += must_be_at_least(self, self.cell_m, "size_m")
+            found += at_least_fields(self, self.cell_m, "size_m")
         return found
 
     @property
@@ -166,10 +166,10 @@ class BodySchemaConfig:
         """One line per invalid field (empty when all are valid)."""
         return [
             *(f"grid.{line}" for line in self.grid.problems()),
-            *must_be_positive(self, "extract_period_s"),
-            *must_be_at_least(self, 1, "min_frames"),
-            *must_be_at_least(self, 0, "simplify_m"),
-            *must_be_within(self, "occupied_fraction", 0, 1,
+            *positive_fields(self, "extract_period_s"),
+            *at_least_fields(self, 1, "min_frames"),
+            *at_least_fields(self, 0, "simplify_m"),
+            *within_range("occupied_fraction", self.occupied_fraction, 0, 1,
                             high_included=True),
         ]
 

@@ -16,12 +16,12 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import EventStatus, LeafSystem
 
-from tbas_drake.core.messages import HAND_STATE_SIZE, Contingency, Observations
-from tbas_drake.perception.config_checks import (
-    must_be_at_least,
-    must_be_positive,
-    must_be_within,
+from tbas_drake.core.config_checks import (
+    at_least_fields,
+    positive_fields,
+    within_range,
 )
+from tbas_drake.core.messages import HAND_STATE_SIZE, Contingency, Observations
 from tbas_drake.perception.hand_history import (
     HAND_POSE_SIZE,
     empty_hand_history,
@@ -171,15 +171,16 @@ class CcaContingencyConfig:
     def problems(self) -> list[str]:
         """One line per invalid field (empty when all are valid)."""
         return [
-            *must_be_positive(self, "window_s", "increment_s",
+            *positive_fields(self, "window_s", "increment_s",
                               "linear_speed_scale_m_s",
                               "angular_speed_scale_rad_s"),
-            *must_be_at_least(self, 0, "sustain_s", "ridge",
+            *at_least_fields(self, 0, "sustain_s", "ridge",
                               "max_gap_frames"),
-            *must_be_at_least(self, 1, "max_objects"),
+            *at_least_fields(self, 1, "max_objects"),
             # (A correlation needs two samples.)
-            *must_be_at_least(self, 2, "min_samples"),
-            *must_be_within(self, "threshold", 0, 1, high_included=True),
+            *at_least_fields(self, 2, "min_samples"),
+            *within_range("threshold", self.threshold, 0, 1,
+                          high_included=True),
         ]
 
     def sample_scale(self) -> np.ndarray:

@@ -17,12 +17,12 @@ import numpy as np
 
 from tbas_drake.core.arm_model import NUM_JOINTS, ArmModel
 from tbas_drake.core.camera_model import CameraModel
-from tbas_drake.core.messages import BodySchema, Observations, ObservedObject
-from tbas_drake.perception.config_checks import (
-    must_be_at_least,
-    must_be_positive,
-    must_be_within,
+from tbas_drake.core.config_checks import (
+    at_least_fields,
+    positive_fields,
+    within_range,
 )
+from tbas_drake.core.messages import BodySchema, Observations, ObservedObject
 from tbas_drake.perception.image_plane import ImagePlane
 from tbas_drake.perception.segmentation import (
     COLOR_SCALE,
@@ -90,14 +90,14 @@ class CameraSegmenterConfig:
     def problems(self) -> list[str]:
         """One line per invalid field (empty when all are valid)."""
         return [
-            *must_be_at_least(self, 1, "min_area_px", "contour_upsample"),
-            *must_be_at_least(self, 0, "base_radius_m", "self_band_px",
+            *at_least_fields(self, 1, "min_area_px", "contour_upsample"),
+            *at_least_fields(self, 0, "base_radius_m", "self_band_px",
                               "tool_margin_m", "background_min_contrast"),
-            *must_be_positive(self, "color_tolerance", "arm_color_tolerance",
+            *positive_fields(self, "color_tolerance", "arm_color_tolerance",
                               "background_noise_factor"),
-            *must_be_within(self, "split_angle_deg", 0, 90,
+            *within_range("split_angle_deg", self.split_angle_deg, 0, 90,
                             high_included=False),
-            *must_be_within(self, "track_color_rate", 0, 1,
+            *within_range("track_color_rate", self.track_color_rate, 0, 1,
                             high_included=True),
         ]
 

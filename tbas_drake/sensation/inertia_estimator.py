@@ -17,14 +17,14 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import EventStatus, LeafSystem
 
 from tbas_drake.core.arm_model import NUM_JOINTS, ArmModel
-from tbas_drake.core.messages import HAND_STATE_SIZE, InertiaEstimate
-from tbas_drake.sensation.config_checks import (
+from tbas_drake.core.config_checks import (
     at_least,
     non_negative_fields,
     one_of,
     positive,
     positive_fields,
 )
+from tbas_drake.core.messages import HAND_STATE_SIZE, InertiaEstimate
 from tbas_drake.sensation.inertia_least_squares import (
     AUTO_CHI2_THRESHOLD,
     BIAS_MODELS,

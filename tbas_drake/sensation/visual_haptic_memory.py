@@ -18,6 +18,11 @@ from pydrake.systems.framework import LeafSystem
 
 from tbas_drake.core.arm_model import BARE_REACH_M
 from tbas_drake.core.camera_model import CameraModel
+from tbas_drake.core.config_checks import (
+    interval,
+    positive_fields,
+    within,
+)
 from tbas_drake.core.messages import (
     HAND_STATE_SIZE,
     BodySchema,
@@ -26,11 +31,6 @@ from tbas_drake.core.messages import (
     Observations,
 )
 from tbas_drake.sensation.associative_memory import AssociativeMemory, predict
-from tbas_drake.sensation.config_checks import (
-    interval,
-    positive_fields,
-    within,
-)
 from tbas_drake.sensation.likelihood.evidence import (
     EvidenceParameters,
     contact_likelihood,

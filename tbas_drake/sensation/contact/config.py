@@ -5,7 +5,7 @@ own, loadable from YAML (pydrake.common.yaml.yaml_load_typed); each has
 from dataclasses import dataclass, field
 import math
 
-from tbas_drake.sensation.config_checks import (
+from tbas_drake.core.config_checks import (
     at_least,
     non_negative_fields,
     positive,

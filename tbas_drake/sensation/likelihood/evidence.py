@@ -23,15 +23,15 @@ import math
 import numpy as np
 from scipy import ndimage
 
+from tbas_drake.core.config_checks import (
+    at_most,
+    non_negative_fields,
+    positive_fields,
+)
 from tbas_drake.core.messages import (
     BodySchema,
     ContactEstimate,
     Observations,
-)
-from tbas_drake.sensation.config_checks import (
-    at_most,
-    non_negative_fields,
-    positive_fields,
 )
 from tbas_drake.sensation.likelihood.grid import (
     GridSpec,

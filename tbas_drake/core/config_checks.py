@@ -1,4 +1,4 @@
-"""The checks behind the sensation modules' `problems()`: each gives the
+"""The checks behind the module configs' `problems()`: each gives the
 problem with one field as a short line naming it, or nothing."""
 
 
@@ -49,3 +49,21 @@ def non_negative_fields(config, *names: str) -> list[str]:
     return [
         p for name in names for p in at_least(name, getattr(config, name), 0.0)
     ]
+
+
+def at_least_fields(config, minimum: float, *names: str) -> list[str]:
+    """at_least(minimum) for each named field of `config`."""
+    return [
+        p for name in names
+        for p in at_least(name, getattr(config, name), minimum)
+    ]
+
+
+def within_range(name: str, value: float, low: float, high: float, *,
+                 high_included: bool) -> list[str]:
+    """[] when value is in (low, high] (`high_included`) or (low, high)."""
+    inside = low < value <= high if high_included else low < value < high
+    if inside:
+        return []
+    bounds = f"({low}, {high}{']' if high_included else ')'}"
+    return [f"{name}: must be in {bounds}, got {value!r}"]
