@@ -249,3 +249,18 @@ def test_module_settings_reach_the_diagram(tmp_path: Path):
     solver = handles.systems["contact"]
     assert solver.config.detection.onset_N == 0.5
     assert solver.config.detection.release_N == 0.12  # the default
+
+
+def test_the_readme_scenario_example_loads(tmp_path: Path):
+    # The README's example of module settings is a scenario that loads,
+    # with the values it names.
+    readme = (MODELS_DIR.parent / "README.md").read_text()
+    start = readme.index("# my_scenario.yaml")
+    block = readme[start:readme.index("```", start)]
+    path = tmp_path / "my_scenario.yaml"
+    path.write_text(block)
+    scenario = load_scenario(path)
+    assert scenario.retrieval_planner.max_actions == 8
+    assert scenario.contact_line_solver.detection.onset_N == 0.5
+    assert scenario.wrist_sensor.force_sigma_N == 0.3
+    assert scenario.target.position_W == [-0.1, 0.8]

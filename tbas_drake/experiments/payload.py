@@ -14,7 +14,7 @@ inertia (the tool file's, tools.py) welded at G, plus the SDF's joint
 damping D. Two families of motion are checked:
 
 - the swing (swing.py), which every tool makes, at its exact q, q̇, q̈;
-- the planner's joint-space motions (motion_planning.time_parameterize:
+- the planner's joint-space motions (motion_planning.timing.time_parameterize:
   transits, swing-ins): rest-to-rest quintics with each joint within its
   velocity limit (the SDF's) and acceleration limit (the planner's). At a
   phase of a quintic in direction d, the torque is A + B + E: A linear in
