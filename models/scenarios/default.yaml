@@ -1,5 +1,7 @@
 # The default blind-retrieval scenario. A scenario file overrides only what
-# it names; see tbas_drake/world/scenario.py for every key.
+# it names; see tbas_drake/world/scenario.py for the world's keys and
+# tbas_drake/experiments/scenario.py for each TBAS module's settings (their
+# defaults are the modules' own, so this file leaves them out).
 tool: T
 seed: 0
 time_limit_s: 120.0
