@@ -99,7 +99,7 @@ def test_run_same_seed_same_record_under_load(default_run):
     # 2-core machine): the same record, wall time apart (outcome, actions,
     # events, every contact, the target's final position). Nothing in the
     # loop, RRT-Connect included, is bounded by time.
-    from tbas_drake.experiments.diagram import DEFAULT_MEMORY
+    from tbas_drake.core.paths import DEFAULT_MEMORY
     from tbas_drake.experiments.episode import run_episode
     from tbas_drake.experiments.scenario import load_scenario
     from tbas_drake.sensation.associative_memory import load_memory

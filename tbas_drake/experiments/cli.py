@@ -142,7 +142,7 @@ def _publish(staging: Path, out: Path):
 
 
 def _run_episode_command(args) -> int:
-    from tbas_drake.experiments.diagram import DEFAULT_MEMORY
+    from tbas_drake.core.paths import DEFAULT_MEMORY
     from tbas_drake.experiments.episode import run_episode
     from tbas_drake.experiments.files import write_json_atomic
     from tbas_drake.sensation.associative_memory import load_memory

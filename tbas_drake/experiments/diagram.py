@@ -42,7 +42,7 @@ from tbas_drake.core.messages import (
     Likelihood,
     Observations,
 )
-from tbas_drake.core.paths import MODELS_DIR
+from tbas_drake.core.paths import DEFAULT_MEMORY
 from tbas_drake.experiments.episode_monitor import EpisodeMonitor
 from tbas_drake.experiments.payload import load_carryable_tool
 from tbas_drake.experiments.perception_stage import AddPerception
@@ -63,7 +63,6 @@ from tbas_drake.world.scenario import TABLE_X_RANGE, TABLE_Y_RANGE
 from tbas_drake.world.scene import AddTbasWorld, World
 from tbas_drake.world.tools import ToolSpec
 
-DEFAULT_MEMORY = MODELS_DIR / "memory" / "default_memory.json"
 # Once the tool is assimilated the robot only watches for the target coming
 # out from under the screen: 10 frames a second serve (docs/design.md: rates).
 WATCH_RATE_HZ = 10.0

@@ -7,7 +7,7 @@ import dataclasses as dc
 import math
 from pathlib import Path
 
-from tbas_drake.core.paths import MODELS_DIR
+from tbas_drake.core.paths import DEFAULT_MEMORY
 from tbas_drake.experiments.bad_input import BadInput, check_output_dir
 from tbas_drake.experiments.evaluation.engines import ENGINES
 from tbas_drake.experiments.evaluation.plan import (
@@ -29,11 +29,6 @@ SCHEDULER_TIMEOUT = "10s"
 # Tool files travel to the workers by path.
 TOOL_FILE_SUFFIXES = (".yaml", ".yml")
 PROG = "tbas evaluate"
-# The memory a localising `run` episode uses without --memory (the
-# diagram's DEFAULT_MEMORY, named here so that checking the command line
-# does not import every system of the diagram).
-DEFAULT_MEMORY = MODELS_DIR / "memory" / "default_memory.json"
-
 
 def _number(text: str, convert):
     """`convert(text)` (int or float), or argparse's error naming it."""
