@@ -9,7 +9,7 @@ import pytest
 from shapely import affinity
 from shapely.geometry import Point, Polygon, box
 
-from tbas_drake.action import retrieval_geometry as retrieval_strategy
+from tbas_drake.action import retrieval_geometry
 from tbas_drake.core.arm_model import ArmModel, ArmParameters
 from tbas_drake.core.messages import ContactEstimate
 from tbas_drake.experiments.scoring.contacts import (
@@ -147,7 +147,7 @@ def test_the_scoring_reach_is_not_the_planners(monkeypatch):
     def planner_reach(*args, **kwargs):
         raise AssertionError("the oracle called the planner's reach")
 
-    monkeypatch.setattr(retrieval_strategy, "inward_reach_m", planner_reach)
+    monkeypatch.setattr(retrieval_geometry, "inward_reach_m", planner_reach)
     tool = load_tool("T")
     assert tool_pull_reach_m(tool) == pytest.approx(
         _reach(tool.shape_G))
