@@ -15,11 +15,11 @@ import dataclasses as dc
 from pathlib import Path
 
 from pydrake.common.yaml import yaml_load_typed
-import yaml
 
 from tbas_drake.action.arm_controller import ArmControllerConfig
 from tbas_drake.action.planner.config import PlannerConfig
 from tbas_drake.core.paths import MODELS_DIR
+from tbas_drake.core.yaml_files import READ_ERRORS, read_problem
 from tbas_drake.perception.body_schema import BodySchemaConfig
 from tbas_drake.perception.cca_contingency import CcaContingencyConfig
 from tbas_drake.perception.frame_segmentation import CameraSegmenterConfig
@@ -124,12 +124,8 @@ def _load_on_top(path: Path, scenario: Scenario) -> Scenario:
     try:
         return yaml_load_typed(schema=Scenario, filename=str(path),
                                defaults=scenario)
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark else ""
-        raise ScenarioError(f"{path}: malformed YAML{where}") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise ScenarioError(f"{path}: cannot read ({e})") from None
+    except READ_ERRORS as e:
+        raise ScenarioError(read_problem(path, e)) from None
     except (RuntimeError, ValueError, TypeError, AttributeError) as e:
         first_line = str(e).strip().splitlines()[0] if str(e) else ""
         located = locate_schema_problem(path, Scenario)

@@ -26,6 +26,7 @@ import yaml
 
 from tbas_drake.core.arm_model import WORKING_PLANE_Z
 from tbas_drake.core.paths import MODELS_DIR
+from tbas_drake.core.yaml_files import READ_ERRORS, read_problem
 
 TOOLS_DIR = MODELS_DIR / "tools"
 
@@ -279,12 +280,8 @@ def load_tool(name_or_file: str) -> ToolSpec:
     path = resolve_tool_path(name_or_file)
     try:
         data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark else ""
-        raise ToolFileError(f"{path}: malformed YAML{where}") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise ToolFileError(f"{path}: cannot read ({e})") from None
+    except READ_ERRORS as e:
+        raise ToolFileError(read_problem(path, e)) from None
     return parse_tool(data, str(path))
 
 
