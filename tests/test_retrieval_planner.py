@@ -483,7 +483,7 @@ def test_a_target_no_holding_face_gets_behind_is_dragged_in():
         **TARGET)).planning, FORK, target, drag=False)
     dut, status, planned = _plan_retrieval_at(FORK, target)
     assert planned
-    assert status.action_log[-1][1] == "drag"
+    assert status.action_log[-1].kind == "drag"
     assert [m.kind for m in status.queue] == ["swing-in", "pull"]
     pull = status.queue[-1].trajectory
     q_end = pull.value(pull.end_time())[:, 0]
@@ -549,7 +549,7 @@ def test_a_target_seen_beyond_the_bare_hand_is_retrieved_from_there():
     simulator.AdvanceTo(1.0)
     status = dut.status(context)
     assert status.phase == "retrieve"
-    assert status.action_log and status.action_log[0][1] == "retrieve"
+    assert status.action_log and status.action_log[0].kind == "retrieve"
     np.testing.assert_allclose(status.target_estimate_W, seen)
     texts = [text for _, text in status.events]
     assert any("beyond the bare hand's reach" in text for text in texts)
@@ -703,7 +703,7 @@ def test_a_retrieval_leaves_the_target_wholly_clear_of_the_screen():
     # T's retrievals from just inside the screen's near edge all end clear.
     tee = TEE
     _, status, planned = _plan_retrieval_at(tee, [-0.18, 0.57])
-    assert planned and status.action_log[-1][1] == "retrieve"
+    assert planned and status.action_log[-1].kind == "retrieve"
     pull = status.queue[-1].trajectory
     from tbas_drake.core.arm_model import ArmModel
     end = kinematics.tool_point_W(ArmModel().hand_pose(

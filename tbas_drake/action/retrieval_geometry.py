@@ -100,6 +100,17 @@ def push_direction(polygon_G: Polygon, center_G: np.ndarray,
     return total / np.linalg.norm(total)
 
 
+def face_points_G(polygon_G, face: FaceCandidate) -> tuple:
+    """The two ends, in G, of the edge a face candidate lies on (edges
+    are numbered round the counter-clockwise outline, as
+    face_candidates numbers them)."""
+    ring = np.asarray(shapely.geometry.polygon.orient(
+        Polygon(polygon_G), 1.0).exterior.coords)
+    i = face.edge_index
+    return (tuple(float(v) for v in ring[i]),
+            tuple(float(v) for v in ring[i + 1]))
+
+
 def face_candidates(polygon_G: np.ndarray, target_radius_m: float, *,
                     gap_m: float = 0.004, spacing_m: float = 0.015,
                     min_enclosure: float = 0.3,

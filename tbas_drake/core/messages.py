@@ -118,3 +118,24 @@ class TactileContacts:
     # The skin's outward normal (x, y in W) where it is touched: the way it
     # pushes what touches it.
     normals_W: list[np.ndarray] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class Experience:
+    """One blow the visual-haptic memory felt (a contact that ended) and,
+    once the robot located the target again, what the blow did to it: the
+    memory learns from these while the robot acts. Times are the contact's
+    onset and end; `start_W` where the target was when touched; the recall
+    (mean and σ of the displacement along the push) is what the memory
+    predicted at the release; `observed_displacement_m` (along the push) is
+    None until the camera or a later touch locates the target."""
+
+    t_onset_s: float
+    t_release_s: float
+    start_W: np.ndarray
+    impulse_W: np.ndarray
+    torque_impulse_Nms: float
+    predicted_displacement_m: float
+    predicted_sigma_m: float
+    observed_displacement_m: float | None = None
+    observed_t_s: float | None = None

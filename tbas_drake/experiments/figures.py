@@ -96,10 +96,12 @@ def tool_paths(record: dict, log, handles, scenario, path: Path) -> Path:
     times = np.array(log.times_s)
     hands = np.array(log.hand_states)[:, :3] if log.hand_states else None
     actions = [] if status is None else list(status.action_log)
-    ends = [a[0] for a in actions[1:]] + [times[-1] if len(times) else 0]
+    ends = [times[-1] if a.t_end_s is None else a.t_end_s
+            for a in actions] if len(times) else [0] * len(actions)
     colors = plt.cm.viridis(np.linspace(0, ACTION_COLOR_SPAN,
                                          max(1, len(actions))))
-    for k, ((t0, kind, _), t1) in enumerate(zip(actions, ends)):
+    for k, (action, t1) in enumerate(zip(actions, ends)):
+        t0, kind = action.t_start_s, action.kind.value
         if hands is None:
             break
         sel = (times >= t0) & (times <= t1)

@@ -21,12 +21,14 @@ from tbas_drake.action.planner.config import Planning
 from tbas_drake.action.planner.estimates import cell_centers
 from tbas_drake.action.planner.status import (
     ActionKind,
+    ActionRecord,
     Motion,
     MotionKind,
     Phase,
     PlannerStatus,
     enter,
     finish,
+    log_action,
     say,
 )
 from tbas_drake.core.ties import first_max
@@ -174,7 +176,9 @@ def plan_sweep(planning: Planning, status: PlannerStatus, t, q, likelihood,
     status.motion = Motion(MotionKind.TRANSIT, transit)
     status.queue = [Motion(MotionKind.SWEEP, sweep, stop_on_contact=True)]
     status.actions += 1
-    status.action_log.append((t, ActionKind.SWEEP.value, lane.hand_radius_m))
+    log_action(status, t, ActionRecord(
+        ActionKind.SWEEP, round(t, 3),
+        hand_radius_m=float(lane.hand_radius_m)))
     if status.phase != Phase.SEARCH:
         enter(status, t, Phase.SEARCH)
     say(status, t, f"action {status.actions}: sweep band "
@@ -304,6 +308,7 @@ def plan_look(planning: Planning, status: PlannerStatus, t, q, polygon,
             continue
         status.motion = Motion(MotionKind.LOOK, time_parameterize(
             path, start_time_s=t))
+        log_action(status, t, ActionRecord(ActionKind.LOOK, round(t, 3)))
         status.queue = [Motion(MotionKind.CHECK, hold(look, 0.0, CHECK_S))]
         say(status, t, "the arm moves off to look for the target "
             f"near {np.round(target, 3).tolist()}")

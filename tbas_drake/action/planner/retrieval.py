@@ -30,11 +30,13 @@ from tbas_drake.action.planner.motions import (
 )
 from tbas_drake.action.planner.status import (
     ActionKind,
+    ActionRecord,
     Motion,
     MotionKind,
     Phase,
     PlannerStatus,
     enter,
+    log_action,
     say,
     shifted,
 )
@@ -303,7 +305,8 @@ def plan_retrieval(planning: Planning, status: PlannerStatus, t, q,
             if plan is None:
                 continue
             approach, pull, end = plan
-            _start_pull(planning, status, t, target, option, approach, pull,
+            _start_pull(planning, status, t, target, polygon, option,
+                        approach, pull,
                         ActionKind.DRAG if drag else ActionKind.RETRIEVE,
                         end, back_off)
             return True
@@ -314,7 +317,8 @@ def plan_retrieval(planning: Planning, status: PlannerStatus, t, q,
     return False
 
 
-def _start_pull(planning: Planning, status: PlannerStatus, t, target, option,
+def _start_pull(planning: Planning, status: PlannerStatus, t, target,
+                polygon, option,
                 approach, pull, kind: ActionKind, end, back_off=None):
     _, face, direction, _, _ = option
     status.target_estimate_W = target
@@ -338,7 +342,8 @@ def _start_pull(planning: Planning, status: PlannerStatus, t, target, option,
         status.motion = Motion(MotionKind.BACK_OFF, shifted(back_off, t))
     status.actions += 1
     status.retrieve_attempts += 1
-    status.action_log.append((t, kind.value, face.edge_index))
+    log_action(status, t, ActionRecord(
+        kind, round(t, 3), face_G=geometry.face_points_G(polygon, face)))
     # A pull moves the target (or loses it): every band may be swept
     # again (the time bound and the action budget still end the task).
     status.lane_sweeps = {}

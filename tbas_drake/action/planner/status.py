@@ -3,6 +3,7 @@ its phases and motions, and the few ways a rule changes it: say, enter a
 phase, finish."""
 
 import copy
+import dataclasses
 from dataclasses import dataclass, field
 from enum import StrEnum
 import functools
@@ -57,6 +58,24 @@ class ActionKind(StrEnum):
     SWEEP = "sweep"
     RETRIEVE = "retrieve"
     DRAG = "drag"
+    STRIKE = "strike"
+    LOOK = "look"
+
+
+@dataclass
+class ActionRecord:
+    """One action as the planner chose it: its kind, when it started and
+    ended (None while it runs), the face of the tool it used (two points of
+    the tool polygon in G; None for a sweep or a look), the swept hand
+    radius of a sweep, and what the planner expected of it when it chose
+    (`expected`: the action-choice rule's figures, for the record)."""
+
+    kind: ActionKind
+    t_start_s: float
+    t_end_s: float | None = None
+    face_G: tuple | None = None
+    hand_radius_m: float | None = None
+    expected: dict | None = None
 
 
 @dataclass
@@ -111,7 +130,7 @@ class PlannerStatus:
     target_view: tuple | None = None
     # The radius the camera measured at the first sight (before any poke).
     seen_radius_m: float | None = None
-    # (t, action kind, face edge or swept hand radius) per action.
+    # One ActionRecord per action, in order.
     action_log: list = field(default_factory=list)
 
     def __post_init__(self):
@@ -145,10 +164,26 @@ def enter(status: PlannerStatus, t: float, phase: Phase):
     say(status, t, f"phase {phase.value}")
 
 
+def log_action(status: PlannerStatus, t: float, record: ActionRecord):
+    """Starts `record` in the action log; the action before it ends now
+    (between actions the arm only holds and the camera looks)."""
+    close_action_log(status, t)
+    status.action_log.append(record)
+
+
+def close_action_log(status: PlannerStatus, t: float):
+    """The last action in the log ends at t, if it has not ended."""
+    if status.action_log and status.action_log[-1].t_end_s is None:
+        # Records are never changed once in a list Drake copies: replace.
+        status.action_log[-1] = dataclasses.replace(
+            status.action_log[-1], t_end_s=round(t, _EVENT_TIME_DECIMALS))
+
+
 def finish(status: PlannerStatus, t: float, outcome: str | None,
            reason: str, q):
     """Ends the task with `outcome` (None: identification or learning
     done), the arm holding where it is."""
+    close_action_log(status, t)
     status.outcome, status.reason = outcome, reason
     status.motion = Motion(MotionKind.HOLD, hold(q, t, _FINAL_HOLD_S))
     status.queue = []
