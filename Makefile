@@ -23,7 +23,7 @@ test: $(STAMP)
 # The default associative memory, with the README's command; commit it
 # (benchmarks/memory_reproduced.py checks that it is reproduced).
 memory: $(STAMP)
-	$(BIN)/tbas learn --tool T --pokes 16 --out models/memory/default_memory.json
+	$(BIN)/tbas learn --tool T --pokes 24 --out models/memory/default_memory.json
 
 lint: $(STAMP)
 	$(BIN)/ruff check tbas_drake tests benchmarks examples

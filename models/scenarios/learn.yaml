@@ -6,5 +6,5 @@ distractor:
   present: false
 target:
   present: true
-  position_W: [0.15, 0.55]
+  position_W: [0.10, 0.70]
 time_limit_s: 200.0

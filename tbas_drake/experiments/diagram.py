@@ -148,6 +148,7 @@ def planner_setup(scenario: Scenario, swing: Swing,
         use_localization=use_localization, identify_only=identify_only,
         learn_pokes=learn_pokes)
     if memory is not None:
+        setup.memory = memory
         setup.target_radius_m = memory.target_radius_m
         if memory.target_color is not None:
             setup.target_color = tuple(memory.target_color)

@@ -7,6 +7,9 @@ from dataclasses import dataclass, field
 
 from tbas_drake.action.swing import Swing
 from tbas_drake.core.arm_model import BARE_REACH_M, ArmModel
+from tbas_drake.sensation.associative_memory import AssociativeMemory
+
+STRATEGIES = ("adaptive", "drag")
 
 
 @dataclass
@@ -35,9 +38,10 @@ class PlannerConfig:
     pull_speed_m_s: float = 0.08
     rate_hz: float = 20.0
     # Cruise speeds of `tbas learn`'s strikes; the face meets the target at
-    # about half of them (joint velocity limits may lower them further).
+    # about 0.9 of them (joint velocity limits may lower them further):
+    # displacements from under a centimetre to about 17 cm.
     poke_speeds_m_s: list[float] = field(
-        default_factory=lambda: [0.3, 0.38, 0.46, 0.54, 0.62])
+        default_factory=lambda: [0.3, 0.5, 0.7, 0.9, 1.1, 1.3])
     settle_s: float = 1.5  # after a poke, before the camera measures
     baseline_spacing_m: float = 0.07  # between the baseline's pulls
     face_gap_m: float = 0.012  # face to target when placed behind it
@@ -47,6 +51,21 @@ class PlannerConfig:
     drag_min_enclosure: float = 0.15
     min_drag_gain_m: float = 0.04
     reach_margin_m: float = 0.02  # beyond the pull reach, for the estimate
+    # "adaptive": each retrieval is a strike or a pull, whichever the
+    # memory and the likelihood say is likelier to bring the target out
+    # per second; "drag": pulls and drags only (the planner before
+    # strikes).
+    strategy: str = "adaptive"
+    # An action is chosen only if at least this likely to bring the target
+    # out (else the pull, or the drag, as before).
+    min_success_probability: float = 0.3
+    # A pull holds the target if it lies within this of where the face is
+    # aimed (a swing-in that meets it nearer re-plans from the touch).
+    pull_capture_radius_m: float = 0.03
+    strike_settle_s: float = 1.0  # after a strike, before the camera looks
+    # The mass the robot expects of what it strikes before its first
+    # strike; each strike's felt impulse then refines it.
+    strike_target_mass_prior_kg: float = 0.25
 
     def problems(self) -> list[str]:
         """One line per invalid field, naming it; empty when valid."""
@@ -68,8 +87,16 @@ class PlannerConfig:
             value = getattr(self, name)
             if not value >= 0:
                 found.append(f"{name}: must not be negative, got {value}")
+        if self.strategy not in STRATEGIES:
+            found.append(f"strategy: must be one of {list(STRATEGIES)}, "
+                         f"got {self.strategy!r}")
+        for name in ("pull_capture_radius_m", "strike_settle_s",
+                     "strike_target_mass_prior_kg"):
+            value = getattr(self, name)
+            if not value > 0:
+                found.append(f"{name}: must be positive, got {value}")
         for name in ("not_found_mass", "concentrated_mass",
-                     "swing_in_speed_scale"):
+                     "swing_in_speed_scale", "min_success_probability"):
             value = getattr(self, name)
             if not 0 < value <= 1:
                 found.append(f"{name}: must be in (0, 1], got {value}")
@@ -106,6 +133,8 @@ class PlannerSetup:
     use_localization: bool = True
     identify_only: bool = False
     learn_pokes: int = 0
+    # The associative memory the task starts with (None: no strikes).
+    memory: AssociativeMemory | None = None
 
 
 @dataclass(frozen=True)

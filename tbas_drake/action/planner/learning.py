@@ -7,25 +7,11 @@ displacement the camera saw are one row of the associative memory."""
 import math
 
 import numpy as np
-from shapely import affinity
-from shapely.geometry import Point, Polygon
 
 from tbas_drake.action import retrieval_geometry as geometry
-from tbas_drake.action.motion_planning.cartesian import (
-    cartesian_pull,
-    smoothstep_integral,
-)
+from tbas_drake.action.motion_planning.cartesian import cartesian_pull
 from tbas_drake.action.motion_planning.collision import CollisionModel
-from tbas_drake.action.motion_planning.kinematics import (
-    solve_ik_nearest,
-    tool_point_W,
-)
-from tbas_drake.action.motion_planning.rrt_connect import plan_joint_path
-from tbas_drake.action.motion_planning.timing import (
-    QUINTIC_PEAK_VELOCITY,
-    hold,
-    time_parameterize,
-)
+from tbas_drake.action.motion_planning.timing import hold, time_parameterize
 from tbas_drake.action.planner.config import PlannerSetup, Planning
 from tbas_drake.action.planner.estimates import tool_polygon
 from tbas_drake.action.planner.status import (
@@ -36,29 +22,8 @@ from tbas_drake.action.planner.status import (
     say,
     shifted,
 )
+from tbas_drake.action.planner.strikes import face_strike, strike_lengths
 
-_POKE_GAP_M = 0.05  # a poke starts with the face at least this far away
-# A poke is a strike: the face reaches its cruise speed, starts braking
-# (quintic ramp, peak deceleration _POKE_ACCELERATION_M_S2) just before it
-# meets the target, and meets it at this fraction of the braking ramp (1:
-# braking starts, 0: stopped). At 0.5 the face moves at half the cruise
-# speed and decelerates at the peak (12 m/s² ≫ μg ≈ 2.9 m/s²) and stops
-# 0.146·v²/a past the contact, so the target leaves the face at once and
-# slides on the impulse alone, without being caught again (a shove: the
-# impulse then mostly balances friction and says little about the slide).
-# Faster hits (above ≈ 0.35 m/s at contact) rock the target, the contact
-# lasts ~10 ms and the stopping face catches it again.
-_POKE_BRAKE_FRACTION = 0.5
-_POKE_ACCELERATION_M_S2 = 12.0
-_POKE_CRUISE_M = 0.015  # at cruise speed this long before braking
-# A whole ramp runs this fraction of its time's cruise distance (∫₀¹ h).
-_RAMP_DISTANCE_FRACTION = 0.5
-# The strike is sampled this often, and placed again for a lower cruise
-# speed (at most this many times) until the speed the joints allow is
-# within this fraction of the one it was placed for.
-_STRIKE_SAMPLE_S = 0.01
-_STRIKE_TRIES = 3
-_CRUISE_KEPT = 0.98
 # Pokes push toward the middle of the reachable area (straight down when
 # the target is there), turned by -1, 0, +1 times _POKE_TURN_RAD in turn.
 _POKE_TOWARD_W = (0.1, 0.5)
@@ -72,14 +37,6 @@ _POKE_NEAR_MARGIN_M = 0.004
 # After the strike the tool backs off this far at this speed.
 _POKE_BACK_OFF_M = 0.06
 _POKE_BACK_OFF_SPEED_M_S = 0.1
-# Where the outline first touches the target: searched in steps of
-# _TOUCH_STEP_M up to _TOUCH_SEARCH_GAPS gaps, then bisected to
-# _TOUCH_TOLERANCE_M, against the disk drawn with this many segments per
-# quarter.
-_TOUCH_STEP_M = 0.002
-_TOUCH_SEARCH_GAPS = 2
-_TOUCH_TOLERANCE_M = 5e-4
-_DISK_QUAD_SEGMENTS = 16
 # An object the camera sees this large or larger is not the target the
 # pokes are for.
 _MAX_TARGET_AREA_M2 = 0.02
@@ -91,80 +48,6 @@ def learned_radius_m(setup: PlannerSetup, status: PlannerStatus) -> float:
     if setup.target_radius_m is not None:
         return setup.target_radius_m
     return status.seen_radius_m
-
-
-def strike_lengths(speed: float) -> tuple[float, float]:
-    """(gap, overshoot) of a strike at cruise `speed` (see _POKE_*): the
-    distance the face runs before it meets the target (run-up ramp, cruise,
-    the braking up to the contact; at least _POKE_GAP_M) and the distance
-    it runs on after the contact until it stops."""
-    ramp_s = QUINTIC_PEAK_VELOCITY * speed / _POKE_ACCELERATION_M_S2
-    # s over the last x of a braking ramp: speed·ramp·∫₀ˣ h, h the smoothstep.
-    after = speed * ramp_s * smoothstep_integral(_POKE_BRAKE_FRACTION)
-    before = speed * ramp_s * _RAMP_DISTANCE_FRACTION - after
-    gap = speed * ramp_s * _RAMP_DISTANCE_FRACTION + _POKE_CRUISE_M + before
-    return max(gap, _POKE_GAP_M), after
-
-
-def _translated(shape, offset):
-    return affinity.translate(shape, float(offset[0]), float(offset[1]))
-
-
-def travel_to_touch(polygon_G, hand_pose, target_W, radius_m, direction,
-                    max_m: float) -> float | None:
-    """How far the tool (polygon in G, the hand at `hand_pose`) moves along
-    `direction` before it first touches the target's disk (to
-    _TOUCH_TOLERANCE_M), or None if not within `max_m`. Any part of the
-    outline may come first, not only the face that was aimed."""
-    c, s = math.cos(hand_pose[2]), math.sin(hand_pose[2])
-    outline = np.asarray(polygon_G, float) @ np.array([[c, s], [-s, c]])
-    tool = Polygon(outline + np.asarray(hand_pose[:2], float))
-    disk = Point(target_W).buffer(radius_m, quad_segs=_DISK_QUAD_SEGMENTS)
-    d = np.asarray(direction, float)
-
-    def touches(travel):
-        return tool.intersects(_translated(disk, -travel * d))
-
-    if touches(0.0):
-        return 0.0
-    step = _TOUCH_STEP_M
-    travel = step
-    while travel <= max_m and not touches(travel):
-        travel += step
-    if travel > max_m:
-        return None
-    low, high = travel - step, travel
-    while high - low > _TOUCH_TOLERANCE_M:
-        middle = 0.5 * (low + high)
-        low, high = (low, middle) if touches(middle) else (middle, high)
-    return high
-
-
-def plan_strike(q_start, point_G, p0, direction, gap, speed):
-    """The strike's q(t) and its cruise speed: the face point `point_G`
-    from p0 along `direction`, meeting the target `gap` ahead at the
-    braking fraction _POKE_BRAKE_FRACTION. When the joint velocity
-    limits lower the cruise speed, the stop is placed again for the
-    lower speed. (None, speed) when the line is out of reach."""
-    cruise, push = speed, None
-    for _ in range(_STRIKE_TRIES):
-        _, overshoot = strike_lengths(cruise)
-        length = gap + overshoot
-        push = cartesian_pull(
-            q_start, point_G, p0 + length * direction, speed_m_s=cruise,
-            acceleration_m_s2=_POKE_ACCELERATION_M_S2,
-            sample_period_s=_STRIKE_SAMPLE_S)
-        if push is None:
-            return None, speed
-        # duration = length / v + c·v (c v: the two ramps' extra time).
-        c = QUINTIC_PEAK_VELOCITY / _POKE_ACCELERATION_M_S2
-        duration = push.end_time() - push.start_time()
-        planned = (duration - math.sqrt(max(
-            duration**2 - 4 * c * length, 0.0))) / (2 * c)
-        if planned >= _CRUISE_KEPT * cruise:
-            break
-        cruise = planned
-    return push, cruise
 
 
 def visible_target(observations, schema, near=None):
@@ -189,32 +72,6 @@ def _poke_angle(target, k: int) -> float:
     base = math.atan2(*(home - target)[::-1]) if np.linalg.norm(
         home - target) > _POKE_AIM_MIN_M else -math.pi / 2
     return base + _POKE_TURN_RAD * ((k % _POKE_DIRECTIONS) - 1)
-
-
-def _face_strike(planning: Planning, q, polygon, near, face, target,
-                 radius_m, direction, gap, speed, seed: int):
-    """(path to the start, strike, cruise speed) with `face` from where
-    the outline's first touch is `gap` ahead, or None."""
-    hand = geometry.hand_pose_for_face(face, target, direction)
-    # The outline may meet the target before the aimed face does:
-    # start far enough back that the first touch is `gap` ahead.
-    travel = travel_to_touch(polygon, hand, target, radius_m, direction,
-                             _TOUCH_SEARCH_GAPS * gap)
-    if travel is None:
-        return None
-    hand = hand - np.array([*((gap - travel) * direction), 0.0])
-    q_start = solve_ik_nearest(hand, q)
-    if q_start is None or not near.is_free(q_start):
-        return None
-    path = plan_joint_path(near, q, q_start, seed=seed)
-    if path is None:
-        return None
-    p0 = tool_point_W(hand, face.target_G)
-    push, cruise = plan_strike(q_start, face.target_G, p0, direction, gap,
-                               speed)
-    if push is None:
-        return None
-    return path, push, cruise
 
 
 def _start_poke(planning: Planning, status: PlannerStatus, t, target, path,
@@ -261,7 +118,7 @@ def plan_poke(planning: Planning, status: PlannerStatus, t, q, polygon,
             target[0], target[1], radius_m + _POKE_NEAR_MARGIN_M)])
     start = len(faces) and (k // _POKE_DIRECTIONS) % max(1, len(faces))
     for face in faces[start:] + faces[:start]:
-        strike = _face_strike(planning, q, polygon, near, face, target,
+        strike = face_strike(planning, q, polygon, near, face, target,
                               radius_m, direction, gap, speed,
                               seed=planning.setup.seed + k)
         if strike is None:

@@ -7,6 +7,7 @@ with the margin a retrieval keeps is first dragged: a face that fits
 behind it pushes it in (up to 80° off the line to the base) as far as the
 arm reaches."""
 
+from dataclasses import dataclass
 import math
 
 import numpy as np
@@ -264,19 +265,47 @@ def _plan_placement(planning: Planning, models: _RoundTarget, q, option, *,
     return approach, pull, end
 
 
-def plan_retrieval(planning: Planning, status: PlannerStatus, t, q,
-                   likelihood, polygon, target) -> bool:
+@dataclass(frozen=True)
+class RetrievalPlan:
+    """A retrieval (or a drag) the arm can make, not yet started."""
+
+    kind: ActionKind
+    target: np.ndarray
+    polygon: np.ndarray
+    option: tuple  # (score, face, direction, hand, length)
+    approach: list
+    pull: object  # PiecewisePolynomial, from 0
+    end: np.ndarray  # where the pull leaves the target
+    back_off: object | None  # PiecewisePolynomial from 0, or None
+
+    def duration_s(self, planning: Planning) -> float:
+        """The simulated time it takes: the back-off, the transit round
+        the target, the slow swing-in behind it and the pull, timed as
+        _start_pull times them (the release and the look after it not
+        counted)."""
+        transit = time_parameterize(self.approach[:-1])
+        swing_in = time_parameterize(self.approach[-2:], velocity_limits=(
+            _swing_in_limits(planning)))
+        back = 0.0 if self.back_off is None else (
+            self.back_off.end_time() - self.back_off.start_time())
+        return float(back + transit.end_time() + swing_in.end_time()
+                     + self.pull.end_time() - self.pull.start_time())
+
+
+def find_retrieval(planning: Planning, status: PlannerStatus, t, q,
+                   likelihood, polygon, target) -> RetrievalPlan | None:
     """Checks every face of the tool (and pull directions up to 70°
     off the straight line to the base) for how well it holds the
     target and whether the arm can put it behind the target and pull;
-    plans the best that can. When none can, a drag: a face that fits
+    the best that plans. When none can, a drag: a face that fits
     behind the target pushes it inward as far as the arm reaches, and
-    the next retrieval starts from where the contact leaves it."""
+    the next retrieval starts from where the contact leaves it. None
+    (and the reason said) when neither plans."""
     config, setup = planning.config, planning.setup
     target = np.asarray(target, float)
     radius = float(np.linalg.norm(target))
     if radius <= config.retrieved_radius_m:
-        return False
+        return None
     # Far from the target the tool keeps a margin for the estimate's
     # error; the last swing-in only has to miss the target itself.
     spread_m = _DEFAULT_SPREAD_M if likelihood is None else min(
@@ -305,21 +334,43 @@ def plan_retrieval(planning: Planning, status: PlannerStatus, t, q,
             if plan is None:
                 continue
             approach, pull, end = plan
-            _start_pull(planning, status, t, target, polygon, option,
-                        approach, pull,
-                        ActionKind.DRAG if drag else ActionKind.RETRIEVE,
-                        end, back_off)
-            return True
+            return RetrievalPlan(
+                ActionKind.DRAG if drag else ActionKind.RETRIEVE, target,
+                np.asarray(polygon), option, approach, pull, end, back_off)
     say(status, t, "no face can reach behind the likely target "
         f"at {np.round(target, 3).tolist()} (r {radius:.3f} m; "
         f"{counts[0]} reachable placements, {counts[1]} for a "
         "drag)")
-    return False
+    return None
+
+
+def start_retrieval(planning: Planning, status: PlannerStatus, t,
+                    plan: RetrievalPlan, expected: dict | None = None):
+    """Starts a planned retrieval or drag."""
+    _start_pull(planning, status, t, plan.target, plan.polygon, plan.option,
+                plan.approach, plan.pull, plan.kind, plan.end,
+                plan.back_off, expected)
+
+
+def plan_retrieval(planning: Planning, status: PlannerStatus, t, q,
+                   likelihood, polygon, target) -> bool:
+    """find_retrieval, started if it plans."""
+    plan = find_retrieval(planning, status, t, q, likelihood, polygon,
+                          target)
+    if plan is None:
+        return False
+    start_retrieval(planning, status, t, plan)
+    return True
+
+
+def _swing_in_limits(planning: Planning) -> np.ndarray:
+    return planning.config.swing_in_speed_scale * np.asarray(
+        planning.arm.parameters.velocity_limit_rad_s)
 
 
 def _start_pull(planning: Planning, status: PlannerStatus, t, target,
-                polygon, option,
-                approach, pull, kind: ActionKind, end, back_off=None):
+                polygon, option, approach, pull, kind: ActionKind, end,
+                back_off=None, expected: dict | None = None):
     _, face, direction, _, _ = option
     status.target_estimate_W = target
     status.pull_direction_W = direction
@@ -327,9 +378,8 @@ def _start_pull(planning: Planning, status: PlannerStatus, t, target,
     # Round the target at full speed, then in behind it slowly, so
     # that touching it where the estimate was wrong barely moves it.
     transit = time_parameterize(approach[:-1], start_time_s=t)
-    limits = planning.config.swing_in_speed_scale * np.asarray(
-        planning.arm.parameters.velocity_limit_rad_s)
-    swing_in = time_parameterize(approach[-2:], velocity_limits=limits)
+    swing_in = time_parameterize(approach[-2:], velocity_limits=(
+        _swing_in_limits(planning)))
     status.motion = Motion(MotionKind.APPROACH, transit,
                            stop_on_contact=True)
     status.queue = [Motion(MotionKind.SWING_IN, swing_in,
@@ -343,7 +393,8 @@ def _start_pull(planning: Planning, status: PlannerStatus, t, target,
     status.actions += 1
     status.retrieve_attempts += 1
     log_action(status, t, ActionRecord(
-        kind, round(t, 3), face_G=geometry.face_points_G(polygon, face)))
+        kind, round(t, 3), face_G=geometry.face_points_G(polygon, face),
+        expected=expected))
     # A pull moves the target (or loses it): every band may be swept
     # again (the time bound and the action budget still end the task).
     status.lane_sweeps = {}

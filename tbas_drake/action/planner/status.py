@@ -48,6 +48,7 @@ class MotionKind(StrEnum):
     CHECK = "check"  # hold while the camera looks
     LOOK = "look"  # move the arm off to look for the target
     POKE = "poke"  # `tbas learn`'s strike
+    STRIKE = "strike"  # a retrieval's strike toward the base
     SETTLE = "settle"  # after a poke, until the target rests
 
 
@@ -132,6 +133,11 @@ class PlannerStatus:
     seen_radius_m: float | None = None
     # One ActionRecord per action, in order.
     action_log: list = field(default_factory=list)
+    # The strike under way (its StrikePlan, and the contacts completed
+    # before it) until its impulse is felt, and the target's mass each
+    # felt strike implies.
+    strike: object | None = None
+    strike_masses_kg: list = field(default_factory=list)
 
     def __post_init__(self):
         self.phase = Phase(self.phase)
@@ -142,7 +148,7 @@ class PlannerStatus:
         # runs is a shifted copy), so a copy of the lists is a full copy.
         clone = copy.copy(self)
         for name in ("queue", "events", "action_log", "pokes",
-                     "swing_in_misses"):
+                     "swing_in_misses", "strike_masses_kg"):
             setattr(clone, name, list(getattr(self, name)))
         clone.lane_sweeps = dict(self.lane_sweeps)
         return clone

@@ -59,6 +59,7 @@ from tbas_drake.core.messages import (
     Likelihood,
     Observations,
 )
+from tbas_drake.sensation.associative_memory import AssociativeMemory
 
 
 class _PortInputs:
@@ -67,10 +68,19 @@ class _PortInputs:
     contact or likelihood port reads as the empty message."""
 
     def __init__(self, context, *, contact, observations, schema,
-                 likelihood):
+                 likelihood, memory, default_memory):
         self._context = context
         self._contact, self._observations = contact, observations
         self._schema, self._likelihood = schema, likelihood
+        self._memory, self._default_memory = memory, default_memory
+
+    @functools.cached_property
+    def memory(self) -> AssociativeMemory | None:
+        """The memory as it has learned so far (the memory system's
+        `memory` port), or, unconnected, the one the task started with."""
+        port = self._memory
+        return (port.Eval(self._context) if port.HasValue(self._context)
+                else self._default_memory)
 
     @functools.cached_property
     def contact(self) -> ContactEstimate:
@@ -142,6 +152,7 @@ class RetrievalPlanner(LeafSystem):
         - body_schema
         - contact
         - observations
+        - memory
         output_ports:
         - desired_state
         - phase
@@ -170,6 +181,8 @@ class RetrievalPlanner(LeafSystem):
             "contact", AbstractValue.Make(ContactEstimate()))
         self._observations = self.DeclareAbstractInputPort(
             "observations", AbstractValue.Make(Observations()))
+        self._memory = self.DeclareAbstractInputPort(
+            "memory", AbstractValue.Make(AssociativeMemory(0.0)))
         self._status = self.DeclareAbstractState(
             AbstractValue.Make(PlannerStatus()))
         self.DeclarePeriodicUnrestrictedUpdateEvent(
@@ -234,7 +247,8 @@ class RetrievalPlanner(LeafSystem):
         q = np.array(x[:NUM_JOINTS])
         inputs = _PortInputs(
             context, contact=self._contact, observations=self._observations,
-            schema=self._schema, likelihood=self._likelihood)
+            schema=self._schema, likelihood=self._likelihood,
+            memory=self._memory, default_memory=self._planning.setup.memory)
         planning = self._planning
         if status.phase == Phase.SWING:
             step_swing(planning, status, t)
@@ -254,7 +268,7 @@ class RetrievalPlanner(LeafSystem):
 
 def AddRetrievalPlanner(builder, *, arm_state_port, body_schema_port,
                         observations_port, likelihood_port=None,
-                        contact_port=None,
+                        contact_port=None, memory_port=None,
                         config: PlannerConfig | None = None,
                         setup: PlannerSetup | None = None,
                         arm_model: ArmModel | None = None
@@ -268,4 +282,6 @@ def AddRetrievalPlanner(builder, *, arm_state_port, body_schema_port,
     if contact_port is not None:
         builder.Connect(contact_port, planner.GetInputPort("contact"))
     builder.Connect(observations_port, planner.GetInputPort("observations"))
+    if memory_port is not None:
+        builder.Connect(memory_port, planner.GetInputPort("memory"))
     return planner

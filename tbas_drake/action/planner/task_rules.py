@@ -12,6 +12,10 @@ import numpy as np
 
 from tbas_drake.action.motion_planning.timing import hold
 from tbas_drake.action.planner import motions
+from tbas_drake.action.planner.adaptive import (
+    feel_strike,
+    plan_adaptive_retrieval,
+)
 from tbas_drake.action.planner.baseline import BASELINE_RULES
 from tbas_drake.action.planner.config import Planning
 from tbas_drake.action.planner.estimates import (
@@ -39,6 +43,7 @@ from tbas_drake.core.messages import (
     Likelihood,
     Observations,
 )
+from tbas_drake.sensation.associative_memory import AssociativeMemory
 
 # A hold that lasts until the next step decides (a release the arm cannot
 # make; a check whose frame was lost).
@@ -63,6 +68,8 @@ class TaskInputs:
     observations: Observations = field(default_factory=Observations)
     schema: BodySchema = field(default_factory=BodySchema)
     likelihood: Likelihood = field(default_factory=Likelihood)
+    # The memory as learned so far (None: the one the task started with).
+    memory: AssociativeMemory | None = None
 
 
 def felt_at(contact: ContactEstimate, radius_m: float, push) -> np.ndarray:
@@ -223,7 +230,8 @@ def end_when_budget_spent(planning: Planning, status, inputs, t,
     return True
 
 
-COMMON_RULES = (end_at_time_bound, stop_on_contact, wait_for_motion,
+COMMON_RULES = (end_at_time_bound, feel_strike, stop_on_contact,
+                wait_for_motion,
                 count_contacts, start_queued_motion, release_after_pull,
                 look_again_on_lost_frame, retrieved_when_seen,
                 end_when_budget_spent)
@@ -308,7 +316,8 @@ def retrieve_where_felt(planning: Planning, status, inputs, t, q) -> bool:
         status.released_W = None
         if motions.plan_look(planning, status, t, q, polygon, touched):
             return True
-    if plan_retrieval(planning, status, t, q, None, polygon, touched):
+    if plan_adaptive_retrieval(planning, status, t, q, None, polygon,
+                               touched, inputs):
         return True
     return bool(np.linalg.norm(touched) <= (
         planning.config.retrieved_radius_m + _LOOK_BEYOND_RETRIEVED_M)
@@ -321,9 +330,9 @@ def retrieve_at_peak(planning: Planning, status, inputs, t, q) -> bool:
     likelihood = inputs.likelihood
     if not concentrated(planning, likelihood):
         return False
-    return plan_retrieval(
+    return plan_adaptive_retrieval(
         planning, status, t, q, likelihood, tool_polygon(inputs.schema),
-        weighted_peak(likelihood, planning.config.peak_radius_m))
+        weighted_peak(likelihood, planning.config.peak_radius_m), inputs)
 
 
 def sweep(planning: Planning, status, inputs, t, q) -> bool:

@@ -1,0 +1,281 @@
+"""Strikes in the retrieval, and the choice between a strike and a pull by
+what each is expected to do.
+
+A strike drives a face of the tool into the likely target toward the base,
+so that the target slides out from under the screen on the impulse alone.
+The impulse is the one the associative memory says moves the target that
+far (its recall inverted: |J| = √(s/a)); the speed that delivers it follows
+from the arm and tool's effective mass at the struck point (strikes.py),
+so a heavy tool needs less speed, and reaches farther within the joints'
+speed limits. What the strike is expected to do is the probability, over
+the likelihood of where the target is and the memory's spread of how far
+it slides, that it ends clear of the screen and within the bare hand's
+reach; a pull's is the likelihood mass near where its face is aimed. The
+planner takes the action with the higher probability per second of
+simulated time (`choose_action`)."""
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+from scipy.stats import norm
+
+from tbas_drake.action import retrieval_geometry as geometry
+from tbas_drake.action.arm_controller import payload_from_schema
+from tbas_drake.action.motion_planning.collision import CollisionModel
+from tbas_drake.action.motion_planning.kinematics import solve_ik_nearest
+from tbas_drake.action.motion_planning.timing import time_parameterize
+from tbas_drake.action.planner.config import Planning
+from tbas_drake.action.planner.estimates import CLEAR_OF_SCREEN_M, cell_centers
+from tbas_drake.action.planner.strikes import (
+    CONTACT_SPEED_FRACTION,
+    contact_speed_for_impulse,
+    effective_mass_kg,
+    face_strike,
+    strike_impulse_Ns,
+    strike_lengths,
+)
+from tbas_drake.core.messages import BodySchema, Likelihood
+from tbas_drake.sensation.associative_memory import (
+    AssociativeMemory,
+    DisplacementPrediction,
+    predict,
+)
+
+# Strike directions off the straight line to the base, in steps of 0.2 rad.
+_DEVIATIONS_RAD = np.linspace(-1.2, 1.2, 13)
+# The strikes planned in full (a path and a trajectory), best first, at
+# most: the rest are scored without a path.
+_MAX_STRIKES_PLANNED = 6
+# A strike aims to slide the target this many σ beyond the least slide
+# that clears the screen (and no farther than it may slide).
+_AIM_SIGMAS = 1.5
+# The arm plans to a strike's start round the likely target with this
+# margin (the target's radius added).
+_PLAN_MARGIN_M = 0.02
+# Cells of the likelihood below this share of its peak are left out of
+# the expectation (they hold almost no mass).
+_NEGLIGIBLE_CELL = 1e-4
+# A strike reaches a target centred within this fraction of the target's
+# radius beyond the ends of the struck edge (a glancing blow is no strike).
+_EDGE_OVERHANG = 0.5
+# After the strike the tool backs off, the target settles, the camera looks.
+_BACK_OFF_S = 0.8
+_LOOK_S = 0.5
+
+
+@dataclass(frozen=True)
+class ActionOption:
+    """An action the planner may take, as the choice rule sees it: its
+    kind, the probability that the target ends clear of the screen and
+    within the bare hand's reach, and the simulated time it takes."""
+
+    kind: str
+    probability: float
+    duration_s: float
+
+    @property
+    def rate_per_s(self) -> float:
+        return self.probability / self.duration_s if (
+            self.duration_s > 0) else 0.0
+
+
+def choose_action(options: list[ActionOption],
+                  min_probability: float) -> ActionOption | None:
+    """The option with the highest probability of success per second
+    among those at least `min_probability` likely to succeed; ties: the
+    first listed. None when none is."""
+    best = None
+    for option in options:
+        if option.probability < min_probability:
+            continue
+        if best is None or option.rate_per_s > best.rate_per_s:
+            best = option
+    return best
+
+
+def clearing_slide_m(setup, point, direction) -> float:
+    """How far a target centred at `point` slides along the unit
+    `direction` before it lies wholly clear of the screen (the screen
+    grown by the target's radius and CLEAR_OF_SCREEN_M); 0 when it
+    already is; inf when the line never leaves it."""
+    clear = setup.target_radius_m + CLEAR_OF_SCREEN_M
+    low = np.array([setup.blinder_x[0] - clear, setup.blinder_y[0] - clear])
+    high = np.array([setup.blinder_x[1] + clear, setup.blinder_y[1] + clear])
+    p, d = np.asarray(point, float), np.asarray(direction, float)
+    if np.any(p <= low) or np.any(p >= high):
+        return 0.0
+    exits = [((high[k] if d[k] > 0 else low[k]) - p[k]) / d[k]
+             for k in range(2) if d[k] != 0.0]
+    return float(min(exits)) if exits else math.inf
+
+
+def furthest_slide_m(setup, point, direction) -> float:
+    """How far a target may slide along `direction` and still end within
+    the bare hand's reach on this side of the base: to the line's point
+    closest to the base (past it, it would run into the robot)."""
+    p, d = np.asarray(point, float), np.asarray(direction, float)
+    return max(0.0, float(-p @ d))
+
+
+def slide_probability(prediction: DisplacementPrediction, low_m: float,
+                      high_m: float) -> float:
+    """P(low ≤ s ≤ high) for the slide s ~ N(mean, σ²)."""
+    if not high_m > low_m:
+        return 0.0
+    mean, sigma = prediction.mean_m, max(prediction.sigma_m, 1e-9)
+    return float(norm.cdf((high_m - mean) / sigma)
+                 - norm.cdf((low_m - mean) / sigma))
+
+
+def impulse_for_slide(memory: AssociativeMemory, slide_m: float) -> float:
+    """The impulse the memory says slides the target `slide_m`: its
+    recall s = a·|J|² inverted."""
+    return math.sqrt(max(slide_m, 0.0) / memory.a_m_per_N2s2)
+
+
+def aimed_slide_m(memory: AssociativeMemory, low_m: float,
+                  high_m: float) -> float:
+    """The slide a strike aims for: _AIM_SIGMAS σ beyond the least that
+    clears the screen (σ the memory's spread there), at most halfway
+    between that and the furthest it may slide."""
+    sigma = memory.sigma0_m + memory.sigma_slope * low_m
+    return min(low_m + _AIM_SIGMAS * sigma, 0.5 * (low_m + high_m))
+
+
+def strike_success(setup, likelihood: Likelihood, aim_W, direction,
+                   face_span_m: tuple[float, float],
+                   prediction: DisplacementPrediction) -> float:
+    """The probability that a strike aimed at `aim_W` along `direction`
+    with a face reaching `face_span_m` (to either side of the aim, across
+    the push) leaves the target clear of the screen and within reach:
+    the likelihood's mass over cells the face meets, each weighted by the
+    probability that the recalled slide takes it from there into the
+    region."""
+    P = likelihood.probability
+    cx, cy = cell_centers(likelihood)
+    keep = P > _NEGLIGIBLE_CELL * P.max()
+    u = np.asarray(direction, float)
+    n = np.array([-u[1], u[0]])
+    total = 0.0
+    for x, y, p in zip(cx[keep], cy[keep], P[keep]):
+        across = float((np.array([x, y]) - aim_W) @ n)
+        if not -face_span_m[0] <= across <= face_span_m[1]:
+            continue
+        cell = np.array([x, y])
+        total += p * slide_probability(
+            prediction, clearing_slide_m(setup, cell, u),
+            furthest_slide_m(setup, cell, u))
+    return float(total / max(P.sum(), 1e-300))
+
+
+@dataclass(frozen=True)
+class StrikePlan:
+    """A strike the arm can make: the path to its start, the strike, the
+    figures it was chosen by."""
+
+    face: geometry.FaceCandidate
+    direction_W: np.ndarray
+    path: list
+    push: object  # PiecewisePolynomial, from 0
+    contact_speed_m_s: float
+    effective_mass_kg: float
+    impulse_Ns: float
+    prediction: DisplacementPrediction
+    option: ActionOption
+
+
+def _face_span(polygon, face, radius_m: float) -> tuple[float, float]:
+    """How far across the push, to either side of the face's contact
+    point, the struck edge reaches (plus _EDGE_OVERHANG of a radius)."""
+    a, b = (np.asarray(p) for p in geometry.face_points_G(polygon, face))
+    n = np.asarray(face.normal_G, float)
+    across = np.array([-n[1], n[0]])
+    ends = sorted(float((p - face.point_G) @ across) for p in (a, b))
+    overhang = _EDGE_OVERHANG * radius_m
+    return (max(0.0, -ends[0]) + overhang, max(0.0, ends[1]) + overhang)
+
+
+def _candidates(planning: Planning, polygon, target, schema: BodySchema,
+                memory: AssociativeMemory, target_mass_kg: float, q):
+    """(face, direction, effective mass, contact speed) for each face
+    and direction whose strike could clear the screen and whose start
+    and contact poses the arm reaches, the slowest first (the joints'
+    limits spare them most; ties: the order of directions, then faces)."""
+    setup = planning.setup
+    radius = float(np.linalg.norm(target))
+    inward = -np.asarray(target, float) / radius
+    payload = payload_from_schema(schema)
+    faces = geometry.face_candidates(polygon, setup.target_radius_m,
+                                     gap_m=planning.config.face_gap_m,
+                                     min_enclosure=0.0)
+    found = []
+    for deviation in _DEVIATIONS_RAD:
+        c, s = math.cos(deviation), math.sin(deviation)
+        u = np.array([c * inward[0] - s * inward[1],
+                      s * inward[0] + c * inward[1]])
+        low = clearing_slide_m(setup, target, u)
+        high = furthest_slide_m(setup, target, u)
+        if not (math.isfinite(low) and high > low):
+            continue
+        impulse = impulse_for_slide(memory, aimed_slide_m(memory, low, high))
+        for face in faces:
+            hand = geometry.hand_pose_for_face(face, target, u)
+            q_hit = solve_ik_nearest(hand, q)
+            if q_hit is None:
+                continue
+            mass = effective_mass_kg(planning.arm, q_hit, face.point_G, u,
+                                     payload)
+            speed = contact_speed_for_impulse(impulse, mass, target_mass_kg)
+            gap, _ = strike_lengths(speed / CONTACT_SPEED_FRACTION)
+            start = hand - np.array([*(gap * u), 0.0])
+            if solve_ik_nearest(start, q_hit) is None:
+                continue
+            found.append((speed, len(found), face, u, mass))
+    found.sort(key=lambda c: c[:2])
+    return [(face, u, mass, speed) for speed, _, face, u, mass in found]
+
+
+def plan_strike_retrieval(planning: Planning, q, likelihood: Likelihood,
+                          polygon, target, schema: BodySchema,
+                          memory: AssociativeMemory,
+                          target_mass_kg: float) -> StrikePlan | None:
+    """The strike most likely to leave the target clear of the screen
+    and within the bare hand's reach per second, among those the arm
+    can make (None if none plans)."""
+    setup = planning.setup
+    target = np.asarray(target, float)
+    near = CollisionModel(polygon, [(
+        target[0], target[1], setup.target_radius_m + _PLAN_MARGIN_M)])
+    if not near.is_free(q):
+        return None
+    best = None
+    tried = 0
+    for face, u, mass, speed in _candidates(
+            planning, polygon, target, schema, memory, target_mass_kg, q):
+        if tried >= _MAX_STRIKES_PLANNED:
+            break
+        tried += 1
+        cruise = speed / CONTACT_SPEED_FRACTION
+        gap, _ = strike_lengths(cruise)
+        strike = face_strike(planning, q, polygon, near, face, target,
+                             setup.target_radius_m, u, gap, cruise,
+                             seed=setup.seed)
+        if strike is None:
+            continue
+        path, push, cruise = strike
+        contact_speed = cruise * CONTACT_SPEED_FRACTION
+        impulse = strike_impulse_Ns(contact_speed, mass, target_mass_kg)
+        prediction = predict(memory, impulse * u)
+        probability = strike_success(
+            setup, likelihood, target, u,
+            _face_span(polygon, face, setup.target_radius_m), prediction)
+        approach = time_parameterize(path)
+        duration = (approach.end_time() + push.end_time()
+                    - push.start_time() + _BACK_OFF_S
+                    + planning.config.strike_settle_s + _LOOK_S)
+        option = ActionOption("strike", probability, duration)
+        if best is None or option.rate_per_s > best.option.rate_per_s:
+            best = StrikePlan(face, u, path, push, contact_speed, mass,
+                              impulse, prediction, option)
+    return best

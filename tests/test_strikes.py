@@ -1,0 +1,166 @@
+"""Strikes: the effective mass against Drake's own plant, the impulse for a
+wanted slide by hand, the slide that clears the screen by hand, and the
+action-choice rule on synthetic beliefs."""
+
+import math
+
+import numpy as np
+from pydrake.multibody.tree import JacobianWrtVariable
+import pytest
+from scipy.stats import norm
+
+from tbas_drake.action.planner.config import PlannerSetup
+from tbas_drake.action.planner.strike_choice import (
+    ActionOption,
+    aimed_slide_m,
+    choose_action,
+    clearing_slide_m,
+    furthest_slide_m,
+    impulse_for_slide,
+    slide_probability,
+    strike_success,
+)
+from tbas_drake.action.planner.strikes import (
+    contact_speed_for_impulse,
+    effective_mass_kg,
+    strike_impulse_Ns,
+    target_mass_from_strike,
+)
+from tbas_drake.core.arm_model import ArmModel, PlanarBody
+from tbas_drake.core.messages import Likelihood
+from tbas_drake.sensation.associative_memory import (
+    AssociativeMemory,
+    DisplacementPrediction,
+)
+from tests.test_arm_model import make_plant
+
+CLOUD = PlanarBody(1.2, (0.15, 0.0), 0.01)
+
+
+@pytest.mark.parametrize("payload", [None, CLOUD])
+def test_effective_mass_is_drakes_operational_inertia(payload):
+    plant, arm = make_plant(payload)
+    context = plant.CreateDefaultContext()
+    grip = plant.GetFrameByName("grip", arm)
+    rng = np.random.default_rng(3)
+    for _ in range(10):
+        q = rng.uniform(-1.5, 1.5, 3)
+        point_G = rng.uniform(-0.2, 0.3, 2)
+        angle = rng.uniform(0, 2 * math.pi)
+        u = np.array([math.cos(angle), math.sin(angle)])
+        plant.SetPositions(context, q)
+        J = plant.CalcJacobianTranslationalVelocity(
+            context, JacobianWrtVariable.kV, grip, [*point_G, 0.0],
+            plant.world_frame(), plant.world_frame())[:2]
+        M = plant.CalcMassMatrix(context)
+        Ju = J.T @ u
+        expected = 1.0 / (Ju @ np.linalg.solve(M, Ju))
+        assert effective_mass_kg(ArmModel(), q, point_G, u, payload) == (
+            pytest.approx(expected, rel=1e-9))
+
+
+def test_a_heavy_tool_delivers_more_at_the_same_speed():
+    q, point_G, u = np.array([1.2, 0.6, 0.3]), [0.25, 0.0], [0.0, -1.0]
+    light = effective_mass_kg(ArmModel(), q, point_G, u, None)
+    heavy = effective_mass_kg(ArmModel(), q, point_G, u, CLOUD)
+    assert heavy > light
+    assert strike_impulse_Ns(0.8, heavy, 0.2) > strike_impulse_Ns(
+        0.8, light, 0.2)
+
+
+def test_impulse_and_speed_for_a_wanted_slide_by_hand():
+    memory = AssociativeMemory(a_m_per_N2s2=4.0)
+    # s = a·J²: 0.16 m takes J = √(0.16 / 4) = 0.2 N·s.
+    assert impulse_for_slide(memory, 0.16) == pytest.approx(0.2)
+    # Λ = 1 kg against m = 0.25 kg: reduced mass 0.2 kg, so 1 m/s.
+    assert contact_speed_for_impulse(0.2, 1.0, 0.25) == pytest.approx(1.0)
+    assert strike_impulse_Ns(1.0, 1.0, 0.25) == pytest.approx(0.2)
+    # And back: the mass that explains 0.2 N·s at 1 m/s against 1 kg.
+    assert target_mass_from_strike(0.2, 1.0, 1.0) == pytest.approx(0.25)
+    assert target_mass_from_strike(1.0, 1.0, 1.0) is None
+
+
+SETUP = PlannerSetup(target_radius_m=0.03)  # screen x ±0.35, y 0.55-0.95
+
+
+def test_the_slide_that_clears_the_screen_by_hand():
+    # The screen grown by 0.03 + 0.01: its near edge at y = 0.51.
+    assert clearing_slide_m(SETUP, [0.0, 0.7], [0.0, -1.0]) == (
+        pytest.approx(0.19))
+    # Along −x from x = 0.2: to x = −0.39, 0.59 m.
+    assert clearing_slide_m(SETUP, [0.2, 0.7], [-1.0, 0.0]) == (
+        pytest.approx(0.59))
+    # Diagonally from (0.3, 0.6): y reaches 0.51 after 0.09·√2, x reaches
+    # 0.39 first, after 0.09·√2 too; equal, so 0.1273.
+    d = np.array([1.0, -1.0]) / math.sqrt(2)
+    assert clearing_slide_m(SETUP, [0.3, 0.6], d) == pytest.approx(
+        0.09 * math.sqrt(2))
+    assert clearing_slide_m(SETUP, [0.0, 0.4], [0.0, -1.0]) == 0.0
+    # Toward the base, it may slide to the base's nearest point: 0.7 m.
+    assert furthest_slide_m(SETUP, [0.0, 0.7], [0.0, -1.0]) == (
+        pytest.approx(0.7))
+
+
+def test_slide_probability_and_the_aim_by_hand():
+    prediction = DisplacementPrediction(0.2, 0.02, 0.005)
+    # N(0.2, 0.02²) in [0.19, 0.4]: Φ(10) − Φ(−0.5).
+    assert slide_probability(prediction, 0.19, 0.4) == pytest.approx(
+        norm.cdf(10) - norm.cdf(-0.5))
+    assert slide_probability(prediction, 0.3, 0.2) == 0.0
+    memory = AssociativeMemory(a_m_per_N2s2=4.0, sigma0_m=0.01,
+                               sigma_slope=0.1)
+    # σ at the least slide 0.19: 0.01 + 0.019 = 0.029; 1.5 σ beyond it.
+    assert aimed_slide_m(memory, 0.19, 0.7) == pytest.approx(
+        0.19 + 1.5 * 0.029)
+    assert aimed_slide_m(memory, 0.19, 0.2) == pytest.approx(0.195)
+
+
+def _belief(center, sigma_m, cell=0.01):
+    """A Gaussian belief over the table's front, on a 1 cm grid."""
+    x = np.arange(-0.5, 0.5, cell) + cell / 2
+    y = np.arange(0.3, 1.05, cell) + cell / 2
+    X, Y = np.meshgrid(x, y)
+    P = np.exp(-((X - center[0])**2 + (Y - center[1])**2)
+               / (2 * sigma_m**2))
+    return Likelihood(origin_W=np.array([-0.5, 0.3]), cell_m=cell,
+                      probability=P / P.sum(),
+                      most_likely_W=np.asarray(center, float))
+
+
+def _strike_option(belief, aim, impulse, memory, duration_s=4.0):
+    prediction = DisplacementPrediction(
+        memory.a_m_per_N2s2 * impulse**2, 0.02, 0.005)
+    return ActionOption("strike", strike_success(
+        SETUP, belief, np.asarray(aim), np.array([0.0, -1.0]),
+        (0.04, 0.04), prediction), duration_s)
+
+
+def test_a_heavy_tool_strikes_a_light_one_drags_a_wide_belief_sweeps():
+    memory = AssociativeMemory(a_m_per_N2s2=3.7)
+    aim = [0.0, 0.68]  # 0.17 m from clear of the screen, toward the base
+    tight = _belief(aim, 0.01)
+    # The heavy tool's strike at its speed limit: Λ = 5 kg, 1.1 m/s,
+    # m = 0.2 kg: J = 1.1·0.2·5/5.2 = 0.2115 N·s, s = 3.7·J² = 0.166 m
+    # against the 0.17 m it needs (+2 σ of 0.02): about half.
+    heavy_J = strike_impulse_Ns(1.1, 5.0, 0.2)
+    heavy = _strike_option(tight, aim, heavy_J, memory)
+    # A light tool, Λ = 0.7 kg: J = 1.1·0.2·0.7/0.9 = 0.171, s = 0.108 m.
+    light = _strike_option(tight, aim, strike_impulse_Ns(1.1, 0.7, 0.2),
+                           memory)
+    drag = ActionOption("drag", 0.0, 9.0)  # only brings it nearer
+    pull = ActionOption("retrieve", 0.9, 10.0)
+    assert heavy.probability == pytest.approx(
+        norm.cdf((0.7 - 0.166) / 0.02) - norm.cdf(
+            (0.17 - 3.7 * heavy_J**2) / 0.02), abs=0.03)
+    assert light.probability < 0.01
+    assert choose_action([pull, heavy], 0.3) is heavy
+    assert choose_action([pull, light], 0.3) is pull
+    assert choose_action([drag, light], 0.3) is None  # the drag, then
+    # A wide belief: a strike or a pull reaches little of it; the sweep
+    # over the band holding most of it is likelier per second.
+    wide = _belief([0.0, 0.75], 0.12)
+    wide_strike = _strike_option(wide, aim, heavy_J, memory)
+    assert wide_strike.probability < 0.2
+    sweep = ActionOption("sweep", 0.6 * 0.9, 20.0)
+    wide_pull = ActionOption("retrieve", 0.05, 10.0)
+    assert choose_action([wide_pull, wide_strike, sweep], 0.3) is sweep
