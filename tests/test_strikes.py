@@ -13,6 +13,7 @@ from tbas_drake.action.planner.config import PlannerSetup
 from tbas_drake.action.planner.strike_choice import (
     ActionOption,
     aimed_slide_m,
+    blocked_slide_m,
     choose_action,
     clearing_slide_m,
     furthest_slide_m,
@@ -164,3 +165,20 @@ def test_a_heavy_tool_strikes_a_light_one_drags_a_wide_belief_sweeps():
     sweep = ActionOption("sweep", 0.6 * 0.9, 20.0)
     wide_pull = ActionOption("retrieve", 0.05, 10.0)
     assert choose_action([wide_pull, wide_strike, sweep], 0.3) is sweep
+
+
+def test_a_slide_is_blocked_where_the_robots_own_tool_lies():
+    # The arm straight up (q = [π/2, 0, 0]): the hand at (0, 0.65) facing
+    # +y, a 10 cm square tool ahead of it: x in [−0.05, 0.05], y in
+    # [0.65, 0.75]. A target at (0.3, 0.7) sliding along −x touches its
+    # right side when its centre is at x = 0.08: after 0.22 m (checked
+    # every 5 mm).
+    square = np.array([[0.0, -0.05], [0.1, -0.05], [0.1, 0.05],
+                       [0.0, 0.05]])
+    q = np.array([math.pi / 2, 0.0, 0.0])
+    blocked = blocked_slide_m(ArmModel(), square, q, [0.3, 0.7],
+                              [-1.0, 0.0], 0.03, 0.0, 0.6)
+    assert 0.22 - 1e-9 <= blocked <= 0.225 + 1e-9
+    # Along +x nothing is in the way.
+    assert blocked_slide_m(ArmModel(), square, q, [0.3, 0.7], [1.0, 0.0],
+                           0.03, 0.0, 0.6) == math.inf

@@ -19,6 +19,8 @@ import math
 
 import numpy as np
 from scipy.stats import norm
+from shapely.geometry import LineString, Point, Polygon
+from shapely.ops import unary_union
 
 from tbas_drake.action import retrieval_geometry as geometry
 from tbas_drake.action.arm_controller import payload_from_schema
@@ -59,6 +61,10 @@ _NEGLIGIBLE_CELL = 1e-4
 # A strike reaches a target centred within this fraction of the target's
 # radius beyond the ends of the struck edge (a glancing blow is no strike).
 _EDGE_OVERHANG = 0.5
+# The slide is checked against the arm and tool this often, from this far
+# beyond where the struck face stops.
+_SLIDE_STEP_M = 0.005
+_FACE_STOP_CLEARANCE_M = 0.01
 # After the strike the tool backs off, the target settles, the camera looks.
 _BACK_OFF_S = 0.8
 _LOOK_S = 0.5
@@ -145,13 +151,15 @@ def aimed_slide_m(memory: AssociativeMemory, low_m: float,
 
 def strike_success(setup, likelihood: Likelihood, aim_W, direction,
                    face_span_m: tuple[float, float],
-                   prediction: DisplacementPrediction) -> float:
+                   prediction: DisplacementPrediction,
+                   blocked_at_m: float = math.inf) -> float:
     """The probability that a strike aimed at `aim_W` along `direction`
     with a face reaching `face_span_m` (to either side of the aim, across
     the push) leaves the target clear of the screen and within reach:
     the likelihood's mass over cells the face meets, each weighted by the
     probability that the recalled slide takes it from there into the
-    region."""
+    region (and no farther than `blocked_at_m`, where the robot's own arm
+    or tool would stop it)."""
     P = likelihood.probability
     cx, cy = cell_centers(likelihood)
     keep = P > _NEGLIGIBLE_CELL * P.max()
@@ -165,7 +173,7 @@ def strike_success(setup, likelihood: Likelihood, aim_W, direction,
         cell = np.array([x, y])
         total += p * slide_probability(
             prediction, clearing_slide_m(setup, cell, u),
-            furthest_slide_m(setup, cell, u))
+            min(blocked_at_m, furthest_slide_m(setup, cell, u)))
     return float(total / max(P.sum(), 1e-300))
 
 
@@ -183,6 +191,28 @@ class StrikePlan:
     impulse_Ns: float
     prediction: DisplacementPrediction
     option: ActionOption
+
+
+def blocked_slide_m(arm, polygon, q_end, target, direction, radius_m,
+                    start_m: float, length_m: float) -> float:
+    """How far the target may slide along `direction` from `target`
+    before it meets the arm or the tool where the strike leaves them
+    (joint angles `q_end`), checked every _SLIDE_STEP_M from `start_m`
+    (the struck face stops about there) to `length_m`; inf if nowhere."""
+    hand = arm.hand_pose(q_end)
+    obstacles = unary_union(
+        [geometry.polygon_in_W(Polygon(polygon), hand)]
+        + [Polygon(outline) for outline in arm.link_outlines_W(q_end)])
+    p, u = np.asarray(target, float), np.asarray(direction, float)
+    corridor = LineString([p + start_m * u, p + length_m * u]).buffer(
+        radius_m)
+    if not corridor.intersects(obstacles):
+        return math.inf
+    for slide in np.arange(start_m, length_m, _SLIDE_STEP_M):
+        centre = p + slide * u
+        if Point(*centre).buffer(radius_m).intersects(obstacles):
+            return float(slide)
+    return math.inf
 
 
 def _face_span(polygon, face, radius_m: float) -> tuple[float, float]:
@@ -267,9 +297,16 @@ def plan_strike_retrieval(planning: Planning, q, likelihood: Likelihood,
         contact_speed = cruise * CONTACT_SPEED_FRACTION
         impulse = strike_impulse_Ns(contact_speed, mass, target_mass_kg)
         prediction = predict(memory, impulse * u)
+        _, overshoot = strike_lengths(cruise)
+        blocked = blocked_slide_m(
+            planning.arm, polygon, push.value(push.end_time())[:, 0],
+            target, u, setup.target_radius_m,
+            overshoot + _FACE_STOP_CLEARANCE_M,
+            furthest_slide_m(setup, target, u))
         probability = strike_success(
             setup, likelihood, target, u,
-            _face_span(polygon, face, setup.target_radius_m), prediction)
+            _face_span(polygon, face, setup.target_radius_m), prediction,
+            blocked)
         approach = time_parameterize(path)
         duration = (approach.end_time() + push.end_time()
                     - push.start_time() + _BACK_OFF_S
