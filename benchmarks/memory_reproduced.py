@@ -1,17 +1,16 @@
 """Is the committed default memory what `tbas learn` makes at this code?
 
-Runs the README's own command (`tbas learn --tool T --pokes 16 --out
-models/memory/default_memory.json`, read from README.md) with a temporary
+Runs `make memory`'s command (`tbas learn --tool T --pokes 24 --out
+models/memory/default_memory.json`, read from the Makefile) with a temporary
 file as --out, and compares its fit with models/memory/default_memory.json:
 the gain a (s = a·|J|²) must agree within 5 %. A learning run that cannot
 fit counts as a mismatch. After a change to the sensors, the contact solver,
-the pokes or the physics, regenerate the memory with `make memory` (the
-README's command) and commit it.
+the pokes or the physics, regenerate the memory with `make memory` and commit it.
 
     .venv/bin/python benchmarks/memory_reproduced.py [--memory FILE]
 
 Prints one line per memory and a JSON summary as the last line; exits 0 if
-they match, 1 if not (or if `tbas learn` failed), 2 if the README names no
+they match, 1 if not (or if `tbas learn` failed), 2 if the Makefile names no
 such command.
 """
 
@@ -33,15 +32,15 @@ DEFAULT_MEMORY = "models/memory/default_memory.json"
 GAIN_TOLERANCE = 0.05  # relative
 
 
-def readme_learn_arguments(memory: str = DEFAULT_MEMORY) -> list[str]:
-    """The arguments of the README's `tbas learn ... --out <memory>` line,
-    without its --out."""
-    text = (ROOT / "README.md").read_text()
-    pattern = (r"^\S*tbas learn (.*?)\s*--out\s+" + re.escape(memory)
+def make_memory_arguments(memory: str = DEFAULT_MEMORY) -> list[str]:
+    """The arguments of `make memory`'s `tbas learn ... --out <memory>`
+    line (the Makefile's), without its --out."""
+    text = (ROOT / "Makefile").read_text()
+    pattern = (r"^\s*\S*tbas learn (.*?)\s*--out\s+" + re.escape(memory)
                + r"\s*$")
     found = re.search(pattern, text, flags=re.MULTILINE)
     if found is None:
-        raise LookupError(f"README.md has no `tbas learn ... --out {memory}`")
+        raise LookupError(f"Makefile has no `tbas learn ... --out {memory}`")
     return ["learn", *shlex.split(found.group(1))]
 
 
@@ -57,7 +56,7 @@ def main() -> int:
                    help="the committed memory (relative to the repository)")
     args = p.parse_args()
     try:
-        learn = readme_learn_arguments(args.memory)
+        learn = make_memory_arguments(args.memory)
     except LookupError as e:
         print(f"memory_reproduced: {e}", file=sys.stderr)
         return 2
