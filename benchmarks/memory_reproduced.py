@@ -5,7 +5,8 @@ models/memory/default_memory.json`, read from the Makefile) with a temporary
 file as --out, and compares its fit with models/memory/default_memory.json:
 the gain a (s = a·|J|²) must agree within 5 %. A learning run that cannot
 fit counts as a mismatch. After a change to the sensors, the contact solver,
-the pokes or the physics, regenerate the memory with `make memory` and commit it.
+the pokes or the physics, regenerate the memory with `make memory` and
+commit it.
 
     .venv/bin/python benchmarks/memory_reproduced.py [--memory FILE]
 
