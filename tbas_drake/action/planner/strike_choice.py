@@ -52,9 +52,11 @@ _MAX_STRIKES_PLANNED = 6
 # A strike aims to slide the target this many σ beyond the least slide
 # that clears the screen (and no farther than it may slide).
 _AIM_SIGMAS = 1.5
-# The arm plans to a strike's start round the likely target with this
-# margin (the target's radius added).
-_PLAN_MARGIN_M = 0.02
+# The arm plans to a strike's start round the likely target with the
+# first of these margins (the target's radius added) in which the start is
+# free: the larger keeps off a target off its estimate, the smaller lets a
+# pocket's sides start beside it (a touch on the way stops the approach).
+_PLAN_MARGINS_M = (0.02, 0.005)
 # Cells of the likelihood below this share of its peak are left out of
 # the expectation (they hold almost no mass).
 _NEGLIGIBLE_CELL = 1e-4
@@ -275,9 +277,11 @@ def plan_strike_retrieval(planning: Planning, q, likelihood: Likelihood,
     can make (None if none plans)."""
     setup = planning.setup
     target = np.asarray(target, float)
-    near = CollisionModel(polygon, [(
-        target[0], target[1], setup.target_radius_m + _PLAN_MARGIN_M)])
-    if not near.is_free(q):
+    models = [CollisionModel(polygon, [(
+        target[0], target[1], setup.target_radius_m + margin)])
+        for margin in _PLAN_MARGINS_M]
+    models = [m for m in models if m.is_free(q)]
+    if not models:
         return None
     best = None
     tried = 0
@@ -288,9 +292,10 @@ def plan_strike_retrieval(planning: Planning, q, likelihood: Likelihood,
         tried += 1
         cruise = speed / CONTACT_SPEED_FRACTION
         gap, _ = strike_lengths(cruise)
-        strike = face_strike(planning, q, polygon, near, face, target,
-                             setup.target_radius_m, u, gap, cruise,
-                             seed=setup.seed)
+        strike = next(filter(None, (
+            face_strike(planning, q, polygon, model, face, target,
+                        setup.target_radius_m, u, gap, cruise,
+                        seed=setup.seed) for model in models)), None)
         if strike is None:
             continue
         path, push, cruise = strike
