@@ -10,11 +10,10 @@ import statistics
 import numpy as np
 
 from tbas_drake.action import retrieval_geometry as geometry
-from tbas_drake.action.motion_planning.cartesian import cartesian_pull
 from tbas_drake.action.motion_planning.timing import hold, time_parameterize
 from tbas_drake.action.planner.config import Planning
 from tbas_drake.action.planner.estimates import mass_near
-from tbas_drake.action.planner.motions import CHECK_S
+from tbas_drake.action.planner.motions import CHECK_S, release_duration_s
 from tbas_drake.action.planner.retrieval import (
     find_retrieval,
     plan_retrieval,
@@ -40,9 +39,6 @@ from tbas_drake.action.planner.strike_choice import (
 from tbas_drake.action.planner.strikes import target_mass_from_strike
 from tbas_drake.core.messages import ContactEstimate
 
-# After a strike the tool backs off this far at this speed.
-_BACK_OFF_M = 0.05
-_BACK_OFF_SPEED_M_S = 0.15
 # Figures in the record are rounded to these decimals.
 _DECIMALS = 4
 
@@ -63,7 +59,8 @@ def _pull_option(planning: Planning, likelihood, plan) -> ActionOption:
         probability = 1.0 if likelihood is None else mass_near(
             likelihood, plan.target, planning.config.pull_capture_radius_m)
     return ActionOption(plan.kind.value, float(probability),
-                        plan.duration_s(planning) + CHECK_S)
+                        plan.duration_s(planning)
+                        + release_duration_s(planning) + CHECK_S)
 
 
 def _expected(chosen: ActionOption, options, strike: StrikePlan | None):
@@ -132,12 +129,8 @@ def start_strike(planning: Planning, status: PlannerStatus, t, polygon,
                  strike: StrikePlan, expected: dict):
     """The path to the strike's start, the strike, a back-off, the settle
     and the look."""
-    push = strike.push
+    push, back = strike.push, strike.back_off
     end_q = push.value(push.end_time())[:, 0]
-    hand_end = planning.arm.hand_pose(end_q)
-    back = cartesian_pull(end_q, [0.0, 0.0],
-                          hand_end[:2] - _BACK_OFF_M * strike.direction_W,
-                          speed_m_s=_BACK_OFF_SPEED_M_S, allow_partial=True)
     status.motion = Motion(MotionKind.APPROACH, time_parameterize(
         strike.path, start_time_s=t), stop_on_contact=True)
     status.queue = [Motion(MotionKind.STRIKE, push)]

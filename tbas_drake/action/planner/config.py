@@ -62,7 +62,9 @@ class PlannerConfig:
     # A pull holds the target if it lies within this of where the face is
     # aimed (a swing-in that meets it nearer re-plans from the touch).
     pull_capture_radius_m: float = 0.03
-    strike_settle_s: float = 1.0  # after a strike, before the camera looks
+    # After a strike, before the camera looks: the target slides for
+    # v/(μg), under 0.4 s at the strikes' speeds.
+    strike_settle_s: float = 0.5
     # The mass the robot expects of what it strikes before its first
     # strike; each strike's felt impulse then refines it.
     strike_target_mass_prior_kg: float = 0.25

@@ -13,6 +13,7 @@ from tbas_drake.action.motion_planning.collision import CollisionModel
 from tbas_drake.action.motion_planning.kinematics import tool_point_W
 from tbas_drake.action.motion_planning.rrt_connect import plan_joint_path
 from tbas_drake.action.motion_planning.timing import (
+    QUINTIC_PEAK_VELOCITY,
     hold,
     quintic_segment,
     time_parameterize,
@@ -62,6 +63,9 @@ _STUCK_M = 0.01
 _BACK_AWAY_M = 0.04
 # A release backs the tool off at least this far.
 _MIN_RELEASE_M = 0.05
+# A Cartesian move ramps its speed up and down at this acceleration (the
+# cartesian_pull default).
+_MOVE_ACCELERATION_M_S2 = 0.3
 # The back-off: straight moves of the hand of these lengths (the shortest
 # first), in this many directions.
 _BACK_OFF_DISTANCES_M = (0.05, 0.08)
@@ -245,6 +249,15 @@ def backed_off(planning: Planning, q, clear, shape, target):
         if best is not None:
             return best[1]
     return None
+
+
+def release_duration_s(planning: Planning) -> float:
+    """About how long the release after a pull takes: its least length at
+    the pull's speed, plus the ramps' extra time (for the time a retrieval
+    is expected to take, before the release is planned)."""
+    speed = planning.config.pull_speed_m_s
+    return (_MIN_RELEASE_M / speed
+            + QUINTIC_PEAK_VELOCITY * speed / _MOVE_ACCELERATION_M_S2)
 
 
 def release_move(planning: Planning, status: PlannerStatus, t, q,

@@ -24,11 +24,13 @@ from shapely.ops import unary_union
 
 from tbas_drake.action import retrieval_geometry as geometry
 from tbas_drake.action.arm_controller import payload_from_schema
+from tbas_drake.action.motion_planning.cartesian import cartesian_pull
 from tbas_drake.action.motion_planning.collision import CollisionModel
 from tbas_drake.action.motion_planning.kinematics import solve_ik_nearest
 from tbas_drake.action.motion_planning.timing import time_parameterize
 from tbas_drake.action.planner.config import Planning
 from tbas_drake.action.planner.estimates import CLEAR_OF_SCREEN_M, cell_centers
+from tbas_drake.action.planner.motions import CHECK_S
 from tbas_drake.action.planner.strikes import (
     CONTACT_SPEED_FRACTION,
     contact_speed_for_impulse,
@@ -67,9 +69,9 @@ _EDGE_OVERHANG = 0.5
 # beyond where the struck face stops.
 _SLIDE_STEP_M = 0.005
 _FACE_STOP_CLEARANCE_M = 0.01
-# After the strike the tool backs off, the target settles, the camera looks.
-_BACK_OFF_S = 0.8
-_LOOK_S = 0.5
+# After the strike the tool backs off this far at this speed.
+_BACK_OFF_M = 0.05
+_BACK_OFF_SPEED_M_S = 0.15
 
 
 @dataclass(frozen=True)
@@ -188,6 +190,7 @@ class StrikePlan:
     direction_W: np.ndarray
     path: list
     push: object  # PiecewisePolynomial, from 0
+    back_off: object | None  # PiecewisePolynomial from 0, or None
     contact_speed_m_s: float
     effective_mass_kg: float
     impulse_Ns: float
@@ -268,6 +271,19 @@ def _candidates(planning: Planning, polygon, target, schema: BodySchema,
     return [(face, u, mass, speed) for speed, _, face, u, mass in found]
 
 
+def _duration(trajectory) -> float:
+    return float(trajectory.end_time() - trajectory.start_time())
+
+
+def _back_off(planning: Planning, push, direction):
+    """After the strike the hand backs straight off along −direction."""
+    end_q = push.value(push.end_time())[:, 0]
+    hand = planning.arm.hand_pose(end_q)
+    return cartesian_pull(end_q, [0.0, 0.0],
+                          hand[:2] - _BACK_OFF_M * np.asarray(direction),
+                          speed_m_s=_BACK_OFF_SPEED_M_S, allow_partial=True)
+
+
 def plan_strike_retrieval(planning: Planning, q, likelihood: Likelihood,
                           polygon, target, schema: BodySchema,
                           memory: AssociativeMemory,
@@ -312,12 +328,12 @@ def plan_strike_retrieval(planning: Planning, q, likelihood: Likelihood,
             setup, likelihood, target, u,
             _face_span(polygon, face, setup.target_radius_m), prediction,
             blocked)
-        approach = time_parameterize(path)
-        duration = (approach.end_time() + push.end_time()
-                    - push.start_time() + _BACK_OFF_S
-                    + planning.config.strike_settle_s + _LOOK_S)
+        back = _back_off(planning, push, u)
+        duration = (time_parameterize(path).end_time() + _duration(push)
+                    + (0.0 if back is None else _duration(back))
+                    + planning.config.strike_settle_s + CHECK_S)
         option = ActionOption("strike", probability, duration)
         if best is None or option.rate_per_s > best.option.rate_per_s:
-            best = StrikePlan(face, u, path, push, contact_speed, mass,
+            best = StrikePlan(face, u, path, push, back, contact_speed, mass,
                               impulse, prediction, option)
     return best
