@@ -38,10 +38,16 @@ class EpisodeLog:
     # reports a contact: (t, ContactEstimate).
     contact_estimates: list = field(default_factory=list)
     # Likelihood: a summary at every sample (t, entropy, most likely,
-    # mass within 5 cm of the true target or None) and full snapshots.
+    # mass within 5 cm of the true target or None), and the whole map at
+    # the moments the paper's Fig. 8 shows (LikelihoodMoment): the first
+    # felt contact, and the end of each action.
     likelihood_summaries: list = field(default_factory=list)
-    likelihood_snapshots: list = field(default_factory=list)
-    last_snapshot_s: float = -1e9
+    likelihood_moments: list = field(default_factory=list)
+    # When the contact solver first reported a contact (None before it),
+    # whether its moment is logged, and how many actions' ends are.
+    first_contact_felt_s: float | None = None
+    first_contact_logged: bool = False
+    action_ends_logged: int = 0
     planner_status: object = None  # the planner's last PlannerStatus
     # By port name: (the port's value object at the last sample, its copy
     # in the log). A port whose value is the same object as at the last
@@ -53,6 +59,23 @@ class EpisodeLog:
         # clone starts a fresh one.
         return EpisodeLog()
 
+
+@dataclass
+class LikelihoodMoment:
+    """The likelihood map at one moment of Fig. 8: `label` is "first
+    contact" or the action's kind, `action_index` the action's place in
+    the action log (None for the first contact); with the true target
+    (None without one) and the hand's pose X_WG (x, y, φ) then."""
+
+    t_s: float
+    label: str
+    action_index: int | None
+    likelihood: object  # a copy of the Likelihood
+    truth_W: np.ndarray | None
+    hand_pose_W: np.ndarray
+
+
+FIRST_CONTACT = "first contact"
 
 _SCALARS = (bool, int, float, str, type(None), np.generic)
 
@@ -97,7 +120,11 @@ class EpisodeMonitor(LeafSystem):
     rate) it logs the contact estimate; at `true_contact_rate_hz` (every
     plant step: a strike lasts 1-2 ms and would fall between 10 ms
     samples) Drake's point contacts between the tool and the target
-    (`target_contacts`).
+    (`target_contacts`). Also at `contact_rate_hz` it copies the whole
+    likelihood map at the moments of the paper's Fig. 8
+    (`likelihood_moments`): once the map has taken in the first felt
+    contact (its update time past the contact's report), and at the end of
+    each action of the planner's action log.
 
     .. pydrake_system::
 
@@ -119,11 +146,9 @@ class EpisodeMonitor(LeafSystem):
                  end_time_s: float | None = None,
                  contact_rate_hz: float = 100.0,
                  true_contact_rate_hz: float = 1000.0,
-                 target_position_slice: slice | None = None,
-                 snapshot_period_s: float = 2.0):
+                 target_position_slice: slice | None = None):
         super().__init__()
         self._target_slice = target_position_slice
-        self._snapshot_period_s = snapshot_period_s
         self._tool_body_index = tool_body_index
         self._target_body_index = target_body_index
         self._plant_state = self.DeclareVectorInputPort(
@@ -149,6 +174,9 @@ class EpisodeMonitor(LeafSystem):
             period_sec=1.0 / contact_rate_hz, offset_sec=0.0,
             publish=self._sample_estimate)
         self.DeclarePeriodicPublishEvent(
+            period_sec=1.0 / contact_rate_hz, offset_sec=0.0,
+            publish=self._sample_moments)
+        self.DeclarePeriodicPublishEvent(
             period_sec=self.true_contact_period_s, offset_sec=0.0,
             publish=self._sample_true_contacts)
         if frame_rate_hz > 0:
@@ -159,6 +187,7 @@ class EpisodeMonitor(LeafSystem):
     def sample_now(self, context):
         """One more sample at the context's time (an episode's last state,
         when the planner ended it between two periodic samples)."""
+        self._sample_moments(context)
         self._sample(context)
 
     def log(self, context) -> EpisodeLog:
@@ -228,10 +257,52 @@ class EpisodeMonitor(LeafSystem):
              None if likelihood.most_likely_W is None
              else np.array(likelihood.most_likely_W), near,
              likelihood.mass_within_reach))
-        if t - log.last_snapshot_s >= self._snapshot_period_s:
-            log.likelihood_snapshots.append((t, copy.deepcopy(likelihood),
-                                             truth))
-            log.last_snapshot_s = t
+
+    def _sample_moments(self, context):
+        """Logs the likelihood at Fig. 8's moments (the class docstring):
+        the ports are read every call, the map copied only at a moment."""
+        likelihood_port = self._tbas_ports.get("likelihood")
+        if likelihood_port is None or not likelihood_port.HasValue(context):
+            return
+        log = self.log(context)
+        contact_port = self._tbas_ports.get("contact")
+        if (not log.first_contact_logged and contact_port is not None
+                and contact_port.HasValue(context)):
+            self._first_contact_moment(log, context, contact_port,
+                                       likelihood_port)
+        phase_port = self._tbas_ports.get("phase")
+        if phase_port is None or not phase_port.HasValue(context):
+            return
+        action_log = phase_port.Eval(context).action_log
+        ended = sum(1 for action in action_log if action.t_end_s is not None)
+        while log.action_ends_logged < ended:
+            k = log.action_ends_logged
+            self._log_moment(log, context, likelihood_port,
+                             label=action_log[k].kind.value, action_index=k)
+            log.action_ends_logged += 1
+
+    def _first_contact_moment(self, log, context, contact_port,
+                              likelihood_port):
+        if log.first_contact_felt_s is None:
+            estimate = contact_port.Eval(context)
+            if not (estimate.in_contact or estimate.contact_count > 0):
+                return
+            # (Not the onset the solver dates back to the force's rise: the
+            # map cannot have taken the contact in before it was reported.)
+            log.first_contact_felt_s = estimate.time_s
+        # The map takes a contact in at its first update after the report.
+        if likelihood_port.Eval(context).time_s > log.first_contact_felt_s:
+            self._log_moment(log, context, likelihood_port,
+                             label=FIRST_CONTACT, action_index=None)
+            log.first_contact_logged = True
+
+    def _log_moment(self, log, context, likelihood_port, *, label,
+                    action_index):
+        log.likelihood_moments.append(LikelihoodMoment(
+            t_s=context.get_time(), label=label, action_index=action_index,
+            likelihood=_snapshot(likelihood_port.Eval(context)),
+            truth_W=self.target_position(context),
+            hand_pose_W=np.array(self._hand_state.Eval(context)[:3])))
 
     def _sample_estimate(self, context):
         port = self._tbas_ports.get("contact")
