@@ -120,6 +120,16 @@ def test_fig8_has_a_row_per_tool_a_column_per_moment_and_one_log_scale():
     matplotlib.pyplot.close(fig)
 
 
+def test_fig8_row_without_a_moment_is_blank_and_said():
+    fig = draw_likelihood_grid([_episode("I"),
+                                _episode("T", [_moment(1.0, "look", 0)])])
+    cells = [ax for ax in fig.axes if ax.get_label() != "<colorbar>"]
+    assert len(cells) == 2 and not cells[0].axison and cells[1].images
+    assert [t.get_text() for t in cells[0].texts] == [
+        "I: no contact, no action"]
+    matplotlib.pyplot.close(fig)
+
+
 def test_fig8_of_one_episode_for_tbas_run(tmp_path):
     log = EpisodeLog()
     assert figures.likelihood_snapshots(log, _Scenario(), tmp_path / "a.png"

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from tbas_drake.experiments.episode_monitor import EpisodeLog
+from tbas_drake.perception.cca_contingency import CcaContingencyConfig
 from tbas_drake.perception.frame_segmentation import SELF_ID_BASE, SELF_TOOL_ID
 
 # An object is named after the ground-truth body of its colour (each
@@ -41,7 +42,8 @@ class EpisodeFigureData:
     likelihood_moments: list = field(default_factory=list)
     contingency: list = field(default_factory=list)  # Contingency samples
     object_names: dict = field(default_factory=dict)  # id -> what it is
-    threshold: float = 0.9  # the contingency check's detection threshold
+    # The contingency check's detection threshold.
+    threshold: float = CcaContingencyConfig().threshold
     swing_start_s: float = 0.0
     swing_end_s: float = 0.0
     in_step_until_s: float = 0.0  # the distractor's in-step phase, if any

@@ -20,6 +20,8 @@ from tbas_drake.experiments.figures_common import (  # plt: pyplot on Agg
 # cells not yet ruled out after a sweep about 1e-7: a floor of 1e-9 keeps
 # the scale for the decades that tell places apart.
 PROBABILITY_FLOOR = 1e-9
+# The scale spans at least this many decades (a map all at the floor).
+MIN_DECADES = 1
 # The view (m): the region under and around the screen, and the path in.
 VIEW_X_LIM_M = (-0.5, 0.5)
 VIEW_Y_LIM_M = (0.25, 1.05)
@@ -70,8 +72,9 @@ def draw_likelihood_grid(rows: list[EpisodeFigureData], *,
     colour bar; the screen's outline, the tool (its learned polygon) at
     the hand's pose then, the true target (+). Axes in metres."""
     columns = max([1] + [len(r.likelihood_moments) for r in rows])
-    peak = max([floor * 10] + [float(np.max(m.likelihood.probability))
-                              for r in rows for m in r.likelihood_moments])
+    peak = max([floor * 10**MIN_DECADES]
+               + [float(np.max(m.likelihood.probability))
+                  for r in rows for m in r.likelihood_moments])
     norm = LogNorm(vmin=floor, vmax=peak)
     fig, axes = plt.subplots(
         max(1, len(rows)), columns, squeeze=False, layout="constrained",
@@ -95,8 +98,8 @@ def draw_likelihood_grid(rows: list[EpisodeFigureData], *,
                             transform=axes[r, 0].transAxes)
     if image is not None:
         bar = fig.colorbar(image, ax=axes, extend="min", shrink=0.8)
-        c = rows[0].likelihood_moments[0].likelihood.cell_m if any(
-            r.likelihood_moments for r in rows) else 0.0
+        c = next(r.likelihood_moments[0].likelihood.cell_m for r in rows
+                 if r.likelihood_moments)
         bar.set_label(f"probability per {c * 100:.0f} cm cell "
                       f"(log; floor {floor:.0e})", fontsize=8)
     fig.suptitle("Fig. 8: the likelihood of the target's position "
