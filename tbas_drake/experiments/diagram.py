@@ -308,6 +308,10 @@ def _add_localization(w: _Wiring, memory, replace: dict, *, contact: bool,
         w.systems["memory"] = memory_system
         planner_ports["likelihood_port"] = memory_system.GetOutputPort(
             "likelihood")
+        if memory_system.HasOutputPort("memory"):
+            # The planner strikes with the memory as it has learned so far.
+            planner_ports["memory_port"] = memory_system.GetOutputPort(
+                "memory")
     return planner_ports
 
 
