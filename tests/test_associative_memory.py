@@ -9,6 +9,7 @@ import pytest
 
 from tbas_drake.sensation.associative_memory import (
     FORMAT_VERSION,
+    MIN_SPREAD_M,
     MemoryFileError,
     Poke,
     learn_memory,
@@ -23,7 +24,7 @@ MASS_KG, MU, G = 0.2, 0.3, 9.81
 K_TRUE = 1.0 / (2.0 * MASS_KG**2 * MU * G)  # ≈ 4.25 m / (N·s)²
 
 
-def synthetic_pokes(n=40, *, noise=0.0, lateral_m=0.0, torque_b=0.0, seed=0):
+def synthetic_pokes(n=40, *, noise=0.0, lateral_m=0.0, seed=0):
     """Pokes as the contact solver reports them: the impulse the tool gave
     the target, which moves along +J (lines only matter: half the pokes
     carry the opposite sign)."""
@@ -34,7 +35,7 @@ def synthetic_pokes(n=40, *, noise=0.0, lateral_m=0.0, torque_b=0.0, seed=0):
         magnitude = rng.uniform(0.05, 0.25)
         J = magnitude * np.array([np.cos(angle), np.sin(angle)])
         T = rng.uniform(-0.05, 0.05)
-        s = K_TRUE * magnitude**2 + torque_b * T**2
+        s = K_TRUE * magnitude**2
         s *= 1.0 + noise * rng.standard_normal()
         u = J / magnitude
         if rng.uniform() < 0.5:
@@ -48,43 +49,39 @@ def synthetic_pokes(n=40, *, noise=0.0, lateral_m=0.0, torque_b=0.0, seed=0):
 def test_learns_the_known_constant_exactly_without_noise():
     memory = learn_memory(synthetic_pokes(), tool="T")
     assert memory.a_m_per_N2s2 == pytest.approx(K_TRUE, rel=1e-9)
-    assert memory.num_pokes == 40
+    assert memory.num_pokes == 40 and memory.online_updates == 0
     assert memory.r_squared == pytest.approx(1.0, abs=1e-9)
     assert memory.median_abs_error_m < 1e-9
-    # No residual: the spread is the floor.
-    assert memory.sigma0_m == pytest.approx(0.002)
+    # No residual: no spread but the numerical floor, a gain known exactly.
+    assert memory.sigma0_m == MIN_SPREAD_M
+    assert memory.sigma_slope == pytest.approx(0.0, abs=1e-9)
+    assert memory.gain_log_variance < 1e-9
     # Recall: J = 0.2 N·s → 4.247·0.04 = 0.170 m.
     recall = predict(memory, [0.2, 0.0])
     assert recall.mean_m == pytest.approx(K_TRUE * 0.04, rel=1e-9)
+    assert recall.sigma_m < 1e-5
 
 
 def test_learns_the_constant_and_spread_from_noisy_pokes():
-    pokes = synthetic_pokes(200, noise=0.1, lateral_m=0.004, seed=3)
+    pokes = synthetic_pokes(400, noise=0.1, lateral_m=0.004, seed=3)
     memory = learn_memory(pokes, tool="T")
     assert memory.a_m_per_N2s2 == pytest.approx(K_TRUE, rel=0.03)
-    # Residuals are 10 % of s: σ(s) ≈ 0.1·s.
-    recall = predict(memory, [0.2, 0.0])
-    assert recall.sigma_m == pytest.approx(0.1 * recall.mean_m, rel=0.35)
-    assert memory.lateral_sigma_m == pytest.approx(0.004, rel=0.2)
+    # Residuals are 10 % of s: σ(s) = 0.1·s, no constant part (the
+    # Student-t factor is 1.003 for 400 pokes).
+    assert memory.sigma_slope == pytest.approx(0.1, rel=0.1)
+    assert memory.sigma0_m < 0.001
+    assert memory.lateral_sigma_m == pytest.approx(0.004, rel=0.1)
+    # The gain's own uncertainty: 10 % per poke over 400 pokes is 0.5 %.
+    assert math.sqrt(memory.gain_log_variance) == pytest.approx(0.005,
+                                                               rel=0.2)
     # Held-out pokes: median relative error near the noise level.
     held_out = synthetic_pokes(100, noise=0.1, seed=4)
     errors = [
-        abs(predict(memory, J, T).mean_m - np.linalg.norm(d))
+        abs(predict(memory, J).mean_m - np.linalg.norm(d))
         / np.linalg.norm(d)
         for J, T, d in held_out
     ]
     assert np.median(errors) < 0.1
-
-
-def test_torque_term_is_recovered_when_asked():
-    pokes = synthetic_pokes(60, torque_b=30.0, seed=5)
-    memory = learn_memory(pokes, use_torque_impulse=True)
-    assert memory.a_m_per_N2s2 == pytest.approx(K_TRUE, rel=1e-6)
-    assert memory.b_m_per_N2m2s2 == pytest.approx(30.0, rel=1e-6)
-    J, T, d = pokes[0]
-    assert predict(memory, J, T).mean_m == pytest.approx(
-        np.linalg.norm(d), rel=1e-6
-    )
 
 
 def test_accepts_poke_records_and_rejects_too_few():
@@ -114,11 +111,11 @@ def test_save_load_round_trip(tmp_path):
     loaded = load_memory(path)
     for name in (
         "a_m_per_N2s2",
-        "b_m_per_N2m2s2",
+        "gain_log_variance",
         "sigma0_m",
         "sigma_slope",
         "lateral_sigma_m",
-        "use_torque_impulse",
+        "online_updates",
         "target_radius_m",
         "target_color",
         "tool",
@@ -130,6 +127,12 @@ def test_save_load_round_trip(tmp_path):
     ):
         assert getattr(loaded, name) == getattr(memory, name), name
     np.testing.assert_array_equal(loaded.pokes, memory.pokes)
+    for name in ("information", "moments"):
+        np.testing.assert_array_equal(getattr(loaded.statistics, name),
+                                      getattr(memory.statistics, name))
+    assert loaded.statistics.weight == memory.statistics.weight == 30.0
+    assert loaded.statistics.lateral_sum_m2 == (
+        memory.statistics.lateral_sum_m2)
     assert not (tmp_path / "sub" / "memory.json.tmp").exists()
 
 
@@ -145,7 +148,12 @@ def _valid_dict():
 @pytest.mark.parametrize(
     "edit, message",
     [
-        (lambda d: d.update(format_version=2), "incompatible format_version 2"),
+        # Version 1 (σ = σ0 + slope·s with a 2 mm floor, no statistics).
+        (
+            lambda d: d.update(format_version=1),
+            r"incompatible format_version 1; this code reads version 2 "
+            r"\(regenerate with `tbas learn`\)",
+        ),
         (
             lambda d: d.update(format="something-else"),
             "not an associative memory file",
@@ -170,7 +178,28 @@ def _valid_dict():
             lambda d: d["spread"].update(sigma0_m=0.0),
             "'spread.sigma0_m' must be > 0",
         ),
-        (lambda d: d.update(num_pokes=0), "'num_pokes' must be a positive"),
+        (
+            lambda d: d["fit"].update(gain_log_variance=-0.1),
+            "'fit.gain_log_variance' must be >= 0",
+        ),
+        (
+            lambda d: d["spread"]["statistics"].update(moments=[1.0]),
+            "'spread.statistics.moments' must be 2 numbers",
+        ),
+        (
+            lambda d: d["spread"]["statistics"].update(
+                information=[[1, 0], [0, "x"]]),
+            "'spread.statistics.information' must be 2 by 2 numbers",
+        ),
+        (
+            lambda d: d["spread"]["statistics"].pop("weight"),
+            "missing key 'spread.statistics.weight'",
+        ),
+        (lambda d: d.update(num_pokes=0), "'num_pokes' must be an integer"),
+        (
+            lambda d: d.update(online_updates=11),
+            "'online_updates' must be at most 'num_pokes'",
+        ),
         (lambda d: d["target"].update(color=[2, 0, 0]), "'target.color'"),
         (lambda d: d["pokes"].update(rows=[[1, 2, 3]]), "'pokes.rows'"),
         (lambda d: d.pop("spread"), "missing key 'spread'"),
@@ -227,19 +256,19 @@ def test_the_first_problem_in_file_order_is_named():
 
     data = _valid_dict()
     data["target"]["radius_m"] = -0.03
-    data["fit"]["use_torque_impulse"] = "yes"
+    data["fit"]["gain_log_variance"] = "small"
     data["pokes"]["rows"] = [[1, 2]]
     with pytest.raises(MemoryFileError, match="'target.radius_m' must be > 0"):
         memory_from_dict(data, "m.json")
     data["target"]["radius_m"] = 0.03
     with pytest.raises(MemoryFileError,
-                       match="'fit.use_torque_impulse' must be true or false"):
+                       match="'fit.gain_log_variance' must be a number"):
         memory_from_dict(data, "m.json")
-    data["fit"]["use_torque_impulse"] = False
+    data["fit"]["gain_log_variance"] = 0.01
     with pytest.raises(MemoryFileError,
                        match="m.json: 'pokes.rows' must be rows of 5 numbers"):
         memory_from_dict(data, "m.json")
     data["pokes"]["rows"] = [[0.1, 0.0, 0.0, 0.02, 0.0]]
     loaded = memory_from_dict(data, "m.json")
     assert loaded.target_radius_m == 0.03 and loaded.tool == "T"
-    assert not loaded.use_torque_impulse and loaded.pokes.shape == (1, 5)
+    assert loaded.gain_log_variance == 0.01 and loaded.pokes.shape == (1, 5)

@@ -1,6 +1,8 @@
 """VisualHapticMemory: the likelihood grid on synthetic evidence (camera,
 negative sweep, contact, push), against hand-computed expectations."""
 
+from dataclasses import replace
+import json
 import math
 
 import numpy as np
@@ -20,7 +22,13 @@ from tbas_drake.core.messages import (
     ObservedObject,
 )
 from tbas_drake.experiments.scenario import load_scenario
-from tbas_drake.sensation.associative_memory import AssociativeMemory
+from tbas_drake.sensation.associative_memory import (
+    AssociativeMemory,
+    Poke,
+    SpreadStatistics,
+    memory_to_dict,
+    update_memory,
+)
 from tbas_drake.sensation.likelihood.evidence import push_convolve
 from tbas_drake.sensation.likelihood.grid import GridSpec, mass_within
 from tbas_drake.sensation.likelihood.sweep import (
@@ -34,6 +42,7 @@ from tbas_drake.sensation.likelihood.visibility import (
 from tbas_drake.sensation.visual_haptic_memory import (
     AddVisualHapticMemory,
     VisualHapticMemory,
+    VisualHapticMemoryConfig,
 )
 
 RED = (0.9, 0.1, 0.1)
@@ -525,3 +534,149 @@ def test_skin_contact_puts_the_target_along_the_skins_normal():
     p = rig.step()
     np.testing.assert_allclose(mean_position(rig, p),
                                expected + 0.08 * normal, atol=0.004)
+
+
+# The memory learning while the robot acts (sensation/memory_experience.py).
+TIP_POINT = np.array([0.305, 0.705])  # on the bar's tip face at the pose
+TIP_POSE = (0.005, 0.705, 0.0)
+BLOW_IMPULSE = np.array([0.2, 0.0])  # along +x, the tip face's normal
+# Where the blow found the target: the contact point plus one radius along
+# the push.
+BLOW_START = TIP_POINT + RADIUS * np.array([1.0, 0.0])
+# A blow's displacement is known to the contact's radial σ (1 cm) at its
+# start and the camera's seen σ (1 cm) or a touch's (1 cm) at its end.
+LOCATION_SIGMA = math.hypot(0.01, 0.01)
+
+
+def learning_memory():
+    """a = 2, σ = 4 mm + 0.1·ŝ, var(ln a) = 0.01, and what the spread was
+    learned from (10 pokes)."""
+    statistics = SpreadStatistics(np.diag([10.0, 0.05]), np.array(
+        [0.04, 0.004]), weight=10.0, lateral_sum_m2=4e-5)
+    return replace(make_memory(a=2.0, sigma0=0.004, slope=0.1),
+                   gain_log_variance=0.01, statistics=statistics,
+                   num_pokes=10)
+
+
+def same_memory(first, second) -> bool:
+    """Equal in every field (as their files would be)."""
+    return (json.dumps(memory_to_dict(first))
+            == json.dumps(memory_to_dict(second)))
+
+
+def target_seen(t_s, center, area=math.pi * RADIUS**2):
+    return Observations(time_s=t_s, objects=[ObservedObject(
+        id=3, color=RED, center_W=np.asarray(center, float),
+        axis_angle_rad=0.0, contour_W=np.zeros((0, 2)), area_m2=area)])
+
+
+def strike(rig, *, duration_steps=1, travel_m=0.0, on_arm=False):
+    """A contact at the tip from t = 0 for `duration_steps` updates, its
+    point moving `travel_m` along x, then released with BLOW_IMPULSE."""
+    rig.set(pose=TIP_POSE, schema=bar_schema())
+    for k in range(duration_steps):
+        point = TIP_POINT + [travel_m * k / max(duration_steps - 1, 1), 0.0]
+        rig.set(contact=ContactEstimate(
+            time_s=k * PERIOD, in_contact=True, on_arm=on_arm,
+            chosen_W=point, force_W=np.array([1.0, 0.0]), onset_s=0.0))
+        rig.step()
+    rig.set(contact=ContactEstimate(
+        time_s=duration_steps * PERIOD, in_contact=False, on_arm=on_arm,
+        chosen_W=point, impulse_W=BLOW_IMPULSE, onset_s=0.0,
+        contact_count=1))
+    rig.step()
+
+
+def test_a_blow_is_recorded_at_release_and_learned_at_rest():
+    memory = learning_memory()
+    rig = Rig(memory)
+    strike(rig)
+    (blow,) = rig.dut.experiences(rig.context)
+    assert (blow.t_onset_s, blow.t_release_s) == (0.0, PERIOD)
+    np.testing.assert_allclose(blow.start_W, BLOW_START)
+    np.testing.assert_array_equal(blow.impulse_W, BLOW_IMPULSE)
+    # The recall at the release: 2·0.2² = 0.08 m, σ = √((0.004 + 0.1·0.08)²
+    # + 0.08²·0.01) = 0.0144222.
+    assert blow.predicted_displacement_m == pytest.approx(0.08)
+    assert blow.predicted_sigma_m == pytest.approx(0.0144222, rel=1e-5)
+    assert blow.observed_displacement_m is None
+    # Seen whole at (0.402, 0.71), then 3 mm from there (within the 5 mm
+    # of rest): at rest, 6.7 cm along the push from where it was struck.
+    rig.set(observations=target_seen(0.10, [0.402, 0.710]))
+    rig.step()
+    assert rig.dut.experiences(rig.context)[0].observed_t_s is None
+    rig.set(observations=target_seen(0.15, [0.402, 0.713]))
+    rig.step()
+    (blow,) = rig.dut.experiences(rig.context)
+    assert blow.observed_displacement_m == pytest.approx(0.402 - 0.335)
+    assert blow.observed_t_s == 0.15
+    learned = rig.dut.learned_memory(rig.context)
+    expected = update_memory(memory, Poke(
+        BLOW_IMPULSE, 0.0, np.array([0.067, 0.008]), LOCATION_SIGMA))
+    assert learned.a_m_per_N2s2 == pytest.approx(expected.a_m_per_N2s2)
+    assert learned.online_updates == 1
+    assert learned.a_m_per_N2s2 < memory.a_m_per_N2s2  # it went less far
+    assert rig.dut.GetOutputPort("memory").Eval(rig.context) is learned
+    # A fresh context knows nothing of it.
+    fresh = rig.dut.CreateDefaultContext()
+    assert same_memory(rig.dut.learned_memory(fresh), memory)
+    assert rig.dut.experiences(fresh) == []
+    # The next blow is recalled with what was learned.
+    rig.set(contact=ContactEstimate(
+        time_s=0.2, in_contact=False, chosen_W=TIP_POINT,
+        impulse_W=BLOW_IMPULSE, onset_s=0.19, contact_count=2))
+    rig.step()
+    second = rig.dut.experiences(rig.context)[1]
+    assert second.predicted_displacement_m == pytest.approx(
+        learned.a_m_per_N2s2 * 0.04)
+
+
+def test_a_memory_that_must_not_learn_stays_as_loaded():
+    memory = learning_memory()
+    rig = Rig(memory, config=VisualHapticMemoryConfig(learn_online=False))
+    strike(rig)
+    for t_s in (0.10, 0.15):
+        rig.set(observations=target_seen(t_s, [0.402, 0.710]))
+        rig.step()
+    (blow,) = rig.dut.experiences(rig.context)
+    assert blow.observed_displacement_m == pytest.approx(0.067)
+    assert same_memory(rig.dut.learned_memory(rig.context), memory)
+
+
+@pytest.mark.parametrize("contact", [
+    dict(duration_steps=6),  # 0.3 s: longer than a blow's 0.25 s
+    dict(duration_steps=3, travel_m=0.03),  # carried 3 cm along
+    dict(on_arm=True),  # felt by the skin
+])
+def test_what_is_not_a_blow_is_not_recorded(contact):
+    rig = Rig(learning_memory())
+    strike(rig, **contact)
+    assert rig.dut.experiences(rig.context) == []
+
+
+def test_a_blow_is_located_by_a_later_touch_not_by_a_moving_or_hidden_target():
+    rig = Rig(learning_memory())
+    strike(rig)
+    # Seen moving (1 cm between frames), then half hidden: not at rest,
+    # not whole.
+    for t_s, center, area in ((0.10, [0.39, 0.71], math.pi * RADIUS**2),
+                              (0.15, [0.40, 0.71], math.pi * RADIUS**2),
+                              (0.20, [0.40, 0.71], 0.5 * math.pi * RADIUS**2),
+                              (0.25, [0.40, 0.71], 0.5 * math.pi * RADIUS**2)):
+        rig.set(observations=target_seen(t_s, center, area))
+        rig.step()
+    assert rig.dut.experiences(rig.context)[0].observed_t_s is None
+    # The tip (now at x = 0.375) touches it: its centre one radius out along
+    # the face's normal, 0.405 - 0.335 = 7 cm along the push.
+    rig.set(pose=(0.075, 0.705, 0.0), contact=ContactEstimate(
+        time_s=0.3, in_contact=True, chosen_W=np.array([0.375, 0.705]),
+        force_W=np.array([0.5, 0.0]), onset_s=0.3, contact_count=1))
+    time_s = rig.updates * PERIOD
+    rig.step()
+    (blow,) = rig.dut.experiences(rig.context)
+    assert blow.observed_displacement_m == pytest.approx(0.07)
+    assert blow.observed_t_s == pytest.approx(time_s)
+    expected = update_memory(learning_memory(), Poke(
+        BLOW_IMPULSE, 0.0, np.array([0.07, 0.0]), LOCATION_SIGMA))
+    assert rig.dut.learned_memory(rig.context).a_m_per_N2s2 == (
+        pytest.approx(expected.a_m_per_N2s2))

@@ -22,14 +22,14 @@
   innovation ν = y − ŷ, S = g²·P + σy², K = P·g/S, ln a += K·ν,
   P = P·σy²/S. When ν lies beyond `gate_sigmas` of √S and the
   displacement's innovation is at least `resolution_m`, the world has
-  changed:
-  P is raised until ν lies at one √S (P = (ν² − σy²)/g²), so the memory
-  goes nearly all the way to the new evidence, and the poke is not taken
-  as evidence of the spread. Within the gate, the innovation's share of
-  the blow's noise, √(π/2)·|s − ŝ|·b/√(ŝ²·P + n²) (b = σ0 + slope·ŝ), is
-  one more residual σ estimate for the spread's line (divided by the
-  factor in force); the spread's statistics forget by `spread_forgetting`
-  per poke, and the factor follows their total weight.
+  changed: P is raised until ν lies at one √S (P = (ν² − σy²)/g²), so the
+  memory goes nearly all the way to the new evidence, and the poke is not
+  taken as evidence of the spread (which stays as it was). Within the
+  gate, the innovation's share of the blow's noise,
+  √(π/2)·|s − ŝ|·b/√(ŝ²·P + n²) (b = σ0 + slope·ŝ), is one more residual
+  σ estimate for the spread's line (divided by the factor in force); the
+  spread's statistics forget by `spread_forgetting` per poke, and the
+  factor follows their total weight.
 """
 
 from dataclasses import dataclass, replace
@@ -242,17 +242,17 @@ def learn_memory(pokes, *, tool: str = "unknown",
     )
 
 
-def _updated_statistics(memory, rule, mean, estimate, across,
-                        gated) -> SpreadStatistics:
-    """The spread's statistics after one poke (see the module docstring)."""
+def _spread_after(memory: AssociativeMemory, rule: OnlineRule, mean: float,
+                  estimate: float, across: float) -> dict:
+    """The spread's fields after one poke within the gate: its statistics
+    forgotten by a step, the poke added (see the module docstring)."""
     old, keep = memory.statistics, rule.spread_forgetting
-    information, moments = keep * old.information, keep * old.moments
-    if not gated:
-        z = np.array([1.0, mean])
-        information = information + np.outer(z, z)
-        moments = moments + estimate * z
-    return SpreadStatistics(information, moments, keep * old.weight + 1.0,
-                            keep * old.lateral_sum_m2 + across**2)
+    z = np.array([1.0, mean])
+    return spread_of(SpreadStatistics(
+        keep * old.information + np.outer(z, z),
+        keep * old.moments + estimate * z,
+        keep * old.weight + 1.0,
+        keep * old.lateral_sum_m2 + across**2))
 
 
 def update_memory(memory: AssociativeMemory, poke,
@@ -281,17 +281,19 @@ def update_memory(memory: AssociativeMemory, poke,
     if gated:
         predicted = innovation**2
         prior = (predicted - observation) / sensitivity**2
-    estimate = (SIGMA_PER_ABS_RESIDUAL * abs(s - mean) * blow
-                / math.sqrt(mean**2 * prior + noise**2)
-                / small_sample_factor(memory.statistics.weight))
-    statistics = _updated_statistics(memory, rule, mean, estimate, across,
-                                     gated)
+    if gated:
+        spread = {}  # a changed world, not evidence of the spread
+    else:
+        estimate = (SIGMA_PER_ABS_RESIDUAL * abs(s - mean) * blow
+                    / math.sqrt(mean**2 * prior + noise**2)
+                    / small_sample_factor(memory.statistics.weight))
+        spread = _spread_after(memory, rule, mean, estimate, across)
     gain = a * math.exp(prior * sensitivity / predicted * innovation)
     return replace(
         memory,
         a_m_per_N2s2=max(gain, MIN_GAIN_M_PER_N2S2),
         gain_log_variance=prior * observation / predicted,
-        **spread_of(statistics),
+        **spread,
         num_pokes=memory.num_pokes + 1,
         online_updates=memory.online_updates + 1,
         pokes=np.vstack([np.asarray(memory.pokes, float).reshape(-1, 5),
