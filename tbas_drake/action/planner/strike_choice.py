@@ -149,7 +149,7 @@ def aimed_slide_m(memory: AssociativeMemory, low_m: float,
     """The slide a strike aims for: _AIM_SIGMAS σ beyond the least that
     clears the screen (σ the memory's spread there), at most halfway
     between that and the furthest it may slide."""
-    sigma = memory.sigma0_m + memory.sigma_slope * low_m
+    sigma = predict(memory, [impulse_for_slide(memory, low_m), 0.0]).sigma_m
     return min(low_m + _AIM_SIGMAS * sigma, 0.5 * (low_m + high_m))
 
 
