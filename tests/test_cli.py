@@ -8,6 +8,7 @@ import json
 from pathlib import Path
 import subprocess
 import sys
+from types import SimpleNamespace
 
 import pytest
 
@@ -35,14 +36,35 @@ def test_identify_writes_the_record_and_contact_sheet(tmp_path: Path):
 
 @pytest.fixture(scope="module")
 def default_run(tmp_path_factory):
-    """`tbas run --no-video`: the default episode (tool T, seed 0, target
-    (0.05, 0.78) under the screen), run once for the tests below."""
+    """`tbas run --no-video --memory-out FILE`: the default episode (tool
+    T, seed 0, target (0.05, 0.78) under the screen), run once for the
+    tests below, with a spy on the memory it saves (`learned`)."""
+    from tbas_drake.sensation.visual_haptic_memory import VisualHapticMemory
+
     out = tmp_path_factory.mktemp("run") / "episode"
+    memory_file = out.parent / "learned" / "memory.json"
+    original = getattr(VisualHapticMemory, "learned_memory", None)
+    learned = []
+
+    def spy(self, context):
+        # Until the memory that learns is on main, a fake: the memory the
+        # system was given.
+        memory = (original(self, context) if original is not None
+                  else self._memory)
+        learned.append(memory)
+        return memory
+
     said = io.StringIO()
-    with contextlib.redirect_stdout(said):
-        code = main(["run", "--no-video", "--out", str(out)])
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(VisualHapticMemory, "learned_memory", spy,
+                      raising=False)
+        with contextlib.redirect_stdout(said):
+            code = main(["run", "--no-video", "--out", str(out),
+                         "--memory-out", str(memory_file)])
     record = json.loads((out / "episode.json").read_text())
-    return code, said.getvalue(), out, record
+    return SimpleNamespace(code=code, said=said.getvalue(), out=out,
+                           record=record, memory_file=memory_file,
+                           learned=learned)
 
 
 def test_run_retrieves_the_default_target_and_writes_its_record(
@@ -50,7 +72,8 @@ def test_run_retrieves_the_default_target_and_writes_its_record(
     from tbas_drake.experiments.scenario import load_scenario
     from tbas_drake.experiments.scoring.outcome import target_retrieved
 
-    code, said, out, record = default_run
+    code, said, out, record = (default_run.code, default_run.said,
+                               default_run.out, default_run.record)
     assert code == 0
     assert record["outcome"] == "retrieved", record.get("events")
     assert f"outcome: retrieved after {record['actions']} actions" in said
@@ -85,7 +108,7 @@ def test_the_record_has_the_keys_the_design_names(default_run):
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from test_design_doc import design_record_keys
 
-    *_, record = default_run
+    record = default_run.record
     documented = design_record_keys()
     assert {"tool", "contacts", "contact_scoring", "target_off_table"} <= (
         documented)
@@ -104,7 +127,7 @@ def test_run_same_seed_same_record_under_load(default_run):
     from tbas_drake.experiments.scenario import load_scenario
     from tbas_drake.sensation.associative_memory import load_memory
 
-    *_, first = default_run
+    first = default_run.record
     hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"])
             for _ in range(2)]
     try:
@@ -125,6 +148,49 @@ def test_run_same_seed_same_record_under_load(default_run):
     assert again["contacts"] == first["contacts"]
     assert again["target"] == first["target"]
     assert without_wall_time(again) == without_wall_time(first)
+
+
+def test_the_action_log_is_the_planners(default_run):
+    # One entry per action (a look is logged but not counted), back to
+    # back, each ending after it starts, the last at the retrieval event.
+    from tbas_drake.action.planner.status import ActionKind
+
+    record = default_run.record
+    log = record["action_log"]
+    kinds = [entry["kind"] for entry in log]
+    assert set(kinds) <= {kind.value for kind in ActionKind}
+    assert len([k for k in kinds if k != "look"]) == record["actions"]
+    assert kinds[0] == "sweep"
+    for before, after in zip(log, log[1:]):
+        assert before["t_end_s"] == after["t_start_s"]
+    assert all(e["t_start_s"] < e["t_end_s"] for e in log)
+    retrieved = [e["t_s"] for e in record["events"]
+                 if e["event"].startswith("outcome retrieved")]
+    assert log[-1]["t_end_s"] == retrieved[0]
+    for entry in log:
+        assert (entry["face_G"] is None) == (entry["kind"] in ("sweep",
+                                                               "look"))
+        if entry["contacts"]:
+            assert entry["t_start_s"] <= entry["t_onset_s"] < (
+                entry["t_end_s"])
+            assert entry["impulse_Ns"] > 0
+
+
+def test_memory_out_saves_the_memory_the_episode_ended_with(default_run):
+    from tbas_drake.sensation.associative_memory import (
+        load_memory,
+        memory_to_dict,
+    )
+
+    assert default_run.code == 0
+    [learned] = default_run.learned
+    saved = load_memory(default_run.memory_file)  # loadable
+    assert saved.num_pokes == learned.num_pokes
+    assert default_run.memory_file.read_text() == json.dumps(
+        memory_to_dict(learned), indent=2, allow_nan=True) + "\n"
+    assert f"wrote {default_run.memory_file}" in default_run.said
+    assert [p.name for p in default_run.memory_file.parent.iterdir()] == [
+        "memory.json"]
 
 
 def _bad_tool(tmp_path, text):
@@ -190,6 +256,13 @@ BAD_COMMANDS = {
     "out parent is a file": (["identify", "--out", "AFILE_CHILD"],
                              "is not a directory"),
     "corrupt memory": (["run", "--memory", "CORRUPT"], "corrupt JSON"),
+    "memory out is a directory": (["run", "--memory-out", "TMP"],
+                                  "is a directory; give a file name"),
+    "memory out parent is a file": (["run", "--memory-out", "AFILE_CHILD"],
+                                    "is not a directory"),
+    "memory out of the baseline": (["run", "--baseline", "--memory-out",
+                                    "MISSING/x"],
+                                   "the baseline has no memory system"),
     "memory is a directory": (["run", "--memory", "TMP"],
                               "no such memory file"),
     "scenario is a directory": (["run", "--scenario", "TMP"],

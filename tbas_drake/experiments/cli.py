@@ -57,6 +57,10 @@ def _add_run_command(commands):
     _episode_options(run)
     run.add_argument("--memory", help="associative memory file (default: "
                      "models/memory/default_memory.json, made by tbas learn)")
+    run.add_argument("--memory-out", metavar="FILE",
+                     help="save the associative memory as the episode "
+                     "left it (what it learned while it acted), for the "
+                     "next episode's --memory")
     run.add_argument("--baseline", action="store_true",
                      help="no contact localisation or memory: the innate "
                      "sweep alone")
@@ -141,6 +145,46 @@ def _publish(staging: Path, out: Path):
         item.replace(out / item.name)
 
 
+def _memory_out(args) -> Path | None:
+    """`tbas run --memory-out FILE`, checked before the episode: a
+    writable file, and a memory system to save (not with --baseline)."""
+    if getattr(args, "memory_out", None) is None:
+        return None
+    if args.baseline:
+        raise BadInput("tbas run: --memory-out: the baseline has no memory "
+                       "system to save (leave out --baseline)")
+    path = Path(args.memory_out)
+    try:
+        check_output_file(path)
+    except BadInput as e:
+        # check_output_file names the path as --out's.
+        raise BadInput(f"tbas run: --memory-out"
+                       f"{str(e).removeprefix('--out')}") from None
+    return path
+
+
+def _save_learned_memory(result, path: Path, say) -> int:
+    """Writes the memory the episode ended with to `path` (atomically):
+    0, or 1 with one line on stderr when the episode left none to save
+    (it failed, or its memory module does not learn)."""
+    from tbas_drake.sensation.associative_memory import save_memory
+
+    if result.record["outcome"] == "error":
+        print(f"tbas run: the episode failed; {path} not written",
+              file=sys.stderr)
+        return 1
+    memory = result.learned_memory()
+    if memory is None:
+        print(f"tbas run: the memory module does not learn; {path} not "
+              "written", file=sys.stderr)
+        return 1
+    save_memory(memory, path)
+    if say:
+        say(f"memory after the episode: {memory.num_pokes} pokes; wrote "
+            f"{path}")
+    return 0
+
+
 def _run_episode_command(args) -> int:
     from tbas_drake.core.paths import DEFAULT_MEMORY
     from tbas_drake.experiments.episode import run_episode
@@ -150,6 +194,7 @@ def _run_episode_command(args) -> int:
     scenario, tool = _prepare_scenario(args)
     out = Path(args.out)
     check_output_dir(out)
+    memory_out = _memory_out(args)
     memory = None
     baseline = getattr(args, "baseline", False)
     if args.command == "run":
@@ -179,6 +224,8 @@ def _run_episode_command(args) -> int:
                 "actions" if args.command == "run" else "identified")
         say(f"{what}, {record['sim_time_s']:.1f} s simulated in "
             f"{record['wall_time_s']:.1f} s; wrote {out}/")
+    if memory_out is not None:
+        return _save_learned_memory(result, memory_out, say)
     return 0
 
 

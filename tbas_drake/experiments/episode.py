@@ -12,6 +12,7 @@ from pydrake.systems.analysis import (
     SimulatorStatus,
 )
 
+from tbas_drake.experiments.action_record import action_log_record
 from tbas_drake.experiments.diagram import TbasDiagram, build_tbas_diagram
 from tbas_drake.experiments.episode_monitor import EpisodeLog
 from tbas_drake.experiments.payload import load_carryable_tool
@@ -39,9 +40,33 @@ TIME_SLACK_S = 1e-9
 
 @dataclass
 class EpisodeResult:
+    """The record (episode.json), the monitor's log, the diagram's
+    handles and the simulator (its context: the episode's final state)."""
+
     record: dict
     log: EpisodeLog
     handles: TbasDiagram
+    simulator: Simulator | None = None
+
+    def learned_memory(self):
+        """The associative memory the episode's visual-haptic memory ended
+        with (VisualHapticMemory.learned_memory), or None without a memory
+        system that learns (the baseline, `identify`, `learn`, a replaced
+        memory module)."""
+        system = self.handles.systems.get("memory")
+        if self.simulator is None or not hasattr(system, "learned_memory"):
+            return None
+        return system.learned_memory(system.GetMyContextFromRoot(
+            self.simulator.get_context()))
+
+
+def memory_experiences(handles: TbasDiagram, context) -> list | None:
+    """The blows the visual-haptic memory felt (its `experiences`), or
+    None without a memory system that reports them."""
+    system = handles.systems.get("memory")
+    if not hasattr(system, "experiences"):
+        return None
+    return list(system.experiences(system.GetMyContextFromRoot(context)))
 
 
 def _true_inertia(tool: ToolSpec | None) -> dict | None:
@@ -118,12 +143,15 @@ def _likelihood_record(log: EpisodeLog) -> list[dict]:
 
 def make_record(scenario: Scenario, handles: TbasDiagram, log: EpisodeLog,
                 *, outcome: str | None, sim_time_s: float,
-                wall_time_s: float, message: str | None = None) -> dict:
+                wall_time_s: float, message: str | None = None,
+                experiences: list | None = None) -> dict:
     """The episode record, from the monitor's log. Keys that an episode
     cannot fill (a module absent, `identify` mode) are null or empty, never
     invented. `target_off_table` (true/false; null without a target): the
     target's centre of mass was beyond the table top's edge at some
-    sample (EpisodeMonitor.target_off_table)."""
+    sample (EpisodeMonitor.target_off_table). `action_log`: the planner's
+    actions joined with the memory's `experiences` (None: no memory that
+    reports them), as action_record.action_log_record says."""
     tool = handles.world.tool
     initial, final = _target_positions(handles, log)
     status = log.planner_status
@@ -139,6 +167,8 @@ def make_record(scenario: Scenario, handles: TbasDiagram, log: EpisodeLog,
         "sim_time_s": sim_time_s,
         "wall_time_s": wall_time_s,
         "actions": status.actions if (status is not None and run) else None,
+        "action_log": action_log_record(
+            status.action_log if status is not None else [], experiences),
         "contingency": _contingency_record(log, handles.swing),
         "body_schema": _body_schema_record(log, tool),
         "inertia": _inertia_record(log, tool),
@@ -207,8 +237,10 @@ def run_episode(scenario: Scenario, *, tool: ToolSpec | None = None,
     log.planner_status = planner.status(planner_context)
     record = make_record(scenario, handles, log, outcome=outcome,
                          sim_time_s=float(context.get_time()),
-                         wall_time_s=wall, message=message)
-    return EpisodeResult(record=record, log=log, handles=handles)
+                         wall_time_s=wall, message=message,
+                         experiences=memory_experiences(handles, context))
+    return EpisodeResult(record=record, log=log, handles=handles,
+                         simulator=simulator)
 
 
 def learn_from_episode(result: EpisodeResult):

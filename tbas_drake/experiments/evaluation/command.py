@@ -19,7 +19,10 @@ from tbas_drake.experiments.evaluation.plan import (
     safe_label,
     scenario_for,
 )
-from tbas_drake.experiments.evaluation.report import format_table
+from tbas_drake.experiments.evaluation.report import (
+    format_action_table,
+    format_table,
+)
 from tbas_drake.experiments.evaluation.run import run_evaluation
 
 # Random targets when neither --targets nor --grid is given.
@@ -306,5 +309,6 @@ def evaluate_command(args) -> int:
     )
     if not args.quiet:
         print(format_table(summary), flush=True)
+        print(format_action_table(summary), flush=True)
         print(f"wrote {out}/summary.json, summary.csv and plots", flush=True)
     return 0

@@ -7,6 +7,12 @@ import io
 import os
 from pathlib import Path
 
+from tbas_drake.experiments.evaluation.actions import (
+    ACTION_KINDS,
+    action_counts,
+    contact_to_retrieval_s,
+    first_contact_s,
+)
 from tbas_drake.experiments.evaluation.summary import (
     get_key,
     median_of,
@@ -43,11 +49,24 @@ CSV_COLUMNS = (
     "detected_at_s",
     "peak_rss_mb",
     "message",
+    # What the robot did (actions.py), after the older columns.
+    *(f"{kind}_actions" for kind in ACTION_KINDS),
+    "first_contact_s",
+    "contact_to_retrieval_s",
 )
 # The table shows contact errors in millimetres.
 MM_PER_M = 1000
 # What the table shows where there is no value.
 NO_VALUE = "–"
+
+
+def _action_columns(record: dict) -> dict:
+    counts = action_counts(record) or {}
+    return {
+        **{f"{kind}_actions": counts.get(kind) for kind in ACTION_KINDS},
+        "first_contact_s": first_contact_s(record),
+        "contact_to_retrieval_s": contact_to_retrieval_s(record),
+    }
 
 
 def _csv_row(record: dict) -> dict:
@@ -85,6 +104,7 @@ def _csv_row(record: dict) -> dict:
         "detected_at_s": errors["detected_at_s"][0],
         "peak_rss_mb": get_key(record, "worker", "peak_rss_mb"),
         "message": record.get("message"),
+        **_action_columns(record),
     }
 
 
@@ -139,6 +159,32 @@ def format_table(summary: dict) -> str:
     return "\n".join(lines)
 
 
+def _action_row(tool: str, group: dict) -> str:
+    mix = group["action_mix"]
+    cells = [f"{mix['counts'][kind]} ({_show(mix['shares'][kind], '.0%')})"
+             for kind in ACTION_KINDS]
+    timing = group["contact_to_retrieval_s"]
+    spread = (NO_VALUE if timing["min_s"] is None
+              else f"{timing['min_s']:.1f}–{timing['max_s']:.1f}")
+    return (f"| {tool} | {mix['actions']} | " + " | ".join(cells)
+            + f" | {_show(timing['median_s'], '.1f')} | {spread} | "
+            f"{timing['episodes']} | {timing['without_contact']} |")
+
+
+def format_action_table(summary: dict) -> str:
+    """Per tool, the action mix (count and share of each kind) and the
+    time from the first felt contact to the retrieval, as Markdown."""
+    kinds = " | ".join(ACTION_KINDS)
+    lines = [
+        f"| tool | actions | {kinds} | first contact to retrieval (s), "
+        "median | min–max | retrieved with a contact | retrieved without |",
+        "|---" * (len(ACTION_KINDS) + 6) + "|",
+    ]
+    rows = list(summary["per_tool"].items()) + [("all", summary)]
+    lines += [_action_row(tool, group) for tool, group in rows]
+    return "\n".join(lines)
+
+
 def machine_description() -> dict:
     """The CPU, its cores, the platform and Python, for the summary."""
     import platform
@@ -179,6 +225,13 @@ def summary_markdown(summary: dict) -> str:
         )
         + f"Measured {summary.get('date')} on {machine.get('cpu')} "
         f"({machine.get('cores')} cores), {machine.get('platform')}.",
+        "",
+        format_action_table(summary),
+        "",
+        "Actions: how many of each kind the episodes logged, and their "
+        "share of all actions. First contact to retrieval: from the first "
+        "felt contact's onset to the planner's retrieval, over the "
+        "retrieved episodes with a felt contact.",
         "",
         "![success and actions per tool](success_per_tool.png)",
         "![module errors per tool](module_errors_per_tool.png)",

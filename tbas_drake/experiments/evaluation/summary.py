@@ -3,7 +3,15 @@ and per tool, success, beyond-reach cases, medians, module errors, contact
 counts and the workers' peak memory."""
 
 import math
-import statistics
+
+from tbas_drake.experiments.evaluation.actions import (
+    action_mix,
+    contact_to_retrieval,
+)
+from tbas_drake.experiments.evaluation.numbers import (
+    is_finite_number,
+    median_of,
+)
 
 SUMMARY_VERSION = 1
 # The module errors of an episode, in the summary, the CSV and the plots.
@@ -28,20 +36,6 @@ def get_key(record, *keys):
             return None
         value = value.get(key)
     return value
-
-
-def is_finite_number(value) -> bool:
-    return (
-        isinstance(value, (int, float))
-        and not isinstance(value, bool)
-        and math.isfinite(value)
-    )
-
-
-def median_of(values):
-    """The median of the finite numbers among `values`, or None."""
-    values = [float(v) for v in values if is_finite_number(v)]
-    return statistics.median(values) if values else None
 
 
 def tool_of(record: dict) -> str:
@@ -120,6 +114,8 @@ def _group_summary(records: list[dict]) -> dict:
             name: median_of(values) for name, values in pooled.items()
         },
         "contact_scoring": contact_counts(records),
+        "action_mix": action_mix(records),
+        "contact_to_retrieval_s": contact_to_retrieval(records),
     }
 
 
@@ -151,7 +147,10 @@ def summarise(records: list[dict]) -> dict:
     `contact_scoring` sums the records' counts: felt (located felt
     contacts), scored (against a tool–target contact), false_contacts (felt,
     no tool–target contact then), target_contacts (Drake's tool–target
-    contacts that count) and missed_contacts (of those, none felt)."""
+    contacts that count) and missed_contacts (of those, none felt).
+    `action_mix` (actions per kind and their shares) and
+    `contact_to_retrieval_s` (median, min and max over the retrieved
+    episodes, and those without a felt contact) are actions.py's."""
     overall = _group_summary(records)
     tools = {}
     for record in records:
@@ -171,6 +170,8 @@ def summarise(records: list[dict]) -> dict:
         "sim_time_s_median": overall["sim_time_s_median"],
         "module_errors_median": overall["module_errors_median"],
         "contact_scoring": overall["contact_scoring"],
+        "action_mix": overall["action_mix"],
+        "contact_to_retrieval_s": overall["contact_to_retrieval_s"],
         "per_tool": {
             tool: _group_summary(group) for tool, group in tools.items()
         },
