@@ -8,9 +8,12 @@ scoring) and the simulated time (median).
 
 The default cases: the four paper tools (T, F, branch, cloud) × the
 default target (0.05, 0.78) and two seeded random targets under the
-screen (target seed 1), seed 0, no no-target case: 12 episodes per
-planner, 36 in all (about 12 minutes with --jobs 2 on a machine of 2
-free cores; the baseline's episodes are the long ones).
+screen (target seed 1: (0.007, 0.643), and (0.27, 0.885), beyond the
+pull reach of all but the branch, where not_found is right), seed 0, no
+no-target case: 12 episodes per planner, 36 in all. With --jobs 2 on 2
+cores shared with other work (load 5.5) the adaptive planner's 12 took 11
+minutes and the baseline's 23 (its episodes run to the time bound);
+`--targets 0` (the default target alone) takes a third of that.
 
     .venv/bin/python benchmarks/retrieval.py [--jobs 2]
         [--planners adaptive drag baseline] [--tools T F branch cloud]

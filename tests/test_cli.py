@@ -332,3 +332,34 @@ def test_unwritable_out_is_bad_input(tmp_path, capsys, monkeypatch,
     assert main(["learn", "--out", str(tmp_path / "m.json")]) == 2
     assert "not writable" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
+
+
+class _Ended:
+    """An episode's result as _save_learned_memory reads it."""
+
+    def __init__(self, outcome, memory):
+        self.record = {"outcome": outcome}
+        self._memory = memory
+
+    def learned_memory(self):
+        return self._memory
+
+
+@pytest.mark.parametrize("outcome, learns, expected", [
+    ("error", True, "the episode failed"),
+    ("retrieved", False, "the memory module does not learn"),
+])
+def test_memory_out_without_a_memory_to_save_writes_nothing(
+        outcome, learns, expected, tmp_path, capsys):
+    # The command-line checks pass, the episode runs, and yet there is no
+    # memory to save: one line, exit 1 (not bad input), no file.
+    from tbas_drake.core.paths import DEFAULT_MEMORY
+    from tbas_drake.experiments.cli import _save_learned_memory
+    from tbas_drake.sensation.associative_memory import load_memory
+
+    memory = load_memory(DEFAULT_MEMORY) if learns else None
+    path = tmp_path / "memory.json"
+    assert _save_learned_memory(_Ended(outcome, memory), path, None) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and expected in err[0]
+    assert list(tmp_path.iterdir()) == []
