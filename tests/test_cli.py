@@ -183,7 +183,9 @@ def test_memory_out_saves_the_memory_the_episode_ended_with(default_run):
     )
 
     assert default_run.code == 0
-    [learned] = default_run.learned
+    # The memory system may read its memory during the episode too; the
+    # command's call comes last, after the episode.
+    learned = default_run.learned[-1]
     saved = load_memory(default_run.memory_file)  # loadable
     assert saved.num_pokes == learned.num_pokes
     assert default_run.memory_file.read_text() == json.dumps(
