@@ -28,9 +28,6 @@ DEFAULT_POKES = 16
 # contact sheet and the contingency plot).
 VIDEO_FRAME_RATE_HZ = 5.0
 FRAME_RATE_HZ = 2.0
-# The contingency check is the swing's business: its figure ends this long
-# after the swing.
-CONTINGENCY_PLOT_AFTER_SWING_S = 0.5
 LEARN_SCENARIO = MODELS_DIR / "scenarios" / "learn.yaml"
 
 
@@ -232,24 +229,28 @@ def _run_episode_command(args) -> int:
 def _write_figures(result, scenario, staging: Path, command: str,
                    video: bool, frame_rate: float):
     from tbas_drake.experiments import figures
-    from tbas_drake.experiments.figures_perception import plot_contingency
+    from tbas_drake.experiments.figure_data import episode_figure_data
+    from tbas_drake.experiments.figures_likelihood import (
+        likelihood_grid_figure,
+    )
+    from tbas_drake.experiments.figures_paths import tool_paths_figure
+    from tbas_drake.experiments.figures_perception import (
+        contingency_cases_figure,
+    )
 
     log, record = result.log, result.record
     if log.frames:
         figures.contact_sheet(log.frames, log.frame_times_s,
                               staging / "camera_contact_sheet.png",
                               title=f"camera, tool {record['tool']}")
-    swing_end = result.handles.swing.end_s + CONTINGENCY_PLOT_AFTER_SWING_S
-    samples = [value for t, value in log.tbas_values.get("contingency", [])
-               if t <= swing_end]
-    if samples:
-        plot_contingency(samples, staging / "fig6_contingency.png",
-                         swing_start_s=result.handles.swing.rest_s)
+    data = episode_figure_data(result, scenario)
+    if data.contingency:
+        contingency_cases_figure([(f"tool {record['tool']}", data)],
+                                 staging / "fig6_contingency.png")
     if command == "run":
-        figures.tool_paths(record, log, result.handles, scenario,
-                           staging / "fig7_tool_paths.png")
-        figures.likelihood_snapshots(log, scenario,
-                                     staging / "fig8_likelihood.png")
+        tool_paths_figure(data, staging / "fig7_tool_paths.png")
+        if data.likelihood_moments:
+            likelihood_grid_figure([data], staging / "fig8_likelihood.png")
         if video:
             figures.camera_video(log.frames, log.frame_times_s,
                                  staging / "camera.mp4", fps=frame_rate)
