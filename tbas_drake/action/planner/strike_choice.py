@@ -69,6 +69,10 @@ _EDGE_OVERHANG = 0.5
 # beyond where the struck face stops.
 _SLIDE_STEP_M = 0.005
 _FACE_STOP_CLEARANCE_M = 0.01
+# A slide's σ is at least this (a memory that claims none), and a sum of
+# probabilities this small is none.
+_MIN_SIGMA_M = 1e-9
+_TINY = 1e-300
 # After the strike the tool backs off this far at this speed.
 _BACK_OFF_M = 0.05
 _BACK_OFF_SPEED_M_S = 0.15
@@ -104,20 +108,28 @@ def choose_action(options: list[ActionOption],
     return best
 
 
+def _clearing_slides(setup, points, direction) -> np.ndarray:
+    """clearing_slide_m for each row of `points` (n, 2)."""
+    clear = setup.target_radius_m + CLEAR_OF_SCREEN_M
+    low = np.array([setup.blinder_x[0] - clear, setup.blinder_y[0] - clear])
+    high = np.array([setup.blinder_x[1] + clear, setup.blinder_y[1] + clear])
+    p, d = np.atleast_2d(np.asarray(points, float)), np.asarray(direction,
+                                                                float)
+    slides = np.full(len(p), math.inf)
+    for k in range(2):
+        if d[k] != 0.0:
+            edge = high[k] if d[k] > 0 else low[k]
+            slides = np.minimum(slides, (edge - p[:, k]) / d[k])
+    outside = np.any((p <= low) | (p >= high), axis=1)
+    return np.where(outside, 0.0, slides)
+
+
 def clearing_slide_m(setup, point, direction) -> float:
     """How far a target centred at `point` slides along the unit
     `direction` before it lies wholly clear of the screen (the screen
     grown by the target's radius and CLEAR_OF_SCREEN_M); 0 when it
     already is; inf when the line never leaves it."""
-    clear = setup.target_radius_m + CLEAR_OF_SCREEN_M
-    low = np.array([setup.blinder_x[0] - clear, setup.blinder_y[0] - clear])
-    high = np.array([setup.blinder_x[1] + clear, setup.blinder_y[1] + clear])
-    p, d = np.asarray(point, float), np.asarray(direction, float)
-    if np.any(p <= low) or np.any(p >= high):
-        return 0.0
-    exits = [((high[k] if d[k] > 0 else low[k]) - p[k]) / d[k]
-             for k in range(2) if d[k] != 0.0]
-    return float(min(exits)) if exits else math.inf
+    return float(_clearing_slides(setup, [point], direction)[0])
 
 
 def furthest_slide_m(setup, point, direction) -> float:
@@ -128,14 +140,16 @@ def furthest_slide_m(setup, point, direction) -> float:
     return max(0.0, float(-p @ d))
 
 
-def slide_probability(prediction: DisplacementPrediction, low_m: float,
-                      high_m: float) -> float:
-    """P(low ≤ s ≤ high) for the slide s ~ N(mean, σ²)."""
-    if not high_m > low_m:
-        return 0.0
-    mean, sigma = prediction.mean_m, max(prediction.sigma_m, 1e-9)
-    return float(norm.cdf((high_m - mean) / sigma)
-                 - norm.cdf((low_m - mean) / sigma))
+def slide_probability(prediction: DisplacementPrediction, low_m,
+                      high_m):
+    """P(low ≤ s ≤ high) for the slide s ~ N(mean, σ²) (0 where
+    high ≤ low); elementwise for arrays."""
+    low, high = np.asarray(low_m, float), np.asarray(high_m, float)
+    mean, sigma = prediction.mean_m, max(prediction.sigma_m, _MIN_SIGMA_M)
+    probability = norm.cdf((high - mean) / sigma) - norm.cdf(
+        (low - mean) / sigma)
+    probability = np.where(high > low, probability, 0.0)
+    return float(probability) if probability.ndim == 0 else probability
 
 
 def impulse_for_slide(memory: AssociativeMemory, slide_m: float) -> float:
@@ -169,16 +183,16 @@ def strike_success(setup, likelihood: Likelihood, aim_W, direction,
     keep = P > _NEGLIGIBLE_CELL * P.max()
     u = np.asarray(direction, float)
     n = np.array([-u[1], u[0]])
-    total = 0.0
-    for x, y, p in zip(cx[keep], cy[keep], P[keep]):
-        across = float((np.array([x, y]) - aim_W) @ n)
-        if not -face_span_m[0] <= across <= face_span_m[1]:
-            continue
-        cell = np.array([x, y])
-        total += p * slide_probability(
-            prediction, clearing_slide_m(setup, cell, u),
-            min(blocked_at_m, furthest_slide_m(setup, cell, u)))
-    return float(total / max(P.sum(), 1e-300))
+    cells = np.column_stack([cx[keep], cy[keep]])
+    across = (cells - np.asarray(aim_W, float)) @ n
+    met = (-face_span_m[0] <= across) & (across <= face_span_m[1])
+    cells, mass = cells[met], P[keep][met]
+    if not len(cells):
+        return 0.0
+    furthest = np.maximum(0.0, -(cells @ u))
+    inside = slide_probability(prediction, _clearing_slides(setup, cells, u),
+                               np.minimum(blocked_at_m, furthest))
+    return float(np.sum(mass * inside) / max(P.sum(), _TINY))
 
 
 @dataclass(frozen=True)
