@@ -188,6 +188,13 @@ def test_a_target_in_view_within_the_bare_hand_is_retrieved():
     status.motion = _held(MotionKind.RELEASE)
     assert not task_rules.retrieved_when_seen(PLANNING, status, near, 1.0, Q)
     status.motion = _held(MotionKind.CHECK)
+    # Seen at (0.0, 0.52), 0.52 m from the base: the screen's near edge is
+    # at y = 0.55 and the target's radius 0.03 m, so its centre must lie
+    # at y ≤ 0.55 − 0.03 − 0.01 = 0.51 to be wholly clear: not yet out.
+    edge = TaskInputs(observations=Observations(objects=[_red_at(
+        [0.0, 0.52])]))
+    assert not task_rules.retrieved_when_seen(PLANNING, status, edge, 1.0,
+                                              Q)
     assert task_rules.retrieved_when_seen(PLANNING, status, near, 1.0, Q)
     assert status.outcome == "retrieved"
     assert status.reason == "target seen at [0.05, 0.45]"

@@ -28,7 +28,6 @@ from tbas_drake.action.planner.estimates import (
     under_screen,
     weighted_peak,
 )
-from tbas_drake.action.planner.retrieval import plan_retrieval
 from tbas_drake.action.planner.status import (
     Motion,
     MotionKind,
@@ -210,12 +209,15 @@ def look_again_on_lost_frame(planning: Planning, status, inputs, t,
 
 
 def retrieved_when_seen(planning: Planning, status, inputs, t, q) -> bool:
-    """After any action, and before the first: a target in plain view
-    within the bare hand's reach is retrieved."""
+    """After any action, and before the first: a target in plain view,
+    wholly clear of the screen and within the bare hand's reach, is
+    retrieved."""
     if not _settled(status):
         return False
     seen = target_seen(planning.setup, inputs.observations, inputs.schema)
-    if seen is None:
+    # Partly under the screen, the camera sees only the part outside it
+    # (its centre lies outward of the target's): not yet out.
+    if seen is None or not out_from_under(planning.setup, seen):
         return False
     finish(status, t, "retrieved",
            f"target seen at {np.round(seen, 3).tolist()}", q)
@@ -240,7 +242,8 @@ COMMON_RULES = (end_at_time_bound, feel_strike, stop_on_contact,
 def retrieve_seen_beyond_reach(planning: Planning, status, inputs, t,
                                q) -> bool:
     """A drag (or a pull that lost it) may leave the target in view but
-    beyond the bare hand: the camera says where to go next."""
+    beyond the bare hand, or at the screen's edge, partly under it: the
+    camera says where to go next."""
     if not _settled(status):
         return False
     seen = target_seen(planning.setup, inputs.observations, inputs.schema,
@@ -248,9 +251,9 @@ def retrieve_seen_beyond_reach(planning: Planning, status, inputs, t,
     if seen is None:
         return False
     say(status, t, f"target seen at {np.round(seen, 3).tolist()}, beyond "
-        "the bare hand's reach")
-    return plan_retrieval(planning, status, t, q, None,
-                          tool_polygon(inputs.schema), seen)
+        "the bare hand's reach or not yet clear of the screen")
+    return plan_adaptive_retrieval(planning, status, t, q, None,
+                                   tool_polygon(inputs.schema), seen, inputs)
 
 
 def not_found_without_mass(planning: Planning, status, inputs, t,
