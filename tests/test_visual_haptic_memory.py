@@ -399,6 +399,7 @@ def test_add_visual_haptic_memory_wires_the_ports():
         memory=make_memory(),
     )
     builder.ExportOutput(dut.GetOutputPort("likelihood"), "likelihood")
+    builder.ExportOutput(dut.GetOutputPort("memory"), "memory")
     diagram = builder.Build()
     simulator = Simulator(diagram)
     simulator.AdvanceTo(0.15)
@@ -406,6 +407,9 @@ def test_add_visual_haptic_memory_wires_the_ports():
         simulator.get_context()
     )
     assert likelihood.time_s == pytest.approx(0.1)
+    # No blow felt: the memory is the one it was given.
+    assert same_memory(diagram.GetOutputPort("memory").Eval(
+        simulator.get_context()), make_memory())
     # One camera frame: the screen's 2800 cells keep 1/(2800 + 0.02·N_v)
     # each, the N_v visible cells 0.02 of that.
     visible = dut.visible.sum()
