@@ -34,14 +34,14 @@ T_7, T_7_5, T_13 = 2.42881, 2.39518, 2.21180
 
 def hand_memory() -> AssociativeMemory:
     """a = 2, var(ln a) = 0.01, σ = 4 mm + 0.1·ŝ; statistics of 10 pokes
-    whose line is θ = (1 mm, 0.08) (M θ = b), whose across-push
-    residuals were 2 mm."""
+    of σ about 1 cm (weights 1e4) whose line is θ = (1 mm, 0.08) (M θ =
+    b), whose across-push residuals were 2 mm."""
     return AssociativeMemory(
         a_m_per_N2s2=2.0, gain_log_variance=0.01, sigma0_m=0.004,
         sigma_slope=0.1, lateral_sigma_m=0.002,
         statistics=SpreadStatistics(
-            information=np.array([[10.0, 0.5], [0.5, 0.05]]),
-            moments=np.array([0.05, 0.0045]), weight=10.0,
+            information=np.array([[1e5, 5e3], [5e3, 500.0]]),
+            moments=np.array([500.0, 45.0]), weight=10.0,
             lateral_sum_m2=10 * 0.002**2),
         target_radius_m=0.03, num_pokes=10)
 
@@ -58,15 +58,15 @@ def test_online_update_within_the_gate_against_a_hand_computation():
     assert memory.a_m_per_N2s2 == pytest.approx(1.917957, abs=2e-6)
     assert memory.gain_log_variance == pytest.approx(0.00711246, abs=2e-8)
     # The spread: e = √(π/2)·0.01·0.012/√(0.08²·0.0104 + 0.012²) / f(10)
-    # = 0.0103646 / (t_7/2) = 0.00853475, z = (1, 0.08); statistics
-    # forgotten by 0.95: M = [[10.5, 0.555], [0.555, 0.0539]],
-    # b = [0.0560348, 0.00495778]; θ = M⁻¹b = (1.04180e-3, 0.0812539);
-    # times f(10.5) = t_7.5/2.
+    # = 0.0103646 / (t_7/2) = 0.00853475, z = (1, 0.08), weight 1/0.012²
+    # = 6944.44; statistics forgotten by 0.95: M = [[101944.44, 5305.556],
+    # [5305.556, 519.4444]], b = [534.26907, 47.491525]; θ = M⁻¹b =
+    # (1.03018e-3, 0.0809054); times f(10.5) = t_7.5/2.
     e = 1.2533141 * 0.01 * 0.012 / math.sqrt(0.0064 * 0.0104 + 0.000144)
     assert e / (T_7 / 2) == pytest.approx(0.00853475, rel=1e-5)
-    assert memory.sigma0_m == pytest.approx(1.04180e-3 * T_7_5 / 2,
+    assert memory.sigma0_m == pytest.approx(1.03018e-3 * T_7_5 / 2,
                                             rel=1e-4)
-    assert memory.sigma_slope == pytest.approx(0.0812539 * T_7_5 / 2,
+    assert memory.sigma_slope == pytest.approx(0.0809054 * T_7_5 / 2,
                                                rel=1e-4)
     # Across: √((0.95·10·0.002² + 0.001²)/10.5) = 1.92725 mm.
     assert memory.lateral_sigma_m == pytest.approx(1.92725e-3, rel=1e-5)

@@ -555,8 +555,8 @@ LOCATION_SIGMA = math.hypot(0.01, 0.01)
 def learning_memory():
     """a = 2, σ = 4 mm + 0.1·ŝ, var(ln a) = 0.01, and what the spread was
     learned from (10 pokes)."""
-    statistics = SpreadStatistics(np.diag([10.0, 0.05]), np.array(
-        [0.04, 0.004]), weight=10.0, lateral_sum_m2=4e-5)
+    statistics = SpreadStatistics(np.diag([1e5, 500.0]), np.array(
+        [400.0, 40.0]), weight=10.0, lateral_sum_m2=4e-5)
     return replace(make_memory(a=2.0, sigma0=0.004, slope=0.1),
                    gain_log_variance=0.01, statistics=statistics,
                    num_pokes=10)

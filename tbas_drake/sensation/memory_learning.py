@@ -2,14 +2,16 @@
 
 - `learn_memory`: the fit to the pokes of `tbas learn`. The gain a by
   weighted least squares through the origin (weights 1/σ²); the spread's
-  line σ(ŝ) = σ0 + slope·ŝ by least squares of each residual's σ estimate
-  √(π/2)·|r|/√(1 − h) (for a Gaussian E|r| = √(2/π)·σ·√(1 − h), h the
-  poke's leverage in the gain fit) on (1, ŝ); the two alternated
-  FIT_ITERATIONS times from the ordinary least squares gain. var(ln a) =
-  1 / (a²·Σ |J|⁴/σ²). The calibration: the line is multiplied by the Student-t
-  factor t_ν(Φ(2))/2, ν = n − 3 (the pokes less the three fitted numbers),
-  so that a recall of that σ holds 95 % of the displacements within 2σ
-  however few pokes the spread was estimated from (1.11 for 16 pokes).
+  line σ(ŝ) = σ0 + slope·ŝ by weighted least squares (weights 1/σ² too: a
+  residual's σ estimate is as uncertain as σ itself) of each residual's
+  σ estimate √(π/2)·|r|/√(1 − h) (for a Gaussian E|r| = √(2/π)·σ·√(1 − h),
+  h the poke's leverage in the gain fit) on (1, ŝ); the two alternated
+  FIT_ITERATIONS times from ordinary least squares (σ the same for all).
+  var(ln a) = 1 / (a²·Σ |J|⁴/σ²). The calibration: the line is multiplied
+  by the Student-t factor t_ν(Φ(2))/2, ν = n − 3 (the pokes less the three
+  fitted numbers), so that a recall of that σ holds 95 % of the
+  displacements within 2σ however few pokes the spread was estimated from
+  (1.11 for 16 pokes).
 
 - `update_memory`: one poke felt while acting. A Kalman filter on the log
   gain (a world change, a heavier target, scales the gain): ln a is a
@@ -27,7 +29,8 @@
   taken as evidence of the spread (which stays as it was). Within the
   gate, the innovation's share of the blow's noise,
   √(π/2)·|s − ŝ|·b/√(ŝ²·P + n²) (b = σ0 + slope·ŝ), is one more residual
-  σ estimate for the spread's line (divided by the factor in force); the
+  σ estimate for the spread's line (divided by the factor in force; its
+  weight 1/b²); the
   spread's statistics forget by `spread_forgetting` per poke, and the
   factor follows their total weight.
 """
@@ -145,12 +148,14 @@ def spread_of(statistics: SpreadStatistics) -> dict:
                 statistics=statistics)
 
 
-def line_statistics(predicted_m, sigma_estimates_m):
-    """(information, moments) of the spread's line: Σ z zᵀ and Σ z·e,
-    z = (1, ŝ)."""
+def line_statistics(predicted_m, sigma_estimates_m, sigma_m):
+    """(information, moments) of the spread's line: Σ w·z zᵀ and
+    Σ w·z·e, z = (1, ŝ), w = 1/σ²."""
     predicted = np.asarray(predicted_m, float)
+    w = 1.0 / np.asarray(sigma_m, float) ** 2
     Z = np.column_stack([np.ones_like(predicted), predicted])
-    return Z.T @ Z, Z.T @ np.asarray(sigma_estimates_m, float)
+    return (Z.T @ (w[:, None] * Z),
+            Z.T @ (w * np.asarray(sigma_estimates_m, float)))
 
 
 def _gain(x, s, sigma) -> float:
@@ -215,7 +220,7 @@ def learn_memory(pokes, *, tool: str = "unknown",
         leverage = x * x * w / np.sum(w * x * x)
         estimates = (SIGMA_PER_ABS_RESIDUAL * np.abs(s - predicted)
                      / np.sqrt(1.0 - leverage))
-        information, moments = line_statistics(predicted, estimates)
+        information, moments = line_statistics(predicted, estimates, sigma)
         theta = spread_line(information, moments)
         sigma = np.maximum(theta[0] + theta[1] * predicted, MIN_SPREAD_M)
     a = _gain(x, s, sigma)
@@ -243,14 +248,14 @@ def learn_memory(pokes, *, tool: str = "unknown",
 
 
 def _spread_after(memory: AssociativeMemory, rule: OnlineRule, mean: float,
-                  estimate: float, across: float) -> dict:
+                  estimate: float, blow: float, across: float) -> dict:
     """The spread's fields after one poke within the gate: its statistics
     forgotten by a step, the poke added (see the module docstring)."""
     old, keep = memory.statistics, rule.spread_forgetting
-    z = np.array([1.0, mean])
+    information, moments = line_statistics([mean], [estimate], [blow])
     return spread_of(SpreadStatistics(
-        keep * old.information + np.outer(z, z),
-        keep * old.moments + estimate * z,
+        keep * old.information + information,
+        keep * old.moments + moments,
         keep * old.weight + 1.0,
         keep * old.lateral_sum_m2 + across**2))
 
@@ -287,7 +292,7 @@ def update_memory(memory: AssociativeMemory, poke,
         estimate = (SIGMA_PER_ABS_RESIDUAL * abs(s - mean) * blow
                     / math.sqrt(mean**2 * prior + noise**2)
                     / small_sample_factor(memory.statistics.weight))
-        spread = _spread_after(memory, rule, mean, estimate, across)
+        spread = _spread_after(memory, rule, mean, estimate, blow, across)
     gain = a * math.exp(prior * sensitivity / predicted * innovation)
     return replace(
         memory,

@@ -65,9 +65,10 @@ class DisplacementPrediction:
 class SpreadStatistics:
     """What the spread was learned from, so that learning can go on: the
     normal equations of the spread's line θ = (σ0, slope) before the
-    small-sample factor (information Σ w·z zᵀ and moments Σ w·z·e, z =
-    (1, ŝ), e a residual's σ estimate, w the weight a poke still has), the
-    pokes' total weight Σ w, and the across-push residuals Σ w·c²."""
+    small-sample factor (information Σ k·w·z zᵀ and moments Σ k·w·z·e,
+    z = (1, ŝ), e a residual's σ estimate, w = 1/σ² its least squares
+    weight, k the share a poke still has after forgetting), the pokes'
+    total share Σ k, and the across-push residuals Σ k·c²."""
 
     information: np.ndarray = field(
         default_factory=lambda: np.zeros((2, 2))
