@@ -28,9 +28,6 @@ DEFAULT_POKES = 16
 # contact sheet and the contingency plot).
 VIDEO_FRAME_RATE_HZ = 5.0
 FRAME_RATE_HZ = 2.0
-# The contingency check is the swing's business: its figure ends this long
-# after the swing.
-CONTINGENCY_PLOT_AFTER_SWING_S = 0.5
 LEARN_SCENARIO = MODELS_DIR / "scenarios" / "learn.yaml"
 
 
@@ -57,6 +54,10 @@ def _add_run_command(commands):
     _episode_options(run)
     run.add_argument("--memory", help="associative memory file (default: "
                      "models/memory/default_memory.json, made by tbas learn)")
+    run.add_argument("--memory-out", metavar="FILE",
+                     help="save the associative memory as the episode "
+                     "left it (what it learned while it acted), for the "
+                     "next episode's --memory")
     run.add_argument("--baseline", action="store_true",
                      help="no contact localisation or memory: the innate "
                      "sweep alone")
@@ -141,6 +142,46 @@ def _publish(staging: Path, out: Path):
         item.replace(out / item.name)
 
 
+def _memory_out(args) -> Path | None:
+    """`tbas run --memory-out FILE`, checked before the episode: a
+    writable file, and a memory system to save (not with --baseline)."""
+    if getattr(args, "memory_out", None) is None:
+        return None
+    if args.baseline:
+        raise BadInput("tbas run: --memory-out: the baseline has no memory "
+                       "system to save (leave out --baseline)")
+    path = Path(args.memory_out)
+    try:
+        check_output_file(path)
+    except BadInput as e:
+        # check_output_file names the path as --out's.
+        raise BadInput(f"tbas run: --memory-out"
+                       f"{str(e).removeprefix('--out')}") from None
+    return path
+
+
+def _save_learned_memory(result, path: Path, say) -> int:
+    """Writes the memory the episode ended with to `path` (atomically):
+    0, or 1 with one line on stderr when the episode left none to save
+    (it failed, or its memory module does not learn)."""
+    from tbas_drake.sensation.associative_memory import save_memory
+
+    if result.record["outcome"] == "error":
+        print(f"tbas run: the episode failed; {path} not written",
+              file=sys.stderr)
+        return 1
+    memory = result.learned_memory()
+    if memory is None:
+        print(f"tbas run: the memory module does not learn; {path} not "
+              "written", file=sys.stderr)
+        return 1
+    save_memory(memory, path)
+    if say:
+        say(f"memory after the episode: {memory.num_pokes} pokes; wrote "
+            f"{path}")
+    return 0
+
+
 def _run_episode_command(args) -> int:
     from tbas_drake.core.paths import DEFAULT_MEMORY
     from tbas_drake.experiments.episode import run_episode
@@ -150,6 +191,7 @@ def _run_episode_command(args) -> int:
     scenario, tool = _prepare_scenario(args)
     out = Path(args.out)
     check_output_dir(out)
+    memory_out = _memory_out(args)
     memory = None
     baseline = getattr(args, "baseline", False)
     if args.command == "run":
@@ -179,30 +221,36 @@ def _run_episode_command(args) -> int:
                 "actions" if args.command == "run" else "identified")
         say(f"{what}, {record['sim_time_s']:.1f} s simulated in "
             f"{record['wall_time_s']:.1f} s; wrote {out}/")
+    if memory_out is not None:
+        return _save_learned_memory(result, memory_out, say)
     return 0
 
 
 def _write_figures(result, scenario, staging: Path, command: str,
                    video: bool, frame_rate: float):
     from tbas_drake.experiments import figures
-    from tbas_drake.experiments.figures_perception import plot_contingency
+    from tbas_drake.experiments.figure_data import episode_figure_data
+    from tbas_drake.experiments.figures_likelihood import (
+        likelihood_grid_figure,
+    )
+    from tbas_drake.experiments.figures_paths import tool_paths_figure
+    from tbas_drake.experiments.figures_perception import (
+        contingency_cases_figure,
+    )
 
     log, record = result.log, result.record
     if log.frames:
         figures.contact_sheet(log.frames, log.frame_times_s,
                               staging / "camera_contact_sheet.png",
                               title=f"camera, tool {record['tool']}")
-    swing_end = result.handles.swing.end_s + CONTINGENCY_PLOT_AFTER_SWING_S
-    samples = [value for t, value in log.tbas_values.get("contingency", [])
-               if t <= swing_end]
-    if samples:
-        plot_contingency(samples, staging / "fig6_contingency.png",
-                         swing_start_s=result.handles.swing.rest_s)
+    data = episode_figure_data(result, scenario)
+    if data.contingency:
+        contingency_cases_figure([(f"tool {record['tool']}", data)],
+                                 staging / "fig6_contingency.png")
     if command == "run":
-        figures.tool_paths(record, log, result.handles, scenario,
-                           staging / "fig7_tool_paths.png")
-        figures.likelihood_snapshots(log, scenario,
-                                     staging / "fig8_likelihood.png")
+        tool_paths_figure(data, staging / "fig7_tool_paths.png")
+        if data.likelihood_moments:
+            likelihood_grid_figure([data], staging / "fig8_likelihood.png")
         if video:
             figures.camera_video(log.frames, log.frame_times_s,
                                  staging / "camera.mp4", fps=frame_rate)

@@ -148,6 +148,7 @@ def planner_setup(scenario: Scenario, swing: Swing,
         use_localization=use_localization, identify_only=identify_only,
         learn_pokes=learn_pokes)
     if memory is not None:
+        setup.memory = memory
         setup.target_radius_m = memory.target_radius_m
         if memory.target_color is not None:
             setup.target_color = tuple(memory.target_color)
@@ -307,6 +308,10 @@ def _add_localization(w: _Wiring, memory, replace: dict, *, contact: bool,
         w.systems["memory"] = memory_system
         planner_ports["likelihood_port"] = memory_system.GetOutputPort(
             "likelihood")
+        if memory_system.HasOutputPort("memory"):
+            # The planner strikes with the memory as it has learned so far.
+            planner_ports["memory_port"] = memory_system.GetOutputPort(
+                "memory")
     return planner_ports
 
 
