@@ -25,9 +25,11 @@ from tbas_drake.sensation.memory_learning import (
 
 # A 0.2 kg body with μ = 0.3 slides J² / (2 m² μ g) after an impulse J.
 K_TRUE = 1.0 / (2.0 * 0.2**2 * 0.3 * 9.81)  # ≈ 4.25 m / (N·s)²
-# The synthetic blows: 15 % of the displacement and 2 mm spread, 2 mm
-# across, displacements from 0 to 15 cm.
-RELATIVE_NOISE, ABSOLUTE_NOISE_M, MAX_DISPLACEMENT_M = 0.15, 0.002, 0.15
+# The synthetic blows: 5 % of the displacement and 2 mm spread, 2 mm
+# across, displacements from 0 to 15 cm (`tbas learn`'s strikes of 0-17 cm
+# show about 2 mm and 1-2 %, with one in ten far beyond: see
+# docs/results/memory.md).
+RELATIVE_NOISE, ABSOLUTE_NOISE_M, MAX_DISPLACEMENT_M = 0.05, 0.002, 0.15
 # Student-t quantiles at Φ(2) = 0.97725, from tables: ν = 7, 7.5, 13.
 T_7, T_7_5, T_13 = 2.42881, 2.39518, 2.21180
 
@@ -82,10 +84,11 @@ def test_online_update_beyond_the_gate_against_a_hand_computation():
         np.array([0.2, 0.0]), 0.0, np.array([0.02, 0.0])))
     # ν = ln(0.03/0.09) = -1.098612: ν² = 1.206949 > 9 S = 0.233956 and
     # the 6 cm innovation is above the 1 cm resolution: the world changed.
-    # P = (ν² − σy²)/g² = 1.505045, S = ν², K = P g/S = 1.108429;
-    # a = 2·exp(K ν) = 0.591800; P' = P σy²/S = 0.0221686.
-    assert memory.a_m_per_N2s2 == pytest.approx(0.591800, abs=2e-6)
-    assert memory.gain_log_variance == pytest.approx(0.0221686, abs=2e-7)
+    # S = ν²/9 = 0.134105 (ν at the gate), P = (S − σy²)/g² = 0.147227,
+    # K = P g/S = 0.975864; a = 2·exp(K ν) = 0.684581; P' = P σy²/S =
+    # 0.0195173.
+    assert memory.a_m_per_N2s2 == pytest.approx(0.684581, abs=2e-6)
+    assert memory.gain_log_variance == pytest.approx(0.0195173, abs=2e-7)
     # Not evidence of the spread: it stays as it was.
     assert memory.statistics == before.statistics
     assert (memory.sigma0_m, memory.sigma_slope) == (0.004, 0.1)
@@ -108,11 +111,11 @@ def test_a_small_innovation_never_says_the_world_changed():
     assert update_memory(memory, poke).a_m_per_N2s2 == pytest.approx(
         plain.a_m_per_N2s2, rel=1e-12)
     # With a 5 mm resolution (c = 5 mm: ν = ln(0.019/0.010) = 0.64185, 7.1
-    # √S) it is a changed world, which the 9 mm blow alone then decides:
-    # P = (ν² − σy²)/g² = 1.62541 (σy = 0.075, g = 0.5), K = P g/ν² =
-    # 1.97269, a = 2·exp(K ν) = 7.0946.
+    # √S) it is a changed world: S = ν²/9 = 0.0457752, P = (S − σy²)/g² =
+    # 0.160601 (σy = 0.075, g = 0.5), K = P g/S = 1.754234, a = 2·exp(K ν)
+    # = 6.16636.
     finer = update_memory(memory, poke, OnlineRule(resolution_m=0.005))
-    assert finer.a_m_per_N2s2 == pytest.approx(7.0946, rel=1e-4)
+    assert finer.a_m_per_N2s2 == pytest.approx(6.16636, rel=1e-5)
 
 
 def test_a_poke_without_impulse_teaches_nothing():
@@ -208,3 +211,23 @@ def test_an_unchanged_world_keeps_the_memory():
         assert memory.a_m_per_N2s2 / K_TRUE == pytest.approx(1.0, abs=0.1)
         one, two, _ = scores(memory, world_pokes(200, K_TRUE, 900 + seed))
         assert 0.5 <= one <= 0.85 and two >= 0.85
+
+
+def test_pokes_the_impulse_does_not_explain_are_left_out():
+    """Two blows of 30 that went 70 % farther than their impulses say (as
+    a strike the contact solver felt only in part): left out, the gain and
+    the spread are those of the other 28 alone."""
+    clean = world_pokes(28, K_TRUE, 11)
+    wild = [Poke(p.impulse_W, 0.0, 1.7 * p.displacement_W)
+            for p in world_pokes(2, K_TRUE, 13)]  # 14 cm blows: 24 cm
+    alone, both = learn_memory(clean), learn_memory(clean + wild)
+    assert both.statistics.weight == 28 and both.num_pokes == 30
+    assert both.a_m_per_N2s2 == pytest.approx(alone.a_m_per_N2s2, rel=1e-9)
+    assert both.sigma0_m == pytest.approx(alone.sigma0_m, rel=1e-9)
+    assert both.sigma_slope == pytest.approx(alone.sigma_slope, rel=1e-9,
+                                             abs=1e-12)
+    # Kept in, they would have pulled the gain up: the least squares gain
+    # through the origin of all 30 is 10 % higher.
+    x = np.array([p.impulse_W @ p.impulse_W for p in clean + wild])
+    d = np.array([np.linalg.norm(p.displacement_W) for p in clean + wild])
+    assert float(x @ d / (x @ x)) > 1.1 * alone.a_m_per_N2s2

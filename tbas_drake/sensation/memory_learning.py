@@ -6,7 +6,10 @@
   residual's σ estimate is as uncertain as σ itself) of each residual's
   σ estimate √(π/2)·|r|/√(1 − h) (for a Gaussian E|r| = √(2/π)·σ·√(1 − h),
   h the poke's leverage in the gain fit) on (1, ŝ); the two alternated
-  FIT_ITERATIONS times from ordinary least squares (σ the same for all).
+  FIT_ITERATIONS times from ordinary least squares (σ the same for all),
+  each pass leaving out the pokes beyond OUTLIER_SIGMAS of the last
+  pass's σ (strikes of 0-17 cm hold about one in ten whose displacement
+  is far beyond what its felt impulse explains).
   var(ln a) = 1 / (a²·Σ |J|⁴/σ²). The calibration: the line is multiplied
   by the Student-t factor t_ν(Φ(2))/2, ν = n − 3 (the pokes less the three
   fitted numbers), so that a recall of that σ holds 95 % of the
@@ -24,15 +27,20 @@
   innovation ν = y − ŷ, S = g²·P + σy², K = P·g/S, ln a += K·ν,
   P = P·σy²/S. When ν lies beyond `gate_sigmas` of √S and the
   displacement's innovation is at least `resolution_m`, the world has
-  changed: P is raised until ν lies at one √S (P = (ν² − σy²)/g²), so the
-  memory goes nearly all the way to the new evidence, and the poke is not
-  taken as evidence of the spread (which stays as it was). Within the
-  gate, the innovation's share of the blow's noise,
-  √(π/2)·|s − ŝ|·b/√(ŝ²·P + n²) (b = σ0 + slope·ŝ), is one more residual
-  σ estimate for the spread's line (divided by the factor in force; its
-  weight 1/b²); the
-  spread's statistics forget by `spread_forgetting` per poke, and the
-  factor follows their total weight.
+  changed: P is raised until ν lies at the gate (P = (ν²/G² − σy²)/g²,
+  G = `gate_sigmas`), so that the memory goes the more of the way to the
+  new evidence the farther beyond the gate it lies: a heavier target's
+  blows, tens of σ off, nearly all the way; a single blow just beyond
+  (one the contact solver measured only in part), little. (Raised until ν
+  lies at one √S instead, a heavier target is learned a little faster,
+  but in synthetic worlds with a touch's location σ a stable memory then
+  jumps by 40-60 % once in every few tens of blows.) The poke is not taken
+  as evidence of the spread, which stays as it was. Within the gate, the
+  innovation's share of the blow's noise, √(π/2)·|s − ŝ|·b/√(ŝ²·P + n²)
+  (b = σ0 + slope·ŝ), is one more residual σ estimate for the spread's
+  line (divided by the factor in force; its weight 1/b²); the spread's
+  statistics forget by `spread_forgetting` per poke, and the factor
+  follows their total weight.
 """
 
 from dataclasses import dataclass, replace
@@ -66,6 +74,12 @@ FITTED_NUMBERS = 3
 # The alternation of gain and spread fits: both settle to 1e-9 within about
 # ten passes on learn's pokes.
 FIT_ITERATIONS = 30
+# A poke this many of the spread's σ off is left out of the fits: its
+# impulse does not explain its displacement (a blow the contact solver
+# measured only in part, or one the target took twice).
+OUTLIER_SIGMAS = 3.0
+# 1 − leverage is at least this (a poke that alone decides the gain).
+MIN_UNEXPLAINED = 1e-9
 # The small-sample factor's Student-t has at least this many degrees of
 # freedom (t_1 has no variance; with 3 or 4 pokes the factor is then 7).
 MIN_DEGREES_OF_FREEDOM = 1.0
@@ -204,6 +218,36 @@ def _usable(records: list[Poke]):
     return np.array(rows, float), F[:, 0], F[:, 1], F[:, 2]
 
 
+def _fit_pass(x, s, sigma, kept):
+    """One pass of the fit on the kept pokes, weights from `sigma`: (gain,
+    the new σ of every poke, the spread's information and moments)."""
+    a = _gain(x[kept], s[kept], sigma[kept])
+    predicted = a * x
+    w = 1.0 / sigma**2
+    leverage = x * x * w / np.sum((w * x * x)[kept])
+    estimates = (SIGMA_PER_ABS_RESIDUAL * np.abs(s - predicted)
+                 / np.sqrt(np.maximum(1.0 - leverage, MIN_UNEXPLAINED)))
+    information, moments = line_statistics(
+        predicted[kept], estimates[kept], sigma[kept])
+    theta = spread_line(information, moments)
+    return (a, np.maximum(theta[0] + theta[1] * predicted, MIN_SPREAD_M),
+            information, moments)
+
+
+def _fit(x, s):
+    """The alternated fits of the module docstring, leaving out the pokes
+    beyond OUTLIER_SIGMAS of the last pass's spread (while at least
+    MIN_POKES remain): (gain, σ, information, moments, kept)."""
+    sigma = np.ones_like(x)  # the first gain: ordinary least squares
+    kept = np.ones_like(x, dtype=bool)
+    for _ in range(FIT_ITERATIONS):
+        a, sigma, _, _ = _fit_pass(x, s, sigma, kept)
+        inside = np.abs(s - a * x) <= OUTLIER_SIGMAS * sigma
+        kept = inside if np.count_nonzero(inside) >= MIN_POKES else kept
+    a, sigma, information, moments = _fit_pass(x, s, sigma, kept)
+    return a, sigma, information, moments, kept
+
+
 def learn_memory(pokes, *, tool: str = "unknown",
                  target_radius_m: float = 0.03,
                  target_color=None) -> AssociativeMemory:
@@ -212,27 +256,18 @@ def learn_memory(pokes, *, tool: str = "unknown",
     Pokes with no impulse are ignored. Raises MemoryFitError with fewer
     than MIN_POKES usable pokes."""
     rows, x, s, across = _usable(poke_rows(pokes))
-    sigma = np.ones_like(x)  # the first gain: ordinary least squares
-    for _ in range(FIT_ITERATIONS):
-        a = _gain(x, s, sigma)
-        predicted = a * x
-        w = 1.0 / sigma**2
-        leverage = x * x * w / np.sum(w * x * x)
-        estimates = (SIGMA_PER_ABS_RESIDUAL * np.abs(s - predicted)
-                     / np.sqrt(1.0 - leverage))
-        information, moments = line_statistics(predicted, estimates, sigma)
-        theta = spread_line(information, moments)
-        sigma = np.maximum(theta[0] + theta[1] * predicted, MIN_SPREAD_M)
-    a = _gain(x, s, sigma)
+    a, sigma, information, moments, kept = _fit(x, s)
     residual = s - a * x
     total = float(np.sum((s - s.mean()) ** 2))
     color = (None if target_color is None
              else tuple(float(c) for c in target_color))
     return AssociativeMemory(
         a_m_per_N2s2=a,
-        gain_log_variance=float(1.0 / np.sum(x * x / sigma**2)) / a**2,
-        **spread_of(SpreadStatistics(information, moments, float(len(x)),
-                                     float(np.sum(across**2)))),
+        gain_log_variance=float(
+            1.0 / np.sum((x * x / sigma**2)[kept])) / a**2,
+        **spread_of(SpreadStatistics(
+            information, moments, float(np.count_nonzero(kept)),
+            float(np.sum(across[kept] ** 2)))),
         target_radius_m=float(target_radius_m),
         target_color=color,
         tool=str(tool),
@@ -284,7 +319,7 @@ def update_memory(memory: AssociativeMemory, poke,
     gated = (innovation**2 > rule.gate_sigmas**2 * predicted
              and abs(s - mean) >= rule.resolution_m)
     if gated:
-        predicted = innovation**2
+        predicted = innovation**2 / rule.gate_sigmas**2
         prior = (predicted - observation) / sensitivity**2
     if gated:
         spread = {}  # a changed world, not evidence of the spread
