@@ -399,6 +399,7 @@ def test_add_visual_haptic_memory_wires_the_ports():
         memory=make_memory(),
     )
     builder.ExportOutput(dut.GetOutputPort("likelihood"), "likelihood")
+    builder.ExportOutput(dut.GetOutputPort("memory"), "memory")
     diagram = builder.Build()
     simulator = Simulator(diagram)
     simulator.AdvanceTo(0.15)
@@ -406,6 +407,9 @@ def test_add_visual_haptic_memory_wires_the_ports():
         simulator.get_context()
     )
     assert likelihood.time_s == pytest.approx(0.1)
+    # No blow felt: the memory is the one it was given.
+    assert same_memory(diagram.GetOutputPort("memory").Eval(
+        simulator.get_context()), make_memory())
     # One camera frame: the screen's 2800 cells keep 1/(2800 + 0.02·N_v)
     # each, the N_v visible cells 0.02 of that.
     visible = dut.visible.sum()
@@ -551,8 +555,8 @@ LOCATION_SIGMA = math.hypot(0.01, 0.01)
 def learning_memory():
     """a = 2, σ = 4 mm + 0.1·ŝ, var(ln a) = 0.01, and what the spread was
     learned from (10 pokes)."""
-    statistics = SpreadStatistics(np.diag([10.0, 0.05]), np.array(
-        [0.04, 0.004]), weight=10.0, lateral_sum_m2=4e-5)
+    statistics = SpreadStatistics(np.diag([1e5, 500.0]), np.array(
+        [400.0, 40.0]), weight=10.0, lateral_sum_m2=4e-5)
     return replace(make_memory(a=2.0, sigma0=0.004, slope=0.1),
                    gain_log_variance=0.01, statistics=statistics,
                    num_pokes=10)
