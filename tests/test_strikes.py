@@ -18,6 +18,7 @@ from tbas_drake.action.planner.strike_choice import (
     clearing_slide_m,
     furthest_slide_m,
     impulse_for_slide,
+    least_slide_m,
     slide_probability,
     strike_success,
 )
@@ -182,3 +183,20 @@ def test_a_slide_is_blocked_where_the_robots_own_tool_lies():
     # Along +x nothing is in the way.
     assert blocked_slide_m(ArmModel(), square, q, [0.3, 0.7], [1.0, 0.0],
                            0.03, 0.0, 0.6) == math.inf
+
+
+def test_the_least_slide_also_brings_the_target_within_the_bare_hand():
+    # At (−0.45, 0.61) the target is clear of the screen already (x below
+    # −0.35 − 0.04) but 0.758 m from the base, beyond the bare hand's 0.65
+    # (less 0.01). Straight toward the base it must slide 0.758 − 0.64.
+    point = np.array([-0.45, 0.61])
+    u = -point / np.linalg.norm(point)
+    assert clearing_slide_m(SETUP, point, u) == 0.0
+    assert least_slide_m(SETUP, point, u) == pytest.approx(
+        np.linalg.norm(point) - 0.64)
+    # Along −y from (0.0, 0.7): clear of the screen after 0.19 m, within
+    # reach at once: 0.19.
+    assert least_slide_m(SETUP, [0.0, 0.7], [0.0, -1.0]) == pytest.approx(
+        0.19)
+    # Along +x from (0.5, 0.6), away from the base: never within reach.
+    assert least_slide_m(SETUP, [0.5, 0.6], [1.0, 0.0]) == math.inf

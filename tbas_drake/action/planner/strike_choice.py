@@ -132,6 +132,29 @@ def clearing_slide_m(setup, point, direction) -> float:
     return float(_clearing_slides(setup, [point], direction)[0])
 
 
+def _reach_slides(setup, points, direction) -> np.ndarray:
+    """For each row of `points`, how far a target there slides along the
+    unit `direction` before its centre lies within the bare hand's reach
+    (less CLEAR_OF_SCREEN_M): 0 when it already does, inf when the line
+    never comes that near the base."""
+    reach = setup.bare_reach_m - CLEAR_OF_SCREEN_M
+    p, d = np.atleast_2d(np.asarray(points, float)), np.asarray(direction,
+                                                                float)
+    along = p @ d
+    gap = np.sum(p * p, axis=1) - reach**2
+    disc = along**2 - gap
+    entry = np.where(disc >= 0, -along - np.sqrt(np.maximum(disc, 0.0)),
+                     math.inf)
+    return np.where(gap <= 0, 0.0, np.where(entry >= 0, entry, math.inf))
+
+
+def least_slide_m(setup, point, direction) -> float:
+    """The least slide along `direction` that leaves a target at `point`
+    both wholly clear of the screen and within the bare hand's reach."""
+    return float(max(_clearing_slides(setup, [point], direction)[0],
+                     _reach_slides(setup, [point], direction)[0]))
+
+
 def furthest_slide_m(setup, point, direction) -> float:
     """How far a target may slide along `direction` and still end within
     the bare hand's reach on this side of the base: to the line's point
@@ -190,7 +213,9 @@ def strike_success(setup, likelihood: Likelihood, aim_W, direction,
     if not len(cells):
         return 0.0
     furthest = np.maximum(0.0, -(cells @ u))
-    inside = slide_probability(prediction, _clearing_slides(setup, cells, u),
+    least = np.maximum(_clearing_slides(setup, cells, u),
+                       _reach_slides(setup, cells, u))
+    inside = slide_probability(prediction, least,
                                np.minimum(blocked_at_m, furthest))
     return float(np.sum(mass * inside) / max(P.sum(), _TINY))
 
@@ -263,7 +288,7 @@ def _candidates(planning: Planning, polygon, target, schema: BodySchema,
         c, s = math.cos(deviation), math.sin(deviation)
         u = np.array([c * inward[0] - s * inward[1],
                       s * inward[0] + c * inward[1]])
-        low = clearing_slide_m(setup, target, u)
+        low = least_slide_m(setup, target, u)
         high = furthest_slide_m(setup, target, u)
         if not (math.isfinite(low) and high > low):
             continue
