@@ -20,11 +20,13 @@ from tbas_drake.action.planner.strike_choice import (
     impulse_for_slide,
     least_slide_m,
     slide_probability,
+    strike_chain,
     strike_success,
 )
 from tbas_drake.action.planner.strikes import (
     contact_speed_for_impulse,
     effective_mass_kg,
+    joint_limited_speed_m_s,
     strike_impulse_Ns,
     target_mass_from_strike,
 )
@@ -200,3 +202,79 @@ def test_the_least_slide_also_brings_the_target_within_the_bare_hand():
         0.19)
     # Along +x from (0.5, 0.6), away from the base: never within reach.
     assert least_slide_m(SETUP, [0.5, 0.6], [1.0, 0.0]) == math.inf
+
+
+def test_the_joint_limited_strike_speed_against_drakes_jacobian():
+    # With the hand angle held, the tool point's fastest speed along u is
+    # that at which the first joint reaches its limit, for the joint rates
+    # Drake's own Jacobian gives for the motion (u, ω = 0).
+    plant, arm = make_plant(None)
+    context = plant.CreateDefaultContext()
+    grip = plant.GetFrameByName("grip", arm)
+    limits = np.array([3.0, 4.0, 5.0])
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        q = rng.uniform(-1.5, 1.5, 3)
+        point_G = rng.uniform(-0.2, 0.3, 2)
+        angle = rng.uniform(0, 2 * math.pi)
+        u = np.array([math.cos(angle), math.sin(angle)])
+        plant.SetPositions(context, q)
+        Jv = plant.CalcJacobianTranslationalVelocity(
+            context, JacobianWrtVariable.kV, grip, [*point_G, 0.0],
+            plant.world_frame(), plant.world_frame())[:2]
+        Jw = plant.CalcJacobianAngularVelocity(
+            context, JacobianWrtVariable.kV, grip, plant.world_frame(),
+            plant.world_frame())[2]
+        rates = np.linalg.solve(np.vstack([Jv, Jw]), [*u, 0.0])
+        expected = float(np.min(limits / np.abs(rates)))
+        assert joint_limited_speed_m_s(ArmModel(), q, point_G, u, limits) == (
+            pytest.approx(expected, rel=1e-9))
+
+
+def test_a_strike_chain_by_hand():
+    # σ 1 cm at every slide; the target at (0, 0.7) is 0.19 m from clear
+    # along −y and may slide 0.7 m.
+    memory = AssociativeMemory(a_m_per_N2s2=4.0, sigma0_m=0.01,
+                               sigma_slope=0.0)
+    aim, u = np.array([0.0, 0.7]), np.array([0.0, -1.0])
+    tight = _belief(aim, 0.01)
+    step = DisplacementPrediction(0.08, 0.01, 0.005)
+    chain = strike_chain(SETUP, memory, tight, aim, u, (0.04, 0.04), step,
+                         math.inf, 2.0)
+    # 0.08 now, ceil(0.11 / 0.08) = 2 more: 3 strikes; the last has 0.03
+    # left and aims 1.5 σ beyond it, so it ends in [0.03, 0.54] with
+    # probability Φ(1.5) − Φ(−49.5). The face (±4 cm) meets the belief
+    # (σ 1 cm) but for its tails beyond 4 σ.
+    assert chain.strikes == 3
+    assert chain.duration_s == pytest.approx(6.0)
+    met = 1.0 - 2.0 * norm.sf(4.05)  # cells reach 4.05 σ (grid offset)
+    assert chain.probability == pytest.approx(norm.cdf(1.5) * met,
+                                              abs=2e-3)
+    # One strike that clears is no chain; nor is a slide the robot's own
+    # arm would stop within 2 σ of this strike's.
+    clears = DisplacementPrediction(0.25, 0.01, 0.005)
+    assert strike_chain(SETUP, memory, tight, aim, u, (0.04, 0.04), clears,
+                        math.inf, 2.0) is None
+    assert strike_chain(SETUP, memory, tight, aim, u, (0.04, 0.04), step,
+                        0.095, 2.0) is None
+
+
+def test_a_heavy_tool_chains_strikes_a_light_one_pulls():
+    # The same 2.3 s strike: the heavy tool's slides 0.12 m (2 strikes to
+    # clear 0.19 m), the light one's 0.04 m (5 strikes); the pull is 0.9
+    # likely in 9 s (0.1 per s).
+    memory = AssociativeMemory(a_m_per_N2s2=4.0, sigma0_m=0.01,
+                               sigma_slope=0.0)
+    aim, u = np.array([0.0, 0.7]), np.array([0.0, -1.0])
+    tight = _belief(aim, 0.01)
+
+    def chain(step_m):
+        return strike_chain(SETUP, memory, tight, aim, u, (0.04, 0.04),
+                            DisplacementPrediction(step_m, 0.01, 0.005),
+                            math.inf, 2.3)
+
+    heavy, light = chain(0.12), chain(0.04)
+    assert (heavy.strikes, light.strikes) == (2, 5)
+    pull = ActionOption("retrieve", 0.9, 9.0)
+    assert choose_action([pull, heavy], 0.3) is heavy  # 0.93 / 4.6 s
+    assert choose_action([pull, light], 0.3) is pull  # 0.93 / 11.5 s

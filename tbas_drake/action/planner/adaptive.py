@@ -69,9 +69,11 @@ def _expected(chosen: ActionOption, options, strike: StrikePlan | None):
     expected = {
         "probability": round(chosen.probability, _DECIMALS),
         "duration_s": round(chosen.duration_s, _DECIMALS),
+        "strikes": chosen.strikes,
         "options": [{"kind": o.kind,
                      "probability": round(o.probability, _DECIMALS),
-                     "duration_s": round(o.duration_s, _DECIMALS)}
+                     "duration_s": round(o.duration_s, _DECIMALS),
+                     "strikes": o.strikes}
                     for o in options],
     }
     if strike is not None and chosen is strike.option:
@@ -112,6 +114,7 @@ def plan_adaptive_retrieval(planning: Planning, status: PlannerStatus, t, q,
     chosen = choose_action(options, planning.config.min_success_probability)
     say(status, t, "options: " + "; ".join(
         f"{o.kind} p {o.probability:.2f} in {o.duration_s:.1f} s"
+        + (f" ({o.strikes} strikes)" if o.strikes > 1 else "")
         for o in options) + (f": {chosen.kind}" if chosen is not None
                              else ""))
     if strike is not None and chosen is strike.option:
@@ -161,7 +164,9 @@ def start_strike(planning: Planning, status: PlannerStatus, t, polygon,
         f"{strike.impulse_Ns:.3f} N·s (effective mass "
         f"{strike.effective_mass_kg:.2f} kg): the memory expects "
         f"{strike.prediction.mean_m:.3f} ± {strike.prediction.sigma_m:.3f} m,"
-        f" out with p {strike.option.probability:.2f}")
+        f" out with p {strike.option.probability:.2f}"
+        + (f" after {strike.option.strikes} strikes"
+           if strike.option.strikes > 1 else ""))
 
 
 def feel_strike(planning: Planning, status: PlannerStatus, inputs, t,

@@ -36,6 +36,7 @@ from tbas_drake.action.planner.strikes import (
     contact_speed_for_impulse,
     effective_mass_kg,
     face_strike,
+    joint_limited_speed_m_s,
     strike_impulse_Ns,
     strike_lengths,
 )
@@ -73,9 +74,11 @@ _FACE_STOP_CLEARANCE_M = 0.01
 # probabilities this small is none.
 _MIN_SIGMA_M = 1e-9
 _TINY = 1e-300
-# After the strike the tool backs off this far at this speed.
+# After the strike the tool backs off this far at this speed and
+# acceleration (the target is already sliding away from the face).
 _BACK_OFF_M = 0.05
-_BACK_OFF_SPEED_M_S = 0.15
+_BACK_OFF_SPEED_M_S = 0.3
+_BACK_OFF_ACCELERATION_M_S2 = 3.0
 
 
 @dataclass(frozen=True)
@@ -87,6 +90,7 @@ class ActionOption:
     kind: str
     probability: float
     duration_s: float
+    strikes: int = 1  # a strike chain's length (1: one action)
 
     @property
     def rate_per_s(self) -> float:
@@ -190,6 +194,22 @@ def aimed_slide_m(memory: AssociativeMemory, low_m: float,
     return min(low_m + _AIM_SIGMAS * sigma, 0.5 * (low_m + high_m))
 
 
+def _met_cells(likelihood: Likelihood, aim_W, direction,
+               face_span_m: tuple[float, float]):
+    """(cell centres, their mass, the map's whole mass) of the
+    likelihood's cells that a face reaching `face_span_m` to either side
+    of `aim_W`, across the push along `direction`, meets."""
+    P = likelihood.probability
+    cx, cy = cell_centers(likelihood)
+    keep = P > _NEGLIGIBLE_CELL * P.max()
+    u = np.asarray(direction, float)
+    n = np.array([-u[1], u[0]])
+    cells = np.column_stack([cx[keep], cy[keep]])
+    across = (cells - np.asarray(aim_W, float)) @ n
+    met = (-face_span_m[0] <= across) & (across <= face_span_m[1])
+    return cells[met], P[keep][met], max(float(P.sum()), _TINY)
+
+
 def strike_success(setup, likelihood: Likelihood, aim_W, direction,
                    face_span_m: tuple[float, float],
                    prediction: DisplacementPrediction,
@@ -201,23 +221,50 @@ def strike_success(setup, likelihood: Likelihood, aim_W, direction,
     probability that the recalled slide takes it from there into the
     region (and no farther than `blocked_at_m`, where the robot's own arm
     or tool would stop it)."""
-    P = likelihood.probability
-    cx, cy = cell_centers(likelihood)
-    keep = P > _NEGLIGIBLE_CELL * P.max()
-    u = np.asarray(direction, float)
-    n = np.array([-u[1], u[0]])
-    cells = np.column_stack([cx[keep], cy[keep]])
-    across = (cells - np.asarray(aim_W, float)) @ n
-    met = (-face_span_m[0] <= across) & (across <= face_span_m[1])
-    cells, mass = cells[met], P[keep][met]
+    cells, mass, total = _met_cells(likelihood, aim_W, direction,
+                                    face_span_m)
     if not len(cells):
         return 0.0
+    u = np.asarray(direction, float)
     furthest = np.maximum(0.0, -(cells @ u))
     least = np.maximum(_clearing_slides(setup, cells, u),
                        _reach_slides(setup, cells, u))
     inside = slide_probability(prediction, least,
                                np.minimum(blocked_at_m, furthest))
-    return float(np.sum(mass * inside) / max(P.sum(), _TINY))
+    return float(np.sum(mass * inside) / total)
+
+
+def strike_chain(setup, memory: AssociativeMemory, likelihood: Likelihood,
+                 aim_W, direction, face_span_m: tuple[float, float],
+                 prediction: DisplacementPrediction, blocked_at_m: float,
+                 duration_s: float) -> ActionOption | None:
+    """A strike too weak to clear the screen alone, valued as the first
+    of a chain of strikes along `direction`: each slides the target the
+    recalled mean of this one, the last aims past the least slide left
+    as a single strike does (aimed_slide_m). Its probability is the mass
+    the face meets times the last strike's recalled chance of ending in
+    the region (the strikes between are planned again on the map the
+    memory has moved, so they meet the target while its σ is well within
+    the face); its time is that of this strike, once per strike. None
+    when one strike clears, or the slide would run into the arm or tool
+    (within 2σ), or it does not slide at all."""
+    step, sigma = prediction.mean_m, prediction.sigma_m
+    least = least_slide_m(setup, aim_W, direction)
+    furthest = min(furthest_slide_m(setup, aim_W, direction), blocked_at_m)
+    if not (0.0 < step < least) or step + 2.0 * sigma >= blocked_at_m:
+        return None
+    more = math.ceil((least - step) / step)
+    covered = more * step  # by this strike and the more − 1 full ones
+    last_low, last_high = least - covered, furthest - covered
+    if last_high <= last_low:
+        return None
+    last = predict(memory, [impulse_for_slide(
+        memory, aimed_slide_m(memory, last_low, last_high)), 0.0])
+    _, mass, total = _met_cells(likelihood, aim_W, direction, face_span_m)
+    probability = float(np.sum(mass) / total) * slide_probability(
+        last, last_low, last_high)
+    return ActionOption("strike", probability, (1 + more) * duration_s,
+                        strikes=1 + more)
 
 
 @dataclass(frozen=True)
@@ -274,8 +321,11 @@ def _candidates(planning: Planning, polygon, target, schema: BodySchema,
                 memory: AssociativeMemory, target_mass_kg: float, q):
     """(face, direction, effective mass, contact speed) for each face
     and direction whose strike could clear the screen and whose start
-    and contact poses the arm reaches, the slowest first (the joints'
-    limits spare them most; ties: the order of directions, then faces)."""
+    and contact poses the arm reaches: first those whose speed the
+    joints' limits allow, the slowest first (the limits spare them most),
+    then the rest by the share of their speed the limits allow (the
+    farthest-sliding first, for a chain); ties: the order of directions,
+    then faces."""
     setup = planning.setup
     radius = float(np.linalg.norm(target))
     inward = -np.asarray(target, float) / radius
@@ -305,9 +355,13 @@ def _candidates(planning: Planning, polygon, target, schema: BodySchema,
             start = hand - np.array([*(gap * u), 0.0])
             if solve_ik_nearest(start, q_hit) is None:
                 continue
-            found.append((speed, len(found), face, u, mass))
-    found.sort(key=lambda c: c[:2])
-    return [(face, u, mass, speed) for speed, _, face, u, mass in found]
+            cap = joint_limited_speed_m_s(
+                planning.arm, q_hit, face.point_G, u,
+                planning.arm.parameters.velocity_limit_rad_s)
+            found.append((-min(1.0, cap / speed), speed, len(found), face, u,
+                          mass))
+    found.sort(key=lambda c: c[:3])
+    return [(face, u, mass, speed) for _, speed, _, face, u, mass in found]
 
 
 def _duration(trajectory) -> float:
@@ -320,7 +374,9 @@ def _back_off(planning: Planning, push, direction):
     hand = planning.arm.hand_pose(end_q)
     return cartesian_pull(end_q, [0.0, 0.0],
                           hand[:2] - _BACK_OFF_M * np.asarray(direction),
-                          speed_m_s=_BACK_OFF_SPEED_M_S, allow_partial=True)
+                          speed_m_s=_BACK_OFF_SPEED_M_S,
+                          acceleration_m_s2=_BACK_OFF_ACCELERATION_M_S2,
+                          allow_partial=True)
 
 
 def plan_strike_retrieval(planning: Planning, q, likelihood: Likelihood,
@@ -363,15 +419,18 @@ def plan_strike_retrieval(planning: Planning, q, likelihood: Likelihood,
             target, u, setup.target_radius_m,
             overshoot + _FACE_STOP_CLEARANCE_M,
             furthest_slide_m(setup, target, u))
-        probability = strike_success(
-            setup, likelihood, target, u,
-            _face_span(polygon, face, setup.target_radius_m), prediction,
-            blocked)
+        span = _face_span(polygon, face, setup.target_radius_m)
+        probability = strike_success(setup, likelihood, target, u, span,
+                                     prediction, blocked)
         back = _back_off(planning, push, u)
         duration = (time_parameterize(path).end_time() + _duration(push)
                     + (0.0 if back is None else _duration(back))
                     + planning.config.strike_settle_s + CHECK_S)
         option = ActionOption("strike", probability, duration)
+        chain = strike_chain(setup, memory, likelihood, target, u, span,
+                             prediction, blocked, duration)
+        if chain is not None and chain.rate_per_s > option.rate_per_s:
+            option = chain
         if best is None or option.rate_per_s > best.option.rate_per_s:
             best = StrikePlan(face, u, path, push, back, contact_speed, mass,
                               impulse, prediction, option)

@@ -178,6 +178,20 @@ def contact_point_jacobian(arm: ArmModel, q, point_G) -> np.ndarray:
     return J[:2] + np.outer(perp(r_W), J[2])
 
 
+def joint_limited_speed_m_s(arm: ArmModel, q, point_G, direction_W,
+                            limits_rad_s) -> float:
+    """The fastest the tool point `point_G` can move along `direction_W`
+    at joint angles `q` with the hand angle held (as a strike moves it)
+    and every joint within its speed limit."""
+    J = np.vstack([contact_point_jacobian(arm, q, point_G),
+                   arm.hand_jacobian(q)[2]])
+    try:
+        rates = np.linalg.solve(J, [*np.asarray(direction_W, float), 0.0])
+    except np.linalg.LinAlgError:
+        return 0.0
+    return float(1.0 / np.max(np.abs(rates) / np.asarray(limits_rad_s)))
+
+
 def effective_mass_kg(arm: ArmModel, q, point_G, direction_W,
                       payload: PlanarBody | None) -> float:
     """The mass the target meets when struck by the tool point `point_G`
