@@ -49,6 +49,7 @@ def test_default_target_is_retrieved(tool_name, tmp_path):
     assert record["outcome"] == "retrieved", record.get("events")
     assert _retrieved_for_real(record, scenario)
     assert record["target_off_table"] is False
+    assert record["target_tipped"] is False
     assert record["sim_time_s"] < scenario.time_limit_s
     # The modules scored against ground truth along the way.
     assert record["contingency"]["tool_detected"]
@@ -110,3 +111,4 @@ def test_no_target_is_not_found_within_the_time_bound():
     assert record["sim_time_s"] < scenario.time_limit_s - 0.5
     assert record["target"]["initial_W"] is None
     assert record["target_off_table"] is None
+    assert record["target_tipped"] is None

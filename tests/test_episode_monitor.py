@@ -194,3 +194,26 @@ def test_no_target_is_neither_on_nor_off_the_table():
     dut, context = _monitor_context()
     dut.sample_now(context)
     assert dut.target_off_table(dut.log(context)) is None
+
+
+def test_a_target_knocked_over_is_told_from_one_rocking_on_its_feet():
+    # A floating target's positions: quaternion (w, x, y, z), then x, y, z.
+    # Rocking 10° about x: q = (cos 5°, sin 5°, 0, 0), upright enough;
+    # on its side, 90° about y: (cos 45°, 0, sin 45°, 0), knocked over.
+    from tbas_drake.experiments.episode_monitor import EpisodeLog
+
+    def state(angle_deg, axis):
+        half = np.radians(angle_deg) / 2
+        q = [np.cos(half), 0.0, 0.0, 0.0]
+        q[axis] = np.sin(half)
+        return np.array([*q, 0.1, 0.7, 0.0])
+
+    dut = EpisodeMonitor(num_positions=7, frame_rate_hz=0.0,
+                         target_position_slice=slice(4, 6))
+    log = EpisodeLog()
+    log.plant_positions = [state(0.0, 1), state(10.0, 1), state(44.0, 2)]
+    assert dut.target_tipped(log) is False
+    log.plant_positions.append(state(90.0, 2))
+    assert dut.target_tipped(log) is True
+    assert EpisodeMonitor(num_positions=7, frame_rate_hz=0.0).target_tipped(
+        log) is None

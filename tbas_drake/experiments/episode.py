@@ -149,7 +149,8 @@ def make_record(scenario: Scenario, handles: TbasDiagram, log: EpisodeLog,
     cannot fill (a module absent, `identify` mode) are null or empty, never
     invented. `target_off_table` (true/false; null without a target): the
     target's centre of mass was beyond the table top's edge at some
-    sample (EpisodeMonitor.target_off_table). `action_log`: the planner's
+    sample (EpisodeMonitor.target_off_table). `target_tipped` (the same):
+    the target was knocked over (EpisodeMonitor.target_tipped). `action_log`: the planner's
     actions joined with the memory's `experiences` (None: no memory that
     reports them), as action_record.action_log_record says."""
     tool = handles.world.tool
@@ -178,6 +179,7 @@ def make_record(scenario: Scenario, handles: TbasDiagram, log: EpisodeLog,
         "target": {"initial_W": initial, "final_W": final},
     }
     record["target_off_table"] = handles.monitor.target_off_table(log)
+    record["target_tipped"] = handles.monitor.target_tipped(log)
     if status is not None:
         record["events"] = [{"t_s": t, "event": text}
                             for t, text in status.events]

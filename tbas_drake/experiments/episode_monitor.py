@@ -5,6 +5,7 @@ only to score the episode; nothing it computes flows back into the robot."""
 import copy
 import dataclasses
 from dataclasses import dataclass, field
+import math
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -15,6 +16,10 @@ from pydrake.systems.sensors import ImageRgba8U
 from tbas_drake.core.messages import HAND_STATE_SIZE
 from tbas_drake.sensation.likelihood.grid import mass_within
 from tbas_drake.world.scenario import TABLE_X_RANGE, TABLE_Y_RANGE
+
+# A target leaning more than this from the vertical was knocked over.
+TIPPED_RAD = math.radians(45.0)
+_QUATERNION_SIZE = 4
 
 
 @dataclass
@@ -242,6 +247,23 @@ class EpisodeMonitor(LeafSystem):
             x, y = state[self._target_slice]
             if not (TABLE_X_RANGE[0] <= x <= TABLE_X_RANGE[1]
                     and TABLE_Y_RANGE[0] <= y <= TABLE_Y_RANGE[1]):
+                return True
+        return False
+
+    def target_tipped(self, log: EpisodeLog) -> bool | None:
+        """Whether the target was knocked over: at some sample its axis
+        leaned more than TIPPED_RAD from the vertical (standing on its
+        feet it leans a few degrees at most, rocking after a strike).
+        None without a target."""
+        if self._target_slice is None:
+            return None
+        # A floating body's quaternion (w, x, y, z) precedes its x, y.
+        start = self._target_slice.start - _QUATERNION_SIZE
+        upright = math.cos(TIPPED_RAD)
+        for state in log.plant_positions:
+            _, qx, qy, _ = state[start:start + _QUATERNION_SIZE]
+            # The body's z axis's vertical component.
+            if 1.0 - 2.0 * (qx * qx + qy * qy) < upright:
                 return True
         return False
 

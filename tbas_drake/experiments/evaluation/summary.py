@@ -105,6 +105,7 @@ def _group_summary(records: list[dict]) -> dict:
         "scored_episodes": len(scored),
         "beyond_reach": _beyond_reach_summary(records),
         "errors": sum(r.get("outcome") == "error" for r in records),
+        "targets_tipped": sum(bool(r.get("target_tipped")) for r in records),
         "outcomes": outcomes,
         "actions_median": median_of(r.get("actions") for r in records),
         "sim_time_s_median": median_of(r.get("sim_time_s") for r in records),

@@ -12,8 +12,8 @@ Between the pull reach and the touch reach (tool_reach_m: the bare hand's
 reach plus the outline's farthest point) the tool can touch the target but
 not pull it in. A "retrieved" counts only if the target's final position
 (ground truth) is clear of the screen and within the bare hand's reach,
-and no episode whose target left the table (`target_off_table` in the
-record) succeeds. In `identify` mode (no retrieval) an episode succeeds
+and no episode whose target left the table or was knocked over
+(`target_off_table`, `target_tipped` in the record) succeeds. In `identify` mode (no retrieval) an episode succeeds
 when the tool was detected; an "error" episode never does."""
 
 import math
@@ -130,8 +130,9 @@ def score_record(record: dict, spec: EpisodeSpec, reach_m: float,
         record["target_out"] = target_out
         success = outcome_is_right(outcome, expected, target_out,
                                    spec.target_W is not None)
-        # A target knocked off the table is a failure, whatever was said.
-        if record.get("target_off_table", False):
+        # A target knocked off the table or over is a failure, whatever
+        # was said.
+        if record.get("target_off_table") or record.get("target_tipped"):
             success = False
     else:
         detected = (record.get("contingency") or {}).get("tool_detected")
