@@ -20,6 +20,7 @@ from tbas_drake.action.planner.strike_choice import (
     impulse_for_slide,
     least_slide_m,
     slide_probability,
+    StrikeRecall,
     strike_chain,
     strike_success,
 )
@@ -241,15 +242,16 @@ def test_a_strike_chain_by_hand():
     step = DisplacementPrediction(0.08, 0.01, 0.005)
     chain = strike_chain(SETUP, memory, tight, aim, u, (0.04, 0.04), step,
                          math.inf, 2.0)
-    # 0.08 now, ceil(0.11 / 0.08) = 2 more: 3 strikes; the last has 0.03
-    # left and aims 1.5 σ beyond it, so it ends in [0.03, 0.54] with
+    # 0.08 now, ceil(0.11 / 0.08) = 2 more: 3 strikes; this one does its
+    # part (slides at least 0.08 − 2σ) with Φ(2); the last has 0.03 left
+    # and aims 1.5 σ beyond it, so it ends in [0.03, 0.54] with
     # probability Φ(1.5) − Φ(−49.5). The face (±4 cm) meets the belief
     # (σ 1 cm) but for its tails beyond 4 σ.
     assert chain.strikes == 3
     assert chain.duration_s == pytest.approx(6.0)
     met = 1.0 - 2.0 * norm.sf(4.05)  # cells reach 4.05 σ (grid offset)
-    assert chain.probability == pytest.approx(norm.cdf(1.5) * met,
-                                              abs=2e-3)
+    assert chain.probability == pytest.approx(
+        norm.cdf(2.0) * norm.cdf(1.5) * met, abs=2e-3)
     # One strike that clears is no chain; nor is a slide the robot's own
     # arm would stop within 2 σ of this strike's.
     clears = DisplacementPrediction(0.25, 0.01, 0.005)
@@ -278,3 +280,47 @@ def test_a_heavy_tool_chains_strikes_a_light_one_pulls():
     pull = ActionOption("retrieve", 0.9, 9.0)
     assert choose_action([pull, heavy], 0.3) is heavy  # 0.93 / 4.6 s
     assert choose_action([pull, light], 0.3) is pull  # 0.93 / 11.5 s
+
+
+def test_a_target_off_the_aim_is_met_at_the_speed_the_run_has_there():
+    # A run at 1 m/s to 0.08 m, braking linearly to rest at 0.10 m; aimed
+    # to meet the target 0.09 m in (at 0.5 m/s). Λ = 1 kg, m = 0.25 kg:
+    # J = 0.2·v; a = 4: s = 4·(0.2 v)² = 0.16 v².
+    memory = AssociativeMemory(a_m_per_N2s2=4.0, sigma0_m=0.01,
+                               sigma_slope=0.0)
+    travel = np.array([0.0, 0.08, 0.10])
+    speed = np.array([1.0, 1.0, 0.0])
+    recall = StrikeRecall(memory, 0.09, travel, speed, 1.0, 0.25)
+    mean, sigma = recall([-0.005, 0.0, 0.005, 0.02, -0.2])
+    # Met at 0.75, 0.5, 0.25 m/s; beyond the run's end and before its
+    # start, not at all.
+    np.testing.assert_allclose(
+        mean, 0.16 * np.array([0.75, 0.5, 0.25, 0.0, 0.0])**2)
+    np.testing.assert_allclose(sigma, 0.01)
+    # With σ 1 mm: a belief 5 mm beyond the aim (σ 1 mm) is met at about
+    # 0.25 m/s and slides 0.01 m, far short of the 0.19 m that clears the
+    # screen, and of the 0.04 − 2σ a chain's first strike must do (at the
+    # aim, 0.5 m/s: 0.04 m). A belief at the aim: its cells lie 0.5 mm
+    # either side (the grid); those short of the aim are met faster
+    # (0.525 m/s, 0.044 m) and do their part, those 0.5 mm beyond (0.475
+    # m/s, 0.0361 m) with 1 − Φ(1.9), and farther ones not at all; times
+    # the last strike's Φ(1.5). On the grid, the row 0.5 mm beyond holds
+    # e^(−1/8) / Σₖ e^(−(k + ½)²/2) = 0.352 of the mass.
+    memory = AssociativeMemory(a_m_per_N2s2=4.0, sigma0_m=0.001,
+                               sigma_slope=0.0)
+    recall = StrikeRecall(memory, 0.09, travel, speed, 1.0, 0.25)
+    aim, u = np.array([0.0, 0.7]), np.array([0.0, -1.0])
+    beyond = _belief(aim + 0.005 * u, 0.001, cell=0.001)
+    at_aim = DisplacementPrediction(0.04, 0.001, 0.005)
+    assert strike_success(SETUP, beyond, aim, u, (0.04, 0.04),
+                          recall) < 1e-9
+    assert strike_chain(SETUP, memory, beyond, aim, u, (0.04, 0.04),
+                        at_aim, math.inf, 2.0, recall).probability < 1e-9
+    chain = strike_chain(SETUP, memory, _belief(aim, 0.001, cell=0.001),
+                         aim, u, (0.04, 0.04), at_aim, math.inf, 2.0, recall)
+    assert chain.strikes == 5  # 0.04 now, ceil(0.15 / 0.04) = 4 more
+    rows = np.exp(-(np.arange(-8, 8) + 0.5)**2 / 2)
+    beyond_row = math.exp(-1 / 8) / rows.sum()
+    assert beyond_row == pytest.approx(0.352, abs=1e-3)
+    assert chain.probability == pytest.approx(
+        (0.5 + beyond_row * norm.sf(1.9)) * norm.cdf(1.5), abs=1e-3)

@@ -37,13 +37,6 @@ _GEOMETRY_TOLERANCE_M = 1e-6
 # thicker tool would drag on the table. A tool must be big enough for the
 # camera to see (a 128 px image covers ~1.6 m) and small enough to swing.
 MAX_THICKNESS_M = 0.05
-# What others touch is the tool's middle this thick about the working
-# plane, where the target's centre of mass lies (its mass and its look
-# keep the whole thickness): point contact of the tool's flat side on the
-# target's wall is one arbitrary point along their shared line, and a
-# strike's impulse up to half the whole thickness off that height tips
-# the target over.
-CONTACT_THICKNESS_M = 0.004
 MIN_AREA_M2 = 1e-4
 MAX_REACH_M = 1.0
 # A part whose vertices stray off its first edge's line by less than this
@@ -292,16 +285,6 @@ def load_tool(name_or_file: str) -> ToolSpec:
     return parse_tool(data, str(path))
 
 
-def _slab(part, thickness_m: float, name: str) -> Convex:
-    """The part's outline extruded `thickness_m` about the working plane."""
-    n, half = len(part), thickness_m / 2
-    points = np.vstack([
-        np.hstack([part, np.full((n, 1), -half)]),
-        np.hstack([part, np.full((n, 1), half)]),
-    ]).T
-    return Convex(points, name)
-
-
 def AddTool(plant: MultibodyPlant, tool: ToolSpec, *, parent_frame,
             friction: CoulombFriction):
     """Adds the tool as one rigid body whose frame is G, welded to
@@ -311,18 +294,20 @@ def AddTool(plant: MultibodyPlant, tool: ToolSpec, *, parent_frame,
     instance = plant.AddModelInstance("tool")
     body = plant.AddRigidBody("tool", instance,
                               properties.to_spatial_inertia())
+    half = tool.thickness_m / 2
     rgba = np.array([*tool.color, 1.0])
     for i, part in enumerate(tool.parts):
+        n = len(part)
+        points = np.vstack([
+            np.hstack([part, np.full((n, 1), -half)]),
+            np.hstack([part, np.full((n, 1), half)]),
+        ]).T
+        shape = Convex(points, f"{tool.name}_part{i}")
         proximity = ProximityProperties()
         AddContactMaterial(friction=friction, properties=proximity)
         plant.RegisterCollisionGeometry(
-            body, RigidTransform(),
-            _slab(part, min(tool.thickness_m, CONTACT_THICKNESS_M),
-                  f"{tool.name}_part{i}_contact"),
-            f"tool_part{i}", proximity)
+            body, RigidTransform(), shape, f"tool_part{i}", proximity)
         plant.RegisterVisualGeometry(
-            body, RigidTransform(),
-            _slab(part, tool.thickness_m, f"{tool.name}_part{i}"),
-            f"tool_part{i}_visual", rgba)
+            body, RigidTransform(), shape, f"tool_part{i}_visual", rgba)
     weld = plant.WeldFrames(parent_frame, body.body_frame(), RigidTransform())
     return body, weld

@@ -26,7 +26,10 @@ from tbas_drake.action import retrieval_geometry as geometry
 from tbas_drake.action.arm_controller import payload_from_schema
 from tbas_drake.action.motion_planning.cartesian import cartesian_pull
 from tbas_drake.action.motion_planning.collision import CollisionModel
-from tbas_drake.action.motion_planning.kinematics import solve_ik_nearest
+from tbas_drake.action.motion_planning.kinematics import (
+    solve_ik_nearest,
+    tool_point_W,
+)
 from tbas_drake.action.motion_planning.timing import time_parameterize
 from tbas_drake.action.planner.config import Planning
 from tbas_drake.action.planner.estimates import CLEAR_OF_SCREEN_M, cell_centers
@@ -74,6 +77,9 @@ _FACE_STOP_CLEARANCE_M = 0.01
 # probabilities this small is none.
 _MIN_SIGMA_M = 1e-9
 _TINY = 1e-300
+# A strike's run is sampled this often for the speed at which its face
+# meets a target off its aim (the braking ramp lasts a few tens of ms).
+_RUN_SAMPLE_S = 0.001
 # After the strike the tool backs off this far at this speed and
 # acceleration (the target is already sliding away from the face).
 _BACK_OFF_M = 0.05
@@ -171,12 +177,48 @@ def slide_probability(prediction: DisplacementPrediction, low_m,
                       high_m):
     """P(low ≤ s ≤ high) for the slide s ~ N(mean, σ²) (0 where
     high ≤ low); elementwise for arrays."""
+    return normal_interval(prediction.mean_m, prediction.sigma_m, low_m,
+                           high_m)
+
+
+def normal_interval(mean_m, sigma_m, low_m, high_m):
+    """P(low ≤ s ≤ high) for s ~ N(mean, σ²), elementwise (0 where
+    high ≤ low)."""
     low, high = np.asarray(low_m, float), np.asarray(high_m, float)
-    mean, sigma = prediction.mean_m, max(prediction.sigma_m, _MIN_SIGMA_M)
+    mean = np.asarray(mean_m, float)
+    sigma = np.maximum(np.asarray(sigma_m, float), _MIN_SIGMA_M)
     probability = norm.cdf((high - mean) / sigma) - norm.cdf(
         (low - mean) / sigma)
     probability = np.where(high > low, probability, 0.0)
     return float(probability) if probability.ndim == 0 else probability
+
+
+@dataclass(frozen=True)
+class StrikeRecall:
+    """What a strike does to a target met `offset` beyond where it was
+    aimed (along the push; negative: short of it): the face meets it
+    `gap_m + offset` into its run, at the speed its planned motion has
+    there (`travel_m`, `speed_m_s`: samples of the run; none beyond its
+    end), and the memory recalls the slide of the impulse that speed
+    delivers against `effective_mass_kg`."""
+
+    memory: AssociativeMemory
+    gap_m: float
+    travel_m: np.ndarray
+    speed_m_s: np.ndarray
+    effective_mass_kg: float
+    target_mass_kg: float
+
+    def __call__(self, offsets_m) -> tuple[np.ndarray, np.ndarray]:
+        """(mean, σ) of the slide for each offset."""
+        at = self.gap_m + np.asarray(offsets_m, float)
+        speed = np.interp(at, self.travel_m, self.speed_m_s, left=0.0,
+                          right=0.0)
+        recalls = [predict(self.memory, [strike_impulse_Ns(
+            v, self.effective_mass_kg, self.target_mass_kg), 0.0])
+            for v in speed]
+        return (np.array([r.mean_m for r in recalls]),
+                np.array([r.sigma_m for r in recalls]))
 
 
 def impulse_for_slide(memory: AssociativeMemory, slide_m: float) -> float:
@@ -212,7 +254,7 @@ def _met_cells(likelihood: Likelihood, aim_W, direction,
 
 def strike_success(setup, likelihood: Likelihood, aim_W, direction,
                    face_span_m: tuple[float, float],
-                   prediction: DisplacementPrediction,
+                   prediction: DisplacementPrediction | StrikeRecall,
                    blocked_at_m: float = math.inf) -> float:
     """The probability that a strike aimed at `aim_W` along `direction`
     with a face reaching `face_span_m` (to either side of the aim, across
@@ -220,7 +262,9 @@ def strike_success(setup, likelihood: Likelihood, aim_W, direction,
     the likelihood's mass over cells the face meets, each weighted by the
     probability that the recalled slide takes it from there into the
     region (and no farther than `blocked_at_m`, where the robot's own arm
-    or tool would stop it)."""
+    or tool would stop it). The recall is one `prediction` for every
+    cell, or a StrikeRecall: then each cell's, for where along its run
+    the face meets a target there."""
     cells, mass, total = _met_cells(likelihood, aim_W, direction,
                                     face_span_m)
     if not len(cells):
@@ -229,25 +273,36 @@ def strike_success(setup, likelihood: Likelihood, aim_W, direction,
     furthest = np.maximum(0.0, -(cells @ u))
     least = np.maximum(_clearing_slides(setup, cells, u),
                        _reach_slides(setup, cells, u))
-    inside = slide_probability(prediction, least,
-                               np.minimum(blocked_at_m, furthest))
+    mean, sigma = _recalled(prediction, (cells - np.asarray(aim_W)) @ u)
+    inside = normal_interval(mean, sigma, least,
+                             np.minimum(blocked_at_m, furthest))
     return float(np.sum(mass * inside) / total)
+
+
+def _recalled(prediction, offsets_m):
+    if isinstance(prediction, StrikeRecall):
+        return prediction(offsets_m)
+    ones = np.ones(len(offsets_m))
+    return prediction.mean_m * ones, prediction.sigma_m * ones
 
 
 def strike_chain(setup, memory: AssociativeMemory, likelihood: Likelihood,
                  aim_W, direction, face_span_m: tuple[float, float],
                  prediction: DisplacementPrediction, blocked_at_m: float,
-                 duration_s: float) -> ActionOption | None:
+                 duration_s: float,
+                 recall_at: StrikeRecall | None = None) -> ActionOption | None:
     """A strike too weak to clear the screen alone, valued as the first
     of a chain of strikes along `direction`: each slides the target the
-    recalled mean of this one, the last aims past the least slide left
-    as a single strike does (aimed_slide_m). Its probability is the mass
-    the face meets times the last strike's recalled chance of ending in
-    the region (the strikes between are planned again on the map the
-    memory has moved, so they meet the target while its σ is well within
-    the face); its time is that of this strike, once per strike. None
-    when one strike clears, or the slide would run into the arm or tool
-    (within 2σ), or it does not slide at all."""
+    recalled mean of this one (`prediction`, at the aim), the last aims
+    past the least slide left as a single strike does (aimed_slide_m).
+    Its probability is the chance that this strike does its part (over
+    the cells the face meets, that the slide from there, recalled by
+    `recall_at` when given, is at least its mean less 2σ) times the last
+    strike's recalled chance of ending in the region (the strikes between
+    are planned again on the map the memory has moved); its time is that
+    of this strike, once per strike. None when one strike clears, or the
+    slide would run into the arm or tool (within 2σ), or it does not
+    slide at all."""
     step, sigma = prediction.mean_m, prediction.sigma_m
     least = least_slide_m(setup, aim_W, direction)
     furthest = min(furthest_slide_m(setup, aim_W, direction), blocked_at_m)
@@ -260,9 +315,16 @@ def strike_chain(setup, memory: AssociativeMemory, likelihood: Likelihood,
         return None
     last = predict(memory, [impulse_for_slide(
         memory, aimed_slide_m(memory, last_low, last_high)), 0.0])
-    _, mass, total = _met_cells(likelihood, aim_W, direction, face_span_m)
-    probability = float(np.sum(mass) / total) * slide_probability(
-        last, last_low, last_high)
+    cells, mass, total = _met_cells(likelihood, aim_W, direction,
+                                    face_span_m)
+    if not len(cells):
+        return None
+    mean, spread = _recalled(recall_at or prediction,
+                             (cells - np.asarray(aim_W)) @ direction)
+    does_its_part = normal_interval(mean, spread, step - 2.0 * sigma,
+                                    math.inf)
+    probability = float(np.sum(mass * does_its_part) / total) * (
+        slide_probability(last, last_low, last_high))
     return ActionOption("strike", probability, (1 + more) * duration_s,
                         strikes=1 + more)
 
@@ -364,6 +426,23 @@ def _candidates(planning: Planning, polygon, target, schema: BodySchema,
     return [(face, u, mass, speed) for _, speed, _, face, u, mass in found]
 
 
+def _strike_recall(planning: Planning, push, face, direction, gap_m,
+                   effective_mass: float, target_mass_kg: float,
+                   memory: AssociativeMemory) -> StrikeRecall:
+    """The StrikeRecall of a planned strike: its face's run along the
+    push and speed, sampled every _RUN_SAMPLE_S."""
+    times = np.arange(push.start_time(), push.end_time(), _RUN_SAMPLE_S)
+    points = np.array([tool_point_W(
+        planning.arm.hand_pose(push.value(t)[:, 0]), face.target_G)
+        for t in times])
+    # The run only goes forward (np.interp needs it non-decreasing).
+    travel = np.maximum.accumulate(
+        (points - points[0]) @ np.asarray(direction, float))
+    speed = np.gradient(travel, times)
+    return StrikeRecall(memory, gap_m, travel, np.maximum(speed, 0.0),
+                        effective_mass, target_mass_kg)
+
+
 def _duration(trajectory) -> float:
     return float(trajectory.end_time() - trajectory.start_time())
 
@@ -420,15 +499,17 @@ def plan_strike_retrieval(planning: Planning, q, likelihood: Likelihood,
             overshoot + _FACE_STOP_CLEARANCE_M,
             furthest_slide_m(setup, target, u))
         span = _face_span(polygon, face, setup.target_radius_m)
+        recall = _strike_recall(planning, push, face, u, gap, mass,
+                                target_mass_kg, memory)
         probability = strike_success(setup, likelihood, target, u, span,
-                                     prediction, blocked)
+                                     recall, blocked)
         back = _back_off(planning, push, u)
         duration = (time_parameterize(path).end_time() + _duration(push)
                     + (0.0 if back is None else _duration(back))
                     + planning.config.strike_settle_s + CHECK_S)
         option = ActionOption("strike", probability, duration)
         chain = strike_chain(setup, memory, likelihood, target, u, span,
-                             prediction, blocked, duration)
+                             prediction, blocked, duration, recall)
         if chain is not None and chain.rate_per_s > option.rate_per_s:
             option = chain
         if best is None or option.rate_per_s > best.option.rate_per_s:
