@@ -12,6 +12,7 @@ from scipy.stats import norm
 from tbas_drake.action.planner.config import PlannerSetup
 from tbas_drake.action.planner.strike_choice import (
     ActionOption,
+    StrikeRecall,
     aimed_slide_m,
     blocked_slide_m,
     choose_action,
@@ -20,7 +21,6 @@ from tbas_drake.action.planner.strike_choice import (
     impulse_for_slide,
     least_slide_m,
     slide_probability,
-    StrikeRecall,
     strike_chain,
     strike_success,
 )

@@ -150,9 +150,10 @@ def make_record(scenario: Scenario, handles: TbasDiagram, log: EpisodeLog,
     invented. `target_off_table` (true/false; null without a target): the
     target's centre of mass was beyond the table top's edge at some
     sample (EpisodeMonitor.target_off_table). `target_tipped` (the same):
-    the target was knocked over (EpisodeMonitor.target_tipped). `action_log`: the planner's
-    actions joined with the memory's `experiences` (None: no memory that
-    reports them), as action_record.action_log_record says."""
+    the target was knocked over (EpisodeMonitor.target_tipped).
+    `action_log`: the planner's actions joined with the memory's
+    `experiences` (None: no memory that reports them), as
+    action_record.action_log_record says."""
     tool = handles.world.tool
     initial, final = _target_positions(handles, log)
     status = log.planner_status

@@ -13,8 +13,9 @@ reach plus the outline's farthest point) the tool can touch the target but
 not pull it in. A "retrieved" counts only if the target's final position
 (ground truth) is clear of the screen and within the bare hand's reach,
 and no episode whose target left the table or was knocked over
-(`target_off_table`, `target_tipped` in the record) succeeds. In `identify` mode (no retrieval) an episode succeeds
-when the tool was detected; an "error" episode never does."""
+(`target_off_table`, `target_tipped` in the record) succeeds. In
+`identify` mode (no retrieval) an episode succeeds when the tool was
+detected; an "error" episode never does."""
 
 import math
 
