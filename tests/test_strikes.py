@@ -42,12 +42,13 @@ from tests.test_arm_model import make_plant
 CLOUD = PlanarBody(1.2, (0.15, 0.0), 0.01)
 
 
-@pytest.mark.parametrize("payload", [None, CLOUD])
-def test_effective_mass_is_drakes_operational_inertia(payload):
+def _drake_strikes(payload, seed):
+    """Ten random (plant, context, q, point_G, u, J): Drake's translational
+    Jacobian J (2 × 3) of the tool point at joint angles q."""
     plant, arm = make_plant(payload)
     context = plant.CreateDefaultContext()
     grip = plant.GetFrameByName("grip", arm)
-    rng = np.random.default_rng(3)
+    rng = np.random.default_rng(seed)
     for _ in range(10):
         q = rng.uniform(-1.5, 1.5, 3)
         point_G = rng.uniform(-0.2, 0.3, 2)
@@ -57,6 +58,12 @@ def test_effective_mass_is_drakes_operational_inertia(payload):
         J = plant.CalcJacobianTranslationalVelocity(
             context, JacobianWrtVariable.kV, grip, [*point_G, 0.0],
             plant.world_frame(), plant.world_frame())[:2]
+        yield plant, context, grip, q, point_G, u, J
+
+
+@pytest.mark.parametrize("payload", [None, CLOUD])
+def test_effective_mass_is_drakes_operational_inertia(payload):
+    for plant, context, _, q, point_G, u, J in _drake_strikes(payload, 3):
         M = plant.CalcMassMatrix(context)
         Ju = J.T @ u
         expected = 1.0 / (Ju @ np.linalg.solve(M, Ju))
@@ -209,20 +216,8 @@ def test_the_joint_limited_strike_speed_against_drakes_jacobian():
     # With the hand angle held, the tool point's fastest speed along u is
     # that at which the first joint reaches its limit, for the joint rates
     # Drake's own Jacobian gives for the motion (u, ω = 0).
-    plant, arm = make_plant(None)
-    context = plant.CreateDefaultContext()
-    grip = plant.GetFrameByName("grip", arm)
     limits = np.array([3.0, 4.0, 5.0])
-    rng = np.random.default_rng(5)
-    for _ in range(10):
-        q = rng.uniform(-1.5, 1.5, 3)
-        point_G = rng.uniform(-0.2, 0.3, 2)
-        angle = rng.uniform(0, 2 * math.pi)
-        u = np.array([math.cos(angle), math.sin(angle)])
-        plant.SetPositions(context, q)
-        Jv = plant.CalcJacobianTranslationalVelocity(
-            context, JacobianWrtVariable.kV, grip, [*point_G, 0.0],
-            plant.world_frame(), plant.world_frame())[:2]
+    for plant, context, grip, q, point_G, u, Jv in _drake_strikes(None, 5):
         Jw = plant.CalcJacobianAngularVelocity(
             context, JacobianWrtVariable.kV, grip, plant.world_frame(),
             plant.world_frame())[2]
