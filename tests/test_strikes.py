@@ -10,11 +10,11 @@ import pytest
 from scipy.stats import norm
 
 from tbas_drake.action.planner.config import PlannerSetup
-from tbas_drake.action.planner.strike_choice import (
+from tbas_drake.action.planner.strike_choice import blocked_slide_m
+from tbas_drake.action.planner.strike_expectation import (
     ActionOption,
     StrikeRecall,
     aimed_slide_m,
-    blocked_slide_m,
     choose_action,
     clearing_slide_m,
     furthest_slide_m,

@@ -1,6 +1,6 @@
 """The adaptive retrieval: at each decision the planner weighs a strike
 against a pull (or a drag) by what each is expected to do
-(strike_choice.choose_action) and starts the one it chose. No rule names a
+(strike_expectation.choose_action) and starts the one it chose. No rule names a
 tool: a heavy tool's strikes reach farther for the same speed, a tool
 whose faces hold the target pulls it; what is chosen follows from the
 assimilated shape and mass and from the memory's recall."""
@@ -31,10 +31,12 @@ from tbas_drake.action.planner.status import (
     say,
 )
 from tbas_drake.action.planner.strike_choice import (
-    ActionOption,
     StrikePlan,
-    choose_action,
     plan_strike_retrieval,
+)
+from tbas_drake.action.planner.strike_expectation import (
+    ActionOption,
+    choose_action,
 )
 from tbas_drake.action.planner.strikes import target_mass_from_strike
 from tbas_drake.core.messages import ContactEstimate
