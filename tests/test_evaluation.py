@@ -742,3 +742,17 @@ def test_a_figure_that_fails_to_save_leaves_nothing(tmp_path):
     with pytest.raises(OSError):
         save_figure_atomic(Failing(), tmp_path / "plot.png", dpi=110)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_target_knocked_over_fails_the_episode_whatever_was_said():
+    out = [0.0, 0.45]  # clear of the screen, within the bare reach
+    upright = _scored("retrieved", (0.0, 0.7), out)
+    over = _scored("retrieved", (0.0, 0.7), out)
+    over["target_tipped"] = True
+    spec = EpisodeSpec("T", (0.0, 0.7), 0)
+    over = score_record(over, spec, 0.8, 0.95)
+    assert upright["success"] is True
+    assert over["success"] is False
+    summary = summarise([upright, over])
+    assert summary["targets_tipped"] == 1
+    assert summary["per_tool"]["T"]["targets_tipped"] == 1

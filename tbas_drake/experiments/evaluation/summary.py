@@ -149,6 +149,7 @@ def summarise(records: list[dict]) -> dict:
     contacts), scored (against a tool–target contact), false_contacts (felt,
     no tool–target contact then), target_contacts (Drake's tool–target
     contacts that count) and missed_contacts (of those, none felt).
+    `targets_tipped` counts the episodes whose target was knocked over.
     `action_mix` (actions per kind and their shares) and
     `contact_to_retrieval_s` (median, min and max over the retrieved
     episodes, and those without a felt contact) are actions.py's."""
@@ -166,6 +167,7 @@ def summarise(records: list[dict]) -> dict:
         "beyond_reach": overall["beyond_reach"],
         "beyond_reach_cases": _beyond_reach_cases(records),
         "errors": overall["errors"],
+        "targets_tipped": overall["targets_tipped"],
         "outcomes": overall["outcomes"],
         "actions_median": overall["actions_median"],
         "sim_time_s_median": overall["sim_time_s_median"],
