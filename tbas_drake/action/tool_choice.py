@@ -1,4 +1,4 @@
-"""Choosing a tool (issue 20): from an object's outline seen from above,
+"""Choosing a tool: from an object's outline seen from above,
 how well it would retrieve the hidden target, where to grip it, and which
 object to take.
 
