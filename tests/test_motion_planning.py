@@ -15,6 +15,7 @@ from tbas_drake.action.motion_planning.cartesian import cartesian_pull
 from tbas_drake.action.motion_planning.collision import (
     CollisionModel,
     CylinderObstacle,
+    PolygonObstacle,
     convex_decomposition,
 )
 from tbas_drake.action.motion_planning.kinematics import (
@@ -192,6 +193,27 @@ def test_checker_agrees_with_shapely(t_scene):
             assert not dut.is_free(q), (q, d)
             decided += 1
     assert decided > 250
+
+
+def test_polygon_obstacle_agrees_with_shapely():
+    """An L-shaped object lying on the table: the checker's verdict on
+    random configurations against shapely's distance from the link
+    rectangles to the outline."""
+    outline_W = HOOK_G + [-0.35, 0.15]
+    dut = CollisionModel(None, [PolygonObstacle.of(outline_W)])
+    obstacle = Polygon(outline_W)
+    rng = np.random.default_rng(4)
+    decided = hits = 0
+    for q in rng.uniform(LOWER, UPPER, (300, 3)):
+        d = min(shape.distance(obstacle) for shape in robot_shapes_W(q))
+        if d > dut.padding_m + 0.002:
+            assert dut.is_free(q), (q, d)
+            decided += 1
+        elif d < dut.padding_m - 0.002:
+            assert not dut.is_free(q), (q, d)
+            decided += 1
+            hits += 1
+    assert decided > 250 and hits > 20
 
 
 def test_tool_changes_collisions():

@@ -69,6 +69,9 @@ WATCH_RATE_HZ = 10.0
 # `identify` runs this long past the swing: the body schema's last
 # extraction and the estimate's freeze fall well inside it.
 IDENTIFY_AFTER_SWING_S = 4.0
+# A pickup (look, reach, close, carry to the swing's start) must be done
+# this long after the start; the swing's rest then follows as usual.
+PICKUP_S = 10.0
 
 
 @dataclass(frozen=True)
@@ -129,9 +132,20 @@ class TbasDiagram:
         raise AttributeError(name)
 
 
-def make_swing(scenario: Scenario) -> Swing:
-    return Swing(rest_s=scenario.swing.rest_s,
+def make_swing(scenario: Scenario, *, pickup: bool = False) -> Swing:
+    """The scenario's swing; after a pickup's PICKUP_S when the robot
+    first takes a tool from the table."""
+    return Swing(rest_s=scenario.swing.rest_s + (PICKUP_S if pickup else 0),
                  duration_s=scenario.swing.duration_s)
+
+
+def takes_tool_from_table(scenario: Scenario, tool: ToolSpec | None,
+                          mode: str) -> bool:
+    """Whether the episode starts with an empty hand beside objects lying
+    on the table (the scenario's rack, no tool held): the robot takes
+    one."""
+    return (mode == "run" and tool is None and scenario.tool is None
+            and bool(scenario.rack))
 
 
 def planner_setup(scenario: Scenario, swing: Swing,
@@ -191,7 +205,8 @@ def build_tbas_diagram(scenario: Scenario, tool: ToolSpec | None = None, *,
     assimilated (None: the scenario's fps throughout)."""
     if mode not in ("run", "identify", "learn"):
         raise ValueError(f"unknown mode {mode!r}")
-    if tool is None and not empty_hand:
+    pickup = takes_tool_from_table(scenario, tool, mode)
+    if tool is None and not (empty_hand or pickup):
         tool = load_carryable_tool(scenario.tool)
     if memory is None and mode == "run":
         # The baseline does not use the memory's map, but it too knows the
@@ -203,7 +218,7 @@ def build_tbas_diagram(scenario: Scenario, tool: ToolSpec | None = None, *,
         raise ValueError(f"replace: no module {unknown[0]!r} (known: "
                          f"{', '.join(MODULE_PORTS)})")
     builder = DiagramBuilder()
-    swing = make_swing(scenario)
+    swing = make_swing(scenario, pickup=pickup)
     arm_model = ArmModel()
     world = AddTbasWorld(builder, scenario, tool,
                          hand_path=swing.hand_path(arm_model),
@@ -226,6 +241,7 @@ def build_tbas_diagram(scenario: Scenario, tool: ToolSpec | None = None, *,
                           identify_only=mode == "identify",
                           use_localization=use_localization,
                           learn_pokes=learn_pokes if mode == "learn" else 0)
+    setup.pickup = pickup
     controller = _add_planner_and_controller(wiring, setup, planner_ports)
     monitor = _add_monitor(builder, world, wiring.systems["hand_kinematics"],
                            wiring.systems, end_time_s=end_time_s,
@@ -257,7 +273,9 @@ def _add_proprioception(w: _Wiring):
         hand_state_port=w.hand_state, arm_state_port=w.world.arm_state,
         arm_model=w.arm_model, config=w.scenario.inertia_estimator,
         period_s=w.sensor_period_s, samples_per_period=w.samples_per_period,
-        start_s=0.0, end_s=w.swing.end_s,
+        # After a pickup, only what the hand then holds.
+        start_s=w.swing.rest_s - w.scenario.swing.rest_s,
+        end_s=w.swing.end_s,
         force_sigma_N=force_sigma_N, torque_sigma_Nm=torque_sigma_Nm)
 
 
@@ -386,6 +404,9 @@ def _add_monitor(builder, world: World, hand, systems, *, end_time_s,
         frame_rate_hz=frame_rate_hz,
         tool_body_index=(world.tool_body.index() if world.tool_body
                          else None),
+        tool_body_indices=[body.index()
+                           for body in getattr(world, "rack_bodies",
+                                               {}).values()],
         target_body_index=(world.target_body.index() if world.target_body
                            else None),
         tbas_ports={name: spec[2] for name, spec in connected.items()},

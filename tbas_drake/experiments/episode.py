@@ -13,8 +13,13 @@ from pydrake.systems.analysis import (
 )
 
 from tbas_drake.experiments.action_record import action_log_record
-from tbas_drake.experiments.diagram import TbasDiagram, build_tbas_diagram
+from tbas_drake.experiments.diagram import (
+    TbasDiagram,
+    build_tbas_diagram,
+    takes_tool_from_table,
+)
 from tbas_drake.experiments.episode_monitor import EpisodeLog
+from tbas_drake.experiments.grasps import HandCommand
 from tbas_drake.experiments.payload import load_carryable_tool
 from tbas_drake.experiments.scenario import Scenario
 from tbas_drake.experiments.scoring.assimilation import (
@@ -141,10 +146,23 @@ def _likelihood_record(log: EpisodeLog) -> list[dict]:
             for t, entropy, _, near, _ in log.likelihood_summaries]
 
 
+def _tools_record(grasps: list, record: dict, status) -> list[dict]:
+    """Each grasp with what the body schema and the inertia estimator
+    learned of the object (the one grasp's: one assimilation per episode)
+    and the choice that took it (the planner's pickup, its public keys)."""
+    choice = {key: value for key, value in (
+        status.pickup.items() if status is not None else ())
+        if not key.startswith("_")}
+    return [dict(grasp.record(), body_schema=record["body_schema"],
+                 inertia=record["inertia"], choice=choice)
+            for grasp in grasps]
+
+
 def make_record(scenario: Scenario, handles: TbasDiagram, log: EpisodeLog,
                 *, outcome: str | None, sim_time_s: float,
                 wall_time_s: float, message: str | None = None,
-                experiences: list | None = None) -> dict:
+                experiences: list | None = None,
+                grasps: list | None = None) -> dict:
     """The episode record, from the monitor's log. Keys that an episode
     cannot fill (a module absent, `identify` mode) are null or empty, never
     invented. `target_off_table` (true/false; null without a target): the
@@ -153,8 +171,12 @@ def make_record(scenario: Scenario, handles: TbasDiagram, log: EpisodeLog,
     the target was knocked over (EpisodeMonitor.target_tipped).
     `action_log`: the planner's actions joined with the memory's
     `experiences` (None: no memory that reports them), as
-    action_record.action_log_record says."""
-    tool = handles.world.tool
+    action_record.action_log_record says. `tools`: one entry per grasp
+    of an object from the table (`grasps`, experiments.grasps), scored
+    against the object in the frame it was grasped at, with the planner's
+    choice."""
+    grasps = grasps or []
+    tool = grasps[0].held_tool() if grasps else handles.world.tool
     initial, final = _target_positions(handles, log)
     status = log.planner_status
     if outcome is None and status is not None:
@@ -179,6 +201,7 @@ def make_record(scenario: Scenario, handles: TbasDiagram, log: EpisodeLog,
         "likelihood": _likelihood_record(log) if run else [],
         "target": {"initial_W": initial, "final_W": final},
     }
+    record["tools"] = _tools_record(grasps, record, status)
     record["target_off_table"] = handles.monitor.target_off_table(log)
     record["target_tipped"] = handles.monitor.target_tipped(log)
     if status is not None:
@@ -198,7 +221,8 @@ def run_episode(scenario: Scenario, *, tool: ToolSpec | None = None,
     """Builds the diagram and simulates it until the planner is done or the
     time bound. A simulation that fails ends with outcome "error" and the
     failure's message."""
-    if tool is None and not empty_hand:
+    if tool is None and not (empty_hand or takes_tool_from_table(
+            scenario, tool, mode)):
         tool = load_carryable_tool(scenario.tool)
     handles = build_tbas_diagram(
         scenario, tool, empty_hand=empty_hand, mode=mode, memory=memory,
@@ -212,6 +236,7 @@ def run_episode(scenario: Scenario, *, tool: ToolSpec | None = None,
     plant_context = plant.GetMyMutableContextFromRoot(context)
     planner = handles.systems["planner"]
     planner_context = planner.GetMyContextFromRoot(context)
+    hand = HandCommand(handles)
     wall_start = time.perf_counter()
     outcome, message = None, None
     end = handles.end_time_s
@@ -226,7 +251,8 @@ def run_episode(scenario: Scenario, *, tool: ToolSpec | None = None,
                 for t, text in events[said:]:
                     progress(f"[{t:6.2f} s] {text}")
             said = len(events)
-            if status.reason() == _TERMINATED:
+            if status.reason() == _TERMINATED and not hand.follow(
+                    context):
                 break
         if not np.all(np.isfinite(plant.GetPositions(plant_context))):
             raise RuntimeError("the simulation diverged (non-finite state)")
@@ -241,7 +267,8 @@ def run_episode(scenario: Scenario, *, tool: ToolSpec | None = None,
     record = make_record(scenario, handles, log, outcome=outcome,
                          sim_time_s=float(context.get_time()),
                          wall_time_s=wall, message=message,
-                         experiences=memory_experiences(handles, context))
+                         experiences=memory_experiences(handles, context),
+                         grasps=hand.grasps)
     return EpisodeResult(record=record, log=log, handles=handles,
                          simulator=simulator)
 

@@ -146,7 +146,7 @@ class EpisodeMonitor(LeafSystem):
 
     def __init__(self, *, num_positions: int, rate_hz: float = 10.0,
                  frame_rate_hz: float = 2.0, tool_body_index=None,
-                 target_body_index=None,
+                 target_body_index=None, tool_body_indices=(),
                  tbas_ports: dict | None = None,
                  end_time_s: float | None = None,
                  contact_rate_hz: float = 100.0,
@@ -154,7 +154,11 @@ class EpisodeMonitor(LeafSystem):
                  target_position_slice: slice | None = None):
         super().__init__()
         self._target_slice = target_position_slice
-        self._tool_body_index = tool_body_index
+        # The held tool's body, or every body that may be grasped (the
+        # objects on the table: only the one in the hand meets the target).
+        self._tool_bodies = frozenset(
+            ([tool_body_index] if tool_body_index is not None else [])
+            + list(tool_body_indices))
         self._target_body_index = target_body_index
         self._plant_state = self.DeclareVectorInputPort(
             "plant_state", num_positions)
@@ -328,7 +332,7 @@ class EpisodeMonitor(LeafSystem):
 
     def _sample_estimate(self, context):
         port = self._tbas_ports.get("contact")
-        if self._tool_body_index is None or port is None or not (
+        if not self._tool_bodies or port is None or not (
                 port.HasValue(context)):
             return
         estimate = port.Eval(context)
@@ -337,14 +341,16 @@ class EpisodeMonitor(LeafSystem):
                 (context.get_time(), _snapshot(estimate)))
 
     def _sample_true_contacts(self, context):
-        if self._tool_body_index is None or self._target_body_index is None:
+        if not self._tool_bodies or self._target_body_index is None:
             return
-        pair = {self._tool_body_index, self._target_body_index}
+        target = self._target_body_index
         log = self.log(context)
         results = self._contact_results.Eval(context)
         for k in range(results.num_point_pair_contacts()):
             info = results.point_pair_contact_info(k)
-            if {info.bodyA_index(), info.bodyB_index()} == pair:
+            a, b = info.bodyA_index(), info.bodyB_index()
+            if (a == target and b in self._tool_bodies) or (
+                    b == target and a in self._tool_bodies):
                 log.target_contacts.append(
                     (context.get_time(), np.array(info.contact_point()),
                      float(np.linalg.norm(info.contact_force()))))

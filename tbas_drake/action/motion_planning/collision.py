@@ -1,8 +1,8 @@
 """The robot's own collision model for planning: the bare arm
 (models/arm.sdf and ArmParameters) plus the tool polygon it learned, never
-the plant of the world, and vertical cylinder obstacles, checked by Drake's
-SceneGraphCollisionChecker. The learned polygon is cut into convex pieces
-first (convex_decomposition).
+the plant of the world, and obstacles (vertical cylinders, flat outlines),
+checked by Drake's SceneGraphCollisionChecker. The learned polygon is cut
+into convex pieces first (convex_decomposition).
 """
 
 from dataclasses import dataclass
@@ -63,6 +63,26 @@ class CylinderObstacle:
             return value
         x, y, r = (float(v) for v in value)
         return CylinderObstacle((x, y), r)
+
+
+@dataclass(frozen=True)
+class PolygonObstacle:
+    """A flat object lying on the table in the working plane, e.g. a tool
+    the camera sees there: its outline (n, 2) in W, extruded over the
+    obstacle height."""
+
+    outline_W: tuple
+
+    @staticmethod
+    def of(outline_W) -> "PolygonObstacle":
+        return PolygonObstacle(tuple(map(tuple, np.asarray(outline_W,
+                                                           float))))
+
+
+def _obstacle_of(value):
+    if isinstance(value, (CylinderObstacle, PolygonObstacle)):
+        return value
+    return CylinderObstacle.of(value)
 
 
 def convex_decomposition(
@@ -175,10 +195,29 @@ def _add_tool(plant, arm, pieces_G, thickness_m: float):
     return body, tool
 
 
+def _add_polygon_obstacle(plant, index: int, obstacle: PolygonObstacle):
+    """The outline's convex pieces, each extruded from the table top to the
+    obstacle height and fixed to the world."""
+    for k, piece in enumerate(convex_decomposition(
+            np.asarray(obstacle.outline_W))):
+        n = len(piece)
+        points = np.vstack([
+            np.hstack([piece, np.zeros((n, 1))]),
+            np.hstack([piece, np.full((n, 1), OBSTACLE_HEIGHT_M)]),
+        ]).T
+        plant.RegisterCollisionGeometry(
+            plant.world_body(), RigidTransform(),
+            Convex(points, f"obstacle{index}_{k}"),
+            f"obstacle{index}_piece{k}", ProximityProperties())
+
+
 def _add_obstacles(plant, obstacles):
     """Each CylinderObstacle as a cylinder fixed to the world, standing on
-    the table."""
+    the table; each PolygonObstacle as its extruded outline."""
     for i, obstacle in enumerate(obstacles):
+        if isinstance(obstacle, PolygonObstacle):
+            _add_polygon_obstacle(plant, i, obstacle)
+            continue
         x, y = obstacle.center_W
         plant.RegisterCollisionGeometry(
             plant.world_body(),
@@ -233,8 +272,8 @@ class CollisionModel:
     """The robot's own collision model for planning: the arm from
     models/arm.sdf (base welded at z = WORKING_PLANE_Z), the learned tool as
     one body welded at G (convex pieces of `tool_polygon_G`, extruded
-    ±thickness/2), and vertical cylinders as obstacles, checked by Drake's
-    SceneGraphCollisionChecker. The arm and its tool never collide with
+    ±thickness/2), and obstacles (vertical cylinders, extruded outlines),
+    checked by Drake's SceneGraphCollisionChecker. The arm and its tool never collide with
     themselves (as in the world). `padding_m` inflates every robot-obstacle
     distance; it also covers the distance a robot point moves between two
     edge samples `edge_step_rad` apart."""
@@ -251,7 +290,7 @@ class CollisionModel:
     ):
         start = time.perf_counter()
         self.parameters = parameters or ArmParameters()
-        self.obstacles = tuple(CylinderObstacle.of(o) for o in obstacles)
+        self.obstacles = tuple(_obstacle_of(o) for o in obstacles)
         self.edge_step_rad = float(edge_step_rad)
         self.padding_m = float(padding_m)
         self.lower = np.asarray(self.parameters.position_lower_rad, float)

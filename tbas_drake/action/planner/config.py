@@ -122,7 +122,7 @@ class PlannerSetup:
     seed, and the mode: `identify_only` (stop after assimilation),
     `learn_pokes` > 0 (`tbas learn`: poke the visible target) or the task,
     with the localisation or (`use_localization` False) the innate sweep
-    alone, the baseline."""
+    alone, the baseline; `pickup`: first take a tool from the table."""
 
     swing: Swing = field(default_factory=Swing)
     blinder_x: tuple[float, float] = (-0.35, 0.35)
@@ -137,6 +137,9 @@ class PlannerSetup:
     learn_pokes: int = 0
     # The associative memory the task starts with (None: no strikes).
     memory: AssociativeMemory | None = None
+    # Objects may lie on the table and the hand starts empty: take one
+    # (pickup.py) before the swing, which then starts at swing.rest_s.
+    pickup: bool = False
 
 
 @dataclass(frozen=True)

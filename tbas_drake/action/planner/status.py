@@ -22,8 +22,10 @@ _EVENT_TIME_DECIMALS = 3
 
 class Phase(StrEnum):
     """swing → assimilate → search ⇄ retrieve → done, or, for `tbas
-    learn`, swing → assimilate → learn → done."""
+    learn`, swing → assimilate → learn → done; with objects on the table
+    and nothing in the hand, pickup first (pickup.py)."""
 
+    PICKUP = "pickup"
     SWING = "swing"
     ASSIMILATE = "assimilate"
     SEARCH = "search"
@@ -138,6 +140,10 @@ class PlannerStatus:
     # felt strike implies.
     strike: object | None = None
     strike_masses_kg: list = field(default_factory=list)
+    # The hand's command (closed on what lies between its fingers) and the
+    # pickup's choice and stage (pickup.py).
+    grip_closed: bool = False
+    pickup: dict = field(default_factory=dict)
 
     def __post_init__(self):
         self.phase = Phase(self.phase)
@@ -151,6 +157,7 @@ class PlannerStatus:
                      "swing_in_misses", "strike_masses_kg"):
             setattr(clone, name, list(getattr(self, name)))
         clone.lane_sweeps = dict(self.lane_sweeps)
+        clone.pickup = dict(self.pickup)
         return clone
 
 

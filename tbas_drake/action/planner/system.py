@@ -1,7 +1,12 @@
 """RetrievalPlanner: the phase machine of the blind-retrieval task.
 
-swing → assimilate → search → retrieve → done (Sec. III-A, III-D, IV).
+swing → assimilate → search → retrieve → done (Sec. III-A, III-D, IV),
+after a pickup when the hand starts empty beside objects on the table.
 
+- pickup (pickup.py): look at the objects on the table, choose one by
+  what its outline could do, reach its grip, close the hand (the
+  `grip_command` output; the episode closes the world's hand), carry it
+  to the swing's start.
 - swing: the scripted persistently exciting swing (tbas_drake.action.swing).
 - assimilate: hold still until the body schema holds the tool's polygon and
   inertia (or, after a timeout, go on with the bare arm).
@@ -41,6 +46,7 @@ from tbas_drake.action.planner.config import (
     Planning,
 )
 from tbas_drake.action.planner.learning import step_learning
+from tbas_drake.action.planner.pickup import step_pickup
 from tbas_drake.action.planner.status import (
     Motion,
     MotionKind,
@@ -107,7 +113,8 @@ def step_swing(planning: Planning, status: PlannerStatus, t: float):
     """The scripted swing runs (the desired state follows it while no
     motion is set); at its end, hold at home and assimilate."""
     swing = planning.setup.swing
-    if not status.events:
+    # First, or just after a pickup.
+    if not status.events or status.events[-1][1] == "phase swing":
         say(status, t, f"phase swing: {swing.duration_s:.1f} s of "
             "persistently exciting motion")
     if t >= swing.end_s:
@@ -157,6 +164,7 @@ class RetrievalPlanner(LeafSystem):
         - desired_state
         - phase
         - expected_contact_G
+        - grip_command
     """
 
     def __init__(self, config: PlannerConfig | None = None,
@@ -183,8 +191,9 @@ class RetrievalPlanner(LeafSystem):
             "observations", AbstractValue.Make(Observations()))
         self._memory = self.DeclareAbstractInputPort(
             "memory", AbstractValue.Make(AssociativeMemory(0.0)))
-        self._status = self.DeclareAbstractState(
-            AbstractValue.Make(PlannerStatus()))
+        self._status = self.DeclareAbstractState(AbstractValue.Make(
+            PlannerStatus(phase=Phase.PICKUP if setup.pickup
+                          else Phase.SWING)))
         self.DeclarePeriodicUnrestrictedUpdateEvent(
             period_sec=1.0 / config.rate_hz, offset_sec=0.0,
             update=self._update)
@@ -200,6 +209,10 @@ class RetrievalPlanner(LeafSystem):
         # holds it with), for the contact solver; NaN when nowhere.
         self.DeclareVectorOutputPort(
             "expected_contact_G", 2, self._calc_expected_contact,
+            prerequisites_of_calc={self.all_state_ticket()})
+        # 1 while the hand is to hold what lies between its fingers.
+        self.DeclareVectorOutputPort(
+            "grip_command", 1, self._calc_grip_command,
             prerequisites_of_calc={self.all_state_ticket()})
 
     @property
@@ -238,6 +251,9 @@ class RetrievalPlanner(LeafSystem):
         else:
             output.SetFromVector([math.nan, math.nan])
 
+    def _calc_grip_command(self, context, output: BasicVector):
+        output.SetFromVector([float(self.status(context).grip_closed)])
+
     # The phase machine.
 
     def _update(self, context, state):
@@ -250,7 +266,11 @@ class RetrievalPlanner(LeafSystem):
             schema=self._schema, likelihood=self._likelihood,
             memory=self._memory, default_memory=self._planning.setup.memory)
         planning = self._planning
-        if status.phase == Phase.SWING:
+        grip_changed = False
+        if status.phase == Phase.PICKUP:
+            grip_changed = step_pickup(planning, status, inputs.observations,
+                                       inputs.schema, t, q)
+        elif status.phase == Phase.SWING:
             step_swing(planning, status, t)
         elif status.phase == Phase.ASSIMILATE:
             step_assimilate(planning, status, inputs.schema, t, q)
@@ -262,6 +282,9 @@ class RetrievalPlanner(LeafSystem):
         if status.phase == Phase.DONE:
             result = EventStatus.ReachedTermination(
                 self, f"done: {status.outcome}")
+        elif grip_changed:
+            # The episode applies the hand's command, then goes on.
+            result = EventStatus.ReachedTermination(self, "grip")
         state.get_mutable_abstract_state(self._status).set_value(status)
         return result
 

@@ -1,0 +1,111 @@
+"""The hand's command, carried out between simulation steps, and each grasp
+as the world made it (ground truth, for the record).
+
+The planner stops the simulation when it changes its `grip_command`;
+HandCommand.follow then closes or opens the world's hand (world.gripper,
+physics: what lies between the fingers) and the simulation goes on. A
+grasp's truth: which object, and where G held it (the hand's pose in the
+object's frame), read from the plant here, never by the robot.
+"""
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from tbas_drake.world.tools import ToolSpec
+
+_DECIMALS = 4
+
+
+@dataclass
+class Grasp:
+    """One grasp: the object's name, its tool file's spec, the hand's pose
+    (x, y, θ) in the object's frame when it closed, and the times."""
+
+    object: str
+    spec: ToolSpec | None
+    grasp_O: tuple[float, float, float]
+    t_grasp_s: float
+    t_release_s: float | None = None
+
+    def held_tool(self) -> ToolSpec | None:
+        """The object's spec with its parts in the grasp's G: what the
+        body schema should learn."""
+        return None if self.spec is None else tool_in_grip(self.spec,
+                                                           self.grasp_O)
+
+    def record(self) -> dict:
+        return {"object": self.object,
+                "grasp_G": [round(float(v), _DECIMALS)
+                            for v in self.grasp_O],
+                "t_grasp_s": round(self.t_grasp_s, 3),
+                "t_release_s": None if self.t_release_s is None
+                else round(self.t_release_s, 3)}
+
+
+def planar_pose(X) -> tuple[float, float, float]:
+    """(x, y, θ about z) of a RigidTransform that turns about z only."""
+    p = X.translation()
+    R = X.rotation().matrix()
+    return float(p[0]), float(p[1]), math.atan2(R[1, 0], R[0, 0])
+
+
+def tool_in_grip(spec: ToolSpec, grasp_O) -> ToolSpec:
+    """`spec` with its parts moved from the object's frame O into the frame
+    G at `grasp_O` = (x, y, θ), G's pose in O."""
+    x, y, theta = grasp_O
+    c, s = math.cos(theta), math.sin(theta)
+    # p_G = R(θ)ᵀ (p_O − o)
+    R_GO = np.array([[c, s], [-s, c]])
+    parts = tuple((np.asarray(p, float) - [x, y]) @ R_GO.T
+                  for p in spec.parts)
+    return ToolSpec(name=spec.name, color=spec.color,
+                    thickness_m=spec.thickness_m, parts=parts,
+                    mass_kg=spec.mass_kg, source=spec.source)
+
+
+class HandCommand:
+    """Follows the planner's `grip_command` with the world's hand."""
+
+    def __init__(self, handles):
+        self._world = handles.world
+        self._planner = handles.systems["planner"]
+        self.grasps: list[Grasp] = []
+        self._closed = False
+
+    def follow(self, root_context) -> bool:
+        """Closes or opens the hand if the command changed since; True if
+        it did (the simulation goes on), False if nothing was to do."""
+        gripper = getattr(self._world, "gripper", None)
+        if gripper is None:
+            return False
+        plant = self._world.plant
+        plant_context = plant.GetMyMutableContextFromRoot(root_context)
+        command = self._planner.GetOutputPort("grip_command").Eval(
+            self._planner.GetMyContextFromRoot(root_context))[0] > 0.5
+        if command == self._closed:
+            return False
+        self._closed = command
+        t = float(root_context.get_time())
+        if command:
+            self._close(gripper, plant, plant_context, t)
+        else:
+            gripper.open(plant, plant_context)
+            if self.grasps and self.grasps[-1].t_release_s is None:
+                self.grasps[-1].t_release_s = t
+        return True
+
+    def _close(self, gripper, plant, plant_context, t: float):
+        name = gripper.close(plant, plant_context)
+        if name is None:
+            return
+        body = self._world.rack_bodies[name]
+        X_OG = (plant.EvalBodyPoseInWorld(plant_context, body).inverse()
+                @ plant.EvalBodyPoseInWorld(plant_context,
+                                            gripper.hand_body))
+        self.grasps.append(Grasp(name, self._world.rack_specs.get(name),
+                                 planar_pose(X_OG), t))
+
+
+__all__ = ["Grasp", "HandCommand", "planar_pose", "tool_in_grip"]
