@@ -4,6 +4,7 @@ grasp frame's geometry, and the choice's record (hand-computed)."""
 import math
 
 import numpy as np
+from pydrake.math import RigidTransform, RotationMatrix
 import pytest
 from shapely.geometry import Polygon
 
@@ -15,10 +16,9 @@ from tbas_drake.action.planner.pickup import (
     lying_objects,
 )
 from tbas_drake.action.tool_function import Grip
-from tbas_drake.core.messages import ObservedObject, Observations
+from tbas_drake.core.messages import Observations, ObservedObject
 from tbas_drake.experiments.grasps import planar_pose, tool_in_grip
 from tbas_drake.world.tools import load_tool
-from pydrake.math import RigidTransform, RotationMatrix
 
 RED = (0.9, 0.1, 0.1)
 

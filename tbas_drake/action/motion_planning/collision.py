@@ -273,10 +273,10 @@ class CollisionModel:
     models/arm.sdf (base welded at z = WORKING_PLANE_Z), the learned tool as
     one body welded at G (convex pieces of `tool_polygon_G`, extruded
     ±thickness/2), and obstacles (vertical cylinders, extruded outlines),
-    checked by Drake's SceneGraphCollisionChecker. The arm and its tool never collide with
-    themselves (as in the world). `padding_m` inflates every robot-obstacle
-    distance; it also covers the distance a robot point moves between two
-    edge samples `edge_step_rad` apart."""
+    checked by Drake's SceneGraphCollisionChecker. The arm and its tool
+    never collide with themselves (as in the world). `padding_m` inflates
+    every robot-obstacle distance; it also covers the distance a robot
+    point moves between two edge samples `edge_step_rad` apart."""
 
     def __init__(
         self,
