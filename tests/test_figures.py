@@ -394,3 +394,35 @@ def test_the_monitor_logs_the_map_after_the_first_contact_and_each_action():
     value = dut.GetInputPort("likelihood").Eval(context)
     assert moments[-1].likelihood is not value
     assert moments[-1].likelihood.probability is not value.probability
+
+
+def test_rack_figure_draws_every_object_and_marks_the_chosen(tmp_path):
+    from matplotlib.colors import to_rgba
+
+    from tbas_drake.experiments.figures_common import plt
+    from tbas_drake.experiments.figures_rack import (
+        CHOSEN_COLOR,
+        OTHER_COLOR,
+        draw_rack,
+        rack_figure,
+    )
+
+    def box(x, y):
+        return [[x - 0.1, y - 0.02], [x + 0.1, y - 0.02], [x + 0.1, y + 0.02],
+                [x - 0.1, y + 0.02]]
+
+    choice = {"chosen": 1, "objects": [
+        {"id": 3, "center_W": [-0.4, 0.2], "outline_W": box(-0.4, 0.2),
+         "grip_W": [-0.3, 0.2, np.pi], "pull_reach_m": 0.8, "score": 0.5},
+        {"id": 5, "center_W": [0.4, 0.1], "outline_W": box(0.4, 0.1),
+         "grip_W": [0.3, 0.1, 0.0], "pull_reach_m": 0.9, "score": 0.7}]}
+    fig, ax = plt.subplots()
+    draw_rack(ax, choice, ((-0.35, 0.35), (0.55, 0.95)))
+    fills = [p for p in ax.patches if p.get_fill() and len(p.get_xy()) == 5]
+    colours = [p.get_facecolor()[:3] for p in fills]
+    assert colours == [to_rgba(OTHER_COLOR)[:3], to_rgba(CHOSEN_COLOR)[:3]]
+    texts = [t.get_text() for t in ax.texts]
+    assert "3: p 0.50\nreach 0.80 m" in texts
+    assert "5: p 0.70\nreach 0.90 m" in texts
+    plt.close(fig)
+    assert rack_figure(choice, None, tmp_path / "rack.png").stat().st_size

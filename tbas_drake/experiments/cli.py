@@ -251,6 +251,12 @@ def _write_figures(result, scenario, staging: Path, command: str,
         tool_paths_figure(data, staging / "fig7_tool_paths.png")
         if data.likelihood_moments:
             likelihood_grid_figure([data], staging / "fig8_likelihood.png")
+        if record.get("tools"):
+            from tbas_drake.experiments.figure_data import screen_of
+            from tbas_drake.experiments.figures_rack import rack_figure
+
+            rack_figure(record["tools"][0]["choice"], screen_of(scenario),
+                        staging / "rack_choice.png")
         if video:
             figures.camera_video(log.frames, log.frame_times_s,
                                  staging / "camera.mp4", fps=frame_rate)
