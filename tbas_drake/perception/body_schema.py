@@ -23,6 +23,7 @@ from tbas_drake.core.config_checks import (
     positive_fields,
     within_range,
 )
+from tbas_drake.core.hand_epoch import HAND_EPOCH_SIZE, read_epoch
 from tbas_drake.core.messages import (
     HAND_STATE_SIZE,
     BodySchema,
@@ -183,6 +184,10 @@ class BodySchemaState:
     polygon_G: np.ndarray | None = None
     next_extract_s: float = 0.0
     schema: BodySchema = field(default_factory=BodySchema)
+    # The hand's epoch (core/hand_epoch.py) and, after the first, when its
+    # swing ends: the freeze.
+    epoch: int = 0
+    freeze_at_s: float | None = None
 
     def __deepcopy__(self, memo):
         # Drake copies abstract state twice per update. step() builds a
@@ -204,6 +209,9 @@ class BodySchemaSystem(LeafSystem):
 
     The freeze: at `assimilate_at_s` (or when the optional `assimilate`
     input reads ≥ 0.5) the polygon is fixed and `assimilated` turns true;
+    a new epoch on the optional `hand_epoch` input (the hand closed on
+    another object or let one go) reverts the schema to the bare arm and
+    it learns again, freezing at that epoch's swing end;
     with no tool chosen by then, the schema stays the bare arm (no tool
     polygon) and is equally final. The tool's inertia is attached once the
     optional `inertia` input reports a valid estimate (the latest valid one
@@ -218,6 +226,7 @@ class BodySchemaSystem(LeafSystem):
         - hand_state
         - inertia (optional)
         - assimilate (optional)
+        - hand_epoch (optional)
         output_ports:
         - body_schema
     """
@@ -255,17 +264,10 @@ class BodySchemaSystem(LeafSystem):
             "inertia", AbstractValue.Make(InertiaEstimate())
         )
         self._assimilate = self.DeclareVectorInputPort("assimilate", 1)
-        n = self._grid.cells
-        hand_times, hand_poses = empty_hand_history()
+        self._hand_epoch = self.DeclareVectorInputPort(
+            "hand_epoch", HAND_EPOCH_SIZE)
         self._state = self.DeclareAbstractState(
-            AbstractValue.Make(
-                BodySchemaState(
-                    hand_times=hand_times,
-                    hand_poses=hand_poses,
-                    hits=np.zeros((n, n), np.float32),
-                    schema=BodySchema(link_polygons_L=self._links),
-                )
-            )
+            AbstractValue.Make(self.bare_state())
         )
         self.DeclarePeriodicUnrestrictedUpdateEvent(
             period_sec=period_s, offset_sec=offset_s, update=self._update
@@ -276,6 +278,17 @@ class BodySchemaSystem(LeafSystem):
             self._calc_body_schema,
             prerequisites_of_calc={self.all_state_ticket()},
         )
+
+    def bare_state(self, epoch: int = 0,
+                   freeze_at_s: float | None = None) -> BodySchemaState:
+        """The bare arm, nothing learned of a tool."""
+        n = self._grid.cells
+        hand_times, hand_poses = empty_hand_history()
+        return BodySchemaState(
+            hand_times=hand_times, hand_poses=hand_poses,
+            hits=np.zeros((n, n), np.float32),
+            schema=BodySchema(link_polygons_L=self._links),
+            epoch=epoch, freeze_at_s=freeze_at_s)
 
     @property
     def grid(self) -> OccupancyGridSpec:
@@ -292,12 +305,18 @@ class BodySchemaSystem(LeafSystem):
 
     def _update(self, context, state):
         s = context.get_abstract_state(self._state).get_value()
-        if s.schema.assimilated and s.schema.inertia is not None:
+        epoch = read_epoch(self._hand_epoch, context)
+        if epoch.index != s.epoch:
+            # What the hand holds changed: the bare arm, until learned.
+            s = self.bare_state(epoch.index, epoch.swing_end_s)
+        elif s.schema.assimilated and s.schema.inertia is not None:
             return EventStatus.DidNothing()  # final: nothing more to read
         t = context.get_time()
+        freeze_at_s = (self._assimilate_at_s if s.epoch == 0
+                       else s.freeze_at_s)
         freeze = (
-            self._assimilate_at_s is not None
-            and t >= self._assimilate_at_s - _TIME_TOLERANCE_S
+            freeze_at_s is not None and math.isfinite(freeze_at_s)
+            and t >= freeze_at_s - _TIME_TOLERANCE_S
         )
         if self._assimilate.HasValue(context):
             freeze = (

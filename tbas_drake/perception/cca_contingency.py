@@ -21,6 +21,7 @@ from tbas_drake.core.config_checks import (
     positive_fields,
     within_range,
 )
+from tbas_drake.core.hand_epoch import HAND_EPOCH_SIZE, read_epoch
 from tbas_drake.core.messages import HAND_STATE_SIZE, Contingency, Observations
 from tbas_drake.perception.hand_history import (
     HAND_POSE_SIZE,
@@ -212,6 +213,7 @@ class CcaState:
     above_since: np.ndarray  # (M,) nan while below the threshold
     contingency: Contingency = field(default_factory=Contingency)
     last_frame_s: float = -math.inf  # the last frame whose samples were added
+    epoch: int = 0  # the hand's (core/hand_epoch.py)
 
     def __deepcopy__(self, memo):
         # Drake copies abstract state twice per update. step() copies every
@@ -244,7 +246,9 @@ class CcaContingency(LeafSystem):
     The tool is the one object, not self, whose correlation stays at or
     above `threshold` for `sustain_s` while no other object does; while two
     objects qualify (e.g. a box moving in step with the hand) the judgement
-    waits. Once chosen, the tool stays chosen.
+    waits. Once chosen, the tool stays chosen, until a new epoch on the
+    optional `hand_epoch` input (the hand took or let go of an object)
+    starts the judgement afresh.
 
     .. pydrake_system::
 
@@ -252,6 +256,7 @@ class CcaContingency(LeafSystem):
         input_ports:
         - observations
         - hand_state
+        - hand_epoch (optional)
         output_ports:
         - contingency
     """
@@ -291,6 +296,9 @@ class CcaContingency(LeafSystem):
         self._hand_state = self.DeclareVectorInputPort(
             "hand_state", HAND_STATE_SIZE
         )
+        self._hand_epoch = self.DeclareVectorInputPort(
+            "hand_epoch", HAND_EPOCH_SIZE
+        )
         self._state = self.DeclareAbstractState(
             AbstractValue.Make(self._initial_state())
         )
@@ -304,7 +312,7 @@ class CcaContingency(LeafSystem):
             prerequisites_of_calc={self.all_state_ticket()},
         )
 
-    def _initial_state(self) -> CcaState:
+    def _initial_state(self, epoch: int = 0) -> CcaState:
         M, N = self._max_objects, self._capacity
         hand_times, hand_poses = empty_hand_history()
         return CcaState(
@@ -320,6 +328,7 @@ class CcaContingency(LeafSystem):
             last_angle=np.zeros(M),
             last_hand_pose=np.zeros((M, HAND_POSE_SIZE)),
             above_since=np.full(M, np.nan),
+            epoch=epoch,
         )
 
     def _calc_contingency(self, context, output):
@@ -328,6 +337,9 @@ class CcaContingency(LeafSystem):
 
     def _update(self, context, state):
         s = context.get_abstract_state(self._state).get_value()
+        epoch = read_epoch(self._hand_epoch, context).index
+        if epoch != s.epoch:
+            s = self._initial_state(epoch)
         new = self.step(
             s,
             self._observations.Eval(context),
