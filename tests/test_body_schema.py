@@ -254,6 +254,20 @@ def test_fuses_contours_carried_by_the_hand_pose():
     np.testing.assert_array_equal(
         dut.GetOutputPort("body_schema").Eval(context).tool_polygon_G, frozen
     )
+    # The hand let go (a new epoch, its swing 3.5-4.0 s): the bare arm
+    # again at once, its inertia gone with the tool, final at 4.0 s.
+    dut.GetInputPort("hand_epoch").FixValue(context, [1.0, 3.5, 4.0])
+    dut.GetInputPort("contingency").FixValue(
+        context, AbstractValue.Make(Contingency(time_s=3.0)))
+    dut.GetInputPort("observations").FixValue(
+        context, AbstractValue.Make(Observations(time_s=3.0)))
+    simulator.AdvanceTo(3.06)
+    schema = dut.GetOutputPort("body_schema").Eval(context)
+    assert schema.tool_polygon_G is None and schema.inertia is None
+    assert not schema.assimilated and schema.tool_id == -1
+    simulator.AdvanceTo(4.06)
+    schema = dut.GetOutputPort("body_schema").Eval(context)
+    assert schema.assimilated and schema.tool_polygon_G is None
 
 
 def test_without_a_tool_the_schema_is_the_bare_arm():

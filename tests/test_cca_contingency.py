@@ -141,10 +141,11 @@ def observed(obj_id, pose, rng):
     )
 
 
-def simulate(objects_at, duration_s=4.0, config=None):
+def simulate(objects_at, duration_s=4.0, config=None, epoch_at=None):
     """Runs the system; objects_at(t) lists the ObservedObjects of the
-    frame taken at t. The observations read at t are the previous
-    frame's, as in the diagram. Returns Contingency samples."""
+    frame taken at t; epoch_at(t), if given, the hand's epoch. The
+    observations read at t are the previous frame's, as in the diagram.
+    Returns Contingency samples."""
     dut = CcaContingency(period_s=1 / RATE_HZ, config=config)
     context = dut.CreateDefaultContext()
     simulator = Simulator(dut, context)
@@ -165,6 +166,9 @@ def simulate(objects_at, duration_s=4.0, config=None):
         dut.GetInputPort("hand_state").FixValue(
             context, np.concatenate([hand_pose(t), np.zeros(6)])
         )
+        if epoch_at is not None:
+            dut.GetInputPort("hand_epoch").FixValue(
+                context, [float(epoch_at(t)), np.nan, np.nan])
         simulator.AdvanceTo(t + 0.5 / RATE_HZ)
         samples.append(dut.GetOutputPort("contingency").Eval(context))
     return samples
@@ -192,6 +196,29 @@ def test_the_held_object_is_the_tool_not_the_circling_or_still_one():
     assert correlation_of(final, 1) < 0.1
     # Before the hand moves nothing is judged.
     assert all(c.tool_id == -1 for c in samples if c.time_s < 0.5)
+
+
+def test_a_new_hand_epoch_judges_afresh():
+    """Object 2 is held, then put down at 3 s (a new epoch) while the hand
+    takes object 3: the tool is 2, then none, then 3."""
+    rng = np.random.default_rng(6)
+    put_down = held(3.0)
+
+    def objects_at(t):
+        if t < 3.0:
+            return [observed(2, held(t), rng),
+                    observed(3, (np.array([-0.3, 0.2]), 0.0), rng)]
+        return [observed(2, put_down, rng),
+                observed(3, held(t, offset=(0.12, -0.03)), rng)]
+
+    samples = simulate(objects_at, duration_s=6.0,
+                       epoch_at=lambda t: 0 if t < 3.0 else 1)
+    before = [c for c in samples if c.time_s < 2.9]
+    assert before[-1].tool_id == 2
+    just_after = [c for c in samples if 3.0 < c.time_s < 3.2]
+    assert just_after and all(c.tool_id == -1 for c in just_after)
+    final = samples[-1]
+    assert final.tool_id == 3 and final.detected_at_s > 3.0
 
 
 def test_once_the_tool_is_found_only_new_frames_change_the_judgement():

@@ -347,6 +347,13 @@ def _add_planner_and_controller(w: _Wiring, setup: PlannerSetup,
         # with (the action history picks among the line's crossings).
         w.builder.Connect(planner.GetOutputPort("expected_contact_G"),
                           solver.GetInputPort("expected_contact_G"))
+    # What the hand holds changed: the modules that learn the tool start
+    # again (core/hand_epoch.py).
+    for name in ("contingency", "body_schema", "inertia"):
+        system = w.systems[name]
+        if system.HasInputPort("hand_epoch"):
+            w.builder.Connect(planner.GetOutputPort("hand_epoch"),
+                              system.GetInputPort("hand_epoch"))
     controller = AddArmController(
         w.builder, desired_state_port=planner.GetOutputPort("desired_state"),
         arm_state_port=w.world.arm_state, actuation_port=w.world.arm_actuation,

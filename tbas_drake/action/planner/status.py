@@ -13,6 +13,7 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from tbas_drake.action.motion_planning.timing import StateEvaluator, hold
 from tbas_drake.action.retrieval_geometry import FaceCandidate
+from tbas_drake.core.hand_epoch import HandEpoch
 
 # The hold that ends the task (the arm rests where it is).
 _FINAL_HOLD_S = 0.3
@@ -144,6 +145,7 @@ class PlannerStatus:
     # pickup's choice and stage (pickup.py).
     grip_closed: bool = False
     pickup: dict = field(default_factory=dict)
+    hand_epoch: HandEpoch = field(default_factory=HandEpoch)
 
     def __post_init__(self):
         self.phase = Phase(self.phase)

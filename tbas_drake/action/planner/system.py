@@ -58,6 +58,7 @@ from tbas_drake.action.planner.status import (
 )
 from tbas_drake.action.planner.task_rules import SHORT_HOLD_S, step_task
 from tbas_drake.core.arm_model import NUM_JOINTS, ArmModel
+from tbas_drake.core.hand_epoch import HAND_EPOCH_SIZE
 from tbas_drake.core.messages import (
     DESIRED_STATE_SIZE,
     BodySchema,
@@ -165,6 +166,7 @@ class RetrievalPlanner(LeafSystem):
         - phase
         - expected_contact_G
         - grip_command
+        - hand_epoch
     """
 
     def __init__(self, config: PlannerConfig | None = None,
@@ -214,6 +216,11 @@ class RetrievalPlanner(LeafSystem):
         self.DeclareVectorOutputPort(
             "grip_command", 1, self._calc_grip_command,
             prerequisites_of_calc={self.all_state_ticket()})
+        # Each change of what the hand holds, and the swing that shows it
+        # to the modules that learn the tool (core/hand_epoch.py).
+        self.DeclareVectorOutputPort(
+            "hand_epoch", HAND_EPOCH_SIZE, self._calc_hand_epoch,
+            prerequisites_of_calc={self.all_state_ticket()})
 
     @property
     def planning(self) -> Planning:
@@ -253,6 +260,9 @@ class RetrievalPlanner(LeafSystem):
 
     def _calc_grip_command(self, context, output: BasicVector):
         output.SetFromVector([float(self.status(context).grip_closed)])
+
+    def _calc_hand_epoch(self, context, output: BasicVector):
+        output.SetFromVector(self.status(context).hand_epoch.vector())
 
     # The phase machine.
 
