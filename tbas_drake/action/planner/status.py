@@ -53,6 +53,7 @@ class MotionKind(StrEnum):
     POKE = "poke"  # `tbas learn`'s strike
     STRIKE = "strike"  # a retrieval's strike toward the base
     SETTLE = "settle"  # after a poke, until the target rests
+    SWING = "swing"  # the scripted swing, after a new grasp or a release
 
 
 class ActionKind(StrEnum):

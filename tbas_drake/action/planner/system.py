@@ -45,8 +45,8 @@ from tbas_drake.action.planner.config import (
     PlannerSetup,
     Planning,
 )
+from tbas_drake.action.planner.hand_steps import step_pickup
 from tbas_drake.action.planner.learning import step_learning
-from tbas_drake.action.planner.pickup import step_pickup
 from tbas_drake.action.planner.status import (
     Motion,
     MotionKind,
@@ -110,6 +110,14 @@ class _PortInputs:
                 else Likelihood())
 
 
+def swing_end_s(planning: Planning, status: PlannerStatus) -> float:
+    """When the current swing ends: the setup's, or after a new grasp its
+    epoch's."""
+    epoch = status.hand_epoch
+    return (planning.setup.swing.end_s if epoch.index == 0
+            else epoch.swing_end_s)
+
+
 def step_swing(planning: Planning, status: PlannerStatus, t: float):
     """The scripted swing runs (the desired state follows it while no
     motion is set); at its end, hold at home and assimilate."""
@@ -118,7 +126,7 @@ def step_swing(planning: Planning, status: PlannerStatus, t: float):
     if not status.events or status.events[-1][1] == "phase swing":
         say(status, t, f"phase swing: {swing.duration_s:.1f} s of "
             "persistently exciting motion")
-    if t >= swing.end_s:
+    if t >= swing_end_s(planning, status):
         enter(status, t, Phase.ASSIMILATE)
         status.motion = Motion(MotionKind.HOLD,
                                hold(swing.home_q, t, SHORT_HOLD_S))
@@ -133,7 +141,7 @@ def step_assimilate(planning: Planning, status: PlannerStatus,
     ready = schema.assimilated and (
         schema.tool_polygon_G is None
         or (schema.inertia is not None and schema.inertia.valid))
-    if not (ready or t > setup.swing.end_s + (
+    if not (ready or t > swing_end_s(planning, status) + (
             planning.config.assimilate_timeout_s)):
         return
     say(status, t, "tool polygon and inertia in the body schema"

@@ -36,6 +36,7 @@ from tbas_drake.action.planner.status import (
     say,
     shifted,
 )
+from tbas_drake.action.planner.swap import swap_if_better
 from tbas_drake.core.messages import (
     BodySchema,
     ContactEstimate,
@@ -277,6 +278,8 @@ def not_found_without_mass(planning: Planning, status, inputs, t,
         status.released_W = None
         if motions.plan_look(planning, status, t, q, polygon, released):
             return True
+    if swap_if_better(planning, status, t, q, inputs.schema, likelihood):
+        return True
     finish(status, t, "not_found",
            f"mass within reach {mass:.3f} (where a face of the tool can "
            f"pull the target in: r ≤ {pull_reach(planning, polygon):.3f} m)",

@@ -1,0 +1,95 @@
+"""The motions of taking a tool and putting it down: reach a grip round
+the objects on the table and close in along G's x; carry what the hand
+holds to the swing's start; back off a tool let go; each planned with the
+robot's own collision model (the outlines the camera saw)."""
+
+import math
+
+import numpy as np
+
+from tbas_drake.action.motion_planning.collision import (
+    CollisionModel,
+    PolygonObstacle,
+)
+from tbas_drake.action.motion_planning.kinematics import solve_ik_nearest
+from tbas_drake.action.motion_planning.rrt_connect import (
+    plan_joint_path,
+    plan_to_hand_pose,
+)
+from tbas_drake.action.motion_planning.timing import time_parameterize
+from tbas_drake.action.planner.config import Planning
+from tbas_drake.action.tool_function import Grip
+
+# The hand stops this far short of the grip along G's x, then closes in at
+# APPROACH_SPEED_SCALE of the joints' speed limits.
+APPROACH_M = 0.06
+APPROACH_SPEED_SCALE = 0.25
+REACH_SPEED_SCALE = 0.6
+
+
+def grip_pose_W(grip: Grip) -> np.ndarray:
+    """The hand pose (x, y, φ) that holds an outline in W at `grip`."""
+    x, y = grip.point_O
+    return np.array([x, y, grip.angle_rad])
+
+
+def _limits(planning: Planning, scale: float) -> np.ndarray:
+    return scale * np.asarray(planning.arm.parameters.velocity_limit_rad_s)
+
+
+def obstacles_of(objects, leave_out: int | None = None) -> list:
+    """The objects' outlines as the collision model's obstacles."""
+    return [PolygonObstacle.of(o.contour_W) for k, o in enumerate(objects)
+            if k != leave_out]
+
+
+def reach_motion(planning: Planning, objects, grip: Grip, t, q):
+    """RRT-Connect round every object to APPROACH_M short of the grip, then
+    in along G's x, slowly; None when no path plans."""
+    pose = grip_pose_W(grip)
+    u = np.array([math.cos(pose[2]), math.sin(pose[2])])
+    short = np.r_[pose[:2] - APPROACH_M * u, pose[2]]
+    model = CollisionModel(None, obstacles_of(objects))
+    path = plan_to_hand_pose(model, q, short, seed=planning.setup.seed)
+    if path is None:
+        return None
+    q_grip = solve_ik_nearest(pose, path[-1], planning.arm.parameters)
+    if q_grip is None:
+        return None
+    reach = time_parameterize(path, start_time_s=t, velocity_limits=_limits(
+        planning, REACH_SPEED_SCALE))
+    reach.ConcatenateInTime(time_parameterize(
+        [path[-1], q_grip], start_time_s=reach.end_time(),
+        velocity_limits=_limits(planning, APPROACH_SPEED_SCALE)))
+    return reach
+
+
+def carry_motion(planning: Planning, held_G, obstacles, q_goal, t, q):
+    """(motion, planned): to `q_goal` with `held_G` (the held object's
+    outline in G, or None: the bare hand) in the collision model, round
+    `obstacles`; straight in joint space if that does not plan."""
+    q_goal = np.asarray(q_goal, float)
+    path = plan_joint_path(CollisionModel(held_G, obstacles), q, q_goal,
+                           seed=planning.setup.seed)
+    return time_parameterize(path or [q, q_goal], start_time_s=t,
+                             velocity_limits=_limits(
+                                 planning, REACH_SPEED_SCALE)), (
+        path is not None)
+
+
+def back_off_motion(planning: Planning, t, q):
+    """APPROACH_M back along G's x from where the hand let go, slowly (the
+    way it came in)."""
+    x, y, phi = planning.arm.hand_pose(q)
+    back = [x - APPROACH_M * math.cos(phi), y - APPROACH_M * math.sin(phi),
+            phi]
+    q_back = solve_ik_nearest(back, q, planning.arm.parameters)
+    if q_back is None:
+        q_back = q
+    return time_parameterize([q, q_back], start_time_s=t,
+                             velocity_limits=_limits(
+                                 planning, APPROACH_SPEED_SCALE))
+
+
+__all__ = ["APPROACH_M", "back_off_motion", "carry_motion", "grip_pose_W",
+           "obstacles_of", "reach_motion"]

@@ -1,0 +1,142 @@
+"""Putting the tool down and taking a better one. When the belief says the
+target lies where the held tool cannot pull it from (the not-found rule),
+but another object on the table could (its predicted pull probability
+under the likelihood at least the not-found mass), the robot puts the tool
+back where it took it, lets go, backs off, swings the bare hand once (the
+body schema and the inertia estimate show the hand empty again), and takes
+the other. Stages (status.pickup["stage"]): return → open → back → home →
+check_wait → check, then pickup.py's reach onwards.
+"""
+
+
+from tbas_drake.action.motion_planning.timing import hold
+from tbas_drake.action.planner.config import Planning
+from tbas_drake.action.planner.estimates import tool_polygon
+from tbas_drake.action.planner.pickup import (
+    choice_record,
+    new_epoch,
+    start_reach,
+    swing_motion,
+)
+from tbas_drake.action.planner.pickup_motions import (
+    back_off_motion,
+    carry_motion,
+    obstacles_of,
+)
+from tbas_drake.action.planner.status import (
+    Motion,
+    MotionKind,
+    Phase,
+    PlannerStatus,
+    close_action_log,
+    enter,
+    finish,
+    say,
+)
+from tbas_drake.action.tool_choice import best_grip, describe, rank
+from tbas_drake.action.tool_function import ChoiceSetup
+from tbas_drake.core.messages import Likelihood
+
+STAGES = ("return", "open", "back", "home", "check_wait", "check")
+# Held still with the hand open before backing off.
+OPEN_HOLD_S = 0.4
+
+
+def better_object(planning: Planning, status: PlannerStatus,
+                  likelihood: Likelihood):
+    """(index, scores): the untried object on the table likeliest to pull
+    the target in under `likelihood` (ties: the lower index), if it is at
+    least the not-found mass likely; None otherwise. `scores`: every
+    object's ToolScore at its best grip."""
+    pickup = status.pickup
+    objects = pickup.get("_seen") or []
+    untried = [k for k in range(len(objects)) if k not in pickup["_tried"]]
+    if not untried:
+        return None
+    setup = ChoiceSetup.from_planning(planning)
+    scores = [best_grip(o.contour_W, likelihood, setup) for o in objects]
+    best = max(untried, key=lambda k: (rank(scores[k]), -k))
+    if scores[best].pull_probability < planning.config.not_found_mass:
+        return None
+    return best, scores
+
+
+def swap_if_better(planning: Planning, status: PlannerStatus, t, q, schema,
+                   likelihood: Likelihood) -> bool:
+    """Starts putting the tool back if another object would do better."""
+    if not planning.setup.pickup or not status.grip_closed:
+        return False
+    found = better_object(planning, status, likelihood)
+    if found is None:
+        return False
+    chosen, scores = found
+    pickup = status.pickup
+    objects = pickup["_seen"]
+    for obj, score in zip(objects, scores):
+        say(status, t, f"object {obj.id}: {describe(score)}")
+    say(status, t, f"object {objects[chosen].id} reaches where this tool "
+        "cannot pull from: put the tool back")
+    close_action_log(status, t)
+    motion, _ = carry_motion(
+        planning, tool_polygon(schema),
+        obstacles_of(objects, leave_out=pickup["chosen"]),
+        pickup["_q_close"], t, q)
+    pickup.update(
+        stage="return", _next=chosen, _scores=scores,
+        choices=pickup["choices"] + [choice_record(t, objects, scores,
+                                                   chosen)],
+        swaps=pickup.get("swaps", []) + [{"t_decided_s": round(t, 3)}])
+    status.motion = Motion(MotionKind.TRANSIT, motion)
+    enter(status, t, Phase.PICKUP)
+    return True
+
+
+def _home(planning: Planning, status: PlannerStatus, t, q):
+    """The bare hand to the swing's start, its check swing scheduled."""
+    pickup = status.pickup
+    motion, _ = carry_motion(planning, None, obstacles_of(pickup["_seen"]),
+                             planning.setup.swing.home_q, t, q)
+    start = motion.end_time() + planning.setup.swing.rest_s
+    new_epoch(status, start, start + planning.setup.swing.duration_s)
+    pickup.update(stage="home", checks=pickup.get("checks", []) + [{
+        "swing_start_s": round(start, 3),
+        "swing_end_s": round(status.hand_epoch.swing_end_s, 3)}])
+    say(status, t, "the hand is empty: a swing to check")
+    status.motion = Motion(MotionKind.TRANSIT, motion)
+
+
+def step_swap(planning: Planning, status: PlannerStatus, schema, t,
+              q) -> bool:
+    """One update of a swap; True when the hand's command changed."""
+    pickup = status.pickup
+    stage = pickup["stage"]
+    if status.motion is not None and t < status.motion.end_s:
+        return False
+    if stage == "return":
+        status.grip_closed = False
+        new_epoch(status)  # the hand lets go: the bare arm again
+        pickup["stage"] = "open"
+        say(status, t, "open the hand")
+        status.motion = Motion(MotionKind.HOLD, hold(q, t, OPEN_HOLD_S))
+        return True
+    if stage == "open":
+        pickup["stage"] = "back"
+        status.motion = Motion(MotionKind.RELEASE,
+                               back_off_motion(planning, t, q))
+    elif stage == "back":
+        _home(planning, status, t, q)
+    elif stage == "home":
+        pickup["stage"] = "check_wait"
+        start = status.hand_epoch.swing_start_s
+        status.motion = Motion(MotionKind.HOLD, hold(q, t, max(start - t,
+                                                               0.0)))
+    elif stage == "check_wait":
+        pickup["stage"] = "check"
+        status.motion = swing_motion(planning, status.hand_epoch.swing_start_s)
+    elif stage == "check" and not start_reach(planning, status, t, q,
+                                              pickup["_next"]):
+        finish(status, t, "not_found", "no path to a tool that reaches", q)
+    return False
+
+
+__all__ = ["STAGES", "better_object", "step_swap", "swap_if_better"]
