@@ -411,9 +411,7 @@ def _add_monitor(builder, world: World, hand, systems, *, end_time_s,
         frame_rate_hz=frame_rate_hz,
         tool_body_index=(world.tool_body.index() if world.tool_body
                          else None),
-        tool_body_indices=[body.index()
-                           for body in getattr(world, "rack_bodies",
-                                               {}).values()],
+        tool_body_indices=[item.body.index() for item in world.rack],
         target_body_index=(world.target_body.index() if world.target_body
                            else None),
         tbas_ports={name: spec[2] for name, spec in connected.items()},

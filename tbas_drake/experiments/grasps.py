@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 
+from tbas_drake.world.scene import HAND_BODY_NAME
 from tbas_drake.world.tools import ToolSpec
 
 _DECIMALS = 4
@@ -77,35 +78,36 @@ class HandCommand:
     def follow(self, root_context) -> bool:
         """Closes or opens the hand if the command changed since; True if
         it did (the simulation goes on), False if nothing was to do."""
-        gripper = getattr(self._world, "gripper", None)
-        if gripper is None:
+        world = self._world
+        if world.gripper is None:
             return False
-        plant = self._world.plant
-        plant_context = plant.GetMyMutableContextFromRoot(root_context)
         command = self._planner.GetOutputPort("grip_command").Eval(
             self._planner.GetMyContextFromRoot(root_context))[0] > 0.5
         if command == self._closed:
             return False
         self._closed = command
+        plant = world.plant
+        plant_context = plant.GetMyMutableContextFromRoot(root_context)
+        geometry_context = world.scene_graph.GetMyMutableContextFromRoot(
+            root_context)
         t = float(root_context.get_time())
         if command:
-            self._close(gripper, plant, plant_context, t)
-        else:
-            gripper.open(plant, plant_context)
-            if self.grasps and self.grasps[-1].t_release_s is None:
-                self.grasps[-1].t_release_s = t
+            self._close(plant, plant_context, geometry_context, t)
+        elif world.gripper.open(plant, plant_context,
+                                geometry_context) is not None:
+            self.grasps[-1].t_release_s = t
         return True
 
-    def _close(self, gripper, plant, plant_context, t: float):
-        name = gripper.close(plant, plant_context)
+    def _close(self, plant, plant_context, geometry_context, t: float):
+        world = self._world
+        name = world.gripper.close(plant, plant_context, geometry_context)
         if name is None:
             return
-        body = self._world.rack_bodies[name]
-        X_OG = (plant.EvalBodyPoseInWorld(plant_context, body).inverse()
-                @ plant.EvalBodyPoseInWorld(plant_context,
-                                            gripper.hand_body))
-        self.grasps.append(Grasp(name, self._world.rack_specs.get(name),
-                                 planar_pose(X_OG), t))
+        item = next(o for o in world.rack if o.name == name)
+        hand = plant.GetBodyByName(HAND_BODY_NAME, world.arm)
+        X_OG = (plant.EvalBodyPoseInWorld(plant_context, item.body).inverse()
+                @ plant.EvalBodyPoseInWorld(plant_context, hand))
+        self.grasps.append(Grasp(name, item.tool, planar_pose(X_OG), t))
 
 
 __all__ = ["Grasp", "HandCommand", "planar_pose", "tool_in_grip"]
