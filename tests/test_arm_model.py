@@ -131,3 +131,28 @@ def test_bare_reach_is_the_plants_outstretched_arm():
     reach = np.linalg.norm(X_WG.translation() - X_WJ.translation())
     assert BARE_REACH_M == pytest.approx(reach, abs=1e-12)
     assert BARE_REACH_M == pytest.approx(0.65)
+
+
+def test_hand_is_welded_at_g_with_the_models_inertia():
+    """The plant's `hand` body (models/arm.sdf) is welded to link 3 by the
+    `wrist` joint, its frame is G, and its mass, centre of mass and Izz are
+    ArmParameters.hand's (the dynamics tests above then cover it through
+    CalcInverseDynamics and CalcMassMatrix, the hand included in both)."""
+    plant, arm = make_plant(None)
+    context = plant.CreateDefaultContext()
+    hand = plant.GetBodyByName("hand", arm)
+    wrist = plant.GetJointByName("wrist", arm)
+    assert wrist.type_name() == "weld"
+    assert wrist.parent_body().name() == "link3"
+    assert wrist.child_body().index() == hand.index()
+    plant.SetPositions(context, [0.3, -0.7, 1.1])
+    X_GHand = plant.CalcRelativeTransform(
+        context, plant.GetFrameByName("grip", arm), hand.body_frame())
+    assert X_GHand.IsNearlyIdentity(1e-15)
+    M_HHo_H = hand.CalcSpatialInertiaInBodyFrame(context)
+    expected = ArmModel().parameters.hand
+    assert M_HHo_H.get_mass() == pytest.approx(expected.mass_kg, rel=1e-12)
+    np.testing.assert_allclose(
+        M_HHo_H.get_com()[:2], expected.com_L, atol=1e-15)
+    assert M_HHo_H.CalcRotationalInertia().get_moments()[2] == pytest.approx(
+        expected.izz_com_kgm2, rel=1e-12)

@@ -50,12 +50,24 @@ def test_plant_builds_and_wrist_reads_gravity_wrench(tool_name, hook_file):
     world, _, context = _held_still(scenario, tool)
     assert world.tool_body is not None
     truth = tool.mass_properties()
-    # At rest the hand holds the tool up: f = m g ẑ, τ = p_GoGcm × f (G's z
-    # is W's z, the arm turns about z).
+    # At rest link 3 holds the hand and the tool up at the wrist: f = m g ẑ
+    # each, τ = p_GoGcm × f (G's z is W's z, the arm turns about z).
     f = np.array([0.0, 0.0, truth.mass_kg * GRAVITY])
     expected = np.concatenate([np.cross(truth.com_G, f), f])
+    expected += _hand_weight_wrench(world, context)
     wrench = _eval(world.wrist_wrench, context)
     np.testing.assert_allclose(wrench, expected, atol=1e-6)
+
+
+def _hand_weight_wrench(world, root_context):
+    """[τ; f] at G, in G, that holds the plant's own hand body up (its
+    spatial inertia from the plant, about its frame G)."""
+    plant = world.plant
+    hand = plant.GetBodyByName("hand", world.arm)
+    M = hand.CalcSpatialInertiaInBodyFrame(
+        plant.GetMyContextFromRoot(root_context))
+    f = np.array([0.0, 0.0, M.get_mass() * GRAVITY])
+    return np.concatenate([np.cross(M.get_com(), f), f])
 
 
 def test_wrist_noise_is_seeded_white_and_of_stated_size():
@@ -138,12 +150,15 @@ def test_camera_shows_a_target_that_is_not_hidden():
     assert _pixels_of(image, (0.9, 0.1, 0.1)).sum() >= 10
 
 
-def test_empty_hand_world_has_no_tool_and_zero_wrench():
+def test_empty_hand_world_has_no_tool_and_the_wrist_holds_the_hand():
     scenario = load_scenario()
     world, _, context = _held_still(scenario, None, seconds=0.05)
     assert world.tool_body is None
-    np.testing.assert_array_equal(
-        _eval(world.wrist_wrench_noise_free, context), np.zeros(6))
+    np.testing.assert_allclose(
+        _eval(world.wrist_wrench_noise_free, context),
+        _hand_weight_wrench(world, context), atol=1e-6)
+    assert _hand_weight_wrench(world, context)[5] == pytest.approx(
+        0.1 * GRAVITY)
 
 
 def test_tactile_skin_reports_drakes_contacts_on_the_links():

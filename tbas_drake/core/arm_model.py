@@ -6,8 +6,10 @@ against the plant. TBAS modules use this model, never the plant.
 
 Frames: W is the world (z up, base at the origin). All joints turn about z in
 the working plane z = WORKING_PLANE_Z. θ_i = q_1 + ... + q_i is the absolute
-angle of link i. G is the grip frame at the tip of link 3, x along link 3.
-A planar pose is (x, y, φ); a planar wrench is (f_x, f_y, τ_z).
+angle of link i. G is the grip frame at the tip of link 3, x along link 3:
+the frame of the hand, welded to link 3 at the `wrist` joint whose reaction
+the wrist sensor reads. The hand's own inertia rides on G in every
+dynamics calculation here. A planar pose is (x, y, φ); a planar wrench is (f_x, f_y, τ_z).
 """
 
 from dataclasses import dataclass, field
@@ -32,6 +34,11 @@ class PlanarBody:
     izz_com_kgm2: float
 
 
+# The hand: 0.1 kg, its centre of mass at G, the inertia about z of a
+# 3 × 3 × 2 cm block, m (0.03² + 0.03²) / 12 (models/arm.sdf's `hand`).
+HAND = PlanarBody(0.1, (0.0, 0.0), 1.5e-5)
+
+
 @dataclass(frozen=True)
 class ArmParameters:
     link_lengths_m: tuple[float, float, float] = (0.30, 0.25, 0.10)
@@ -40,6 +47,9 @@ class ArmParameters:
         PlanarBody(0.8, (0.125, 0.0), 0.00423),
         PlanarBody(0.3, (0.05, 0.0), 0.00026),
     )
+    # The hand, welded at G (com_L in G): what the wrist sensor carries
+    # even with nothing held.
+    hand: PlanarBody = HAND
     damping_Nms: tuple[float, float, float] = (0.05, 0.05, 0.05)
     position_lower_rad: tuple[float, float, float] = (-0.3, -2.6, -2.6)
     position_upper_rad: tuple[float, float, float] = (3.4416, 2.6, 2.6)
@@ -60,8 +70,9 @@ BARE_REACH_M = ArmParameters().reach_m
 
 @dataclass
 class ArmModel:
-    """Kinematics and inverse dynamics of the planar arm, optionally carrying
-    a payload (an assimilated tool) rigidly attached at G."""
+    """Kinematics and inverse dynamics of the planar arm with its hand at G,
+    optionally carrying a payload (an assimilated tool) rigidly attached at
+    G."""
 
     parameters: ArmParameters = field(default_factory=ArmParameters)
 
@@ -133,7 +144,8 @@ class ArmModel:
                          payload: PlanarBody | None = None) -> np.ndarray:
         """Joint torques for the accelerations `vdot` (recursive
         Newton–Euler in the plane; gravity acts along the joint axes and so
-        needs no torque). `payload`'s com_L is its centre of mass in G."""
+        needs no torque). The hand rides on link 3 at G; `payload`'s com_L
+        is its centre of mass in G."""
         return np.array(self.inverse_dynamics_list(
             [float(x) for x in q], [float(x) for x in v],
             [float(x) for x in vdot], payload))
@@ -196,12 +208,18 @@ class ArmModel:
 
     @property
     def _link_bodies(self) -> tuple:
+        """(mass, com x, com y, izz) of the bodies on each link, in the link
+        frame: the links, and the hand at G on link 3."""
         key = self.parameters
         cached = self.__dict__.get("_link_bodies_cache")
         if cached is None or cached[0] is not key:
-            cached = (key, tuple(
-                ((b.mass_kg, b.com_L[0], b.com_L[1], b.izz_com_kgm2),)
-                for b in key.links))
+            bodies = [[(b.mass_kg, b.com_L[0], b.com_L[1], b.izz_com_kgm2)]
+                      for b in key.links]
+            hand = key.hand
+            bodies[-1].append((hand.mass_kg,
+                               key.link_lengths_m[-1] + hand.com_L[0],
+                               hand.com_L[1], hand.izz_com_kgm2))
+            cached = (key, tuple(tuple(b) for b in bodies))
             self.__dict__["_link_bodies_cache"] = cached
         return cached[1]
 

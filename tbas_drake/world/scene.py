@@ -38,6 +38,8 @@ from tbas_drake.world.sensors import (
 from tbas_drake.world.tools import AddTool, ToolSpec
 
 ARM_LINK_NAMES = ("link1", "link2", "link3")
+# models/arm.sdf's weld between link 3 and the hand: the wrist sensor.
+WRIST_JOINT_NAME = "wrist"
 TARGET_RADIUS_M = 0.03
 # The target's centre of mass is at the working plane, where tools touch
 # it: a push there cannot tip it over.
@@ -158,9 +160,9 @@ def AddTbasWorld(builder: DiagramBuilder, scenario: WorldScenario,
     friction = CoulombFriction(scenario.table_friction,
                                scenario.table_friction)
     link_bodies = [plant.GetBodyByName(n, arm) for n in ARM_LINK_NAMES]
-    tool_body, tool_weld = None, None
+    tool_body = None
     if tool is not None:
-        tool_body, tool_weld = AddTool(plant, tool,
+        tool_body, _ = AddTool(plant, tool,
                             parent_frame=plant.GetFrameByName("grip", arm),
                             friction=friction)
     target_body = None
@@ -181,9 +183,10 @@ def AddTbasWorld(builder: DiagramBuilder, scenario: WorldScenario,
             target_body, RigidTransform([x, y, 0.0]))
     _exclude_self_collisions(plant, scene_graph, link_bodies, tool_body)
 
-    weld_index = None if tool_weld is None else int(tool_weld.index())
+    # The wrist sensor is the arm's own wrist weld, with or without a tool.
+    wrist_index = int(plant.GetJointByName(WRIST_JOINT_NAME, arm).index())
     wrench_ideal, wrench_noisy = AddWristWrenchSensor(
-        builder, plant, weld_index, scenario)
+        builder, plant, wrist_index, scenario)
     skin = AddTactileSkin(builder, plant, link_bodies)
     if initial_arm_q is not None:
         plant.SetDefaultPositions(arm, np.asarray(initial_arm_q, float))

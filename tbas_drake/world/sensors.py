@@ -1,5 +1,5 @@
 """The robot's sensors on the plant: the wrist force/torque sensor (the
-weld's reaction, seeded noise, the mean of each report period, a bias), the
+wrist weld's reaction, seeded noise, the mean of each report period, a bias), the
 tactile skin on the links, and the overhead camera.
 
 Sensor models turn plant state into what a real sensor reports; they live
@@ -45,8 +45,10 @@ _CLEAR_COLOR = [0.0, 0.0, 0.0]
 
 class WristWrenchSensor(LeafSystem):
     """The wrist force/torque sensor's ideal reading: the reaction wrench of
-    the weld between the hand and the tool, F_CJc_Jc (on the tool, at G,
-    expressed in G), as [τx, τy, τz, fx, fy, fz]. Zero with no tool.
+    the arm's `wrist` weld between link 3 and the hand, F_CJc_Jc (what link
+    3 applies to the hand and whatever it holds, at G, expressed in G), as
+    [τx, τy, τz, fx, fy, fz]. It carries the hand's own inertia and weight
+    even with nothing held. `weld_index` None (no such joint) reads zero.
 
     .. pydrake_system::
 
