@@ -9,10 +9,12 @@ import sys
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.multibody.math import SpatialAcceleration, SpatialForce
+from pydrake.multibody.tree import RotationalInertia, SpatialInertia
 from pydrake.systems.analysis import Simulator
 import pytest
 from shapely.geometry import Point, Polygon
 
+from tbas_drake.core.arm_model import ArmParameters
 from tbas_drake.core.messages import (
     BodySchema,
     ContactEstimate,
@@ -53,6 +55,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
 TOOLS = ["I", "T", "F", "branch", "cloud"]
 
 
+HAND = ArmParameters().hand
+
+
 def _rot(phi):
     c, s = math.cos(phi), math.sin(phi)
     return np.array([[c, -s], [s, c]])
@@ -80,9 +85,9 @@ def _schema(tool) -> BodySchema:
 def _measured(tool, hand_state, point_G, force_G):
     """The wrist wrench for a point force `force_G` (what the tool applies
     to the object) at `point_G`, with the tool moving as `hand_state`:
-    the hand supplies the tool's inertial wrench, minus its weight, plus
-    the reaction to the contact."""
-    wrench = predicted_tool_wrench_G(_inertia(tool), hand_state)
+    the wrist supplies the tool's and the hand's inertial wrench, minus
+    their weight, plus the reaction to the contact."""
+    wrench = predicted_tool_wrench_G(_inertia(tool), hand_state, hand=HAND)
     wrench[2] += point_G[0] * force_G[1] - point_G[1] * force_G[0]
     wrench[3:5] += force_G
     return wrench
@@ -118,6 +123,16 @@ def test_predicted_wrench_matches_drake_spatial_inertia():
             expected = (F + bias).get_coeffs()
             actual = predicted_tool_wrench_G(_inertia(tool), hs)
             np.testing.assert_allclose(actual, expected, atol=1e-9)
+            # With the hand (at G, no velocity bias: its centre is at Go).
+            hand_G = SpatialInertia.MakeFromCentralInertia(
+                HAND.mass_kg, [*HAND.com_L, 0.0], RotationalInertia(
+                    HAND.izz_com_kgm2, HAND.izz_com_kgm2,
+                    HAND.izz_com_kgm2))
+            expected += (hand_G * SpatialAcceleration(
+                alpha_G, a_G)).get_coeffs()
+            np.testing.assert_allclose(
+                predicted_tool_wrench_G(_inertia(tool), hs, hand=HAND),
+                expected, atol=1e-9)
 
 
 @pytest.mark.parametrize("object_radius_m", [None, 0.03])
@@ -151,7 +166,7 @@ def test_exact_recovery_on_every_face(name, object_radius_m):
             ]
         )
         force, torque = residual_wrench_G(
-            _measured(tool, hs, p_G, f_G), _inertia(tool), hs
+            _measured(tool, hs, p_G, f_G), _inertia(tool), hs, hand=HAND
         )
         np.testing.assert_allclose(force, f_G, atol=1e-9)
         point, direction = line_of_action(force, torque)
@@ -206,7 +221,7 @@ def _crossing_case(tool, p_G, f_G, twist_G):
         [0.0, 0.6, 0.4, *(_rot(0.4) @ twist_G[:2]), twist_G[2], 0.5, -0.2, 1.0]
     )
     force, torque = residual_wrench_G(
-        _measured(tool, hs, p_G, f_G), _inertia(tool), hs
+        _measured(tool, hs, p_G, f_G), _inertia(tool), hs, hand=HAND
     )
     point, direction = line_of_action(force, torque)
     candidates = line_polygon_candidates(polygon, point, direction)
@@ -439,7 +454,7 @@ def test_a_strike_within_one_reading_is_one_contact(impulse_Ns):
     pose = np.array([0.1, 0.5, 0.7])
     hand_state = np.concatenate([pose, np.zeros(6)])
     schema = _schema(tool)
-    quiet = predicted_tool_wrench_G(_inertia(tool), hand_state)
+    quiet = predicted_tool_wrench_G(_inertia(tool), hand_state, hand=HAND)
     strike = _measured(tool, hand_state, p_G, J_G / period)
     state = dut.solver_state(dut.CreateDefaultContext())
     counts, in_contact = [], []
@@ -507,7 +522,8 @@ def test_leaf_system_on_fixed_inputs():
     assert len(estimate.candidates_W) >= 2
     # The wrench goes away: released, the contact counted, its point kept.
     dut.GetInputPort("wrist_wrench").FixValue(
-        context, predicted_tool_wrench_G(_inertia(tool), hand_state)
+        context,
+        predicted_tool_wrench_G(_inertia(tool), hand_state, hand=HAND),
     )
     simulator.AdvanceTo(0.1)
     after = dut.GetOutputPort("contact").Eval(context)

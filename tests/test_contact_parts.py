@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from tbas_drake.core.arm_model import PlanarBody
 from tbas_drake.core.messages import (
     ContactEstimate,
     InertiaEstimate,
@@ -181,6 +182,21 @@ def test_residual_of_a_tool_at_rest():
         0.75, -0.5, 0.3 - 0.1)
     assert residual_floats(wrench, x, None, None, config) is None
     assert residual_floats(wrench, x, None, InertiaEstimate(), config) is None
+
+
+def test_residual_takes_off_the_hand_too():
+    # The 1 kg tool and a 0.1 kg hand, both centred at Go, accelerated at
+    # 2 m/s² along G's x with φ = 0: the wrist pushes (1 + 0.1)·2 N, and
+    # turning at α = 3 rad/s² needs (0.01 + 0.002)·3 N·m.
+    config = ContactLineSolverConfig(differentiate_velocity=False)
+    inertia = InertiaEstimate(valid=True, mass_kg=1.0, com_G=np.zeros(2),
+                              izz_com_kgm2=0.01)
+    hand = PlanarBody(0.1, (0.0, 0.0), 0.002)
+    x = [0.0] * 6 + [2.0, 0.0, 3.0]
+    wrench = np.array([0.0, 0.0, 0.5, 3.0, 0.0, 0.0])
+    residual = residual_floats(wrench, x, None, inertia, config, hand)
+    np.testing.assert_allclose(
+        residual, (3.0 - 1.1 * 2.0, 0.0, 0.5 - 0.012 * 3.0), atol=1e-12)
 
 
 def _old_with_contact(count=2):

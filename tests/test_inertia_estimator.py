@@ -11,6 +11,7 @@ import pytest
 import shapely
 
 from tbas_drake.action.arm_controller import ArmController
+from tbas_drake.core.arm_model import ArmParameters
 from tbas_drake.core.messages import BodySchema, InertiaEstimate
 from tbas_drake.experiments.identification import (
     body_schema_with,
@@ -47,6 +48,20 @@ def drake_wrench_G(mass, com_G, izz_com, phi, omega, alpha, a_WGo_W):
     )
 
 
+HAND = ArmParameters().hand
+
+
+def wrist_wrench_G(mass, com_G, izz_com, phi, omega, alpha, a_WGo_W):
+    """What the wrist sensor reads with the tool in the hand: the tool's
+    wrench and the hand's own (the hand at G), from Drake's algebra."""
+    return drake_wrench_G(
+        mass, com_G, izz_com, phi, omega, alpha, a_WGo_W
+    ) + drake_wrench_G(
+        HAND.mass_kg, HAND.com_L, HAND.izz_com_kgm2, phi, omega, alpha,
+        a_WGo_W,
+    )
+
+
 def random_hand_states(rng, n):
     """(n, 9) hand states with rich, random kinematics."""
     h = np.zeros((n, 9))
@@ -63,7 +78,7 @@ TOOL = dict(mass=0.3, com=np.array([0.18, -0.02]), izz=0.0031)
 def tool_wrenches(hand_states):
     """TOOL's wrench at each of `hand_states`, from Drake's algebra."""
     return [
-        drake_wrench_G(
+        wrist_wrench_G(
             TOOL["mass"], TOOL["com"], TOOL["izz"], h[2], h[5], h[8], h[6:8]
         )
         for h in hand_states
@@ -104,7 +119,7 @@ def test_exact_recovery_on_synthetic_wrenches(bias_model, bias):
     rng = np.random.default_rng(2)
     hand_states = random_hand_states(rng, 400)
     wrenches = [
-        drake_wrench_G(
+        wrist_wrench_G(
             TOOL["mass"], TOOL["com"], TOOL["izz"], h[2], h[5], h[8], h[6:8]
         )
         + bias
@@ -121,6 +136,28 @@ def test_exact_recovery_on_synthetic_wrenches(bias_model, bias):
     np.testing.assert_allclose(estimate.wrench_bias, bias, atol=1e-9)
     assert np.isfinite(estimate.condition_number)
     assert estimate.covariance.shape == (4, 4)
+
+
+def test_the_hand_alone_is_nothing_held():
+    """The wrist reads the hand's own wrench (Drake's algebra for the
+    hand's inertia at G); the estimator takes it off: the least squares'
+    θ of what is held is zero, and so no valid estimate."""
+    rng = np.random.default_rng(6)
+    hand_states = random_hand_states(rng, 300)
+    wrenches = [
+        drake_wrench_G(HAND.mass_kg, HAND.com_L, HAND.izz_com_kgm2, h[2],
+                       h[5], h[8], h[6:8])
+        for h in hand_states
+    ]
+    dut = InertiaEstimator(bias_model="in_plane")
+    context = dut.CreateDefaultContext()
+    feed(dut, context, hand_states, wrenches)
+    solution = dut.solution(context)
+    np.testing.assert_allclose(solution.theta, np.zeros(4), atol=1e-12)
+    estimate, reason = dut.estimate(context)
+    # θ is zero to rounding: no physical body is estimated (which check
+    # refuses it depends on the rounding's sign).
+    assert not estimate.valid and reason is not None
 
 
 def test_rejects_impossible_estimates():
@@ -146,7 +183,7 @@ def test_rest_alone_is_not_an_estimate_and_freezes_after_end():
     context = dut.CreateDefaultContext()
     rest = np.zeros((50, 9))
     rest[:, 2] = 0.3
-    gravity_wrench = drake_wrench_G(
+    gravity_wrench = wrist_wrench_G(
         TOOL["mass"], TOOL["com"], TOOL["izz"], 0.3, 0.0, 0.0, [0.0, 0.0]
     )
     feed(dut, context, rest, [gravity_wrench] * 50)

@@ -56,6 +56,9 @@ class IdentificationResult:
     controller_payload: object = None
     estimator: InertiaEstimator | None = None
     wall_s: float = 0.0
+    # The least squares behind the estimate (θ of what the hand holds,
+    # also when the estimate is not valid, e.g. ≈ 0 with an empty hand).
+    solution: object = None
 
 
 def body_schema_with(estimate: InertiaEstimate) -> BodySchema:
@@ -131,7 +134,7 @@ def _tracking_error(logger, context, swing: Swing) -> np.ndarray:
 
 def run_identification_swing(
     scenario: Scenario,
-    tool: ToolSpec,
+    tool: ToolSpec | None,
     *,
     body_schema: BodySchema | None = None,
     use_encoders: bool = True,
@@ -139,7 +142,8 @@ def run_identification_swing(
     extra_time_s: float = EXTRA_TIME_S,
 ) -> IdentificationResult:
     """Simulates the rest and swing of `scenario` with `tool` in the hand
-    and returns the estimator's final estimate and the tracking error."""
+    (None: the empty hand) and returns the estimator's final estimate and
+    the tracking error."""
     import time
 
     from tbas_drake.experiments.scoring.assimilation import relative_errors
@@ -174,16 +178,13 @@ def run_identification_swing(
     world.plant.SetPositions(plant_context, world.arm, np.asarray(swing.home_q))
     simulator.AdvanceTo(swing.end_s + extra_time_s)
 
-    estimate, reason = estimator.estimate(
-        estimator.GetMyContextFromRoot(context))
-    truth = tool.mass_properties()
-    rel_error = (
-        relative_errors(
-            estimate, truth.mass_kg, truth.com_G, truth.izz_com_kgm2
-        )
-        if estimate.valid
-        else None
-    )
+    estimator_context = estimator.GetMyContextFromRoot(context)
+    estimate, reason = estimator.estimate(estimator_context)
+    rel_error = None
+    if estimate.valid and tool is not None:
+        truth = tool.mass_properties()
+        rel_error = relative_errors(
+            estimate, truth.mass_kg, truth.com_G, truth.izz_com_kgm2)
     error = _tracking_error(logger, context, swing)
     return IdentificationResult(
         estimate=estimate,
@@ -196,4 +197,5 @@ def run_identification_swing(
         ),
         estimator=estimator,
         wall_s=time.perf_counter() - wall_start,
+        solution=estimator.solution(estimator_context),
     )

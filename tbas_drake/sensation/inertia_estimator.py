@@ -1,6 +1,8 @@
 """InertiaEstimator: the tool's mass, centre of gravity and moment of inertia
 from the wrist wrench and the hand's kinematics during the swing (the paper's
-Sec. II-E), by linear least squares on the tool's Newton–Euler equations.
+Sec. II-E), by linear least squares on the tool's Newton–Euler equations,
+after taking off the hand's own known part (what the hand holds: nothing
+with an empty hand).
 The model, the bias models and the timing are in
 sensation/inertia_least_squares.py.
 
@@ -33,7 +35,9 @@ from tbas_drake.sensation.inertia_least_squares import (
     NUM_UNKNOWNS,
     NUM_WRENCH,
     Solution,
+    body_parameters,
     cached_estimate,
+    hand_compensated_wrench,
     hand_state_kinematics,
     solve_normal_equations,
     step_kinematics,
@@ -147,6 +151,9 @@ class InertiaEstimator(LeafSystem):
         self._max_condition = float(config.max_condition_number)
         self._chi2_threshold = float(config.auto_chi2_threshold)
         self._gravity = float(config.gravity_m_s2)
+        # What the hand itself weighs in every reading (the robot's own
+        # model of its hand): the estimate is of what the hand holds.
+        self._theta_hand = body_parameters(self._arm.parameters.hand)
 
         self._wrench = self.DeclareVectorInputPort("wrist_wrench", NUM_WRENCH)
         self._hand_state = self.DeclareVectorInputPort(
@@ -229,7 +236,8 @@ class InertiaEstimator(LeafSystem):
                 rows = np.empty((NUM_WRENCH, NUM_UNKNOWNS + 1))
                 rows[:, :NUM_PARAMETERS] = Y
                 rows[:, NUM_PARAMETERS:NUM_UNKNOWNS] = self._identity
-                rows[:, NUM_UNKNOWNS] = self._wrench.Eval(context)
+                rows[:, NUM_UNKNOWNS] = hand_compensated_wrench(
+                    self._wrench.Eval(context), Y, self._theta_hand)
                 rows /= self._sigma_column
                 gram = discrete_state.get_mutable_value(self._gram)
                 gram += (rows.T @ rows).ravel()

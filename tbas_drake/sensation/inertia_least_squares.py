@@ -16,6 +16,12 @@ The wrench the hand applies on the tool at Go, in G, is linear in θ:
 with (ax, ay) the acceleration of Go expressed in G, ω = φ̇, α = φ̈. With a
 constant sensor bias b (6, in G) the reading is w = Y(t) θ + b + noise.
 
+The hand. The sensor is the wrist weld between link 3 and the hand, so it
+also carries the hand's own inertia: w = Y (θ + θ_hand) + b + noise, with
+θ_hand known from the robot's own arm model (ArmParameters.hand). Each
+sample's Y θ_hand is taken off the reading (hand_compensated_wrench), so θ
+is what the hand holds: zero with an empty hand.
+
 Identifiability of the bias. The in-plane components (τz, fx, fy) carry no
 gravity (G's z is W's z), so their bias is what they read at rest and is
 separable from the dynamics whatever the tool. The out-of-plane components
@@ -53,7 +59,7 @@ import math
 
 import numpy as np
 
-from tbas_drake.core.arm_model import NUM_JOINTS, ArmModel
+from tbas_drake.core.arm_model import NUM_JOINTS, ArmModel, PlanarBody
 from tbas_drake.core.messages import InertiaEstimate
 
 GRAVITY_M_S2 = 9.81
@@ -86,6 +92,20 @@ def parameters_from_mass_properties(
             izz_com_kgm2 + mass_kg * (cx * cx + cy * cy),
         ]
     )
+
+
+def body_parameters(body: PlanarBody) -> np.ndarray:
+    """θ of a PlanarBody riding on G (com_L in G)."""
+    return parameters_from_mass_properties(
+        body.mass_kg, body.com_L, body.izz_com_kgm2
+    )
+
+
+def hand_compensated_wrench(wrench, regressor: np.ndarray,
+                            theta_hand: np.ndarray) -> np.ndarray:
+    """The wrist reading less the hand's own part Y θ_hand: the wrench on
+    what the hand holds."""
+    return np.asarray(wrench, float) - regressor @ theta_hand
 
 
 def mass_properties_from_parameters(theta) -> tuple[float, np.ndarray, float]:

@@ -101,11 +101,25 @@ class SwingConfig:
 
 
 @dc.dataclass
+class RackItem:
+    """A tool lying on the table: a tool name or file, and where its frame
+    (the tool file's G) rests: [x, y, θ] in W."""
+
+    tool: str = ""
+    pose_W: list[float] = dc.field(default_factory=lambda: [0.0, 0.0, 0.0])
+
+
+@dc.dataclass
 class WorldScenario:
     """What the world is built from (experiments.scenario.Scenario adds the
-    TBAS modules' settings)."""
+    TBAS modules' settings).
 
-    tool: str = "T"
+    `tool` is the tool welded in the hand at start (a name or file), null
+    for an empty hand; `holding` reads it. `rack` lists the tools lying on
+    the table to be grasped (world/rack.py); a rack scenario usually starts
+    with `tool: null`."""
+
+    tool: str | None = "T"
     seed: int = 0
     time_limit_s: float = 120.0
     plant: MultibodyPlantConfig = dc.field(
@@ -124,6 +138,12 @@ class WorldScenario:
     post: PostConfig = dc.field(default_factory=PostConfig)
     swing: SwingConfig = dc.field(default_factory=SwingConfig)
     table_friction: float = 0.3
+    rack: list[RackItem] = dc.field(default_factory=list)
+
+    @property
+    def holding(self) -> str | None:
+        """The tool in the hand at start (None: the hand is empty)."""
+        return self.tool
 
 
 def _check(condition: bool, message: str):
@@ -233,8 +253,10 @@ def _validate_episode(s: WorldScenario, source: str):
     _check(s.seed >= 0, f"{source}: seed must be >= 0")
     _check(s.seed < 2**32, f"{source}: seed must be < 2^32 (Drake's random "
            f"generator keeps 32 bits), got {s.seed}")
-    _check(isinstance(s.tool, str) and s.tool.strip() != "",
-           f"{source}: tool must be a tool name or a tool file")
+    _check(s.tool is None or (isinstance(s.tool, str)
+                              and s.tool.strip() != ""),
+           f"{source}: tool must be a tool name or a tool file, or null "
+           "for an empty hand")
     _check(_finite_numbers([s.time_limit_s])
            and s.time_limit_s <= MAX_TIME_LIMIT_S,
            f"{source}: time_limit_s must be finite and <= "
@@ -384,8 +406,37 @@ def validate_world(s: WorldScenario, source: str = "scenario"
     _validate_distractor(s, source)
     _validate_blinder(s, source)
     _validate_post(s, source)
+    _validate_rack(s, source)
     _validate_drake_configs(s, source)
     return s
+
+
+def _validate_rack(s: WorldScenario, source: str):
+    """Each rack entry a loadable tool at a finite pose; the layout on the
+    table, clear of the screen and of everything else, within reach."""
+    from tbas_drake.world.rack import rack_problem
+    from tbas_drake.world.tools import ToolFileError, load_tool
+
+    if not s.rack:
+        return
+    tools = []
+    for i, entry in enumerate(s.rack):
+        _check(_finite_numbers(entry.pose_W, 3),
+               f"{source}: rack[{i}].pose_W must be [x, y, theta], 3 "
+               f"finite numbers, got {entry.pose_W}")
+        try:
+            tools.append(load_tool(entry.tool))
+        except ToolFileError as e:
+            raise ScenarioError(f"{source}: rack[{i}].tool: {e}") from None
+    held_name = None
+    if s.tool is not None:
+        try:
+            held_name = load_tool(s.tool).name
+        except ToolFileError as e:
+            raise ScenarioError(f"{source}: tool: {e}") from None
+    problem = rack_problem(s, tools, held_name, TABLE_X_RANGE,
+                           TABLE_Y_RANGE, source)
+    _check(problem is None, problem or "")
 
 
 class _TagTolerantLoader(yaml.SafeLoader):

@@ -1,9 +1,10 @@
-"""The world: the plant (arm, tool, table, target, blinder, distractor), the
-robot's sensors (encoders, and those of world.sensors: wrist force/torque,
-tactile skin, camera) and the distractor's own drive.
+"""The world: the plant (arm, tool, table, target, blinder, distractor, the
+rack's tools and the gripper that grasps them), the robot's sensors
+(encoders, and those of world.sensors: wrist force/torque, tactile skin,
+camera) and the distractor's own drive.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.geometry import (
@@ -35,11 +36,20 @@ from tbas_drake.world.sensors import (
     AddTactileSkin,
     AddWristWrenchSensor,
 )
-from tbas_drake.world.tools import AddTool, ToolSpec
+from tbas_drake.world.gripper import AddGripper, Gripper
+from tbas_drake.world.rack import (
+    AddRackObject,
+    RackObject,
+    filter_peg_collisions,
+    set_rack_default_poses,
+)
+from tbas_drake.world.tools import AddTool, ToolSpec, load_tool
 
 ARM_LINK_NAMES = ("link1", "link2", "link3")
-# models/arm.sdf's weld between link 3 and the hand: the wrist sensor.
+# models/arm.sdf's weld between link 3 and the hand (the wrist sensor),
+# and the hand, whose frame is G.
 WRIST_JOINT_NAME = "wrist"
+HAND_BODY_NAME = "hand"
 TARGET_RADIUS_M = 0.03
 # The target's centre of mass is at the working plane, where tools touch
 # it: a push there cannot tip it over.
@@ -100,6 +110,11 @@ class World:
     tactile_contacts: OutputPort
     color_image: OutputPort
     post_body: RigidBody | None = None  # scenario.post, ground truth
+    # The tools lying on the table (scenario.rack, in order) and the
+    # gripper that grasps them: ground truth, for the episode's runner and
+    # monitor and tests.
+    rack: list[RackObject] = field(default_factory=list)
+    gripper: Gripper | None = None
 
     def target_xy_slice(self) -> slice | None:
         """Where the target's x, y sit in the plant's positions (None
@@ -175,7 +190,15 @@ def AddTbasWorld(builder: DiagramBuilder, scenario: WorldScenario,
     if scenario.distractor.present:
         (distractor,) = parser.AddModelsFromUrl(
             "package://tbas_drake/distractor.sdf")
+    rack = [AddRackObject(plant, load_tool(entry.tool), i, entry.pose_W,
+                          friction) for i, entry in enumerate(scenario.rack)]
+    gripper = AddGripper(plant, scene_graph,
+                         plant.GetBodyByName(HAND_BODY_NAME, arm), rack,
+                         link_bodies)
     plant.Finalize()
+    set_rack_default_poses(plant, rack,
+                           [entry.pose_W for entry in scenario.rack])
+    filter_peg_collisions(plant, scene_graph, rack)
 
     if target_body is not None:
         x, y = scenario.target.position_W
@@ -203,7 +226,8 @@ def AddTbasWorld(builder: DiagramBuilder, scenario: WorldScenario,
         arm_actuation=plant.get_actuation_input_port(arm),
         wrist_wrench=wrench_noisy, wrist_wrench_noise_free=wrench_ideal,
         tactile_contacts=skin.get_output_port(),
-        color_image=image_port, post_body=post_body)
+        color_image=image_port, post_body=post_body, rack=rack,
+        gripper=gripper)
 
 
 def _exclude_self_collisions(plant: MultibodyPlant, scene_graph,

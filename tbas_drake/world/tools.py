@@ -285,14 +285,16 @@ def load_tool(name_or_file: str) -> ToolSpec:
     return parse_tool(data, str(path))
 
 
-def AddTool(plant: MultibodyPlant, tool: ToolSpec, *, parent_frame,
-            friction: CoulombFriction):
-    """Adds the tool as one rigid body whose frame is G, welded to
-    `parent_frame` (the arm's grip frame), with one convex collision and
-    visual geometry per part. Returns the body and its weld joint."""
+def AddToolBody(plant: MultibodyPlant, tool: ToolSpec, *,
+                instance_name: str, body_name: str,
+                friction: CoulombFriction):
+    """Adds the tool as one rigid body whose frame is the tool file's G,
+    with its true mass properties and one convex collision and visual
+    geometry per part (geometry names start with `body_name`), in a model
+    instance of its own. Returns the body."""
     properties = tool.mass_properties()
-    instance = plant.AddModelInstance("tool")
-    body = plant.AddRigidBody("tool", instance,
+    instance = plant.AddModelInstance(instance_name)
+    body = plant.AddRigidBody(body_name, instance,
                               properties.to_spatial_inertia())
     half = tool.thickness_m / 2
     rgba = np.array([*tool.color, 1.0])
@@ -306,8 +308,18 @@ def AddTool(plant: MultibodyPlant, tool: ToolSpec, *, parent_frame,
         proximity = ProximityProperties()
         AddContactMaterial(friction=friction, properties=proximity)
         plant.RegisterCollisionGeometry(
-            body, RigidTransform(), shape, f"tool_part{i}", proximity)
+            body, RigidTransform(), shape, f"{body_name}_part{i}", proximity)
         plant.RegisterVisualGeometry(
-            body, RigidTransform(), shape, f"tool_part{i}_visual", rgba)
+            body, RigidTransform(), shape, f"{body_name}_part{i}_visual",
+            rgba)
+    return body
+
+
+def AddTool(plant: MultibodyPlant, tool: ToolSpec, *, parent_frame,
+            friction: CoulombFriction):
+    """Adds the tool (AddToolBody) welded at its G to `parent_frame` (the
+    arm's grip frame). Returns the body and its weld joint."""
+    body = AddToolBody(plant, tool, instance_name="tool", body_name="tool",
+                       friction=friction)
     weld = plant.WeldFrames(parent_frame, body.body_frame(), RigidTransform())
     return body, weld

@@ -61,8 +61,9 @@ class ContactLineSolver(LeafSystem):
     tool polygon); contacts on the bare arm come from the tactile skin.
 
     Every `period_s` (the wrist sensor's report period, 10 ms) an unrestricted
-    update: the residual wrench (wrist wrench minus the tool's predicted
-    inertial and gravity wrench, and minus the estimator's sensor bias),
+    update: the residual wrench (wrist wrench minus the tool's and the
+    hand's predicted inertial and gravity wrench, the hand's from the
+    robot's own arm model, and minus the estimator's sensor bias),
     onset/release with hysteresis and a minimum duration, the reference
     line from the residual averaged since the rise, and the impulses ∫f dt
     and ∫τ dt. Every `solve_period_s` in contact the line is intersected
@@ -130,7 +131,10 @@ class ContactLineSolver(LeafSystem):
         if problems:
             raise ValueError("; ".join(problems))
         self._config = config
-        self._hand_G = hand_outline_G(ArmParameters())
+        arm = ArmParameters()
+        self._hand_G = hand_outline_G(arm)
+        # The hand's own inertia, which the wrist sensor carries too.
+        self._hand_body = arm.hand
         self._wrench = self.DeclareVectorInputPort("wrist_wrench", WRENCH_SIZE)
         self._hand = self.DeclareVectorInputPort("hand_state", HAND_STATE_SIZE)
         self._schema = self.DeclareAbstractInputPort(
@@ -212,7 +216,8 @@ class ContactLineSolver(LeafSystem):
             hand_state, old.previous_velocity, cfg
         )
         residual = residual_floats(
-            wrench_G, x, old.previous_velocity, schema.inertia, cfg
+            wrench_G, x, old.previous_velocity, schema.inertia, cfg,
+            self._hand_body,
         )
         if self._free_motion_shortcut and old.in_free_motion():
             # Free motion so far: if the residual stays low and the skin

@@ -17,6 +17,11 @@ solver works throughout with the opposite, the *residual*
 which is the wrench the tool applies to the touched object, referred to Go
 and expressed in G: a force f and a moment τ = p × f about Go, p being the
 contact point.
+
+The hand. The sensor is the wrist weld behind the hand, so W_hand there also
+moves the hand itself: the predicted wrench is the tool's and the hand's
+together (the hand's inertia from the robot's own arm model,
+ArmParameters.hand), the two bodies summed as one rigid body at G.
 """
 
 from dataclasses import dataclass
@@ -24,12 +29,16 @@ import math
 
 import numpy as np
 
+from tbas_drake.core.arm_model import PlanarBody
 from tbas_drake.core.messages import InertiaEstimate
 from tbas_drake.core.planar import cross2, perp, rotation
 from tbas_drake.sensation.contact.config import ContactLineSolverConfig
 from tbas_drake.sensation.inertia_least_squares import (
     GRAVITY_M_S2,
+    body_parameters,
+    mass_properties_from_parameters,
     mean_start_weight,
+    parameters_from_mass_properties,
 )
 
 
@@ -59,6 +68,19 @@ class ToolInertia:
         )
 
 
+def with_hand(mass_kg: float, com_G, izz_com_kgm2: float,
+              hand: PlanarBody | None
+              ) -> tuple[float, tuple[float, float], float]:
+    """(mass, centre of mass in G, Izz about it) of the tool and `hand`
+    together (their parameters θ add); the tool's own without a hand."""
+    if hand is None:
+        return mass_kg, (float(com_G[0]), float(com_G[1])), izz_com_kgm2
+    theta = parameters_from_mass_properties(
+        mass_kg, com_G, izz_com_kgm2) + body_parameters(hand)
+    mass, com, izz = mass_properties_from_parameters(theta)
+    return mass, (float(com[0]), float(com[1])), izz
+
+
 def predicted_wrench_floats(
     mass, cx, cy, izz, phi, omega, alpha, ax_W, ay_W, gravity=GRAVITY_M_S2
 ) -> tuple[float, float, float, float, float, float]:
@@ -82,24 +104,27 @@ def predicted_wrench_floats(
 
 
 def predicted_tool_wrench_G(
-    inertia: ToolInertia, hand_state: np.ndarray, gravity: float = GRAVITY_M_S2
+    inertia: ToolInertia, hand_state: np.ndarray, gravity: float = GRAVITY_M_S2,
+    hand: PlanarBody | None = None,
 ) -> np.ndarray:
     """The wrench [τx τy τz fx fy fz] the hand must apply on the tool at Go,
     in G, to move it as `hand_state` says with nothing touching it: the
     tool's inertial wrench minus its weight (a flat tool symmetric about G's
-    xy plane, so its products of inertia Ixz, Iyz vanish). The solver's
-    step uses predicted_wrench_floats, the same formulas in plain floats
-    (equal to rounding)."""
+    xy plane, so its products of inertia Ixz, Iyz vanish); with `hand`, the
+    wrist's: the tool's and the hand's together. The solver's step uses
+    predicted_wrench_floats, the same formulas in plain floats (equal to
+    rounding)."""
     x = np.asarray(hand_state, dtype=float)
     phi, omega, alpha = x[2], x[5], x[8]
     R_GW = rotation(phi).T
-    c = inertia.com_G
-    m = inertia.mass_kg
+    m, com, izz = with_hand(inertia.mass_kg, inertia.com_G,
+                            inertia.izz_com_kgm2, hand)
+    c = np.asarray(com)
     a_Go_G = R_GW @ x[6:8]
     # Acceleration of the centre of mass, expressed in G (c fixed in G).
     a_com_G = a_Go_G + alpha * perp(c) - omega**2 * c
     f = m * a_com_G
-    tau_z = inertia.izz_com_kgm2 * alpha + cross2(c, f)
+    tau_z = izz * alpha + cross2(c, f)
     weight = m * gravity
     # Moment of the hand's vertical support about Go: c × (0, 0, m g).
     wrench = np.array(
@@ -111,12 +136,14 @@ def predicted_tool_wrench_G(
 
 
 def residual_wrench_G(
-    measured_G: np.ndarray, inertia: ToolInertia, hand_state: np.ndarray
+    measured_G: np.ndarray, inertia: ToolInertia, hand_state: np.ndarray,
+    hand: PlanarBody | None = None,
 ) -> tuple[np.ndarray, float]:
     """(f (2,), τ_z): the planar wrench the tool applies to whatever it
-    touches, referred to Go, in G (measured minus predicted)."""
+    touches, referred to Go, in G (measured minus predicted, the `hand`'s
+    own part too when given)."""
     residual = np.asarray(measured_G, dtype=float) - predicted_tool_wrench_G(
-        inertia, hand_state
+        inertia, hand_state, hand=hand
     )
     return residual[3:5].copy(), float(residual[2])
 
@@ -149,15 +176,18 @@ def residual_floats(
     previous_velocity: tuple[float, float, float] | None,
     inertia: InertiaEstimate | None,
     config: ContactLineSolverConfig,
+    hand: PlanarBody | None = None,
 ) -> tuple[float, float, float] | None:
     """The residual (f_x, f_y, τ_z) in plain floats, from the wrist reading
     and hand_state `x` (differentiated_hand_state's); None without a valid
-    inertia. The tool's wrench is predicted at the mean pose and rate of
-    the plant steps the reading averages."""
+    inertia. The tool's wrench (with `hand`'s, the wrist's) is predicted at
+    the mean pose and rate of the plant steps the reading averages."""
     if inertia is None or not inertia.valid:
         return None
     dt = config.period_s
-    cx, cy = np.asarray(inertia.com_G, dtype=float)[:2].tolist()
+    mass, (cx, cy), izz = with_hand(
+        float(inertia.mass_kg), np.asarray(inertia.com_G, dtype=float)[:2],
+        float(inertia.izz_com_kgm2), hand)
     phi, omega = x[2], x[5]
     if config.differentiate_velocity and previous_velocity is not None:
         # The steps the wrench averages start, on average, this far from
@@ -167,10 +197,10 @@ def residual_floats(
         phi = phi_previous + w * (phi - phi_previous)
         omega = previous_velocity[2] + w * (omega - previous_velocity[2])
     predicted = predicted_wrench_floats(
-        float(inertia.mass_kg),
+        mass,
         cx,
         cy,
-        float(inertia.izz_com_kgm2),
+        izz,
         phi,
         omega,
         x[8],
