@@ -101,11 +101,14 @@ def _first_best(scores: list[ToolScore]) -> int:
 
 
 def best_grip(outline, belief: Likelihood | None,
-              setup: ChoiceSetup = DEFAULT_SETUP) -> ToolScore:
-    """The best of grip_points' candidates by rank (ties: the first in
-    grip_points' order)."""
-    scores = [score_outline(outline, belief, grip, setup)
-              for grip in grip_points(outline)]
+              setup: ChoiceSetup = DEFAULT_SETUP, *,
+              grips=None) -> ToolScore:
+    """The best of the candidate grips (default grip_points') by rank
+    (ties: the first in their order)."""
+    grips = grip_points(outline) if grips is None else list(grips)
+    if not grips:
+        raise ValueError("best_grip: no grip to choose from")
+    scores = [score_outline(outline, belief, grip, setup) for grip in grips]
     return scores[_first_best(scores)]
 
 

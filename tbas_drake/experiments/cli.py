@@ -63,6 +63,12 @@ def _add_run_command(commands):
                      "sweep alone")
     run.add_argument("--no-video", action="store_true",
                      help="skip the camera video")
+    run.add_argument("--rack", nargs="+", metavar="TOOL",
+                     help="tools (names or files) lying on the table in "
+                     "the default layout; the hand starts empty and the "
+                     "robot takes the one whose shape can do the job")
+    run.add_argument("--holding", metavar="TOOL",
+                     help="with --rack: start with this tool in the hand")
     target = run.add_mutually_exclusive_group()
     target.add_argument("--target", nargs=2, type=float, metavar=("X", "Y"),
                         help="target position on the table (m)")
@@ -110,12 +116,22 @@ def _build_parser() -> argparse.ArgumentParser:
 
 def _prepare_scenario(args):
     """The scenario the command line asks for, validated, and the tool in
-    the hand (None with --empty-hand)."""
+    the hand (None with --empty-hand, or a scenario whose hand starts
+    empty: `tool: null`)."""
     from tbas_drake.experiments.payload import load_carryable_tool
     from tbas_drake.experiments.scenario import load_scenario, validate_scenario
     scenario = load_scenario(args.scenario)
     if args.tool is not None:
         scenario.tool = args.tool
+    if getattr(args, "holding", None) is not None and not getattr(
+            args, "rack", None):
+        raise BadInput("tbas run: --holding needs --rack (use --tool "
+                       "for a tool in the hand alone)")
+    if getattr(args, "rack", None):
+        from tbas_drake.world.rack import default_rack_layout
+
+        scenario.rack = default_rack_layout(args.rack)
+        scenario.tool = args.holding
     if args.seed is not None:
         scenario.seed = args.seed
     if getattr(args, "no_target", False):
@@ -124,8 +140,8 @@ def _prepare_scenario(args):
         scenario.target.present = True
         scenario.target.position_W = list(args.target)
     validate_scenario(scenario, "command line")
-    tool = None if getattr(args, "empty_hand", False) else load_carryable_tool(
-        scenario.tool)
+    empty = getattr(args, "empty_hand", False) or scenario.tool is None
+    tool = None if empty else load_carryable_tool(scenario.tool)
     return scenario, tool
 
 

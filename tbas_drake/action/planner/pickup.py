@@ -22,6 +22,7 @@ from tbas_drake.action.planner.config import Planning
 from tbas_drake.action.planner.pickup_motions import (
     carry_motion,
     grip_pose_W,
+    grip_reachable,
     obstacles_of,
     reach_motion,
 )
@@ -31,11 +32,16 @@ from tbas_drake.action.planner.status import (
     Phase,
     PlannerStatus,
     enter,
+    finish,
     say,
 )
 from tbas_drake.action.swing import Swing
-from tbas_drake.action.tool_choice import choose_object, describe
-from tbas_drake.action.tool_function import ChoiceSetup, outline_in_G
+from tbas_drake.action.tool_choice import best_grip, describe, rank
+from tbas_drake.action.tool_function import (
+    ChoiceSetup,
+    grip_points,
+    outline_in_G,
+)
 from tbas_drake.core.hand_epoch import HandEpoch
 from tbas_drake.core.messages import Observations
 
@@ -79,24 +85,60 @@ def lying_objects(setup, first: dict, observations: Observations) -> list:
     return sorted(found, key=lambda o: o.id)
 
 
-def choice_record(t, objects, scores, chosen: int) -> dict:
+def object_scores(planning: Planning, objects, belief) -> list:
+    """Each object's ToolScore at its best grip the hand can reach
+    (tool_choice.best_grip over grip_points), or None where it can reach
+    none."""
+    setup = ChoiceSetup.from_planning(planning)
+    scores = []
+    for obj in objects:
+        grips = [grip for grip in grip_points(obj.contour_W)
+                 if grip_reachable(planning, grip)]
+        scores.append(best_grip(obj.contour_W, belief, setup, grips=grips)
+                      if grips else None)
+    return scores
+
+
+def ranked(scores, among=None) -> list[int]:
+    """The objects that can be taken (among `among`, default all), best
+    first by tool_choice.rank; ties to the lower index."""
+    indices = range(len(scores)) if among is None else among
+    return sorted((k for k in indices if scores[k] is not None),
+                  key=lambda k: (tuple(-v for v in rank(scores[k])), k))
+
+
+def _object_record(obj, score) -> dict:
+    record = {
+        "id": int(obj.id),
+        "center_W": [round(float(v), _DECIMALS) for v in obj.center_W],
+        "outline_W": np.round(np.asarray(obj.contour_W, float),
+                              _DECIMALS).tolist(),
+        "grip_W": None, "pull_reach_m": 0.0, "score": 0.0,
+        "sweep_width_m": 0.0, "reachable": score is not None}
+    if score is not None:
+        record.update(
+            grip_W=[round(float(v), _DECIMALS)
+                    for v in grip_pose_W(score.grip)],
+            pull_reach_m=round(score.pull_reach_m, _DECIMALS),
+            score=round(score.pull_probability, _DECIMALS),
+            sweep_width_m=round(score.sweep_width_m, _DECIMALS))
+    return record
+
+
+def choice_record(t, objects, scores, chosen: int | None) -> dict:
     """What the record keeps of one choice: each object as seen, its grip,
-    predicted pull reach and score, and the one taken."""
-    return {
-        "t_s": round(float(t), 3),
-        "chosen": int(chosen),
-        "objects": [{
-            "id": int(obj.id),
-            "center_W": [round(float(v), _DECIMALS) for v in obj.center_W],
-            "outline_W": np.round(np.asarray(obj.contour_W, float),
-                                  _DECIMALS).tolist(),
-            "grip_W": [round(float(v), _DECIMALS)
-                       for v in grip_pose_W(score.grip)],
-            "pull_reach_m": round(score.pull_reach_m, _DECIMALS),
-            "score": round(score.pull_probability, _DECIMALS),
-            "sweep_width_m": round(score.sweep_width_m, _DECIMALS),
-        } for obj, score in zip(objects, scores)],
-    }
+    predicted pull reach and score (0, no grip: the hand reaches no grip
+    of it), and the one taken (None: none could be)."""
+    return {"t_s": round(float(t), 3), "chosen": chosen,
+            "objects": [_object_record(obj, score)
+                        for obj, score in zip(objects, scores)]}
+
+
+def say_scores(status: PlannerStatus, t, objects, scores):
+    for obj, score in zip(objects, scores):
+        say(status, t, f"object {obj.id}: " + (
+            describe(score) if score is not None
+            else "the hand reaches no grip of it"))
 
 
 def new_epoch(status: PlannerStatus, start_s=np.nan, end_s=np.nan):
@@ -158,16 +200,18 @@ def look(planning: Planning, status: PlannerStatus, observations, t, q):
     objects = lying_objects(planning.setup, pickup.pop("_first"),
                             observations)
     if not objects:
-        to_swing(planning, status, t, q, "no object lies on the table")
+        finish(status, t, "not_found", "no object lies on the table", q)
         return
-    chosen, scores = choose_object([o.contour_W for o in objects], None,
-                                   ChoiceSetup.from_planning(planning))
-    for obj, score in zip(objects, scores):
-        say(status, t, f"object {obj.id}: {describe(score)}")
-    pickup.update(_seen=objects, _scores=scores, _tried=[],
-                  choices=[choice_record(t, objects, scores, chosen)])
-    if not start_reach(planning, status, t, q, chosen):
-        to_swing(planning, status, t, q, "the hand stays empty")
+    scores = object_scores(planning, objects, None)
+    say_scores(status, t, objects, scores)
+    pickup.update(_seen=objects, _scores=scores, _tried=[])
+    for chosen in ranked(scores):
+        if start_reach(planning, status, t, q, chosen):
+            pickup["choices"] = [choice_record(t, objects, scores, chosen)]
+            return
+    pickup["choices"] = [choice_record(t, objects, scores, None)]
+    finish(status, t, "not_found", "no object on the table can be taken",
+           q)
 
 
 def close_hand(planning: Planning, status: PlannerStatus, t, q):

@@ -11,7 +11,10 @@ from tbas_drake.action.motion_planning.collision import (
     CollisionModel,
     PolygonObstacle,
 )
-from tbas_drake.action.motion_planning.kinematics import solve_ik_nearest
+from tbas_drake.action.motion_planning.kinematics import (
+    reachable,
+    solve_ik_nearest,
+)
 from tbas_drake.action.motion_planning.rrt_connect import (
     plan_joint_path,
     plan_to_hand_pose,
@@ -33,6 +36,22 @@ def grip_pose_W(grip: Grip) -> np.ndarray:
     return np.array([x, y, grip.angle_rad])
 
 
+def approach_pose_W(grip: Grip) -> np.ndarray:
+    """Where the hand waits APPROACH_M short of the grip, along G's x."""
+    x, y, phi = grip_pose_W(grip)
+    return np.array([x - APPROACH_M * math.cos(phi),
+                     y - APPROACH_M * math.sin(phi), phi])
+
+
+def grip_reachable(planning: Planning, grip: Grip) -> bool:
+    """Whether the bare arm can put G at the grip and at its approach
+    (inverse kinematics within the joint limits; collisions are the
+    reach's to plan round)."""
+    parameters = planning.arm.parameters
+    return reachable(grip_pose_W(grip), parameters) and reachable(
+        approach_pose_W(grip), parameters)
+
+
 def _limits(planning: Planning, scale: float) -> np.ndarray:
     return scale * np.asarray(planning.arm.parameters.velocity_limit_rad_s)
 
@@ -47,10 +66,9 @@ def reach_motion(planning: Planning, objects, grip: Grip, t, q):
     """RRT-Connect round every object to APPROACH_M short of the grip, then
     in along G's x, slowly; None when no path plans."""
     pose = grip_pose_W(grip)
-    u = np.array([math.cos(pose[2]), math.sin(pose[2])])
-    short = np.r_[pose[:2] - APPROACH_M * u, pose[2]]
     model = CollisionModel(None, obstacles_of(objects))
-    path = plan_to_hand_pose(model, q, short, seed=planning.setup.seed)
+    path = plan_to_hand_pose(model, q, approach_pose_W(grip),
+                             seed=planning.setup.seed)
     if path is None:
         return None
     q_grip = solve_ik_nearest(pose, path[-1], planning.arm.parameters)
@@ -91,5 +109,6 @@ def back_off_motion(planning: Planning, t, q):
                                  planning, APPROACH_SPEED_SCALE))
 
 
-__all__ = ["APPROACH_M", "back_off_motion", "carry_motion", "grip_pose_W",
-           "obstacles_of", "reach_motion"]
+__all__ = ["APPROACH_M", "approach_pose_W", "back_off_motion",
+           "carry_motion", "grip_pose_W", "grip_reachable", "obstacles_of",
+           "reach_motion"]

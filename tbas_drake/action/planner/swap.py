@@ -15,6 +15,9 @@ from tbas_drake.action.planner.estimates import tool_polygon
 from tbas_drake.action.planner.pickup import (
     choice_record,
     new_epoch,
+    object_scores,
+    ranked,
+    say_scores,
     start_reach,
     swing_motion,
 )
@@ -33,8 +36,6 @@ from tbas_drake.action.planner.status import (
     finish,
     say,
 )
-from tbas_drake.action.tool_choice import best_grip, describe, rank
-from tbas_drake.action.tool_function import ChoiceSetup
 from tbas_drake.core.messages import Likelihood
 
 STAGES = ("return", "open", "back", "home", "check_wait", "check")
@@ -44,21 +45,20 @@ OPEN_HOLD_S = 0.4
 
 def better_object(planning: Planning, status: PlannerStatus,
                   likelihood: Likelihood):
-    """(index, scores): the untried object on the table likeliest to pull
-    the target in under `likelihood` (ties: the lower index), if it is at
-    least the not-found mass likely; None otherwise. `scores`: every
-    object's ToolScore at its best grip."""
+    """(ranked, scores): the untried objects on the table the hand can
+    take, best first under `likelihood`, if the best is at least the
+    not-found mass likely to pull the target in; None otherwise.
+    `scores`: every object's ToolScore at its best reachable grip (None:
+    none)."""
     pickup = status.pickup
     objects = pickup.get("_seen") or []
-    untried = [k for k in range(len(objects)) if k not in pickup["_tried"]]
-    if not untried:
+    scores = object_scores(planning, objects, likelihood)
+    order = ranked(scores, [k for k in range(len(objects))
+                            if k not in pickup["_tried"]])
+    if not order or scores[order[0]].pull_probability < (
+            planning.config.not_found_mass):
         return None
-    setup = ChoiceSetup.from_planning(planning)
-    scores = [best_grip(o.contour_W, likelihood, setup) for o in objects]
-    best = max(untried, key=lambda k: (rank(scores[k]), -k))
-    if scores[best].pull_probability < planning.config.not_found_mass:
-        return None
-    return best, scores
+    return order, scores
 
 
 def swap_if_better(planning: Planning, status: PlannerStatus, t, q, schema,
@@ -69,11 +69,11 @@ def swap_if_better(planning: Planning, status: PlannerStatus, t, q, schema,
     found = better_object(planning, status, likelihood)
     if found is None:
         return False
-    chosen, scores = found
+    order, scores = found
     pickup = status.pickup
     objects = pickup["_seen"]
-    for obj, score in zip(objects, scores):
-        say(status, t, f"object {obj.id}: {describe(score)}")
+    chosen = order[0]
+    say_scores(status, t, objects, scores)
     say(status, t, f"object {objects[chosen].id} reaches where this tool "
         "cannot pull from: put the tool back")
     close_action_log(status, t)
@@ -82,7 +82,7 @@ def swap_if_better(planning: Planning, status: PlannerStatus, t, q, schema,
         obstacles_of(objects, leave_out=pickup["chosen"]),
         pickup["_q_close"], t, q)
     pickup.update(
-        stage="return", _next=chosen, _scores=scores,
+        stage="return", _next=order, _scores=scores,
         choices=pickup["choices"] + [choice_record(t, objects, scores,
                                                    chosen)],
         swaps=pickup.get("swaps", []) + [{"t_decided_s": round(t, 3)}])
@@ -133,8 +133,8 @@ def step_swap(planning: Planning, status: PlannerStatus, schema, t,
     elif stage == "check_wait":
         pickup["stage"] = "check"
         status.motion = swing_motion(planning, status.hand_epoch.swing_start_s)
-    elif stage == "check" and not start_reach(planning, status, t, q,
-                                              pickup["_next"]):
+    elif stage == "check" and not any(
+            start_reach(planning, status, t, q, k) for k in pickup["_next"]):
         finish(status, t, "not_found", "no path to a tool that reaches", q)
     return False
 
