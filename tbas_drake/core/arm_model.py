@@ -9,7 +9,8 @@ the working plane z = WORKING_PLANE_Z. θ_i = q_1 + ... + q_i is the absolute
 angle of link i. G is the grip frame at the tip of link 3, x along link 3:
 the frame of the hand, welded to link 3 at the `wrist` joint whose reaction
 the wrist sensor reads. The hand's own inertia rides on G in every
-dynamics calculation here. A planar pose is (x, y, φ); a planar wrench is (f_x, f_y, τ_z).
+dynamics calculation here. A planar pose is (x, y, φ); a planar wrench
+is (f_x, f_y, τ_z).
 """
 
 from dataclasses import dataclass, field

@@ -30,18 +30,18 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from tbas_drake.core.arm_plant import AddArm
 from tbas_drake.core.camera_model import CameraModel
-from tbas_drake.world.scenario import WorldScenario
-from tbas_drake.world.sensors import (
-    AddOverheadCamera,
-    AddTactileSkin,
-    AddWristWrenchSensor,
-)
 from tbas_drake.world.gripper import AddGripper, Gripper
 from tbas_drake.world.rack import (
     AddRackObject,
     RackObject,
     filter_peg_collisions,
     set_rack_default_poses,
+)
+from tbas_drake.world.scenario import WorldScenario
+from tbas_drake.world.sensors import (
+    AddOverheadCamera,
+    AddTactileSkin,
+    AddWristWrenchSensor,
 )
 from tbas_drake.world.tools import AddTool, ToolSpec, load_tool
 

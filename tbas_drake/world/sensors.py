@@ -1,6 +1,6 @@
 """The robot's sensors on the plant: the wrist force/torque sensor (the
-wrist weld's reaction, seeded noise, the mean of each report period, a bias), the
-tactile skin on the links, and the overhead camera.
+wrist weld's reaction, seeded noise, the mean of each report period, a
+bias), the tactile skin on the links, and the overhead camera.
 
 Sensor models turn plant state into what a real sensor reports; they live
 in the world, apart from the TBAS modules, which see only their output
