@@ -27,6 +27,8 @@ from tbas_drake.world.tools import (
 LINK3_MASS, LINK3_COM, LINK3_IZZ = 0.3, 0.05, 0.00026
 JOINT3_TO_G, LINK2_LENGTH, LINK1_LENGTH = 0.10, 0.25, 0.30
 DAMPING = 0.05
+# The hand welded at G: its mass (centre at G) and inertia about it.
+HAND_MASS, HAND_IZZ = 0.1, 1.5e-5
 
 # The tool: 50 kg on a 0.9 m bar.
 HEAVY_BAR = ("name: anvil\ncolor: [0.2, 0.3, 0.9]\nthickness: 0.02\n"
@@ -46,13 +48,15 @@ def test_joint_torques_match_a_hand_calculation():
     m, (cx, cy, _) = payload.mass_kg, payload.com_G
     rx, ry = JOINT3_TO_G + cx, cy  # the payload's centre from joint 3
     q = np.zeros(3)  # the arm straight along x
-    # Joint 3 accelerates alone from rest: link 3 and the payload turn
-    # about joint 3; the force they need, m α ẑ × r, acts on joint 2 at
-    # 0.25 m and on joint 1 at 0.55 m further back.
+    # Joint 3 accelerates alone from rest: link 3, the hand and the
+    # payload turn about joint 3; the force they need, m α ẑ × r, acts on
+    # joint 2 at 0.25 m and on joint 1 at 0.55 m further back.
     alpha = 3.0
     tau3 = (LINK3_IZZ + LINK3_MASS * LINK3_COM**2
+            + HAND_IZZ + HAND_MASS * JOINT3_TO_G**2
             + payload.izz_com_kgm2 + m * (rx**2 + ry**2)) * alpha
-    force_y = alpha * (LINK3_MASS * LINK3_COM + m * rx)
+    force_y = alpha * (LINK3_MASS * LINK3_COM + HAND_MASS * JOINT3_TO_G
+                       + m * rx)
     expected = [tau3 + (LINK2_LENGTH + LINK1_LENGTH) * force_y,
                 tau3 + LINK2_LENGTH * force_y, tau3]
     np.testing.assert_allclose(

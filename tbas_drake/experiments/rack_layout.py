@@ -149,9 +149,9 @@ def _turns() -> list[float]:
 
 
 def _candidates(tool: ToolSpec):
-    """Tangential poses, in the stated order: the principal axis of the
-    outline (grip_points' in G) across the radial line, the outline's
-    centroid on the ring."""
+    """The candidate poses in the stated order: the outline's centroid on
+    a ring, its principal axis (grip_points' in G) across the radial line
+    or turned from it (_turns)."""
     grips = grip_points(np.asarray(tool.shape_G.exterior.coords)[:-1])
     axis_G = grips[0].angle_rad
     centroid_G = np.asarray(tool.shape_G.centroid.coords[0])
