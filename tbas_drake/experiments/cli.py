@@ -128,9 +128,7 @@ def _prepare_scenario(args):
         raise BadInput("tbas run: --holding needs --rack (use --tool "
                        "for a tool in the hand alone)")
     if getattr(args, "rack", None):
-        from tbas_drake.world.rack import default_rack_layout
-
-        scenario.rack = default_rack_layout(args.rack)
+        scenario.rack = rack_for(scenario, args.rack)
         scenario.tool = args.holding
     if args.seed is not None:
         scenario.seed = args.seed
@@ -143,6 +141,24 @@ def _prepare_scenario(args):
     empty = getattr(args, "empty_hand", False) or scenario.tool is None
     tool = None if empty else load_carryable_tool(scenario.tool)
     return scenario, tool
+
+
+def rack_for(scenario, names) -> list:
+    """The rack of `names` in the default layout, the distractor moved out
+    of its way (rack_layout.RACK_DISTRACTOR_CENTER_W)."""
+    from tbas_drake.experiments.rack_layout import (
+        RACK_DISTRACTOR_CENTER_W,
+        RackLayoutError,
+        default_rack_layout,
+    )
+    from tbas_drake.world.scenario import RackItem
+
+    scenario.distractor.center_W = list(RACK_DISTRACTOR_CENTER_W)
+    try:
+        layout = default_rack_layout(names, scenario)
+    except (RackLayoutError, ValueError) as e:
+        raise BadInput(f"tbas run: --rack: {e}") from None
+    return [RackItem(tool=name, pose_W=pose) for name, pose in layout]
 
 
 def _staged(out: Path):

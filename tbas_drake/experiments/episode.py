@@ -2,6 +2,7 @@
 (docs/design.md, "The episode record")."""
 
 from dataclasses import dataclass
+import math
 import time
 
 import numpy as np
@@ -12,6 +13,7 @@ from pydrake.systems.analysis import (
     SimulatorStatus,
 )
 
+from tbas_drake.core.arm_model import ArmParameters
 from tbas_drake.experiments.action_record import action_log_record
 from tbas_drake.experiments.diagram import (
     TbasDiagram,
@@ -39,6 +41,9 @@ LEARN_POKES = 16
 # perception runs keep none.
 FRAME_RATE_HZ = 2.0
 NO_FRAMES_HZ = 0.0
+# The estimate after a check swing is read this long after its end (the
+# estimator's final update falls within it).
+RELEASE_CHECK_AFTER_S = 0.5
 # An end time reached but for rounding is reached.
 TIME_SLACK_S = 1e-9
 
@@ -90,9 +95,10 @@ def _target_positions(handles: TbasDiagram, log: EpisodeLog):
             log.plant_positions[-1][xy].tolist())
 
 
-def _last(log: EpisodeLog, name: str):
-    values = log.tbas_values.get(name)
-    return values[-1][1] if values else None
+def _last(log: EpisodeLog, name: str, until_s: float = math.inf):
+    """The module's last logged value at or before `until_s`."""
+    values = [v for t, v in log.tbas_values.get(name, []) if t <= until_s]
+    return values[-1] if values else None
 
 
 def _contingency_record(log: EpisodeLog, swing) -> dict:
@@ -101,8 +107,9 @@ def _contingency_record(log: EpisodeLog, swing) -> dict:
                                  swing_end_s=swing.end_s)
 
 
-def _body_schema_record(log: EpisodeLog, tool: ToolSpec | None) -> dict:
-    schema = _last(log, "body_schema")
+def _body_schema_record(log: EpisodeLog, tool: ToolSpec | None,
+                        until_s: float = math.inf) -> dict:
+    schema = _last(log, "body_schema", until_s)
     if schema is None or schema.tool_polygon_G is None:
         return {"polygon_G": None, "iou_truth": None}
     polygon = np.asarray(schema.tool_polygon_G)
@@ -110,9 +117,10 @@ def _body_schema_record(log: EpisodeLog, tool: ToolSpec | None) -> dict:
     return {"polygon_G": polygon.tolist(), "iou_truth": iou}
 
 
-def _inertia_record(log: EpisodeLog, tool: ToolSpec | None) -> dict:
+def _inertia_record(log: EpisodeLog, tool: ToolSpec | None,
+                    until_s: float = math.inf) -> dict:
     truth = _true_inertia(tool)
-    estimate = _last(log, "inertia")
+    estimate = _last(log, "inertia", until_s)
     if estimate is None or not estimate.valid:
         return {"estimate": None, "truth": truth, "rel_error": None}
     est = {"mass_kg": float(estimate.mass_kg),
@@ -146,16 +154,40 @@ def _likelihood_record(log: EpisodeLog) -> list[dict]:
             for t, entropy, _, near, _ in log.likelihood_summaries]
 
 
-def _tools_record(grasps: list, record: dict, status) -> list[dict]:
-    """Each grasp with what the body schema and the inertia estimator
-    learned of the object (the one grasp's: one assimilation per episode)
-    and the choice that took it (the planner's pickup, its public keys)."""
-    choice = {key: value for key, value in (
-        status.pickup.items() if status is not None else ())
-        if not key.startswith("_")}
-    return [dict(grasp.record(), body_schema=record["body_schema"],
-                 inertia=record["inertia"], choice=choice)
-            for grasp in grasps]
+def _tools_record(grasps: list, log: EpisodeLog, status) -> list[dict]:
+    """Each grasp with what the body schema and the inertia estimator had
+    learned of the object when it was let go (or at the end), scored
+    against the object in the frame it was grasped at, and the choice
+    that took it (the planner's, in order)."""
+    choices = status.pickup.get("choices", []) if status is not None else []
+    entries = []
+    for k, grasp in enumerate(grasps):
+        until = (math.inf if grasp.t_release_s is None
+                 else grasp.t_release_s)
+        held = grasp.held_tool()
+        entries.append(dict(
+            grasp.record(),
+            body_schema=_body_schema_record(log, held, until),
+            inertia=_inertia_record(log, held, until),
+            choice=choices[k] if k < len(choices) else None))
+    return entries
+
+
+def _release_checks(log: EpisodeLog, status) -> list[dict]:
+    """After each release, the bare hand's check swing: what the inertia
+    estimator then says the hand holds (its mass; the hand alone holds
+    nothing), and that error as a share of the bare hand's own mass."""
+    checks = status.pickup.get("checks", []) if status is not None else []
+    hand_kg = ArmParameters().hand.mass_kg
+    found = []
+    for check in checks:
+        estimate = _last(log, "inertia", check["swing_end_s"]
+                         + RELEASE_CHECK_AFTER_S)
+        held = None if estimate is None else float(estimate.mass_kg)
+        found.append(dict(check, held_mass_kg=held,
+                          release_mass_error=None if held is None
+                          else abs(held) / hand_kg))
+    return found
 
 
 def make_record(scenario: Scenario, handles: TbasDiagram, log: EpisodeLog,
@@ -201,7 +233,8 @@ def make_record(scenario: Scenario, handles: TbasDiagram, log: EpisodeLog,
         "likelihood": _likelihood_record(log) if run else [],
         "target": {"initial_W": initial, "final_W": final},
     }
-    record["tools"] = _tools_record(grasps, record, status)
+    record["tools"] = _tools_record(grasps, log, status)
+    record["release_checks"] = _release_checks(log, status)
     record["target_off_table"] = handles.monitor.target_off_table(log)
     record["target_tipped"] = handles.monitor.target_tipped(log)
     if status is not None:

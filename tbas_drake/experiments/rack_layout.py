@@ -44,18 +44,22 @@ from tbas_drake.world.scenario import TABLE_X_RANGE, TABLE_Y_RANGE
 from tbas_drake.world.tools import ToolSpec, load_tool
 
 MAX_RACK_OBJECTS = 5
+# Where a rack scenario's distractor circles: up and left of the screen,
+# out of the way of the objects on the left of the base.
+RACK_DISTRACTOR_CENTER_W = (-0.62, 0.80)
 CLEARANCE_M = 0.03
 # The swing's sweep holds a tool this long (from G along its x) and this
 # wide each side of G's x axis: longer and wider than any built-in tool.
-SWING_TOOL_LENGTH_M = 0.45
-SWING_TOOL_HALF_WIDTH_M = 0.13
+SWING_TOOL_LENGTH_M = 0.35
+SWING_TOOL_HALF_WIDTH_M = 0.11
 _SWING_SAMPLE_S = 0.01
 # Candidate centres: distances from the base, polar angles (degrees from
 # W's x, counter-clockwise), and the step between them.
 RING_RADII_M = (0.32, 0.36, 0.40, 0.44, 0.48)
 # The principal axis' turn from tangential (degrees), tried in this order:
 # tangential first, then ever more oblique.
-AXIS_OFFSETS_DEG = (0.0, 15.0, -15.0, 30.0, -30.0, 45.0, -45.0)
+AXIS_OFFSETS_DEG = (90.0, 75.0, -75.0, 60.0, -60.0, 45.0, -45.0, 30.0,
+                    -30.0, 15.0, -15.0, 0.0)
 POLAR_START_DEG = 200.0
 POLAR_STOP_DEG = -30.0
 POLAR_STEP_DEG = 2.0
@@ -126,6 +130,13 @@ def _reachable_clear(hand_pose, others, own) -> bool:
     return False
 
 
+def _can_be_taken(tool, pose, shape, others) -> bool:
+    """Some grip at an end of the object's principal axis is reachable
+    with the links clear of the `others` (and links 1-2 of itself)."""
+    return any(_reachable_clear(grip, others, shape)
+               for grip in grip_poses_W(tool, pose))
+
+
 def _admitted(tool, pose, placed, fixed, camera) -> bool:
     shape = outline_W(tool, pose)
     table = box(TABLE_X_RANGE[0], TABLE_Y_RANGE[0], TABLE_X_RANGE[1],
@@ -135,10 +146,15 @@ def _admitted(tool, pose, placed, fixed, camera) -> bool:
     grown = shape.buffer(CLEARANCE_M)
     if any(grown.intersects(obstacle) for obstacle in fixed):
         return False
-    if any(grown.intersects(other) for other in placed):
+    shapes = [outline_W(t, p) for t, p in placed]
+    if any(grown.intersects(other) for other in shapes):
         return False
-    return all(_reachable_clear(grip, placed, shape)
-               for grip in grip_poses_W(tool, pose))
+    if not _can_be_taken(tool, pose, shape, shapes):
+        return False
+    # Nor may it stand in the way of those laid before it.
+    return all(_can_be_taken(t, p, other, [s for s in shapes
+                                           if s is not other] + [shape])
+               for (t, p), other in zip(placed, shapes))
 
 
 def _turns() -> list[float]:
@@ -195,10 +211,10 @@ def default_rack_layout(names, scenario=None) -> list[tuple[str, list]]:
         if pose is None:
             raise RackLayoutError(f"no place on the table for {name} (see "
                                   "experiments/rack_layout.py's rules)")
-        placed.append(outline_W(tool, pose))
+        placed.append((tool, pose))
         layout.append((name, [float(v) for v in pose]))
     return layout
 
 
-__all__ = ["default_rack_layout", "grip_poses_W", "swing_sweep",
-           "RackLayoutError"]
+__all__ = ["RACK_DISTRACTOR_CENTER_W", "default_rack_layout",
+           "grip_poses_W", "swing_sweep", "RackLayoutError"]

@@ -26,6 +26,7 @@ from tbas_drake.core.config_checks import (
     positive,
     positive_fields,
 )
+from tbas_drake.core.hand_epoch import HAND_EPOCH_SIZE, read_epoch
 from tbas_drake.core.messages import HAND_STATE_SIZE, InertiaEstimate
 from tbas_drake.sensation.inertia_least_squares import (
     AUTO_CHI2_THRESHOLD,
@@ -168,6 +169,12 @@ class InertiaEstimator(LeafSystem):
         previous = np.concatenate([[-np.inf], np.zeros(2 * NUM_JOINTS)])
         self._previous = self.DeclareDiscreteState(previous)
         self._count = self.DeclareDiscreteState(1)
+        # The hand's epoch (core/hand_epoch.py) and its swing's window:
+        # [index, start_s, end_s]; epoch 0 samples the config's window.
+        self._epoch = self.DeclareDiscreteState(
+            [0.0, self._start_s, self._end_s])
+        self._hand_epoch = self.DeclareVectorInputPort(
+            "hand_epoch", HAND_EPOCH_SIZE)
         # Unrestricted, so that it reads the encoders and the wrist sensor
         # before the plant's step, like the other haptic modules: the
         # sensor's window then ends with the step that led to the state.
@@ -208,10 +215,32 @@ class InertiaEstimator(LeafSystem):
             )
         return hand_state_kinematics(self._hand_state.Eval(context))
 
+    def _window(self, context) -> tuple[float, float]:
+        """The current epoch's sampling window (start_s, end_s)."""
+        epoch = context.get_discrete_state(self._epoch).get_value()
+        return float(epoch[1]), float(epoch[2])
+
+    def _new_epoch(self, context, discrete_state) -> bool:
+        """On a new epoch (the hand took or let go of something): forget
+        every sample and sample the epoch's swing. True if it was new."""
+        epoch = read_epoch(self._hand_epoch, context)
+        stored = context.get_discrete_state(self._epoch).get_value()
+        if epoch.index == int(stored[0]):
+            return False
+        discrete_state.get_mutable_value(self._gram)[:] = 0.0
+        discrete_state.get_mutable_value(self._count)[0] = 0
+        discrete_state.get_mutable_value(self._epoch)[:] = [
+            epoch.index, epoch.swing_start_s, epoch.swing_end_s]
+        return True
+
     def _update(self, context, state):
         discrete_state = state.get_mutable_discrete_state()
         t = context.get_time()
-        if t > self._end_s + _PERIODS_AFTER_END * self._period_s:
+        if self._new_epoch(context, discrete_state):
+            return EventStatus.Succeeded()
+        start_s, end_s = self._window(context)
+        # A window not yet scheduled (NaN) samples nothing.
+        if not t <= end_s + _PERIODS_AFTER_END * self._period_s:
             # Past the swing nothing is sampled again. The update just after
             # end_s still changed the state, so every later evaluation of
             # `inertia` happens after end_s and reads final = True.
@@ -223,7 +252,7 @@ class InertiaEstimator(LeafSystem):
             else None
         )
         sampling = (
-            self._start_s <= t <= self._end_s + _TIME_TOLERANCE_S
+            start_s <= t <= end_s + _TIME_TOLERANCE_S
             # The sampled reaction port reads zero before the first
             # plant step, and a step needs a previous sample.
             and t - previous[0] > _MIN_SAMPLE_GAP_PERIODS * self._period_s
@@ -266,7 +295,7 @@ class InertiaEstimator(LeafSystem):
             int(count),
             self._bias_model,
             self._max_condition,
-            context.get_time() > self._end_s,
+            context.get_time() > self._window(context)[1],
             self._chi2_threshold,
         )
         return copy.deepcopy(estimate), reason

@@ -309,6 +309,8 @@ def make_estimate(
     estimate.covariance = solution.covariance
     estimate.wrench_bias = solution.bias
     m = float(solution.theta[0])
+    # Reported even when it is no body (an empty hand reads ~0 kg).
+    estimate.mass_kg = m
     if m <= 0 or not np.isfinite(m):
         return estimate, physical_violation(m, 1.0)
     m, com, izz = mass_properties_from_parameters(solution.theta)

@@ -192,9 +192,12 @@ def AddTbasWorld(builder: DiagramBuilder, scenario: WorldScenario,
             "package://tbas_drake/distractor.sdf")
     rack = [AddRackObject(plant, load_tool(entry.tool), i, entry.pose_W,
                           friction) for i, entry in enumerate(scenario.rack)]
+    # Link 3's tip is the open hand: it closes round what it touches and
+    # never pushes a rack object (below); the gripper filters links 1-2
+    # against the object it holds.
     gripper = AddGripper(plant, scene_graph,
                          plant.GetBodyByName(HAND_BODY_NAME, arm), rack,
-                         link_bodies)
+                         link_bodies[:-1])
     plant.Finalize()
     set_rack_default_poses(plant, rack,
                            [entry.pose_W for entry in scenario.rack])
@@ -205,6 +208,12 @@ def AddTbasWorld(builder: DiagramBuilder, scenario: WorldScenario,
         plant.SetDefaultFloatingBaseBodyPose(
             target_body, RigidTransform([x, y, 0.0]))
     _exclude_self_collisions(plant, scene_graph, link_bodies, tool_body)
+    if rack:
+        scene_graph.collision_filter_manager().Apply(
+            CollisionFilterDeclaration().ExcludeBetween(
+                plant.CollectRegisteredGeometries(link_bodies[-1:]),
+                plant.CollectRegisteredGeometries(
+                    [item.body for item in rack])))
 
     # The wrist sensor is the arm's own wrist weld, with or without a tool.
     wrist_index = int(plant.GetJointByName(WRIST_JOINT_NAME, arm).index())

@@ -15,6 +15,8 @@ status.pickup that start with "_" are the planner's working values, not
 the record's.
 """
 
+import math
+
 import numpy as np
 
 from tbas_drake.action.motion_planning.timing import hold
@@ -39,6 +41,7 @@ from tbas_drake.action.swing import Swing
 from tbas_drake.action.tool_choice import best_grip, describe, rank
 from tbas_drake.action.tool_function import (
     ChoiceSetup,
+    Grip,
     grip_points,
     outline_in_G,
 )
@@ -56,6 +59,9 @@ STATIC_TOLERANCE_M = 0.01
 MIN_TOOL_AREA_M2 = 0.004
 # As estimates.target_seen tells the target by its colour.
 _TARGET_COLOUR_TOLERANCE = 0.15
+# The hand holds an object this far in from the end of its principal
+# axis: the fingers close round it there.
+GRIP_INSET_M = 0.015
 # Held still with the hand closed before carrying.
 CLOSE_HOLD_S = 0.4
 _DECIMALS = 4
@@ -92,11 +98,25 @@ def object_scores(planning: Planning, objects, belief) -> list:
     setup = ChoiceSetup.from_planning(planning)
     scores = []
     for obj in objects:
-        grips = [grip for grip in grip_points(obj.contour_W)
-                 if grip_reachable(planning, grip)]
+        grips = reachable_grips(planning, obj.contour_W)
         scores.append(best_grip(obj.contour_W, belief, setup, grips=grips)
                       if grips else None)
     return scores
+
+
+def reachable_grips(planning: Planning, outline_W) -> list[Grip]:
+    """The ends of the outline's principal axis (grip_points), each moved
+    GRIP_INSET_M into the object along G's x (the fingers close round it
+    there), that the hand can reach."""
+    grips = []
+    for grip in grip_points(outline_W):
+        c, s = math.cos(grip.angle_rad), math.sin(grip.angle_rad)
+        x, y = grip.point_O
+        inset = Grip((x + GRIP_INSET_M * c, y + GRIP_INSET_M * s),
+                     grip.angle_rad)
+        if grip_reachable(planning, inset):
+            grips.append(inset)
+    return grips
 
 
 def ranked(scores, among=None) -> list[int]:
@@ -154,12 +174,19 @@ def start_reach(planning: Planning, status: PlannerStatus, t, q,
     with what the hand holds) if no path plans."""
     pickup = status.pickup
     objects = pickup["_seen"]
-    grip = pickup["_scores"][chosen].grip
-    motion = reach_motion(planning, objects, grip, t, q)
-    if motion is None:
-        say(status, t, f"no path to object {objects[chosen].id}'s grip")
+    best = pickup["_scores"][chosen].grip
+    # The chosen grip first, then the object's other grips in reach.
+    grips = [best] + [grip for grip in reachable_grips(
+        planning, objects[chosen].contour_W) if grip != best]
+    for grip in grips:
+        motion = reach_motion(planning, objects, grip, t, q)
+        if motion is not None:
+            break
+    else:
+        say(status, t, f"no path to object {objects[chosen].id}'s grips")
         return False
-    say(status, t, f"take object {objects[chosen].id}")
+    say(status, t, f"take object {objects[chosen].id}" + (
+        "" if grip == best else " at its other grip"))
     pickup.update(stage="reach", chosen=chosen, _grip=grip)
     status.motion = Motion(MotionKind.TRANSIT, motion)
     return True

@@ -147,7 +147,10 @@ def step_assimilate(planning: Planning, status: PlannerStatus,
     say(status, t, "tool polygon and inertia in the body schema"
         if schema.tool_polygon_G is not None
         else "no tool assimilated: bare arm")
-    if setup.identify_only:
+    if setup.pickup and schema.tool_polygon_G is None:
+        # The hand closed on nothing it could learn: no tool to search with.
+        finish(status, t, "not_found", "nothing in the hand", q)
+    elif setup.identify_only:
         finish(status, t, None, "identified", q)
     elif setup.learn_pokes > 0:
         enter(status, t, Phase.LEARN)
