@@ -1,0 +1,79 @@
+"""A whole episode with the paper's four tools lying on the table and the
+hand empty: the robot scores each outline it sees, takes the best, learns
+it (polygon and inertia, against the object in the frame it was grasped
+at), and brings the target out; the objects it did not take stay where
+they lay (all against ground truth)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from tbas_drake.experiments.cli import rack_for
+from tbas_drake.experiments.episode import run_episode
+from tbas_drake.experiments.grasps import planar_pose
+from tbas_drake.experiments.scenario import load_scenario, validate_scenario
+from tbas_drake.experiments.scoring.outcome import target_retrieved
+from tbas_drake.world.tools import load_tool
+
+PAPER_TOOLS = ["T", "F", "branch", "cloud"]
+# The objects not taken may shift by this much at most (the peg contacts'
+# settling is micrometres).
+STILL_M = 0.005
+
+
+@pytest.fixture(scope="module")
+def rack_episode():
+    scenario = load_scenario()
+    scenario.tool = None
+    scenario.rack = rack_for(scenario, PAPER_TOOLS)
+    scenario.time_limit_s = 60.0
+    validate_scenario(scenario, "test")
+    return scenario, run_episode(scenario, tool=None, empty_hand=True,
+                                 frame_rate_hz=0.0)
+
+
+def test_the_robot_takes_the_best_scored_object_and_retrieves(rack_episode):
+    scenario, result = rack_episode
+    record = result.record
+    assert record["outcome"] == "retrieved", record["events"]
+    blinder = scenario.blinder
+    assert target_retrieved(record["target"]["final_W"], blinder.x_range,
+                            blinder.y_range)
+    (grasp,) = record["tools"]
+    choice = grasp["choice"]
+    seen = choice["objects"]
+    assert len(seen) == len(PAPER_TOOLS)
+    best = max(o["score"] for o in seen)
+    assert seen[choice["chosen"]]["score"] == best
+    # What the hand closed on (ground truth) is the object it chose: the
+    # true centroid of the grasped tool is the chosen outline's centre.
+    entry = next(item for item in scenario.rack
+                 if item.tool == grasp["object"])
+    tool = load_tool(entry.tool)
+    x, y, theta = entry.pose_W
+    c, s = math.cos(theta), math.sin(theta)
+    centroid = np.array(tool.shape_G.centroid.coords[0])
+    true_centre = np.array([x, y]) + np.array([[c, -s], [s, c]]) @ centroid
+    assert np.linalg.norm(np.asarray(seen[choice["chosen"]]["center_W"])
+                          - true_centre) < 0.02
+    # It learned that object, in the frame it held it at.
+    assert grasp["body_schema"]["iou_truth"] > 0.8
+    assert grasp["inertia"]["rel_error"]["mass"] < 0.02
+    assert record["contact_scoring"]["false_contacts"] == 0
+    assert record["contact_scoring"]["missed_contacts"] == 0
+    assert record["release_checks"] == []
+
+
+def test_the_objects_not_taken_lie_where_they_lay(rack_episode):
+    scenario, result = rack_episode
+    (grasp,) = result.record["tools"]
+    world = result.handles.world
+    plant = world.plant
+    context = plant.GetMyContextFromRoot(result.simulator.get_context())
+    for item, entry in zip(world.rack, scenario.rack):
+        if item.name == grasp["object"]:
+            continue
+        x, y, _ = planar_pose(plant.EvalBodyPoseInWorld(context, item.body))
+        assert math.hypot(x - entry.pose_W[0], y - entry.pose_W[1]) < (
+            STILL_M), item.name
