@@ -63,6 +63,9 @@ def _add_run_command(commands):
                      "sweep alone")
     run.add_argument("--no-video", action="store_true",
                      help="skip the camera video")
+    run.add_argument("--replay", action="store_true",
+                     help="also write replay.html: the episode in 3-D, a "
+                     "Meshcat recording that a browser plays offline")
     target = run.add_mutually_exclusive_group()
     target.add_argument("--target", nargs=2, type=float, metavar=("X", "Y"),
                         help="target position on the table (m)")
@@ -203,13 +206,21 @@ def _run_episode_command(args) -> int:
             f"time bound {scenario.time_limit_s:.0f} s")
     video = args.command == "run" and not getattr(args, "no_video", False)
     frame_rate = VIDEO_FRAME_RATE_HZ if video else FRAME_RATE_HZ
+    replay = None
+    if getattr(args, "replay", False):
+        from tbas_drake.experiments.replay import EpisodeReplay
+        replay = EpisodeReplay()
     result = run_episode(scenario, tool=tool, empty_hand=tool is None,
                          mode=args.command, memory=memory,
                          use_localization=not baseline, progress=say,
-                         frame_rate_hz=frame_rate)
+                         frame_rate_hz=frame_rate,
+                         observers=None if replay is None
+                         else replay.add_to_diagram)
     staging = _staged(out)
     try:
         write_json_atomic(staging / "episode.json", result.record)
+        if replay is not None:
+            replay.write_html(result, staging / "replay.html")
         _write_figures(result, scenario, staging, args.command, video,
                        frame_rate)
         _publish(staging, out)

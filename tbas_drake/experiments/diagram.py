@@ -180,15 +180,18 @@ def build_tbas_diagram(scenario: Scenario, tool: ToolSpec | None = None, *,
                        replace: dict | None = None,
                        learn_pokes: int = 16,
                        frame_rate_hz: float = 2.0,
-                       watch_rate_hz: float | None = WATCH_RATE_HZ
-                       ) -> TbasDiagram:
+                       watch_rate_hz: float | None = WATCH_RATE_HZ,
+                       observers=None) -> TbasDiagram:
     """The episode's diagram. `mode` is "run" (the whole task) or
     "identify" (swing and assimilation only) or "learn" (pokes on a visible
     target, for `tbas learn`; no memory needed). `memory` (or the file at
     `memory_path`, default models/memory/default_memory.json) is the
     visual-haptic associative memory learned by `tbas learn`.
     `watch_rate_hz` is the camera's rate in `run` once the tool is
-    assimilated (None: the scenario's fps throughout)."""
+    assimilated (None: the scenario's fps throughout). `observers`, a
+    function (builder, world, systems) -> dict, adds systems that only
+    watch the episode (experiments/replay.py's Meshcat recording) before
+    the diagram is built; what it returns joins `systems`."""
     if mode not in ("run", "identify", "learn"):
         raise ValueError(f"unknown mode {mode!r}")
     if tool is None and not empty_hand:
@@ -230,6 +233,8 @@ def build_tbas_diagram(scenario: Scenario, tool: ToolSpec | None = None, *,
     monitor = _add_monitor(builder, world, wiring.systems["hand_kinematics"],
                            wiring.systems, end_time_s=end_time_s,
                            frame_rate_hz=frame_rate_hz)
+    if observers is not None:
+        wiring.systems.update(observers(builder, world, wiring.systems))
     diagram = builder.Build()
     diagram.set_name("tbas")
     return TbasDiagram(diagram=diagram, world=world, swing=swing,

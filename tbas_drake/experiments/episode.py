@@ -194,16 +194,19 @@ def run_episode(scenario: Scenario, *, tool: ToolSpec | None = None,
                 memory=None, memory_path=None, use_localization: bool = True,
                 progress=None, chunk_s: float = CHUNK_S,
                 learn_pokes: int = LEARN_POKES,
-                frame_rate_hz: float = FRAME_RATE_HZ) -> EpisodeResult:
+                frame_rate_hz: float = FRAME_RATE_HZ,
+                observers=None) -> EpisodeResult:
     """Builds the diagram and simulates it until the planner is done or the
     time bound. A simulation that fails ends with outcome "error" and the
-    failure's message."""
+    failure's message. `observers` adds watching systems to the diagram
+    (build_tbas_diagram's)."""
     if tool is None and not empty_hand:
         tool = load_carryable_tool(scenario.tool)
     handles = build_tbas_diagram(
         scenario, tool, empty_hand=empty_hand, mode=mode, memory=memory,
         memory_path=memory_path, use_localization=use_localization,
-        learn_pokes=learn_pokes, frame_rate_hz=frame_rate_hz)
+        learn_pokes=learn_pokes, frame_rate_hz=frame_rate_hz,
+        observers=observers)
     simulator = Simulator(handles.diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)
     context = simulator.get_mutable_context()

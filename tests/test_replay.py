@@ -1,0 +1,458 @@
+"""`tbas run --replay`: replay.html, the episode in 3-D. Its parts against
+hand computations; then one default episode through the command, its page
+read back (Meshcat's messages, decoded) against the episode's record and
+the scene's geometry, and looked at in headless Chromium, offline: the
+arm, the tool and the target drawn in their colours where the recording
+and ground truth put them, and no request to the network."""
+
+import base64
+import json
+import re
+
+import msgpack
+import numpy as np
+from PIL import Image
+from pydrake.common.value import AbstractValue
+from pydrake.geometry import MeshcatVisualizer
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+import pytest
+
+from tbas_drake.core.arm_model import WORKING_PLANE_Z
+from tbas_drake.core.messages import Likelihood
+from tbas_drake.experiments import cli
+from tbas_drake.experiments.diagram import build_tbas_diagram
+from tbas_drake.experiments.episode import run_episode
+from tbas_drake.experiments.replay import (
+    CAMERA_TARGET_W,
+    CAMERA_W,
+    HIDDEN_SCALE,
+    REPLAY_FPS,
+    SCREEN_OPACITY,
+    SCREEN_PATH,
+    ColumnBlock,
+    LikelihoodRecorder,
+    column_masses,
+    height_levels,
+    level_keys,
+    merge_columns,
+)
+from tbas_drake.experiments.replay_browser import (
+    INSTALL_HINT,
+    ChromiumMissing,
+    chromium,
+    view_page,
+)
+from tbas_drake.experiments.scenario import load_scenario
+from tbas_drake.world.tools import load_tool
+
+# --- the parts, by hand ---------------------------------------------------
+
+def test_column_masses_sum_squares_of_cells_padding_with_zeros():
+    p = np.arange(15.0).reshape(3, 5)
+    # Rows {0,1},{2}; columns {0,1},{2,3},{4}.
+    expected = np.array([[0 + 1 + 5 + 6, 2 + 3 + 7 + 8, 4 + 9],
+                         [10 + 11, 12 + 13, 14]])
+    np.testing.assert_array_equal(column_masses(p, 2), expected)
+
+
+def test_height_levels_are_log_steps_above_the_floor():
+    # floor 1e-2, 10 levels: log(m/floor)/log(100) of 10.
+    levels = height_levels(np.array([0.005, 0.01, 0.1, 1.0, 0.0101]),
+                           floor=1e-2, levels=10)
+    # Below the floor undrawn; at it the lowest drawn level, not 0.
+    np.testing.assert_array_equal(levels, [0, 1, 5, 10, 1])
+
+
+def test_level_keys_hold_the_old_level_until_the_frame_before_a_change():
+    assert level_keys([0, 4, 8, 12], np.array([0, 3, 3, 5])) == [
+        (0, 0), (3, 0), (4, 3), (11, 3), (12, 5)]
+    # A change on the next frame needs no hold.
+    assert level_keys([0, 1], np.array([2, 7])) == [(0, 2), (1, 7)]
+
+
+def test_columns_with_the_same_keys_merge_into_rectangles():
+    a, b = ((0, 1),), ((0, 2),)
+    keys_at = {(0, 0): a, (0, 1): a, (0, 2): b,
+               (1, 0): a, (1, 1): a, (1, 2): a,
+               (2, 0): a, (2, 1): a}
+    # Row 1's run of a is three columns wide, not row 0's two: a block of
+    # its own; row 2's two-column run is not next to row 0's: another.
+    assert merge_columns(keys_at) == [
+        ColumnBlock(0, 1, 0, 2, a), ColumnBlock(0, 1, 2, 3, b),
+        ColumnBlock(1, 2, 0, 3, a), ColumnBlock(2, 3, 0, 2, a)]
+    square = {(r, c): a for r in (3, 4) for c in (5, 6)}
+    assert merge_columns(square) == [ColumnBlock(3, 5, 5, 7, a)]
+
+
+class _SteppedLikelihood(LeafSystem):
+    """A likelihood map that changes once, at CHANGE_S."""
+
+    CHANGE_S = 0.3
+
+    def __init__(self):
+        super().__init__()
+        self.DeclareAbstractOutputPort(
+            "likelihood", lambda: _model_value(), self._calc)
+
+    def _calc(self, context, output):
+        after = context.get_time() >= self.CHANGE_S
+        p = np.zeros((4, 4))
+        p[3 if after else 0, 3 if after else 0] = 1.0
+        output.set_value(Likelihood(
+            time_s=self.CHANGE_S if after else 0.0,
+            origin_W=np.array([-0.2, 0.5]), cell_m=0.01, probability=p))
+
+
+def _model_value():
+    return AbstractValue.Make(Likelihood())
+
+
+def test_the_recorder_logs_the_map_in_columns_when_it_changes():
+    builder = DiagramBuilder()
+    source = builder.AddSystem(_SteppedLikelihood())
+    recorder = builder.AddSystem(LikelihoodRecorder(rate_hz=8.0,
+                                                    column_m=0.02))
+    builder.Connect(source.get_output_port(), recorder.get_input_port())
+    simulator = Simulator(builder.Build())
+    simulator.AdvanceTo(1.0)
+    track = recorder.track(recorder.GetMyContextFromRoot(
+        simulator.get_context()))
+    # Samples every 1/8 s; the map changed once (at 0.3 s, seen at 0.375).
+    assert track.times_s == [0.0, 0.375]
+    assert track.column_m == pytest.approx(0.02)
+    np.testing.assert_array_equal(track.origin_W, [-0.2, 0.5])
+    np.testing.assert_array_equal(track.masses[0], [[1, 0], [0, 0]])
+    np.testing.assert_array_equal(track.masses[1], [[0, 0], [0, 1]])
+
+
+def test_without_replay_the_diagram_has_nothing_of_it():
+    handles = build_tbas_diagram(load_scenario())
+    names = [s.get_name() for s in handles.diagram.GetSystems()]
+    assert not [n for n in names if n.startswith("replay")]
+    assert not [s for s in handles.diagram.GetSystems()
+                if isinstance(s, MeshcatVisualizer)]
+
+
+# --- one episode through `tbas run --replay` ------------------------------
+
+# The default episode (retrieved after ~20 s simulated); the bound keeps a
+# planner change from making the test long.
+SCENARIO_YAML = "time_limit_s: 40.0\n"
+ARM = "/drake/visualizer/arm"
+LINKS = [f"{ARM}/link{i}" for i in (1, 2, 3)]
+TOOL = "/drake/visualizer/tool/tool"
+TARGET = "/drake/visualizer/target/target"
+
+
+@pytest.fixture(scope="module")
+def replay_run(tmp_path_factory):
+    root = tmp_path_factory.mktemp("replay")
+    scenario = root / "short.yaml"
+    scenario.write_text(SCENARIO_YAML)
+    out = root / "out"
+    code = cli.main(["run", "--replay", "--no-video", "--quiet",
+                     "--scenario", str(scenario), "--out", str(out)])
+    assert code == 0
+    record = json.loads((out / "episode.json").read_text())
+    html = (out / "replay.html").read_text()
+    return {"scenario": scenario, "out": out, "record": record,
+            "html": html, "messages": meshcat_messages(html)}
+
+
+def meshcat_messages(html: str) -> list[dict]:
+    """The Meshcat commands StaticHtml embedded (msgpack, base64 data:
+    URLs), decoded."""
+    found = re.findall(
+        r'fetch\("data:application/octet-binary;base64,([A-Za-z0-9+/=]*)"\)',
+        html)
+    return [msgpack.unpackb(base64.b64decode(b64), strict_map_key=False)
+            for b64 in found]
+
+
+def animation_tracks(messages) -> dict:
+    """{path: {track name: [(frame, value), ...]}} of the animation."""
+    (animation,) = [m for m in messages if m["type"] == "set_animation"]
+    return {a["path"]: {t["name"]: [(k["time"], k["value"])
+                                    for k in t["keys"]]
+                        for t in a["clip"]["tracks"]}
+            for a in animation["animations"]}
+
+
+def value_at(keys, frame):
+    """A track's value at `frame` (keys held between, as the replay's
+    keys are laid out)."""
+    before = [value for f, value in keys if f <= frame]
+    return before[-1]
+
+
+def last_transform(messages, path) -> np.ndarray:
+    matrices = [m["matrix"] for m in messages
+                if m["type"] == "set_transform" and m["path"] == path]
+    return np.array(matrices[-1]).reshape(4, 4).T  # column-major
+
+
+def test_the_page_holds_the_whole_episode_for_every_body(replay_run):
+    tracks = animation_tracks(replay_run["messages"])
+    record = replay_run["record"]
+    last_frame = int(np.floor(record["sim_time_s"] * REPLAY_FPS))
+    for path in LINKS + [TOOL, TARGET]:
+        frames = [f for f, _ in tracks[path][".position"]]
+        # One key per visualizer publish, 1/32 s apart, from 0 to the end.
+        assert frames == list(range(last_frame + 1)), path
+        assert [f for f, _ in tracks[path][".quaternion"]] == frames
+    target = tracks[TARGET][".position"]
+    # Ground truth: the record's target from the plant's state. The
+    # visualizer's last publish precedes the end by < 1/32 s.
+    np.testing.assert_allclose(target[0][1][:2],
+                               record["target"]["initial_W"], atol=1e-9)
+    np.testing.assert_allclose(target[-1][1][:2],
+                               record["target"]["final_W"], atol=0.01)
+    # The arm moved: link 3 is not where it started.
+    link3 = tracks[LINKS[2]][".position"]
+    assert np.linalg.norm(np.subtract(link3[-1][1], link3[0][1])) > 0.05
+
+
+def test_each_contact_appears_at_its_time_with_its_true_point(replay_run):
+    messages, record = replay_run["messages"], replay_run["record"]
+    tracks = animation_tracks(messages)
+    contacts = record["contacts"]
+    assert contacts, "the default episode feels the target"
+    for k, contact in enumerate(contacts):
+        frame = round(contact["t_s"] * REPLAY_FPS)
+        for kind, point in (("estimate", contact["estimate_W"]),
+                            ("truth", contact["truth_W"])):
+            path = f"/replay/contacts/{k}/{kind}"
+            X = last_transform(messages, path)
+            np.testing.assert_allclose(X[:3, 3], [*point, WORKING_PLANE_Z])
+            visible = tracks[path][".visible"]
+            assert value_at(visible, 0) is False
+            assert value_at(visible, frame - 1) is False
+            assert value_at(visible, frame) is True
+
+
+def _drawn_blocks(messages, tracks, frame):
+    """The likelihood boxes drawn at `frame`: (centre x, y, width, depth,
+    height above the table)."""
+    boxes = {m["path"]: m["object"]["geometries"][0] for m in messages
+             if m["type"] == "set_object"
+             and m["path"].startswith("/replay/likelihood/")}
+    drawn = []
+    for path, geometry in boxes.items():
+        scale = value_at(tracks[path][".scale"], frame)
+        if scale[2] > HIDDEN_SCALE:
+            x, y = last_transform(messages, path)[:2, 3]
+            # The unit box stands half in the table.
+            drawn.append((x, y, geometry["width"], geometry["height"],
+                          scale[2] / 2))
+    return drawn
+
+
+# A point on a box's edge is in it, whatever the rounding.
+EDGE_M = 1e-9
+
+
+def _covers(blocks, x, y) -> bool:
+    return any(abs(x - bx) <= w / 2 + EDGE_M and abs(y - by) <= d / 2 + EDGE_M
+               for bx, by, w, d, _ in blocks)
+
+
+def test_the_likelihood_covers_the_screen_then_gathers_on_the_target(
+        replay_run):
+    messages, record = replay_run["messages"], replay_run["record"]
+    tracks = animation_tracks(messages)
+    screen = load_scenario(replay_run["scenario"]).blinder
+    first_contact_s = record["contacts"][0]["t_s"]
+    # Before any contact the target may be anywhere under the screen:
+    # every point of its footprint is under a drawn column.
+    before = _drawn_blocks(messages, tracks,
+                           round((first_contact_s - 2.0) * REPLAY_FPS))
+    xs = np.linspace(*screen.x_range, 15)[1:-1]
+    ys = np.linspace(*screen.y_range, 9)[1:-1]
+    assert all(_covers(before, x, y) for x in xs for y in ys)
+    # A second after the first contact the map has gathered where the
+    # target truly was: a few columns, the tallest within its radius and
+    # a column of its true place.
+    after = _drawn_blocks(messages, tracks,
+                          round((first_contact_s + 1.0) * REPLAY_FPS))
+    area = sum(w * d for _, _, w, d, _ in after)
+    screen_area = np.ptp(screen.x_range) * np.ptp(screen.y_range)
+    assert area < 0.05 * screen_area
+    x, y, *_ = max(after, key=lambda b: b[4])
+    initial = record["target"]["initial_W"]
+    assert np.hypot(x - initial[0], y - initial[1]) < 0.03 + 0.02
+
+
+def test_the_screen_is_drawn_see_through(replay_run):
+    opacities = [m["value"] for m in replay_run["messages"]
+                 if m["type"] == "set_property" and m["path"] == SCREEN_PATH
+                 and m["property"] == "modulated_opacity"]
+    assert opacities[-1] == SCREEN_OPACITY
+
+
+# Every http(s) URL in the page is in Meshcat's own code and inert
+# offline: the WebXR button's link, the WebXR controller models (fetched
+# only when a VR controller connects), the XHTML namespace, and two in
+# comments or console messages.
+INERT_URLS = {
+    "https://immersiveweb.dev/",
+    "https://cdn.jsdelivr.net/npm/@webxr-input-profiles/assets@1.0/dist/"
+    "profiles",
+    "http://www.w3.org/1999/xhtml",
+    "https://developer.mozilla.org/en-US/docs/Web/Security/Secure_Contexts",
+    "https://beej.us/blog/data/javascript-gamepad/",
+}
+
+
+def test_the_page_names_no_script_or_asset_on_the_network(replay_run):
+    html = replay_run["html"]
+    urls = set(re.findall(r"https?://[^\s\"'`)<>\\]*", html))
+    assert urls == INERT_URLS
+    # No element loads anything: no script, stylesheet, image or frame
+    # with a source, and every fetch is of the page's own data: URLs.
+    assert not re.findall(
+        r"<(?:script|link|img|iframe)\b[^>]*\b(?:src|href)\s*=", html)
+    # (Meshcat's messages, and a WebAssembly decoder of its own.)
+    schemes = re.findall(r'fetch\("([a-z]+):', html)
+    assert schemes and set(schemes) == {"data"}
+
+
+def test_the_replay_does_not_change_the_episode(replay_run):
+    plain = run_episode(load_scenario(replay_run["scenario"])).record
+    replayed = dict(replay_run["record"])
+    plain = json.loads(json.dumps(plain))
+    for record in (plain, replayed):
+        record.pop("wall_time_s")
+    assert replayed == plain
+
+
+# --- looked at in a browser -----------------------------------------------
+
+TARGET_RGB = (0.9, 0.1, 0.1)  # world/scene.py
+LINK_RGB = (0.55, 0.55, 0.6)  # models/arm.sdf
+# A window this many pixels either side of a projected point.
+WINDOW_PX = 3
+# Meshcat's default camera (three.js PerspectiveCamera): 75° vertical.
+MESHCAT_FOV_DEG = 75.0
+SHOT_SIZE = (900, 600)
+
+
+@pytest.fixture(scope="module")
+def browser():
+    try:
+        chromium()
+    except ChromiumMissing as e:
+        pytest.fail(f"{e} (the replay's browser tests need it; .ci/run "
+                    "installs it)")
+
+
+def test_chromium_is_there_to_look_at_the_replay(browser):
+    """Fails (never skips) without Chromium, saying how to install it."""
+    assert INSTALL_HINT
+
+
+def _hsv(rgb: np.ndarray):
+    mx, mn = rgb.max(-1), rgb.min(-1)
+    chroma = mx - mn
+    safe = np.maximum(chroma, 1e-12)
+    r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
+    hue = np.where(mx == r, ((g - b) / safe) % 6,
+                   np.where(mx == g, (b - r) / safe + 2, (r - g) / safe + 4))
+    sat = np.where(mx > 0, chroma / np.maximum(mx, 1e-12), 0.0)
+    return hue * 60.0, sat, mx
+
+
+def like(pixels: np.ndarray, rgb) -> np.ndarray:
+    """The pixels of a body of colour `rgb` under Meshcat's lights: its
+    hue (within 15°) at some brightness, at least half its saturation
+    (the Phong lighting's ambient and specular light whiten a lit face:
+    the T's yellow, saturation 0.89, is drawn at 0.52); for a grey, only
+    a low saturation."""
+    hue, sat, value = _hsv(np.asarray(pixels, float) / 255.0)
+    want_hue, want_sat, _ = _hsv(np.asarray(rgb, float))
+    lit = value > 0.3
+    if want_sat < 0.15:
+        return lit & (sat < 0.15) & (value < 0.97)
+    dh = np.abs((hue - want_hue + 180.0) % 360.0 - 180.0)
+    return lit & (dh < 15.0) & (sat > want_sat / 2)
+
+
+def project(p_W, size=SHOT_SIZE) -> tuple[int, int]:
+    """Pixel (column, row) of the point p_W seen by the replay's camera."""
+    forward = CAMERA_TARGET_W - CAMERA_W
+    forward = forward / np.linalg.norm(forward)
+    right = np.cross(forward, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    d = np.asarray(p_W, float) - CAMERA_W
+    t = np.tan(np.radians(MESHCAT_FOV_DEG) / 2)
+    width, height = size
+    x = (d @ right) / (d @ forward) / (t * width / height)
+    y = (d @ up) / (d @ forward) / t
+    return int(round((x + 1) / 2 * width)), int(round((1 - y) / 2 * height))
+
+
+def share_like(image, p_W, rgb) -> float:
+    col, row = project(p_W)
+    window = image[row - WINDOW_PX:row + WINDOW_PX + 1,
+                   col - WINDOW_PX:col + WINDOW_PX + 1]
+    return float(like(window, rgb).mean())
+
+
+def _rotate_z(quaternion_xyzw, v):
+    x, y, z, w = quaternion_xyzw
+    yaw = 2.0 * np.arctan2(z, w)  # planar bodies turn about z only
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]])
+
+
+@pytest.fixture(scope="module")
+def final_shot(replay_run, browser, tmp_path_factory):
+    """The page after its animation has played to the end (clamped on the
+    last frame)."""
+    html = replay_run["out"] / "replay.html"
+    shot = tmp_path_factory.mktemp("shot") / "replay.png"
+    end_ms = int((replay_run["record"]["sim_time_s"] + 4.0) * 1000)
+    view = view_page(html, shot, size=SHOT_SIZE, virtual_time_ms=end_ms)
+    image = np.asarray(Image.open(shot).convert("RGB"))
+    return view, image
+
+
+def test_the_browser_draws_the_arm_tool_and_target_in_their_colours(
+        replay_run, final_shot):
+    _, image = final_shot
+    assert image.shape[:2] == SHOT_SIZE[::-1]
+    tracks = animation_tracks(replay_run["messages"])
+    last = {path: (tracks[path][".position"][-1][1],
+                   tracks[path][".quaternion"][-1][1])
+            for path in LINKS + [TOOL]}
+    joints = [np.array(last[path][0]) for path in LINKS + [TOOL]]
+    # Each link, grey, halfway between its joint and the next (link 3's
+    # end is the grip, where the tool's frame is).
+    for k in range(3):
+        middle = (joints[k] + joints[k + 1]) / 2
+        assert share_like(image, middle, LINK_RGB) > 0.6, LINKS[k]
+    # The tool, in its file's colour, at its first part's centre.
+    tool = load_tool("T")
+    centre_G = np.append(np.mean(tool.parts[0], axis=0), 0.0)
+    position, quaternion = last[TOOL]
+    at = np.array(position) + _rotate_z(quaternion, centre_G)
+    assert share_like(image, at, tool.color) > 0.6
+    # The target, red, where the plant left it.
+    x, y = replay_run["record"]["target"]["final_W"]
+    assert share_like(image, [x, y, WORKING_PLANE_Z], TARGET_RGB) > 0.6
+    # And the scene fills the page: most of it is not the white page.
+    assert (image.min(axis=-1) > 250).mean() < 0.5
+
+
+def test_the_page_requests_nothing_from_the_network(final_shot, browser,
+                                                    tmp_path):
+    view, _ = final_shot
+    assert view.page_requests == []
+    # The check sees a page's requests: a page with a remote image.
+    control = tmp_path / "control.html"
+    control.write_text('<img src="http://example.invalid/x.png">')
+    seen = view_page(control, tmp_path / "control.png", size=(200, 100),
+                     virtual_time_ms=500)
+    assert seen.page_requests == ["http://example.invalid/x.png"]
+
