@@ -6,8 +6,11 @@ arm, the tool and the target drawn in their colours where the recording
 and ground truth put them, and no request to the network."""
 
 import base64
+import fcntl
 import json
+from pathlib import Path
 import re
+import shutil
 
 import msgpack
 import numpy as np
@@ -134,6 +137,17 @@ def test_without_replay_the_diagram_has_nothing_of_it():
                 if isinstance(s, MeshcatVisualizer)]
 
 
+def test_bad_input_with_replay_is_one_line_exit_2_and_writes_nothing(
+        tmp_path, capsys, no_episodes):
+    out = tmp_path / "out"
+    for args, named in ((["run", "--replay", "--tool", "nope"], "nope"),
+                        (["identify", "--replay"], "--replay")):
+        assert cli.main([*args, "--out", str(out)]) == 2
+        (line,) = capsys.readouterr().err.strip().splitlines()
+        assert named in line
+        assert not out.exists()
+
+
 # --- one episode through `tbas run --replay` ------------------------------
 
 # The default episode (retrieved after ~20 s simulated); the bound keeps a
@@ -145,15 +159,43 @@ TOOL = "/drake/visualizer/tool/tool"
 TARGET = "/drake/visualizer/target/target"
 
 
-@pytest.fixture(scope="module")
-def replay_run(tmp_path_factory):
-    root = tmp_path_factory.mktemp("replay")
+# Written last into a directory that _made_once filled.
+DONE = ".done"
+
+
+def _made_once(tmp_path_factory, worker_id: str, name: str, make) -> Path:
+    """A directory that make(directory) filled once in this test session:
+    pytest-xdist's workers share it (the first fills it under a lock, the
+    others wait for it), so the episode runs once, not once a worker."""
+    if worker_id == "master":
+        directory = tmp_path_factory.mktemp(name)
+        make(directory)
+        return directory
+    root = tmp_path_factory.getbasetemp().parent  # the session's, shared
+    directory = root / name
+    with open(root / f"{name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not (directory / DONE).exists():
+            shutil.rmtree(directory, ignore_errors=True)
+            directory.mkdir()
+            make(directory)
+            (directory / DONE).touch()
+    return directory
+
+
+def _run_with_replay(root: Path):
     scenario = root / "short.yaml"
     scenario.write_text(SCENARIO_YAML)
-    out = root / "out"
     code = cli.main(["run", "--replay", "--no-video", "--quiet",
-                     "--scenario", str(scenario), "--out", str(out)])
+                     "--scenario", str(scenario), "--out", str(root / "out")])
     assert code == 0
+
+
+@pytest.fixture(scope="module")
+def replay_run(tmp_path_factory, worker_id):
+    root = _made_once(tmp_path_factory, worker_id, "replay_run",
+                      _run_with_replay)
+    scenario, out = root / "short.yaml", root / "out"
     record = json.loads((out / "episode.json").read_text())
     html = (out / "replay.html").read_text()
     return {"scenario": scenario, "out": out, "record": record,
@@ -407,15 +449,21 @@ def _rotate_z(quaternion_xyzw, v):
 
 
 @pytest.fixture(scope="module")
-def final_shot(replay_run, browser, tmp_path_factory):
+def final_shot(replay_run, browser, tmp_path_factory, worker_id):
     """The page after its animation has played to the end (clamped on the
-    last frame)."""
-    html = replay_run["out"] / "replay.html"
-    shot = tmp_path_factory.mktemp("shot") / "replay.png"
-    end_ms = int((replay_run["record"]["sim_time_s"] + 4.0) * 1000)
-    view = view_page(html, shot, size=SHOT_SIZE, virtual_time_ms=end_ms)
-    image = np.asarray(Image.open(shot).convert("RGB"))
-    return view, image
+    last frame): the network requests it made, and the screenshot."""
+    def look(directory):
+        end_ms = int((replay_run["record"]["sim_time_s"] + 4.0) * 1000)
+        view = view_page(replay_run["out"] / "replay.html",
+                         directory / "replay.png", size=SHOT_SIZE,
+                         virtual_time_ms=end_ms)
+        (directory / "requests.json").write_text(
+            json.dumps(view.page_requests))
+
+    directory = _made_once(tmp_path_factory, worker_id, "final_shot", look)
+    requests = json.loads((directory / "requests.json").read_text())
+    image = np.asarray(Image.open(directory / "replay.png").convert("RGB"))
+    return requests, image
 
 
 def test_the_browser_draws_the_arm_tool_and_target_in_their_colours(
@@ -447,8 +495,8 @@ def test_the_browser_draws_the_arm_tool_and_target_in_their_colours(
 
 def test_the_page_requests_nothing_from_the_network(final_shot, browser,
                                                     tmp_path):
-    view, _ = final_shot
-    assert view.page_requests == []
+    requests, _ = final_shot
+    assert requests == []
     # The check sees a page's requests: a page with a remote image.
     control = tmp_path / "control.html"
     control.write_text('<img src="http://example.invalid/x.png">')

@@ -35,6 +35,7 @@ from pydrake.systems.framework import LeafSystem
 
 from tbas_drake.core.arm_model import WORKING_PLANE_Z
 from tbas_drake.core.messages import Likelihood
+from tbas_drake.experiments.files import write_text_atomic
 
 # 1/32 s is exact in binary: every publish time falls on a frame.
 REPLAY_FPS = 32.0
@@ -73,7 +74,7 @@ PIN_HEIGHT_M = 0.3
 ESTIMATE_RGBA = Rgba(0.0, 0.85, 0.9, 1.0)
 TRUTH_RGBA = Rgba(0.1, 0.8, 0.2, 1.0)
 # The view: from behind the arm's base, above, onto the screen's region.
-CAMERA_W = np.array([0.0, -0.1, 1.0])
+CAMERA_W = np.array([0.0, 0.0, 0.85])
 CAMERA_TARGET_W = np.array([0.0, 0.5, 0.0])
 # Meshcat's own helpers that would clutter the view; without its grey
 # gradient the page is white, a colour no body has.
@@ -297,7 +298,9 @@ class EpisodeReplay:
                 publish_period=1.0 / REPLAY_FPS, role=Role.kIllustration,
                 prefix=VISUALIZER_PREFIX))
         self.visualizer.set_name("replay_visualizer")
-        self.meshcat.StartRecording(REPLAY_FPS, False)
+        # The poses are also sent as they are recorded: a browser at
+        # meshcat.web_url() watches the episode live.
+        self.meshcat.StartRecording(REPLAY_FPS, True)
         added = {"replay_visualizer": self.visualizer}
         memory = systems.get("memory")
         if memory is not None and memory.HasOutputPort("likelihood"):
@@ -328,6 +331,5 @@ class EpisodeReplay:
         return meshcat.StaticHtml()
 
     def write_html(self, result, path):
-        from tbas_drake.experiments.files import write_text_atomic
-
+        """The page, written whole or not at all."""
         write_text_atomic(path, self.html(result))
