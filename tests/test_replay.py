@@ -8,6 +8,7 @@ and ground truth put them, and no request to the network."""
 import base64
 import fcntl
 import json
+import os
 from pathlib import Path
 import re
 import shutil
@@ -163,11 +164,11 @@ TARGET = "/drake/visualizer/target/target"
 DONE = ".done"
 
 
-def _made_once(tmp_path_factory, worker_id: str, name: str, make) -> Path:
+def _made_once(tmp_path_factory, name: str, make) -> Path:
     """A directory that make(directory) filled once in this test session:
     pytest-xdist's workers share it (the first fills it under a lock, the
     others wait for it), so the episode runs once, not once a worker."""
-    if worker_id == "master":
+    if "PYTEST_XDIST_WORKER" not in os.environ:
         directory = tmp_path_factory.mktemp(name)
         make(directory)
         return directory
@@ -192,8 +193,8 @@ def _run_with_replay(root: Path):
 
 
 @pytest.fixture(scope="module")
-def replay_run(tmp_path_factory, worker_id):
-    root = _made_once(tmp_path_factory, worker_id, "replay_run",
+def replay_run(tmp_path_factory):
+    root = _made_once(tmp_path_factory, "replay_run",
                       _run_with_replay)
     scenario, out = root / "short.yaml", root / "out"
     record = json.loads((out / "episode.json").read_text())
@@ -449,7 +450,7 @@ def _rotate_z(quaternion_xyzw, v):
 
 
 @pytest.fixture(scope="module")
-def final_shot(replay_run, browser, tmp_path_factory, worker_id):
+def final_shot(replay_run, browser, tmp_path_factory):
     """The page after its animation has played to the end (clamped on the
     last frame): the network requests it made, and the screenshot."""
     def look(directory):
@@ -460,7 +461,7 @@ def final_shot(replay_run, browser, tmp_path_factory, worker_id):
         (directory / "requests.json").write_text(
             json.dumps(view.page_requests))
 
-    directory = _made_once(tmp_path_factory, worker_id, "final_shot", look)
+    directory = _made_once(tmp_path_factory, "final_shot", look)
     requests = json.loads((directory / "requests.json").read_text())
     image = np.asarray(Image.open(directory / "replay.png").convert("RGB"))
     return requests, image
