@@ -1,26 +1,26 @@
 """`tbas run --replay`: replay.html, the episode in 3-D. Its parts against
 hand computations; then one default episode through the command, its page
 read back (Meshcat's messages, decoded) against the episode's record and
-the scene's geometry, and looked at in headless Chromium, offline: the
-arm, the tool and the target drawn in their colours where the recording
-and ground truth put them, and no request to the network."""
+the scene's geometry. tests/test_replay_browser.py looks at it."""
 
-import base64
-import fcntl
 import json
-import os
-from pathlib import Path
 import re
-import shutil
 
-import msgpack
 import numpy as np
-from PIL import Image
 from pydrake.common.value import AbstractValue
 from pydrake.geometry import MeshcatVisualizer
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 import pytest
+import replay_pages
+from replay_pages import (
+    LINKS,
+    TARGET,
+    TOOL,
+    animation_tracks,
+    last_transform,
+    value_at,
+)
 
 from tbas_drake.core.arm_model import WORKING_PLANE_Z
 from tbas_drake.core.messages import Likelihood
@@ -28,8 +28,6 @@ from tbas_drake.experiments import cli
 from tbas_drake.experiments.diagram import build_tbas_diagram
 from tbas_drake.experiments.episode import run_episode
 from tbas_drake.experiments.replay import (
-    CAMERA_TARGET_W,
-    CAMERA_W,
     HIDDEN_SCALE,
     REPLAY_FPS,
     SCREEN_OPACITY,
@@ -41,14 +39,7 @@ from tbas_drake.experiments.replay import (
     level_keys,
     merge_columns,
 )
-from tbas_drake.experiments.replay_browser import (
-    INSTALL_HINT,
-    ChromiumMissing,
-    chromium,
-    view_page,
-)
 from tbas_drake.experiments.scenario import load_scenario
-from tbas_drake.world.tools import load_tool
 
 # --- the parts, by hand ---------------------------------------------------
 
@@ -151,89 +142,10 @@ def test_bad_input_with_replay_is_one_line_exit_2_and_writes_nothing(
 
 # --- one episode through `tbas run --replay` ------------------------------
 
-# The default episode (retrieved after ~20 s simulated); the bound keeps a
-# planner change from making the test long.
-SCENARIO_YAML = "time_limit_s: 40.0\n"
-ARM = "/drake/visualizer/arm"
-LINKS = [f"{ARM}/link{i}" for i in (1, 2, 3)]
-TOOL = "/drake/visualizer/tool/tool"
-TARGET = "/drake/visualizer/target/target"
-
-
-# Written last into a directory that _made_once filled.
-DONE = ".done"
-
-
-def _made_once(tmp_path_factory, name: str, make) -> Path:
-    """A directory that make(directory) filled once in this test session:
-    pytest-xdist's workers share it (the first fills it under a lock, the
-    others wait for it), so the episode runs once, not once a worker."""
-    if "PYTEST_XDIST_WORKER" not in os.environ:
-        directory = tmp_path_factory.mktemp(name)
-        make(directory)
-        return directory
-    root = tmp_path_factory.getbasetemp().parent  # the session's, shared
-    directory = root / name
-    with open(root / f"{name}.lock", "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
-        if not (directory / DONE).exists():
-            shutil.rmtree(directory, ignore_errors=True)
-            directory.mkdir()
-            make(directory)
-            (directory / DONE).touch()
-    return directory
-
-
-def _run_with_replay(root: Path):
-    scenario = root / "short.yaml"
-    scenario.write_text(SCENARIO_YAML)
-    code = cli.main(["run", "--replay", "--no-video", "--quiet",
-                     "--scenario", str(scenario), "--out", str(root / "out")])
-    assert code == 0
-
 
 @pytest.fixture(scope="module")
 def replay_run(tmp_path_factory):
-    root = _made_once(tmp_path_factory, "replay_run",
-                      _run_with_replay)
-    scenario, out = root / "short.yaml", root / "out"
-    record = json.loads((out / "episode.json").read_text())
-    html = (out / "replay.html").read_text()
-    return {"scenario": scenario, "out": out, "record": record,
-            "html": html, "messages": meshcat_messages(html)}
-
-
-def meshcat_messages(html: str) -> list[dict]:
-    """The Meshcat commands StaticHtml embedded (msgpack, base64 data:
-    URLs), decoded."""
-    found = re.findall(
-        r'fetch\("data:application/octet-binary;base64,([A-Za-z0-9+/=]*)"\)',
-        html)
-    return [msgpack.unpackb(base64.b64decode(b64), strict_map_key=False)
-            for b64 in found]
-
-
-def animation_tracks(messages) -> dict:
-    """{path: {track name: [(frame, value), ...]}} of the animation."""
-    (animation,) = [m for m in messages if m["type"] == "set_animation"]
-    return {a["path"]: {t["name"]: [(k["time"], k["value"])
-                                    for k in t["keys"]]
-                        for t in a["clip"]["tracks"]}
-            for a in animation["animations"]}
-
-
-def value_at(keys, frame):
-    """A track's value at `frame` (keys held between, as the replay's
-    keys are laid out)."""
-    before = [value for f, value in keys if f <= frame]
-    return before[-1]
-
-
-def last_transform(messages, path) -> np.ndarray:
-    matrices = [m["matrix"] for m in messages
-                if m["type"] == "set_transform" and m["path"] == path]
-    return np.array(matrices[-1]).reshape(4, 4).T  # column-major
-
+    return replay_pages.replay_run(tmp_path_factory)
 
 def test_the_page_holds_the_whole_episode_for_every_body(replay_run):
     tracks = animation_tracks(replay_run["messages"])
@@ -367,141 +279,3 @@ def test_the_replay_does_not_change_the_episode(replay_run):
     for record in (plain, replayed):
         record.pop("wall_time_s")
     assert replayed == plain
-
-
-# --- looked at in a browser -----------------------------------------------
-
-TARGET_RGB = (0.9, 0.1, 0.1)  # world/scene.py
-LINK_RGB = (0.55, 0.55, 0.6)  # models/arm.sdf
-# A window this many pixels either side of a projected point.
-WINDOW_PX = 3
-# Meshcat's default camera (three.js PerspectiveCamera): 75° vertical.
-MESHCAT_FOV_DEG = 75.0
-SHOT_SIZE = (900, 600)
-
-
-@pytest.fixture(scope="module")
-def browser():
-    try:
-        chromium()
-    except ChromiumMissing as e:
-        pytest.fail(f"{e} (the replay's browser tests need it; .ci/run "
-                    "installs it)")
-
-
-def test_chromium_is_there_to_look_at_the_replay(browser):
-    """Fails (never skips) without Chromium, saying how to install it."""
-    assert INSTALL_HINT
-
-
-def _hsv(rgb: np.ndarray):
-    mx, mn = rgb.max(-1), rgb.min(-1)
-    chroma = mx - mn
-    safe = np.maximum(chroma, 1e-12)
-    r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
-    hue = np.where(mx == r, ((g - b) / safe) % 6,
-                   np.where(mx == g, (b - r) / safe + 2, (r - g) / safe + 4))
-    sat = np.where(mx > 0, chroma / np.maximum(mx, 1e-12), 0.0)
-    return hue * 60.0, sat, mx
-
-
-def like(pixels: np.ndarray, rgb) -> np.ndarray:
-    """The pixels of a body of colour `rgb` under Meshcat's lights: its
-    hue (within 15°) at some brightness, at least half its saturation
-    (the Phong lighting's ambient and specular light whiten a lit face:
-    the T's yellow, saturation 0.89, is drawn at 0.52); for a grey, only
-    a low saturation."""
-    hue, sat, value = _hsv(np.asarray(pixels, float) / 255.0)
-    want_hue, want_sat, _ = _hsv(np.asarray(rgb, float))
-    lit = value > 0.3
-    if want_sat < 0.15:
-        return lit & (sat < 0.15) & (value < 0.97)
-    dh = np.abs((hue - want_hue + 180.0) % 360.0 - 180.0)
-    return lit & (dh < 15.0) & (sat > want_sat / 2)
-
-
-def project(p_W, size=SHOT_SIZE) -> tuple[int, int]:
-    """Pixel (column, row) of the point p_W seen by the replay's camera."""
-    forward = CAMERA_TARGET_W - CAMERA_W
-    forward = forward / np.linalg.norm(forward)
-    right = np.cross(forward, [0.0, 0.0, 1.0])
-    right /= np.linalg.norm(right)
-    up = np.cross(right, forward)
-    d = np.asarray(p_W, float) - CAMERA_W
-    t = np.tan(np.radians(MESHCAT_FOV_DEG) / 2)
-    width, height = size
-    x = (d @ right) / (d @ forward) / (t * width / height)
-    y = (d @ up) / (d @ forward) / t
-    return int(round((x + 1) / 2 * width)), int(round((1 - y) / 2 * height))
-
-
-def share_like(image, p_W, rgb) -> float:
-    col, row = project(p_W)
-    window = image[row - WINDOW_PX:row + WINDOW_PX + 1,
-                   col - WINDOW_PX:col + WINDOW_PX + 1]
-    return float(like(window, rgb).mean())
-
-
-def _rotate_z(quaternion_xyzw, v):
-    x, y, z, w = quaternion_xyzw
-    yaw = 2.0 * np.arctan2(z, w)  # planar bodies turn about z only
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.array([c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]])
-
-
-@pytest.fixture(scope="module")
-def final_shot(replay_run, browser, tmp_path_factory):
-    """The page after its animation has played to the end (clamped on the
-    last frame): the network requests it made, and the screenshot."""
-    def look(directory):
-        end_ms = int((replay_run["record"]["sim_time_s"] + 4.0) * 1000)
-        view = view_page(replay_run["out"] / "replay.html",
-                         directory / "replay.png", size=SHOT_SIZE,
-                         virtual_time_ms=end_ms)
-        (directory / "requests.json").write_text(
-            json.dumps(view.page_requests))
-
-    directory = _made_once(tmp_path_factory, "final_shot", look)
-    requests = json.loads((directory / "requests.json").read_text())
-    image = np.asarray(Image.open(directory / "replay.png").convert("RGB"))
-    return requests, image
-
-
-def test_the_browser_draws_the_arm_tool_and_target_in_their_colours(
-        replay_run, final_shot):
-    _, image = final_shot
-    assert image.shape[:2] == SHOT_SIZE[::-1]
-    tracks = animation_tracks(replay_run["messages"])
-    last = {path: (tracks[path][".position"][-1][1],
-                   tracks[path][".quaternion"][-1][1])
-            for path in LINKS + [TOOL]}
-    joints = [np.array(last[path][0]) for path in LINKS + [TOOL]]
-    # Each link, grey, halfway between its joint and the next (link 3's
-    # end is the grip, where the tool's frame is).
-    for k in range(3):
-        middle = (joints[k] + joints[k + 1]) / 2
-        assert share_like(image, middle, LINK_RGB) > 0.6, LINKS[k]
-    # The tool, in its file's colour, at its first part's centre.
-    tool = load_tool("T")
-    centre_G = np.append(np.mean(tool.parts[0], axis=0), 0.0)
-    position, quaternion = last[TOOL]
-    at = np.array(position) + _rotate_z(quaternion, centre_G)
-    assert share_like(image, at, tool.color) > 0.6
-    # The target, red, where the plant left it.
-    x, y = replay_run["record"]["target"]["final_W"]
-    assert share_like(image, [x, y, WORKING_PLANE_Z], TARGET_RGB) > 0.6
-    # And the scene fills the page: most of it is not the white page.
-    assert (image.min(axis=-1) > 250).mean() < 0.5
-
-
-def test_the_page_requests_nothing_from_the_network(final_shot, browser,
-                                                    tmp_path):
-    requests, _ = final_shot
-    assert requests == []
-    # The check sees a page's requests: a page with a remote image.
-    control = tmp_path / "control.html"
-    control.write_text('<img src="http://example.invalid/x.png">')
-    seen = view_page(control, tmp_path / "control.png", size=(200, 100),
-                     virtual_time_ms=500)
-    assert seen.page_requests == ["http://example.invalid/x.png"]
-
