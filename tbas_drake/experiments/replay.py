@@ -9,11 +9,13 @@ inlined, every message a data: URL).
 
 Meshcat's animations hold only transforms and properties (SetObject is not
 recorded: an object exists for the whole replay), so what changes is drawn
-as a fixed set of objects whose properties are keyed: the likelihood as one
-column per LIKELIHOOD_COLUMN_M square, its height (the `scale` property of
-its parent path) the column's probability on a log scale; each contact as
-two spheres, the estimate and Drake's true contact point, whose `visible`
-property turns true at the contact's time.
+as a fixed set of objects whose properties are keyed: the likelihood as a
+column over each LIKELIHOOD_COLUMN_M square, its height (the `scale`
+property of its path) the probability in it on a log scale, the columns
+that rise and fall together merged into one box; each contact as two
+markers, the robot's estimate and Drake's true contact point (the
+record's `contacts`), whose `visible` property turns true at the
+contact's time.
 """
 
 from dataclasses import dataclass, field
