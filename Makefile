@@ -16,8 +16,15 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(BIN)/tbas run --out out/demo
 
-# Two workers: the episodes in the suite are CPU-bound, one per core.
+# Two workers: the episodes in the suite are CPU-bound, one per core. The
+# replay's tests look at it in Debian's chromium: installed here when it
+# is missing and this is a root Debian shell; otherwise they fail saying
+# how to install it.
 test: $(STAMP)
+	@command -v chromium >/dev/null || { [ "$$(id -u)" = 0 ] \
+	  && command -v apt-get >/dev/null && apt-get update -qq \
+	  && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium \
+	  >/dev/null; } || echo "make test: no chromium (apt-get install chromium)"
 	$(BIN)/python -m pytest -q -n 2
 
 # The default associative memory, with the README's command; commit it
