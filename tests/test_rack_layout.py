@@ -138,6 +138,10 @@ def test_layout_meets_its_rules(layout, rack_scenario):
                                    WORKING_PLANE_Z)
         assert np.all((uv >= 0) & (uv <= [camera.width, camera.height]))
         assert shape.distance(screen) >= CLEARANCE_M - 1e-9
+        # Out of the way of the search and the pulls: 8 cm from the hull
+        # of the base and the screen.
+        hull = screen.union(Point(0, 0).buffer(0.05)).convex_hull
+        assert shape.distance(hull) >= 0.08 - 1e-3
         assert shape.distance(centre) >= (s.distractor.radius_m
                                           + box_half_diagonal)
         assert shape.distance(Point(0, 0)) <= 0.60

@@ -9,8 +9,9 @@ it is the experimenter laying out the table, not anything the robot knows.
 Each object's pose (x, y, θ) puts its frame (the tool file's G) at (x, y)
 turned by θ. A pose is admitted when the outline
   - is on the table, every vertex in the camera's image;
-  - is clear of the screen, the distractor's path, the arm's base and the
-    swing's sweep (the arm and a tool of up to SWING_TOOL_LENGTH_M in the
+  - is clear of the screen, the work area between it and the base
+    (work_area), the distractor's path, the arm's base and the swing's
+    sweep (the arm and a tool of up to SWING_TOOL_LENGTH_M in the
     hand, over the whole swing), by CLEARANCE_M;
   - is clear of the objects laid before it by CLEARANCE_M;
 and both ends of its principal axis (grip_points) are reachable by the bare
@@ -44,6 +45,11 @@ from tbas_drake.world.scenario import TABLE_X_RANGE, TABLE_Y_RANGE
 from tbas_drake.world.tools import ToolSpec, load_tool
 
 MAX_RACK_OBJECTS = 5
+# Nothing lies within this of the hull of the base and the screen, where
+# the tool searches and pulls the target in (a pull's tool reaches about
+# this far beside the hand's path).
+WORK_MARGIN_M = 0.08
+_BASE_RADIUS_M = 0.05
 # Where a rack scenario's distractor circles: up and left of the screen,
 # out of the way of the objects on the left of the base.
 RACK_DISTRACTOR_CENTER_W = (-0.62, 0.80)
@@ -55,7 +61,7 @@ SWING_TOOL_HALF_WIDTH_M = 0.11
 _SWING_SAMPLE_S = 0.01
 # Candidate centres: distances from the base, polar angles (degrees from
 # W's x, counter-clockwise), and the step between them.
-RING_RADII_M = (0.32, 0.36, 0.40, 0.44, 0.48)
+RING_RADII_M = (0.28, 0.32, 0.36, 0.40, 0.44, 0.48, 0.52)
 # The principal axis' turn from tangential (degrees), tried in this order:
 # tangential first, then ever more oblique.
 AXIS_OFFSETS_DEG = (90.0, 75.0, -75.0, 60.0, -60.0, 45.0, -45.0, 30.0,
@@ -97,6 +103,14 @@ def _swing_sweep(swing: Swing) -> Polygon:
                               + [x, y]))
         shapes += [Polygon(o) for o in arm.link_outlines_W(q)]
     return shapely.union_all(shapes)
+
+
+def work_area(screen) -> Polygon:
+    """Where the tool goes while it searches and pulls: between the base
+    and the screen (their hull), widened by WORK_MARGIN_M each way."""
+    base = shapely.Point(0.0, 0.0).buffer(_BASE_RADIUS_M)
+    return shapely.union_all([screen, base]).convex_hull.buffer(
+        WORK_MARGIN_M)
 
 
 def _in_view(shape, camera: CameraModel) -> bool:
@@ -200,7 +214,9 @@ def default_rack_layout(names, scenario=None) -> list[tuple[str, list]]:
     fixed = [shape for _, shape in fixed_obstacles(scenario)]
     if scenario.blinder.present:
         (x0, x1), (y0, y1) = scenario.blinder.x_range, scenario.blinder.y_range
-        fixed.append(box(x0, y0, x1, y1))
+        screen = box(x0, y0, x1, y1)
+        fixed.append(screen)
+        fixed.append(work_area(screen))
     fixed.append(swing_sweep(Swing(rest_s=scenario.swing.rest_s,
                                    duration_s=scenario.swing.duration_s)))
     placed, layout = [], []
