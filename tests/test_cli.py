@@ -243,6 +243,11 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(case, tmp_path,
 # Command-line values and paths, for each command: (argv, expected piece of
 # the one stderr line). Files named in capitals are made by the test.
 BAD_COMMANDS = {
+    "rack with a tool in the hand": (["run", "--rack", "T", "F", "--tool",
+                                      "I"], "empty hand"),
+    "rack of an unknown tool": (["run", "--rack", "T", "spork"], "spork"),
+    "rack of six": (["run", "--rack", "T", "F", "branch", "cloud", "I",
+                     "T"], "at most 5"),
     "target nan": (["run", "--target", "nan", "0.7"], "finite numbers"),
     "target inf": (["run", "--target", "0.1", "inf"], "finite numbers"),
     "one target value": (["run", "--target", "0.1"], "expected 2 arguments"),

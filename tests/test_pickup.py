@@ -79,3 +79,53 @@ def test_tool_in_grip_moves_the_parts_into_G():
 def test_planar_pose_of_a_turn_about_z():
     X = RigidTransform(RotationMatrix.MakeZRotation(-2.0), [0.3, -0.1, 0.0])
     np.testing.assert_allclose(planar_pose(X), [0.3, -0.1, -2.0])
+
+
+def _planning():
+    from tbas_drake.action.planner.config import Planning, PlannerConfig
+    from tbas_drake.core.arm_model import ArmModel
+
+    return Planning(PlannerConfig(), PlannerSetup(target_radius_m=0.03,
+                                                  pickup=True), ArmModel())
+
+
+def _belief_at(point, cell=0.01):
+    """A likelihood whose mass is all in the cell at `point`."""
+    from tbas_drake.core.messages import Likelihood
+
+    probability = np.zeros((200, 300))
+    origin = np.array([-1.5, -0.5])
+    i, j = ((np.asarray(point) - origin) // cell).astype(int)
+    probability[j, i] = 1.0
+    return Likelihood(origin_W=origin, cell_m=cell, probability=probability)
+
+
+def test_the_swap_takes_the_best_untried_object_that_reaches():
+    """Three objects lie on the table; the first is in the hand (tried).
+    The rule takes the untried object of the best rank if it is likely
+    enough to pull the target in, and none when no untried one is."""
+    from tbas_drake.action.planner.pickup import object_scores
+    from tbas_drake.action.planner.status import PlannerStatus
+    from tbas_drake.action.planner.swap import better_object
+
+    planning = _planning()
+    hook = np.array([[0.0, -0.012], [0.30, -0.012], [0.30, 0.10],
+                     [0.276, 0.10], [0.276, 0.012], [0.0, 0.012]])
+    objects = [
+        _object(1, (-0.45, 0.10)),
+        ObservedObject(id=2, color=(0.2, 0.2, 0.8), center_W=np.array(
+            [-0.3, 0.3]), axis_angle_rad=0.0, contour_W=hook + [-0.45, 0.3],
+            area_m2=Polygon(hook).area),
+        _object(3, (-0.5, -0.2), half=(0.03, 0.03)),
+    ]
+    status = PlannerStatus(pickup={"_seen": objects, "_tried": [0]})
+    near = _belief_at((0.0, 0.6))
+    scores = object_scores(planning, objects, near)
+    # A 6 cm square holds no target (no face gets behind it): it scores 0;
+    # the hook pulls a target 0.6 m out, within the bare hand's reach.
+    assert scores[2] is None or scores[2].pull_probability == 0.0
+    assert scores[1].pull_probability == 1.0
+    order, _ = better_object(planning, status, near)
+    assert order[0] == 1 and 0 not in order
+    # A target far beyond any tool's reach: no swap.
+    assert better_object(planning, status, _belief_at((0.0, 1.3))) is None

@@ -67,8 +67,6 @@ def _add_run_command(commands):
                      help="tools (names or files) lying on the table in "
                      "the default layout; the hand starts empty and the "
                      "robot takes the one whose shape can do the job")
-    run.add_argument("--holding", metavar="TOOL",
-                     help="with --rack: start with this tool in the hand")
     run.add_argument("--replay", action="store_true",
                      help="also write replay.html: the episode in 3-D, a "
                      "Meshcat recording that a browser plays offline")
@@ -126,13 +124,12 @@ def _prepare_scenario(args):
     scenario = load_scenario(args.scenario)
     if args.tool is not None:
         scenario.tool = args.tool
-    if getattr(args, "holding", None) is not None and not getattr(
-            args, "rack", None):
-        raise BadInput("tbas run: --holding needs --rack (use --tool "
-                       "for a tool in the hand alone)")
     if getattr(args, "rack", None):
+        if args.tool is not None:
+            raise BadInput("tbas run: --rack starts with an empty hand; "
+                           "not with --tool")
         scenario.rack = rack_for(scenario, args.rack)
-        scenario.tool = args.holding
+        scenario.tool = None
     if args.seed is not None:
         scenario.seed = args.seed
     if getattr(args, "no_target", False):

@@ -23,9 +23,14 @@ def run_spec_episode(spec: EpisodeSpec) -> dict:
     from tbas_drake.experiments.payload import load_carryable_tool
 
     scenario = scenario_for(spec)
+    # A scenario whose hand starts empty (`tool: null`, by an override)
+    # takes its tool from the table.
+    tool = (None if scenario.tool is None
+            else load_carryable_tool(scenario.tool))
     result = run_episode(
         scenario,
-        tool=load_carryable_tool(spec.tool),
+        tool=tool,
+        empty_hand=tool is None,
         mode=spec.mode,
         use_localization=spec.use_localization,
         memory_path=spec.memory_path,
