@@ -113,3 +113,33 @@ def test_tracked_contact_moves_the_map_with_the_point():
     expected = np.zeros(SMALL.shape)
     expected[1, 2] = 1.0
     np.testing.assert_allclose(moved, expected, atol=1e-15)
+
+
+def test_a_tool_of_about_the_targets_colour_is_not_the_target():
+    """The branch's brown in shade is within the colour tolerance of the
+    red target, but a tool is far bigger than the target: only the
+    target-sized object counts."""
+    import math
+
+    from tbas_drake.core.messages import (
+        BodySchema,
+        ObservedObject,
+        Observations,
+    )
+    from tbas_drake.sensation.likelihood.evidence import find_target
+
+    red, radius = (0.9, 0.1, 0.1), 0.03
+    disc = math.pi * radius**2
+
+    def seen(id_, color, area):
+        return ObservedObject(id=id_, color=color, center_W=np.zeros(2),
+                              axis_angle_rad=0.0, contour_W=np.zeros((0, 2)),
+                              area_m2=area)
+
+    shaded_brown = (0.75, 0.33, 0.2)  # 0.27 from the target's red
+    tool = seen(1, shaded_brown, 0.012)
+    target = seen(2, (0.85, 0.12, 0.1), 0.9 * disc)
+    assert find_target(Observations(0.0, [tool]), BodySchema(), red,
+                       radius) is None
+    assert find_target(Observations(0.0, [tool, target]), BodySchema(), red,
+                       radius) is target

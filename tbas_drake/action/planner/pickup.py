@@ -256,16 +256,19 @@ def carry(planning: Planning, status: PlannerStatus, t, q):
     pickup = status.pickup
     objects, chosen = pickup["_seen"], pickup["chosen"]
     held_G = outline_in_G(objects[chosen].contour_W, pickup["_grip"])
-    motion, planned = carry_motion(
+    motion = carry_motion(
         planning, held_G, obstacles_of(objects, leave_out=chosen),
         planning.setup.swing.home_q, t, q)
+    if motion is None:
+        finish(status, t, "not_found", "no path carries the object clear "
+               "of the others", q)
+        return
     if status.hand_epoch.index > 0:
         start = motion.end_time() + planning.setup.swing.rest_s
         new_epoch(status, start, start + planning.setup.swing.duration_s)
     elif motion.end_time() > planning.setup.swing.rest_s:
         say(status, t, "the carry ends after the swing's start")
-    say(status, t, "carry to the swing's start" if planned
-        else "carry straight to the swing's start (no path planned)")
+    say(status, t, "carry to the swing's start")
     pickup["stage"] = "carry"
     status.motion = Motion(MotionKind.TRANSIT, motion)
 

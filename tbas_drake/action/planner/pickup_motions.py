@@ -6,6 +6,7 @@ robot's own collision model (the outlines the camera saw)."""
 import math
 
 import numpy as np
+from shapely.geometry import Polygon
 
 from tbas_drake.action.motion_planning.collision import (
     CollisionModel,
@@ -28,6 +29,10 @@ from tbas_drake.action.tool_function import Grip
 APPROACH_M = 0.06
 APPROACH_SPEED_SCALE = 0.25
 REACH_SPEED_SCALE = 0.6
+# Half of the camera's 1.25 cm pixel: a second try shrinks every seen
+# outline by this, with this padding.
+SEEN_OUTLINE_EROSION_M = 0.006
+CLOSE_PADDING_M = 0.005
 
 
 def grip_pose_W(grip: Grip) -> np.ndarray:
@@ -82,17 +87,38 @@ def reach_motion(planning: Planning, objects, grip: Grip, t, q):
     return reach
 
 
+def _eroded(outline, by_m: float):
+    """The outline shrunk by `by_m` (None stays None)."""
+    if outline is None:
+        return None
+    shrunk = Polygon(outline).buffer(-by_m)
+    if shrunk.is_empty or shrunk.geom_type != "Polygon":
+        return np.asarray(outline, float)
+    return np.asarray(shrunk.exterior.coords)[:-1]
+
+
 def carry_motion(planning: Planning, held_G, obstacles, q_goal, t, q):
-    """(motion, planned): to `q_goal` with `held_G` (the held object's
-    outline in G, or None: the bare hand) in the collision model, round
-    `obstacles`; straight in joint space if that does not plan."""
+    """To `q_goal` with `held_G` (the held object's outline in G, or None:
+    the bare hand) in the collision model, round `obstacles`
+    (PolygonObstacles); None when no path plans, even with every outline
+    shrunk by half a camera pixel (the camera's outlines are that coarse)
+    and half the padding. Never straight through: a carry that does not
+    plan would push what lies there."""
     q_goal = np.asarray(q_goal, float)
-    path = plan_joint_path(CollisionModel(held_G, obstacles), q, q_goal,
-                           seed=planning.setup.seed)
-    return time_parameterize(path or [q, q_goal], start_time_s=t,
-                             velocity_limits=_limits(
-                                 planning, REACH_SPEED_SCALE)), (
-        path is not None)
+    attempts = ((held_G, obstacles, {}),
+                (_eroded(held_G, SEEN_OUTLINE_EROSION_M),
+                 [PolygonObstacle.of(_eroded(o.outline_W,
+                                             SEEN_OUTLINE_EROSION_M))
+                  for o in obstacles],
+                 {"padding_m": CLOSE_PADDING_M}))
+    for held, around, options in attempts:
+        path = plan_joint_path(CollisionModel(held, around, **options), q,
+                               q_goal, seed=planning.setup.seed)
+        if path is not None:
+            return time_parameterize(
+                path, start_time_s=t,
+                velocity_limits=_limits(planning, REACH_SPEED_SCALE))
+    return None
 
 
 def back_off_motion(planning: Planning, t, q):

@@ -76,11 +76,13 @@ def swap_if_better(planning: Planning, status: PlannerStatus, t, q, schema,
     say_scores(status, t, objects, scores)
     say(status, t, f"object {objects[chosen].id} reaches where this tool "
         "cannot pull from: put the tool back")
-    close_action_log(status, t)
-    motion, _ = carry_motion(
+    motion = carry_motion(
         planning, tool_polygon(schema),
         obstacles_of(objects, leave_out=pickup["chosen"]),
         pickup["_q_close"], t, q)
+    if motion is None:
+        return False  # no way back: it ends not found with this tool
+    close_action_log(status, t)
     pickup.update(
         stage="return", _next=order, _scores=scores,
         choices=pickup["choices"] + [choice_record(t, objects, scores,
@@ -94,8 +96,12 @@ def swap_if_better(planning: Planning, status: PlannerStatus, t, q, schema,
 def _home(planning: Planning, status: PlannerStatus, t, q):
     """The bare hand to the swing's start, its check swing scheduled."""
     pickup = status.pickup
-    motion, _ = carry_motion(planning, None, obstacles_of(pickup["_seen"]),
-                             planning.setup.swing.home_q, t, q)
+    motion = carry_motion(planning, None, obstacles_of(pickup["_seen"]),
+                          planning.setup.swing.home_q, t, q)
+    if motion is None:
+        finish(status, t, "not_found", "no path from the rack to the "
+               "swing's start", q)
+        return
     start = motion.end_time() + planning.setup.swing.rest_s
     new_epoch(status, start, start + planning.setup.swing.duration_s)
     pickup.update(stage="home", checks=pickup.get("checks", []) + [{

@@ -57,8 +57,8 @@ _CONTACT_BACKGROUND = 1e-6
 _SEEN_BACKGROUND = 1e-9
 # An impulse or skin force below this norm has no direction.
 _MIN_PUSH = 1e-9
-# Without a known colour, an observed object counts as the target when its
-# area is at most this multiple of the target's disc.
+# An observed object counts as the target only when its area is at most
+# this multiple of the target's disc.
 _MAX_AREA_RATIO = 2.5
 # Gauss–Hermite nodes of the push convolution, along and across the push.
 _NODES_ALONG = 9
@@ -263,13 +263,17 @@ def find_target(
     color_tolerance: float = 0.3,
 ):
     """The observed object that is the target: not the arm, not the tool,
-    of the target's colour (or, with no colour known, of about its size)."""
+    no bigger than the target, of the target's colour (or, with no colour
+    known, the nearest to its size). A tool of about the target's colour
+    (the branch's brown, in shade) is far bigger."""
     best, best_score = None, math.inf
     full_area = math.pi * radius_m**2
     for obj in observations.objects:
         if obj.is_self or (
             body_schema.tool_id >= 0 and obj.id == body_schema.tool_id
         ):
+            continue
+        if obj.area_m2 > _MAX_AREA_RATIO * full_area:
             continue
         if color is not None:
             score = float(
@@ -280,7 +284,7 @@ def find_target(
             if score > color_tolerance:
                 continue
         else:
-            if not 0.0 < obj.area_m2 <= _MAX_AREA_RATIO * full_area:
+            if not obj.area_m2 > 0.0:
                 continue
             score = abs(obj.area_m2 - full_area)
         if score < best_score:
