@@ -123,8 +123,8 @@ def test_a_tool_of_about_the_targets_colour_is_not_the_target():
 
     from tbas_drake.core.messages import (
         BodySchema,
-        ObservedObject,
         Observations,
+        ObservedObject,
     )
     from tbas_drake.sensation.likelihood.evidence import find_target
 

@@ -82,7 +82,7 @@ def test_planar_pose_of_a_turn_about_z():
 
 
 def _planning():
-    from tbas_drake.action.planner.config import Planning, PlannerConfig
+    from tbas_drake.action.planner.config import PlannerConfig, Planning
     from tbas_drake.core.arm_model import ArmModel
 
     return Planning(PlannerConfig(), PlannerSetup(target_radius_m=0.03,
