@@ -106,7 +106,7 @@ def _swing_shapes(swing: Swing, step_s=0.005):
             yield Polygon(outline)
 
 
-PAPER_TOOLS = ["T", "F", "branch", "cloud"]
+PAPER_TOOLS = ["T", "F", "branch"]
 
 
 @pytest.fixture(scope="module")

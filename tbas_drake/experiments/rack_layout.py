@@ -53,7 +53,7 @@ _BASE_RADIUS_M = 0.05
 # Where a rack scenario's distractor circles: up and left of the screen,
 # out of the way of the objects on the left of the base.
 RACK_DISTRACTOR_CENTER_W = (-0.62, 0.80)
-CLEARANCE_M = 0.03
+CLEARANCE_M = 0.045
 # The swing's sweep holds a tool this long (from G along its x) and this
 # wide each side of G's x axis: longer and wider than any built-in tool.
 SWING_TOOL_LENGTH_M = 0.35
