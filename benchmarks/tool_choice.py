@@ -1,5 +1,5 @@
 """Choosing a tool from the table. The robot starts bare-handed beside
-the rack (the paper's T, F and branch in the default layout, the
+the rack (the paper's branch and T in the default layout, the
 order they are laid in, and so their places, shuffled per target) and
 takes the object whose outline it scores best; against it, the robot
 handed the T, on the same targets: the default one, two beyond the T's
@@ -29,9 +29,10 @@ import sys
 
 from tbas_drake.experiments.evaluation.plan import EpisodeSpec, random_targets
 
-# The cloud does not fit beside them at the clearance a carry needs
-# (experiments/rack_layout.py).
-RACK_TOOLS = ("T", "F", "branch")
+# Two of the paper's tools: with the F as well, the default layout left no
+# path to carry the F out from between the others (docs/results/
+# tool_choice.md); the cloud does not fit at all.
+RACK_TOOLS = ("branch", "T")
 FIXED_TOOL = "T"
 DEFAULT_TARGET = (0.05, 0.78)
 # Beyond the T's pull reach, within the F's and the branch's (the

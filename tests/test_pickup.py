@@ -67,10 +67,14 @@ def test_tool_in_grip_moves_the_parts_into_G():
     (x, 0) in the file's frame is at (0, −(x − 0.05)) in the new G."""
     spec = load_tool("T")
     held = tool_in_grip(spec, (0.05, 0.0, math.pi / 2))
-    for part, moved in zip(spec.parts, held.parts):
-        expected = np.c_[part[:, 1], -(part[:, 0] - 0.05)]
-        np.testing.assert_allclose(moved, expected, atol=1e-12)
+    ring = np.asarray(spec.shape_G.exterior.coords)[:-1]
+    (moved,) = held.parts
+    np.testing.assert_allclose(moved, np.c_[ring[:, 1], -(ring[:, 0] - 0.05)],
+                               atol=1e-12)
     assert held.mass_kg == spec.mass_kg
+    # Turned by an angle that rounds: still one outline.
+    assert tool_in_grip(spec, (0.0178, 0.0006, -0.0051)).shape_G.geom_type == (
+        "Polygon")
     # The same solid: the same mass properties about its own centre.
     a, b = spec.mass_properties(), held.mass_properties()
     assert b.izz_com_kgm2 == pytest.approx(a.izz_com_kgm2, rel=1e-9)

@@ -16,7 +16,7 @@ from tbas_drake.experiments.scenario import load_scenario, validate_scenario
 from tbas_drake.experiments.scoring.outcome import target_retrieved
 from tbas_drake.world.tools import load_tool
 
-PAPER_TOOLS = ["T", "F", "branch"]
+PAPER_TOOLS = ["branch", "T"]
 # The objects not taken may shift by this much at most (the peg contacts'
 # settling is micrometres).
 STILL_M = 0.005

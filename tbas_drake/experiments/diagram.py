@@ -69,9 +69,10 @@ WATCH_RATE_HZ = 10.0
 # `identify` runs this long past the swing: the body schema's last
 # extraction and the estimate's freeze fall well inside it.
 IDENTIFY_AFTER_SWING_S = 4.0
-# A pickup (look, reach, close, carry to the swing's start) must be done
-# this long after the start; the swing's rest then follows as usual.
-PICKUP_S = 10.0
+# A pickup (look, reach, close, carry to the swing's start round the
+# screen and the other objects) must be done this long after the start
+# (they take 8-11 s); the swing's rest then follows as usual.
+PICKUP_S = 16.0
 
 
 @dataclass(frozen=True)

@@ -57,12 +57,14 @@ def tool_in_grip(spec: ToolSpec, grasp_O) -> ToolSpec:
     G at `grasp_O` = (x, y, θ), G's pose in O."""
     x, y, theta = grasp_O
     c, s = math.cos(theta), math.sin(theta)
-    # p_G = R(θ)ᵀ (p_O − o)
+    # p_G = R(θ)ᵀ (p_O − o), applied to the outline whole: parts moved one
+    # by one would part by rounding where they meet. Its one part is the
+    # outline (for scoring; not a plant body).
     R_GO = np.array([[c, s], [-s, c]])
-    parts = tuple((np.asarray(p, float) - [x, y]) @ R_GO.T
-                  for p in spec.parts)
+    ring = np.asarray(spec.shape_G.exterior.coords)[:-1]
     return ToolSpec(name=spec.name, color=spec.color,
-                    thickness_m=spec.thickness_m, parts=parts,
+                    thickness_m=spec.thickness_m,
+                    parts=((ring - [x, y]) @ R_GO.T,),
                     mass_kg=spec.mass_kg, source=spec.source)
 
 

@@ -36,6 +36,7 @@ import shapely
 from shapely.geometry import Polygon, box
 
 from tbas_drake.action.motion_planning.kinematics import ik_solutions
+from tbas_drake.action.planner.pickup_motions import APPROACH_M
 from tbas_drake.action.swing import Swing
 from tbas_drake.action.tool_function import grip_points
 from tbas_drake.core.arm_model import WORKING_PLANE_Z, ArmModel
@@ -144,10 +145,26 @@ def _reachable_clear(hand_pose, others, own) -> bool:
     return False
 
 
+def _approach_clear(hand_pose, others, own) -> bool:
+    """The hand APPROACH_M short of the grip along G's x (where the reach
+    stops before closing in) is reachable with every link clear of the
+    `others` and of the object itself."""
+    x, y, phi = hand_pose
+    short = (x - APPROACH_M * math.cos(phi), y - APPROACH_M * math.sin(phi),
+             phi)
+    arm = ArmModel()
+    return any(
+        all(Polygon(link).intersection(shape).area <= _TOUCH_AREA_M2
+            for link in arm.link_outlines_W(q) for shape in [*others, own])
+        for q in ik_solutions(short))
+
+
 def _can_be_taken(tool, pose, shape, others) -> bool:
     """Some grip at an end of the object's principal axis is reachable
-    with the links clear of the `others` (and links 1-2 of itself)."""
+    with the links clear of the `others` (and links 1-2 of itself), and so
+    is the place short of it the hand closes in from."""
     return any(_reachable_clear(grip, others, shape)
+               and _approach_clear(grip, others, shape)
                for grip in grip_poses_W(tool, pose))
 
 

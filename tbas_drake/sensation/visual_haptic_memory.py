@@ -337,10 +337,13 @@ class VisualHapticMemory(LeafSystem):
         if not new_frame:
             return p, learning
         params = self._parameters
+        # Until the body schema holds the tool, the hand may carry an
+        # object of any colour that nothing yet calls self: no sighting
+        # counts (the target is hidden then; what is seen empty still is).
         target = find_target(
             observations, inputs.schema, self._target_color, self._radius_m,
             params.color_tolerance,
-        )
+        ) if inputs.schema.assimilated else None
         if target is None:
             p = np.where(self._visible, p * params.camera_miss_probability, p)
             seen, fraction = None, 0.0

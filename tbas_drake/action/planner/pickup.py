@@ -257,7 +257,7 @@ def carry(planning: Planning, status: PlannerStatus, t, q):
     objects, chosen = pickup["_seen"], pickup["chosen"]
     held_G = outline_in_G(objects[chosen].contour_W, pickup["_grip"])
     motion = carry_motion(
-        planning, held_G, obstacles_of(objects, leave_out=chosen),
+        planning, held_G, obstacles_of(planning, objects, leave_out=chosen),
         planning.setup.swing.home_q, t, q)
     if motion is None:
         finish(status, t, "not_found", "no path carries the object clear "
@@ -267,7 +267,10 @@ def carry(planning: Planning, status: PlannerStatus, t, q):
         start = motion.end_time() + planning.setup.swing.rest_s
         new_epoch(status, start, start + planning.setup.swing.duration_s)
     elif motion.end_time() > planning.setup.swing.rest_s:
-        say(status, t, "the carry ends after the swing's start")
+        # The modules learn over the setup's swing: it cannot wait.
+        finish(status, t, "not_found", "the carry would end after the "
+               "swing's start", q)
+        return
     say(status, t, "carry to the swing's start")
     pickup["stage"] = "carry"
     status.motion = Motion(MotionKind.TRANSIT, motion)

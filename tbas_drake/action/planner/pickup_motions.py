@@ -17,6 +17,7 @@ from tbas_drake.action.motion_planning.kinematics import (
     solve_ik_nearest,
 )
 from tbas_drake.action.motion_planning.rrt_connect import (
+    MAX_STATE_CHECKS,
     plan_joint_path,
     plan_to_hand_pose,
 )
@@ -33,6 +34,10 @@ REACH_SPEED_SCALE = 0.6
 # outline by this, with this padding.
 SEEN_OUTLINE_EROSION_M = 0.006
 CLOSE_PADDING_M = 0.005
+# A carry out from between the other objects is a narrow passage: more
+# RRT-Connect attempts and checks than a transit's (bounded by work).
+CARRY_ATTEMPTS = 4
+CARRY_STATE_CHECKS = 2 * MAX_STATE_CHECKS
 
 
 def grip_pose_W(grip: Grip) -> np.ndarray:
@@ -61,17 +66,26 @@ def _limits(planning: Planning, scale: float) -> np.ndarray:
     return scale * np.asarray(planning.arm.parameters.velocity_limit_rad_s)
 
 
-def obstacles_of(objects, leave_out: int | None = None) -> list:
-    """The objects' outlines as the collision model's obstacles."""
-    return [PolygonObstacle.of(o.contour_W) for k, o in enumerate(objects)
-            if k != leave_out]
+def obstacles_of(planning: Planning, objects,
+                 leave_out: int | None = None) -> list:
+    """The collision model's obstacles for taking and carrying a tool: the
+    objects' outlines, and the screen grown by the target's radius (the
+    hidden target may lie anywhere under it)."""
+    setup = planning.setup
+    grown = setup.target_radius_m or 0.0
+    (x0, x1), (y0, y1) = setup.blinder_x, setup.blinder_y
+    screen = [[x0 - grown, y0 - grown], [x1 + grown, y0 - grown],
+              [x1 + grown, y1 + grown], [x0 - grown, y1 + grown]]
+    return [PolygonObstacle.of(screen)] + [
+        PolygonObstacle.of(o.contour_W) for k, o in enumerate(objects)
+        if k != leave_out]
 
 
 def reach_motion(planning: Planning, objects, grip: Grip, t, q):
     """RRT-Connect round every object to APPROACH_M short of the grip, then
     in along G's x, slowly; None when no path plans."""
     pose = grip_pose_W(grip)
-    model = CollisionModel(None, obstacles_of(objects))
+    model = CollisionModel(None, obstacles_of(planning, objects))
     path = plan_to_hand_pose(model, q, approach_pose_W(grip),
                              seed=planning.setup.seed)
     if path is None:
@@ -113,7 +127,9 @@ def carry_motion(planning: Planning, held_G, obstacles, q_goal, t, q):
                  {"padding_m": CLOSE_PADDING_M}))
     for held, around, options in attempts:
         path = plan_joint_path(CollisionModel(held, around, **options), q,
-                               q_goal, seed=planning.setup.seed)
+                               q_goal, seed=planning.setup.seed,
+                               attempts=CARRY_ATTEMPTS,
+                               max_state_checks=CARRY_STATE_CHECKS)
         if path is not None:
             return time_parameterize(
                 path, start_time_s=t,

@@ -78,7 +78,7 @@ def swap_if_better(planning: Planning, status: PlannerStatus, t, q, schema,
         "cannot pull from: put the tool back")
     motion = carry_motion(
         planning, tool_polygon(schema),
-        obstacles_of(objects, leave_out=pickup["chosen"]),
+        obstacles_of(planning, objects, leave_out=pickup["chosen"]),
         pickup["_q_close"], t, q)
     if motion is None:
         return False  # no way back: it ends not found with this tool
@@ -96,7 +96,8 @@ def swap_if_better(planning: Planning, status: PlannerStatus, t, q, schema,
 def _home(planning: Planning, status: PlannerStatus, t, q):
     """The bare hand to the swing's start, its check swing scheduled."""
     pickup = status.pickup
-    motion = carry_motion(planning, None, obstacles_of(pickup["_seen"]),
+    motion = carry_motion(planning, None,
+                          obstacles_of(planning, pickup["_seen"]),
                           planning.setup.swing.home_q, t, q)
     if motion is None:
         finish(status, t, "not_found", "no path from the rack to the "
