@@ -16,7 +16,8 @@ can pull the target in, "not_found" beyond. Prints a row per target; the
 last line is one JSON object: `success_rate` (rack), `fixed_tool_success_
 rate` (the T), `first_choice_right` (over targets beyond the T's reach:
 the object first taken can pull the target in, by the oracle),
-`first_choice` (the objects taken, counted), `release_mass_error` and
+`first_choice` (the objects taken, counted), `retrieved` and
+`fixed_tool_retrieved` (targets truly brought out), `release_mass_error` and
 `swap_time_s` (null: no episode put a tool down), `episodes`, `errors`.
 """
 
@@ -126,6 +127,11 @@ def figures(plan, records: dict, reaches: dict) -> dict:
     return {
         "success_rate": _rate(rack),
         "fixed_tool_success_rate": _rate(fixed),
+        # Targets truly brought out (ground truth), of all.
+        "retrieved": sum(bool(r.get("target_out")) for r in rack),
+        "fixed_tool_retrieved": sum(bool(r.get("target_out"))
+                                    for r in fixed),
+        "targets": len(rack),
         "first_choice_right": None if not far else right / far,
         "far_targets": far,
         "first_choice": taken,
@@ -147,8 +153,9 @@ def main(argv=None) -> int:
         print("benchmarks/tool_choice.py: --targets must be >= 0 and --jobs "
               ">= 1", file=sys.stderr)
         return EXIT_BAD_INPUT
-    targets = ([DEFAULT_TARGET] + list(FAR_TARGETS)
-               + random_targets(args.targets, TARGET_SEED))
+    targets = list(dict.fromkeys(  # in order, each once
+        [DEFAULT_TARGET] + list(FAR_TARGETS)
+        + random_targets(args.targets, TARGET_SEED)))
     plan = plan_cases(targets, args.out)
     reaches = oracle_reaches()
     run_evaluation(plan, args.out, workers=args.jobs, progress=not args.quiet,
