@@ -87,6 +87,25 @@ def clearance(q, tool_polygon_G, obstacles) -> float:
     )
 
 
+def checker_verdicts(dut, distance_of, *, seed: int, samples: int = 300,
+                     margin: float = 0.002) -> tuple[int, int]:
+    """Random configurations checked against the oracle `distance_of(q)`:
+    free where the distance clears the padding by `margin`, not free where
+    it falls short by as much. Returns (decided, in collision)."""
+    rng = np.random.default_rng(seed)
+    decided = hits = 0
+    for q in rng.uniform(LOWER, UPPER, (samples, 3)):
+        d = distance_of(q)
+        if d > dut.padding_m + margin:
+            assert dut.is_free(q), (q, d)
+            decided += 1
+        elif d < dut.padding_m - margin:
+            assert not dut.is_free(q), (q, d)
+            decided += 1
+            hits += 1
+    return decided, hits
+
+
 def densify(path, step=0.004):
     points = []
     for a, b in zip(path, path[1:]):
@@ -182,16 +201,8 @@ def t_scene():
 def test_checker_agrees_with_shapely(t_scene):
     dut, obstacles = t_scene
     polygon = t_tool_polygon()
-    rng = np.random.default_rng(3)
-    decided = 0
-    for q in rng.uniform(LOWER, UPPER, (300, 3)):
-        d = clearance(q, polygon, obstacles)
-        if d > dut.padding_m + 0.002:
-            assert dut.is_free(q), (q, d)
-            decided += 1
-        elif d < dut.padding_m - 0.002:
-            assert not dut.is_free(q), (q, d)
-            decided += 1
+    decided, _ = checker_verdicts(
+        dut, lambda q: clearance(q, polygon, obstacles), seed=3)
     assert decided > 250
 
 
@@ -202,17 +213,8 @@ def test_polygon_obstacle_agrees_with_shapely():
     outline_W = HOOK_G + [-0.35, 0.15]
     dut = CollisionModel(None, [PolygonObstacle.of(outline_W)])
     obstacle = Polygon(outline_W)
-    rng = np.random.default_rng(4)
-    decided = hits = 0
-    for q in rng.uniform(LOWER, UPPER, (300, 3)):
-        d = min(shape.distance(obstacle) for shape in robot_shapes_W(q))
-        if d > dut.padding_m + 0.002:
-            assert dut.is_free(q), (q, d)
-            decided += 1
-        elif d < dut.padding_m - 0.002:
-            assert not dut.is_free(q), (q, d)
-            decided += 1
-            hits += 1
+    decided, hits = checker_verdicts(dut, lambda q: min(
+        shape.distance(obstacle) for shape in robot_shapes_W(q)), seed=4)
     assert decided > 250 and hits > 20
 
 
