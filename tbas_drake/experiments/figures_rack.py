@@ -10,6 +10,7 @@ from tbas_drake.experiments.figures_paths import SCENE_X_LIM_M, SCENE_Y_LIM_M
 
 CHOSEN_COLOR = "tab:green"
 OTHER_COLOR = "0.45"
+VIEW_MARGIN_M = 0.05
 # The grip's arrow (G's x axis, into the object), in m.
 GRIP_ARROW_M = 0.06
 
@@ -45,8 +46,13 @@ def draw_rack(ax, choice: dict, screen_W, *, title: str = ""):
     ax.plot([0.0], [0.0], "ks", markersize=5)
     for k, obj in enumerate(choice.get("objects", [])):
         _draw_object(ax, obj, k == choice.get("chosen"))
+    # The scene's view, down to the lowest object (the rack lies beside
+    # and behind the base).
+    lowest = min([SCENE_Y_LIM_M[0] + VIEW_MARGIN_M] + [
+        min(y for _, y in obj["outline_W"])
+        for obj in choice.get("objects", [])])
     ax.set_xlim(*SCENE_X_LIM_M)
-    ax.set_ylim(*SCENE_Y_LIM_M)
+    ax.set_ylim(lowest - VIEW_MARGIN_M, SCENE_Y_LIM_M[1])
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
