@@ -133,3 +133,38 @@ def test_the_swap_takes_the_best_untried_object_that_reaches():
     assert order[0] == 1 and 0 not in order
     # A target far beyond any tool's reach: no swap.
     assert better_object(planning, status, _belief_at((0.0, 1.3))) is None
+
+
+def test_the_recheck_swaps_only_for_a_clearly_likelier_object():
+    """Once learned, a tool that pulls in everything the belief holds is
+    kept; one that pulls in nothing (a bare stub: no face holds a target)
+    is swapped for the hook that does, and only by more than the margin."""
+    from tbas_drake.action.planner.status import PlannerStatus
+    from tbas_drake.action.planner.swap import (
+        RECHECK_MARGIN,
+        better_object,
+        held_probability,
+    )
+    from tbas_drake.core.messages import BodySchema
+
+    planning = _planning()
+    hook = np.array([[0.0, -0.012], [0.30, -0.012], [0.30, 0.10],
+                     [0.276, 0.10], [0.276, 0.012], [0.0, 0.012]])
+    objects = [_object(1, (-0.45, 0.10)),
+               ObservedObject(id=2, color=(0.2, 0.2, 0.8),
+                              center_W=np.array([-0.3, 0.3]),
+                              axis_angle_rad=0.0,
+                              contour_W=hook + [-0.45, 0.3],
+                              area_m2=Polygon(hook).area)]
+    status = PlannerStatus(pickup={"_seen": objects, "_tried": [0]})
+    near = _belief_at((0.0, 0.6))
+    stub = np.array([[0.0, -0.01], [0.04, -0.01], [0.04, 0.01],
+                     [0.0, 0.01]])
+    held = held_probability(planning, BodySchema(tool_polygon_G=stub), near)
+    assert held == 0.0
+    order, _ = better_object(planning, status, near, held + RECHECK_MARGIN)
+    assert order[0] == 1
+    held = held_probability(planning, BodySchema(tool_polygon_G=hook), near)
+    assert held == 1.0
+    assert better_object(planning, status, near,
+                         held + RECHECK_MARGIN) is None

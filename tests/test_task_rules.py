@@ -33,6 +33,7 @@ from tbas_drake.core.messages import (
     BodySchema,
     ContactEstimate,
     InertiaEstimate,
+    Likelihood,
     Observations,
     ObservedObject,
 )
@@ -243,12 +244,12 @@ def test_the_swing_then_assimilation_then_identified():
     np.testing.assert_allclose(
         status.motion.trajectory.value(0.5)[:, 0], setup.swing.home_q)
     # Not assimilated, before the timeout (0.5 + 3 s): holds.
-    step_assimilate(planning, status, BodySchema(), 3.5, Q)
+    step_assimilate(planning, status, BodySchema(), Likelihood(), 3.5, Q)
     assert status.phase == Phase.ASSIMILATE
     schema = BodySchema(tool_polygon_G=np.array([[0, 0], [0.2, 0],
                                                  [0.2, 0.02]]),
                         assimilated=True, inertia=InertiaEstimate(valid=True))
-    step_assimilate(planning, status, schema, 1.0, Q)
+    step_assimilate(planning, status, schema, Likelihood(), 1.0, Q)
     assert status.phase == Phase.DONE and status.reason == "identified"
     assert (1.0, "tool polygon and inertia in the body schema") in (
         status.events)

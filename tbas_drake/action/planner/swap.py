@@ -36,37 +36,67 @@ from tbas_drake.action.planner.status import (
     finish,
     say,
 )
+from tbas_drake.action.tool_choice import pull_probability
+from tbas_drake.action.tool_function import ChoiceSetup, pull_reach_m
 from tbas_drake.core.messages import Likelihood
 
 STAGES = ("return", "open", "back", "home", "check_wait", "check")
+# Once learned, the tool is swapped only for one predicted this much
+# likelier to pull the target in (the predictions from the camera's
+# outline are a few cm of reach off).
+RECHECK_MARGIN = 0.1
 # Held still with the hand open before backing off.
 OPEN_HOLD_S = 0.4
 
 
 def better_object(planning: Planning, status: PlannerStatus,
-                  likelihood: Likelihood):
+                  likelihood: Likelihood, at_least: float | None = None):
     """(ranked, scores): the untried objects on the table the hand can
-    take, best first under `likelihood`, if the best is at least the
-    not-found mass likely to pull the target in; None otherwise.
-    `scores`: every object's ToolScore at its best reachable grip (None:
-    none)."""
+    take, best first under `likelihood`, if the best is at least
+    `at_least` likely to pull the target in (default: the not-found
+    mass); None otherwise. `scores`: every object's ToolScore at its best
+    reachable grip (None: none)."""
     pickup = status.pickup
     objects = pickup.get("_seen") or []
     scores = object_scores(planning, objects, likelihood)
     order = ranked(scores, [k for k in range(len(objects))
                             if k not in pickup["_tried"]])
-    if not order or scores[order[0]].pull_probability < (
-            planning.config.not_found_mass):
+    needed = planning.config.not_found_mass if at_least is None else at_least
+    if not order or scores[order[0]].pull_probability < needed:
         return None
     return order, scores
 
 
-def swap_if_better(planning: Planning, status: PlannerStatus, t, q, schema,
+def held_probability(planning: Planning, schema,
+                     likelihood: Likelihood) -> float:
+    """What the choice's own rule predicts of the tool now in the hand,
+    from its learned outline: the belief's mass within its pull reach."""
+    setup = ChoiceSetup.from_planning(planning)
+    reach = pull_reach_m(tool_polygon(schema), setup)
+    return pull_probability(reach, likelihood, setup)
+
+
+def recheck_choice(planning: Planning, status: PlannerStatus, t, q, schema,
                    likelihood: Likelihood) -> bool:
-    """Starts putting the tool back if another object would do better."""
+    """Once the tool is learned: if another object on the table is
+    predicted likelier by RECHECK_MARGIN to pull the target in than the
+    learned tool, put this one back and take that one."""
     if not planning.setup.pickup or not status.grip_closed:
         return False
-    found = better_object(planning, status, likelihood)
+    held = held_probability(planning, schema, likelihood)
+    say(status, t, f"the learned tool: p {held:.3f}")
+    return swap_if_better(planning, status, t, q, schema, likelihood,
+                          at_least=held + RECHECK_MARGIN)
+
+
+def swap_if_better(planning: Planning, status: PlannerStatus, t, q, schema,
+                   likelihood: Likelihood,
+                   at_least: float | None = None) -> bool:
+    """Starts putting the tool back if another object would do better (at
+    least `at_least` likely: better_object)."""
+    if not planning.setup.pickup or not status.grip_closed:
+        return False
+    found = better_object(planning, status, likelihood, at_least)
     if found is None:
         return False
     order, scores = found

@@ -56,6 +56,7 @@ from tbas_drake.action.planner.status import (
     finish,
     say,
 )
+from tbas_drake.action.planner.swap import recheck_choice
 from tbas_drake.action.planner.task_rules import SHORT_HOLD_S, step_task
 from tbas_drake.core.arm_model import NUM_JOINTS, ArmModel
 from tbas_drake.core.hand_epoch import HAND_EPOCH_SIZE
@@ -133,7 +134,7 @@ def step_swing(planning: Planning, status: PlannerStatus, t: float):
 
 
 def step_assimilate(planning: Planning, status: PlannerStatus,
-                    schema: BodySchema, t: float, q):
+                    schema: BodySchema, likelihood: Likelihood, t: float, q):
     """Hold until the body schema holds the tool's polygon and inertia (or
     the timeout), then identification ends, learning or the search
     starts."""
@@ -150,6 +151,9 @@ def step_assimilate(planning: Planning, status: PlannerStatus,
     if setup.pickup and schema.tool_polygon_G is None:
         # The hand closed on nothing it could learn: no tool to search with.
         finish(status, t, "not_found", "nothing in the hand", q)
+    elif setup.pickup and recheck_choice(planning, status, t, q, schema,
+                                         likelihood):
+        pass  # another object on the table will do better: a swap
     elif setup.identify_only:
         finish(status, t, None, "identified", q)
     elif setup.learn_pokes > 0:
@@ -294,7 +298,8 @@ class RetrievalPlanner(LeafSystem):
         elif status.phase == Phase.SWING:
             step_swing(planning, status, t)
         elif status.phase == Phase.ASSIMILATE:
-            step_assimilate(planning, status, inputs.schema, t, q)
+            step_assimilate(planning, status, inputs.schema,
+                            inputs.likelihood, t, q)
         elif status.phase in (Phase.SEARCH, Phase.RETRIEVE):
             step_task(planning, status, inputs, t, q)
         elif status.phase == Phase.LEARN:
