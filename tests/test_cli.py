@@ -246,6 +246,10 @@ BAD_COMMANDS = {
     "rack with a tool in the hand": (["run", "--rack", "T", "F", "--tool",
                                       "I"], "empty hand"),
     "rack of an unknown tool": (["run", "--rack", "T", "spork"], "spork"),
+    "an empty hand and no rack": (["run", "--scenario", "EMPTY_HAND"],
+                                  "no object lies on the table"),
+    "learning with an empty hand": (["learn", "--scenario", "EMPTY_HAND"],
+                                    "the hand is empty"),
     "rack of six": (["run", "--rack", "T", "F", "branch", "cloud", "I",
                      "T"], "at most 5"),
     "target nan": (["run", "--target", "nan", "0.7"], "finite numbers"),
@@ -308,6 +312,8 @@ def _files(tmp_path: Path) -> dict:
     files["MISSING/x"] = str(tmp_path / "missing" / "x")
     (tmp_path / "corrupt.json").write_text('{"a_m_per_N2s2": ')
     files["CORRUPT"] = str(tmp_path / "corrupt.json")
+    (tmp_path / "empty_hand.yaml").write_text("tool: null\n")
+    files["EMPTY_HAND"] = str(tmp_path / "empty_hand.yaml")
     (tmp_path / "malformed.yaml").write_text("target: [oops\n")
     files["MALFORMED_SCENARIO"] = str(tmp_path / "malformed.yaml")
     return files

@@ -139,6 +139,11 @@ def _prepare_scenario(args):
         scenario.target.position_W = list(args.target)
     validate_scenario(scenario, "command line")
     empty = getattr(args, "empty_hand", False) or scenario.tool is None
+    if args.command == "run" and empty and not scenario.rack:
+        raise BadInput("tbas run: the hand is empty and no object lies on "
+                       "the table: give a --tool or a --rack")
+    if args.command == "learn" and empty:
+        raise BadInput("tbas learn: the hand is empty: give a --tool")
     tool = None if empty else load_carryable_tool(scenario.tool)
     return scenario, tool
 
