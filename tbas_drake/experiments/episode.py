@@ -208,7 +208,8 @@ def make_record(scenario: Scenario, handles: TbasDiagram, log: EpisodeLog,
     against the object in the frame it was grasped at, with the planner's
     choice."""
     grasps = grasps or []
-    tool = grasps[0].held_tool() if grasps else handles.world.tool
+    # What the hand held last is what the episode's schema ends with.
+    tool = grasps[-1].held_tool() if grasps else handles.world.tool
     initial, final = _target_positions(handles, log)
     status = log.planner_status
     if outcome is None and status is not None:

@@ -36,7 +36,7 @@ import shapely
 from shapely.geometry import Polygon, box
 
 from tbas_drake.action.motion_planning.kinematics import ik_solutions
-from tbas_drake.action.planner.pickup_motions import APPROACH_M
+from tbas_drake.action.planner.pickup_motions import backed_off_W
 from tbas_drake.action.swing import Swing
 from tbas_drake.action.tool_function import grip_points
 from tbas_drake.core.arm_model import WORKING_PLANE_Z, ArmModel
@@ -149,9 +149,7 @@ def _approach_clear(hand_pose, others, own) -> bool:
     """The hand APPROACH_M short of the grip along G's x (where the reach
     stops before closing in) is reachable with every link clear of the
     `others` and of the object itself."""
-    x, y, phi = hand_pose
-    short = (x - APPROACH_M * math.cos(phi), y - APPROACH_M * math.sin(phi),
-             phi)
+    short = backed_off_W(hand_pose)
     arm = ArmModel()
     return any(
         all(Polygon(link).intersection(shape).area <= _TOUCH_AREA_M2

@@ -149,6 +149,14 @@ def searchable_mass(planning: Planning, likelihood: Likelihood,
     return float(likelihood.probability[inside].sum())
 
 
+def has_target_color(setup: PlannerSetup, obj) -> bool:
+    """Whether the observed object is of the target's colour, as the
+    memory knows it (False with no colour known)."""
+    return setup.target_color is not None and float(np.max(np.abs(
+        np.asarray(obj.color) - np.asarray(setup.target_color)))) <= (
+        _COLOUR_TOLERANCE)
+
+
 def target_seen(setup: PlannerSetup, observations: Observations,
                 schema: BodySchema, max_radius_m: float | None = None):
     """The centre of the target the camera sees within `max_radius_m`
@@ -166,9 +174,7 @@ def target_seen(setup: PlannerSetup, observations: Observations,
         if setup.target_color is None:
             if not 0.0 < obj.area_m2 <= _TARGET_AREA_FACTOR * full_area:
                 continue
-        elif np.max(np.abs(np.asarray(obj.color)
-                           - np.asarray(setup.target_color))) > (
-                _COLOUR_TOLERANCE):
+        elif not has_target_color(setup, obj):
             continue
         center = np.asarray(obj.center_W)
         if np.linalg.norm(center) <= max_radius_m:

@@ -21,6 +21,7 @@ import numpy as np
 
 from tbas_drake.action.motion_planning.timing import hold
 from tbas_drake.action.planner.config import Planning
+from tbas_drake.action.planner.estimates import has_target_color
 from tbas_drake.action.planner.pickup_motions import (
     carry_motion,
     grip_pose_W,
@@ -57,8 +58,6 @@ STATIC_TOLERANCE_M = 0.01
 # Smaller than this is no tool (the target's 28 cm², the distractor's
 # 24 cm²): a tool must be big enough to reach with.
 MIN_TOOL_AREA_M2 = 0.004
-# As estimates.target_seen tells the target by its colour.
-_TARGET_COLOUR_TOLERANCE = 0.15
 # The hand holds an object this far in from the end of its principal
 # axis: the fingers close round it there.
 GRIP_INSET_M = 0.015
@@ -76,9 +75,7 @@ def lying_objects(setup, first: dict, observations: Observations) -> list:
     for obj in observations.objects:
         if obj.is_self or obj.area_m2 < MIN_TOOL_AREA_M2:
             continue
-        if setup.target_color is not None and np.max(np.abs(
-                np.asarray(obj.color) - np.asarray(setup.target_color))
-                ) <= _TARGET_COLOUR_TOLERANCE:
+        if has_target_color(setup, obj):
             continue
         x, y = obj.center_W
         if x0 <= x <= x1 and y0 <= y <= y1:

@@ -46,11 +46,16 @@ def grip_pose_W(grip: Grip) -> np.ndarray:
     return np.array([x, y, grip.angle_rad])
 
 
-def approach_pose_W(grip: Grip) -> np.ndarray:
-    """Where the hand waits APPROACH_M short of the grip, along G's x."""
-    x, y, phi = grip_pose_W(grip)
+def backed_off_W(hand_pose) -> np.ndarray:
+    """The hand pose APPROACH_M back along its own G x axis."""
+    x, y, phi = (float(v) for v in hand_pose)
     return np.array([x - APPROACH_M * math.cos(phi),
                      y - APPROACH_M * math.sin(phi), phi])
+
+
+def approach_pose_W(grip: Grip) -> np.ndarray:
+    """Where the hand waits APPROACH_M short of the grip, along G's x."""
+    return backed_off_W(grip_pose_W(grip))
 
 
 def grip_reachable(planning: Planning, grip: Grip) -> bool:
@@ -140,10 +145,8 @@ def carry_motion(planning: Planning, held_G, obstacles, q_goal, t, q):
 def back_off_motion(planning: Planning, t, q):
     """APPROACH_M back along G's x from where the hand let go, slowly (the
     way it came in)."""
-    x, y, phi = planning.arm.hand_pose(q)
-    back = [x - APPROACH_M * math.cos(phi), y - APPROACH_M * math.sin(phi),
-            phi]
-    q_back = solve_ik_nearest(back, q, planning.arm.parameters)
+    q_back = solve_ik_nearest(backed_off_W(planning.arm.hand_pose(q)), q,
+                              planning.arm.parameters)
     if q_back is None:
         q_back = q
     return time_parameterize([q, q_back], start_time_s=t,
@@ -151,6 +154,6 @@ def back_off_motion(planning: Planning, t, q):
                                  planning, APPROACH_SPEED_SCALE))
 
 
-__all__ = ["APPROACH_M", "approach_pose_W", "back_off_motion",
+__all__ = ["APPROACH_M", "approach_pose_W", "backed_off_W", "back_off_motion",
            "carry_motion", "grip_pose_W", "grip_reachable", "obstacles_of",
            "reach_motion"]
