@@ -4,6 +4,8 @@ Drake's own answers (the wrist weld's reaction, the bodies' spatial
 inertia, the poses); and the scenario's rack checks."""
 
 import numpy as np
+from pydrake.geometry import AddContactMaterial, HalfSpace, ProximityProperties
+from pydrake.math import RigidTransform
 from pydrake.multibody.plant import (
     AddMultibodyPlant,
     CoulombFriction,
@@ -23,7 +25,7 @@ from tbas_drake.experiments.scenario import load_scenario
 from tbas_drake.world.gripper import AddGripper
 from tbas_drake.world.rack import (
     AddRackObject,
-    filter_peg_collisions,
+    filter_feet_collisions,
     set_rack_default_poses,
 )
 from tbas_drake.world.scenario import RackItem, ScenarioError, validate_world
@@ -32,8 +34,7 @@ from tbas_drake.world.tools import load_tool
 
 GRAVITY = 9.81
 # Where the grasps happen: the hand at Q_GRASP, the rack object's frame at
-# G there (its grip point under the fingers); Q_AWAY moves it well off its
-# pegs.
+# G there (its grip point under the fingers); Q_AWAY moves it well away.
 Q_GRASP = np.array([1.2, -1.0, -0.6])
 Q_AWAY = Q_GRASP + [0.5, 0.3, -0.4]
 # Within the gripper's 1 cm.
@@ -71,7 +72,8 @@ def _static_wrench(plant, plant_context, bodies, X_WG):
 
 class SmallPlant:
     """The arm (implicit joint PD in the plant, SAP), one rack object T on
-    its pegs at the hand's pose at Q_GRASP, and the gripper."""
+    its feet at the hand's pose at Q_GRASP on a table (the half-space
+    z <= 0), and the gripper."""
 
     def __init__(self, tool_name="T"):
         builder = DiagramBuilder()
@@ -83,14 +85,19 @@ class SmallPlant:
             actuator.set_controller_gains(PdControllerGains(p=400.0, d=40.0))
         self.tool = load_tool(tool_name)
         friction = CoulombFriction(0.3, 0.3)
-        item = AddRackObject(plant, self.tool, 0, _grasp_pose(), friction)
+        table = ProximityProperties()
+        AddContactMaterial(friction=friction, properties=table)
+        plant.RegisterCollisionGeometry(plant.world_body(), RigidTransform(),
+                                        HalfSpace(), "table", table)
+        item = AddRackObject(plant, self.tool, 0, friction)
         self.hand = plant.GetBodyByName("hand", self.arm)
         links = [plant.GetBodyByName(n, self.arm) for n in ARM_LINKS]
+        support = [plant.world_body()]
         self.gripper = AddGripper(plant, scene_graph, self.hand, [item],
-                                  links)
+                                  links, support)
         plant.Finalize()
         set_rack_default_poses(plant, [item], [_grasp_pose()])
-        filter_peg_collisions(plant, scene_graph, [item])
+        filter_feet_collisions(plant, scene_graph, [item], support)
         plant.SetDefaultPositions(self.arm, Q_GRASP)
         self.desired = builder.AddSystem(ConstantVectorSource(
             np.concatenate([Q_GRASP, np.zeros(3)])))
@@ -185,7 +192,7 @@ def test_small_plant_grasp_hold_and_release():
                                     [rig.hand, rig.item.body], rig.X_WG()),
         atol=1e-3)
 
-    # Put back and released: it rests on its pegs, the hand alone again.
+    # Put back and released: it stands on its feet, the hand alone again.
     rig.go_to(Q_GRASP)
     rig.advance(1.0)
     assert rig.gripper.open(plant, context, rig.sg_context) == "T"
@@ -211,18 +218,35 @@ def test_closing_where_nothing_is_grasps_nothing():
     assert rig.gripper.held(rig.plant.CreateDefaultContext()) is None
 
 
-def test_pegs_touch_only_their_object():
+def test_feet_touch_only_the_table():
     rig = SmallPlant()
     inspector = rig.scene_graph.model_inspector()
     plant = rig.plant
-    own = plant.GetCollisionGeometriesForBody(rig.item.body)
-    for peg in rig.item.peg_ids:
+    (table,) = plant.GetCollisionGeometriesForBody(plant.world_body())
+    for foot in rig.item.foot_ids:
         for name in ARM_LINKS:
             link = plant.GetBodyByName(name, rig.arm)
             for g in plant.GetCollisionGeometriesForBody(link):
-                assert inspector.CollisionFiltered(peg, g)
-        for g in own:
-            assert not inspector.CollisionFiltered(peg, g)
+                assert inspector.CollisionFiltered(foot, g)
+        assert not inspector.CollisionFiltered(foot, table)
+
+
+def test_released_elsewhere_it_stands_where_it_was_let_go():
+    rig = SmallPlant()
+    rig.advance(0.3)
+    plant, context = rig.plant, rig.context
+    assert rig.gripper.close(plant, context, rig.sg_context) == "T"
+    rig.go_to(Q_AWAY)
+    rig.advance(1.0)
+    let_go = rig.X_WO()
+    assert rig.gripper.open(plant, context, rig.sg_context) == "T"
+    rig.advance(0.5)
+    # No drop, no drift: on its feet in the working plane, at rest.
+    _assert_rigid(let_go, rig.X_WO(), position_m=1e-3, angle_rad=1e-2)
+    assert rig.X_WO().translation()[2] == pytest.approx(WORKING_PLANE_Z,
+                                                       abs=1e-4)
+    assert np.linalg.norm(plant.EvalBodySpatialVelocityInWorld(
+        context, rig.item.body).get_coeffs()) < 1e-3
 
 
 def _world_with_rack(tool_name="T"):
@@ -344,12 +368,12 @@ def test_a_good_rack_and_the_held_tool():
         validate_world(scenario)
 
 
-def test_rack_object_rests_at_the_working_plane_on_three_pegs():
+def test_rack_object_rests_at_the_working_plane_on_three_feet():
     rig = SmallPlant("cloud")
     rig.advance(0.3)
     X_WO = rig.X_WO()
     assert X_WO.translation()[2] == pytest.approx(WORKING_PLANE_Z, abs=1e-4)
-    assert len(rig.item.peg_ids) == 3
+    assert len(rig.item.foot_ids) == 3
     results = rig.plant.get_contact_results_output_port().Eval(rig.context)
     assert results.num_point_pair_contacts() == 3
     total = sum(results.point_pair_contact_info(k).contact_force()[2]

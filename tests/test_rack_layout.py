@@ -12,12 +12,14 @@ from shapely import affinity
 from shapely.geometry import LineString, Point, Polygon, box
 
 from tbas_drake.action.swing import Swing
-from tbas_drake.core.arm_model import WORKING_PLANE_Z, ArmModel
-from tbas_drake.core.camera_model import CameraModel
-from tbas_drake.experiments.rack_layout import (
+from tbas_drake.action.table_space import (
     CLEARANCE_M,
     SWING_TOOL_HALF_WIDTH_M,
     SWING_TOOL_LENGTH_M,
+)
+from tbas_drake.core.arm_model import WORKING_PLANE_Z, ArmModel
+from tbas_drake.core.camera_model import CameraModel
+from tbas_drake.experiments.rack_layout import (
     RackLayoutError,
     default_rack_layout,
 )

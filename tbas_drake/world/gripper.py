@@ -16,12 +16,11 @@ than a nanonewton), and held() counts only a grasp's constraints. open()
 deactivates them all.
 
 While an object is held its collisions with the arm's links are filtered
-(as the welded tool's are), and so are those with its own pegs: the grip
-carries it (it rested on them micrometres deep; riding over them in the
-plane, a peg's top would catch its edge). Each is a transient collision
-filter declaration in the SceneGraph's Context, undone by an allowing one
-when the object is released: released over its pegs it rests on them
-again, released elsewhere it drops onto the table.
+(as the welded tool's are), and so are its feet's with the table: the
+grip carries it, and feet dragged over the table would brake the arm.
+Each is a transient collision filter declaration in the SceneGraph's
+Context, undone by an allowing one when the object is released: let go
+anywhere, it stands on its feet where it was let go.
 
 This is ground-truth physics (the fingers feel the object): the world's
 side only. TBAS modules command a grasp; they never call this.
@@ -76,11 +75,13 @@ class Gripper:
     (the constraints' status), the collision filters in the SceneGraph's."""
 
     def __init__(self, plant: MultibodyPlant, scene_graph, hand: RigidBody,
-                 rack: list[RackObject], arm_bodies: list[RigidBody]):
+                 rack: list[RackObject], arm_bodies: list[RigidBody],
+                 support: list[RigidBody]):
         self._scene_graph = scene_graph
         self._hand = hand
         self._rack = list(rack)
         self._arm_bodies = list(arm_bodies)
+        self._support = list(support)
         points = _hand_points_H()
         self._constraints = [
             [plant.AddDistanceConstraint(
@@ -181,24 +182,25 @@ class Gripper:
     def _filter(self, plant: MultibodyPlant, item: RackObject,
                 scene_graph_context, *, exclude: bool):
         """Excludes (or allows again) item's collisions with the arm and
-        with its own pegs."""
+        its feet's with the table."""
         arm = plant.CollectRegisteredGeometries(self._arm_bodies)
         held = plant.CollectRegisteredGeometries([item.body])
-        pegs = GeometrySet(list(item.peg_ids))
+        feet = GeometrySet(list(item.foot_ids))
+        support = plant.CollectRegisteredGeometries(self._support)
         declaration = CollisionFilterDeclaration()
         if exclude:
             declaration.ExcludeBetween(arm, held)
-            declaration.ExcludeBetween(pegs, held)
+            declaration.ExcludeBetween(feet, support)
         else:
             declaration.AllowBetween(arm, held)
-            declaration.AllowBetween(pegs, held)
+            declaration.AllowBetween(feet, support)
         self._scene_graph.collision_filter_manager(
             scene_graph_context).ApplyTransient(declaration)
 
 
 def AddGripper(plant: MultibodyPlant, scene_graph, hand: RigidBody,
-               rack: list[RackObject],
-               arm_bodies: list[RigidBody]) -> Gripper:
+               rack: list[RackObject], arm_bodies: list[RigidBody],
+               support: list[RigidBody]) -> Gripper:
     """The gripper for `rack`, its constraints registered on `plant`
-    (before Finalize)."""
-    return Gripper(plant, scene_graph, hand, rack, arm_bodies)
+    (before Finalize); `support` is what the objects' feet stand on."""
+    return Gripper(plant, scene_graph, hand, rack, arm_bodies, support)

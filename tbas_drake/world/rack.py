@@ -1,12 +1,14 @@
 """The rack: tools lying on the table for the robot to take, each a free
-body resting on three small pegs, and the checks a scenario's rack must
+body standing on three small feet, and the checks a scenario's rack must
 pass.
 
 Frames: W is the world; O is a rack object's own frame, the tool file's G
 (the outline's frame), at pose_W = (x, y, θ) in the plane: O's origin at
-(x, y, WORKING_PLANE_Z) and O's x axis at θ from W's x. Resting on its
-pegs, the object's mid-plane is the working plane, where a held tool is
-(the planar arm cannot lift anything).
+(x, y, WORKING_PLANE_Z) and O's x axis at θ from W's x. Standing on its
+feet (spheres under the outline that reach down to the table and touch
+nothing else), the object's mid-plane is the working plane, where a held
+tool is: the planar arm cannot lift anything, and a tool let go anywhere
+stands where it was let go.
 
 Ground truth: only the world and the episode's scoring read these bodies.
 """
@@ -33,14 +35,14 @@ from shapely.geometry import Point, Polygon, box
 from tbas_drake.core.arm_model import WORKING_PLANE_Z
 from tbas_drake.world.tools import AddToolBody, ToolSpec
 
-PEG_RADIUS_M = 0.004
-NUM_PEGS = 3
-# Pegs stand this far inside the outline (their radius and a margin), so
-# that an object resting on them never rolls off a peg's side.
-_PEG_INSET_M = PEG_RADIUS_M + 0.002
-# The peg triangle is chosen among at most this many outline vertices
+FOOT_RADIUS_M = 0.004
+NUM_FEET = 3
+# Feet stand this far inside the outline (their radius and a margin):
+# under the object, never beside it.
+_FOOT_INSET_M = FOOT_RADIUS_M + 0.002
+# The feet's triangle is chosen among at most this many outline vertices
 # (evenly spaced along the inset outline).
-_MAX_PEG_CANDIDATES = 24
+_MAX_FOOT_CANDIDATES = 24
 # A rack object within this distance of the base reaches the bare hand:
 # some point of it is inside the arm's reach less a margin for the
 # fingers' approach (the bare reach is 0.65 m).
@@ -56,12 +58,12 @@ _DISTRACTOR_HALF_DIAGONAL_M = 0.5 * math.hypot(0.06, 0.04)
 @dataclass(frozen=True)
 class RackObject:
     """A rack object in the plant: its rack index, the tool it is, its free
-    body (frame O) and its pegs' geometry ids."""
+    body (frame O) and its feet's geometry ids."""
 
     index: int
     tool: ToolSpec
     body: RigidBody
-    peg_ids: tuple
+    foot_ids: tuple
 
     @property
     def name(self) -> str:
@@ -76,22 +78,22 @@ def outline_W(tool: ToolSpec, pose_W) -> Polygon:
     return affinity.translate(turned, x, y)
 
 
-def peg_points_O(tool: ToolSpec) -> np.ndarray:
-    """(3, 2): where the pegs stand under the outline, in O. Of the inset
+def foot_points_O(tool: ToolSpec) -> np.ndarray:
+    """(3, 2): where the feet stand under the outline, in O. Of the inset
     outline's vertices, the triangle whose edges are farthest from the
     centre of mass (which it contains) carries the object most stably;
     ties go to the larger triangle, then to the first in vertex order."""
     com = tool.mass_properties().com_G[:2]
-    inset = tool.shape_G.buffer(-_PEG_INSET_M, join_style="mitre")
+    inset = tool.shape_G.buffer(-_FOOT_INSET_M, join_style="mitre")
     if inset.is_empty:
         inset = tool.shape_G
     points = np.asarray(shapely.get_coordinates(inset.boundary))
     points = np.unique(np.round(points, 12), axis=0)
-    if len(points) > _MAX_PEG_CANDIDATES:
-        step = len(points) / _MAX_PEG_CANDIDATES
-        points = points[(np.arange(_MAX_PEG_CANDIDATES) * step).astype(int)]
+    if len(points) > _MAX_FOOT_CANDIDATES:
+        step = len(points) / _MAX_FOOT_CANDIDATES
+        points = points[(np.arange(_MAX_FOOT_CANDIDATES) * step).astype(int)]
     best, best_key = None, None
-    for triple in itertools.combinations(range(len(points)), NUM_PEGS):
+    for triple in itertools.combinations(range(len(points)), NUM_FEET):
         corners = points[list(triple)]
         triangle = Polygon(corners)
         if triangle.area <= 0 or not triangle.covers(Point(com)):
@@ -105,57 +107,54 @@ def peg_points_O(tool: ToolSpec) -> np.ndarray:
     return best
 
 
-def peg_centre_height_m(tool: ToolSpec) -> float:
-    """The pegs' centre height: their tops at the object's underside when
-    its mid-plane is the working plane."""
-    return WORKING_PLANE_Z - tool.thickness_m / 2 - PEG_RADIUS_M
+def foot_centre_O() -> float:
+    """The feet's centre height in O: their bottoms on the table (z = 0)
+    when O is in the working plane."""
+    return FOOT_RADIUS_M - WORKING_PLANE_Z
 
 
 def rest_pose(pose_W) -> RigidTransform:
-    """X_WO of a rack object resting at planar pose (x, y, θ)."""
+    """X_WO of a rack object standing at planar pose (x, y, θ)."""
     x, y, theta = (float(v) for v in pose_W)
     return RigidTransform(RotationMatrix.MakeZRotation(theta),
                           [x, y, WORKING_PLANE_Z])
 
 
 def AddRackObject(plant: MultibodyPlant, tool: ToolSpec, index: int,
-                  pose_W, friction: CoulombFriction) -> RackObject:
-    """Adds the tool as a free body (its true mass properties) and its
-    three pegs, welded to the world under its outline at `pose_W`
-    (collision only). Call before Finalize; set its default pose and the
-    pegs' filters after (set_rack_default_poses, filter_peg_collisions)."""
+                  friction: CoulombFriction) -> RackObject:
+    """Adds the tool as a free body (its true mass properties) with its
+    three feet (collision only). Call before Finalize; set its default pose
+    and the feet's filters after (set_rack_default_poses,
+    filter_feet_collisions)."""
     body = AddToolBody(plant, tool, instance_name=f"rack{index}",
                        body_name=tool.name, friction=friction)
-    X_WO = rest_pose(pose_W)
-    height = peg_centre_height_m(tool)
     proximity = ProximityProperties()
     AddContactMaterial(friction=friction, properties=proximity)
-    peg_ids = []
-    for k, (px, py) in enumerate(peg_points_O(tool)):
-        p_W = X_WO.multiply([px, py, 0.0])
-        peg_ids.append(plant.RegisterCollisionGeometry(
-            plant.world_body(), RigidTransform([p_W[0], p_W[1], height]),
-            Sphere(PEG_RADIUS_M), f"rack{index}_peg{k}", proximity))
-    return RackObject(index, tool, body, tuple(peg_ids))
+    foot_ids = [plant.RegisterCollisionGeometry(
+        body, RigidTransform([px, py, foot_centre_O()]),
+        Sphere(FOOT_RADIUS_M), f"rack{index}_foot{k}", proximity)
+        for k, (px, py) in enumerate(foot_points_O(tool))]
+    return RackObject(index, tool, body, tuple(foot_ids))
 
 
 def set_rack_default_poses(plant: MultibodyPlant, rack, poses_W):
-    """Each rack object rests on its pegs in the plant's default state."""
+    """Each rack object stands at its planar pose in the plant's default
+    state."""
     for item, pose in zip(rack, poses_W):
         plant.SetDefaultFloatingBaseBodyPose(item.body, rest_pose(pose))
 
 
-def filter_peg_collisions(plant: MultibodyPlant, scene_graph, rack):
-    """A rack object's pegs touch that object and nothing else."""
+def filter_feet_collisions(plant: MultibodyPlant, scene_graph, rack,
+                           support: list[RigidBody]):
+    """A rack object's feet touch the `support` bodies (the table) and
+    nothing else."""
     manager = scene_graph.collision_filter_manager()
-    bodies = [plant.get_body(BodyIndex(i)) for i in range(plant.num_bodies())]
-    for item in rack:
-        others = [b for b in bodies
-                  if b.index() not in (item.body.index(),
-                                       plant.world_body().index())]
-        manager.Apply(CollisionFilterDeclaration().ExcludeBetween(
-            GeometrySet(list(item.peg_ids)),
-            plant.CollectRegisteredGeometries(others)))
+    keep = {body.index() for body in support}
+    others = [plant.get_body(BodyIndex(i)) for i in range(plant.num_bodies())
+              if BodyIndex(i) not in keep]
+    feet = GeometrySet([g for item in rack for g in item.foot_ids])
+    manager.Apply(CollisionFilterDeclaration().ExcludeBetween(
+        feet, plant.CollectRegisteredGeometries(others)))
 
 
 def _distractor_sweep(s):
@@ -198,6 +197,8 @@ def rack_problem(s, tools: list[ToolSpec], held_name: str | None,
             return f"{what}: {tool.name} is in the rack twice"
         if tool.name in held:
             return f"{what}: {tool.name} is also the tool held at start"
+        if entry.in_hand:
+            continue  # not on the table
         shape = outline_W(tool, entry.pose_W)
         if not table.contains(shape):
             return f"{what}: off the table"
@@ -206,11 +207,11 @@ def rack_problem(s, tools: list[ToolSpec], held_name: str | None,
         for name, obstacle in fixed_obstacles(s):
             if shape.intersects(obstacle):
                 return f"{what}: overlaps {name}"
-        for j, other in enumerate(outlines):
+        for j, other in outlines:
             if shape.intersects(other):
                 return f"{what}: overlaps rack[{j}] ({tools[j].name})"
         if shape.distance(Point(0.0, 0.0)) > MAX_RACK_DISTANCE_M:
             return (f"{what}: out of the bare arm's reach (no point of it "
                     f"within {MAX_RACK_DISTANCE_M} m of the base)")
-        outlines.append(shape)
+        outlines.append((i, shape))
     return None

@@ -103,10 +103,13 @@ class SwingConfig:
 @dc.dataclass
 class RackItem:
     """A tool lying on the table: a tool name or file, and where its frame
-    (the tool file's G) rests: [x, y, θ] in W."""
+    (the tool file's G) rests: [x, y, θ] in W. `in_hand`: it starts in the
+    hand instead, grasped at its file's G (pose_W is then not used): the
+    robot can put it down, as it can one it took."""
 
     tool: str = ""
     pose_W: list[float] = dc.field(default_factory=lambda: [0.0, 0.0, 0.0])
+    in_hand: bool = False
 
 
 @dc.dataclass
@@ -115,9 +118,10 @@ class WorldScenario:
     TBAS modules' settings).
 
     `tool` is the tool welded in the hand at start (a name or file), null
-    for an empty hand; `holding` reads it. `rack` lists the tools lying on
-    the table to be grasped (world/rack.py); a rack scenario usually starts
-    with `tool: null`."""
+    for an empty hand. `rack` lists the tools lying on the table to be
+    grasped (world/rack.py), one of them perhaps in the hand at start
+    (`in_hand`), with `tool: null`; `holding` names what the hand holds at
+    start, either way."""
 
     tool: str | None = "T"
     seed: int = 0
@@ -142,8 +146,15 @@ class WorldScenario:
 
     @property
     def holding(self) -> str | None:
-        """The tool in the hand at start (None: the hand is empty)."""
-        return self.tool
+        """The tool in the hand at start, welded or a rack object's (None:
+        the hand is empty)."""
+        if self.tool is not None:
+            return self.tool
+        return next((e.tool for e in self.rack if e.in_hand), None)
+
+    def rack_in_hand(self) -> int | None:
+        """The index of the rack object in the hand at start, or None."""
+        return next((i for i, e in enumerate(self.rack) if e.in_hand), None)
 
 
 def _check(condition: bool, message: str):
@@ -428,8 +439,15 @@ def _validate_rack(s: WorldScenario, source: str):
             tools.append(load_tool(entry.tool))
         except ToolFileError as e:
             raise ScenarioError(f"{source}: rack[{i}].tool: {e}") from None
+    in_hand = [i for i, entry in enumerate(s.rack) if entry.in_hand]
+    if len(in_hand) > 1:
+        raise ScenarioError(f"{source}: rack[{in_hand[-1]}]: only one rack "
+                            "object can be in the hand at start")
     held_name = None
     if s.tool is not None:
+        if in_hand:
+            raise ScenarioError(f"{source}: rack[{in_hand[0]}] is in the "
+                                "hand at start, so tool must be null")
         try:
             held_name = load_tool(s.tool).name
         except ToolFileError as e:

@@ -34,7 +34,7 @@ from tbas_drake.world.gripper import AddGripper, Gripper
 from tbas_drake.world.rack import (
     AddRackObject,
     RackObject,
-    filter_peg_collisions,
+    filter_feet_collisions,
     set_rack_default_poses,
 )
 from tbas_drake.world.scenario import WorldScenario
@@ -169,6 +169,7 @@ def AddTbasWorld(builder: DiagramBuilder, scenario: WorldScenario,
     plant.WeldFrames(plant.world_frame(),
                      plant.GetFrameByName("table_top", table),
                      RigidTransform(_TABLE_CENTRE_W))
+    table_bodies = [plant.GetBodyByName("table_top", table)]
     if scenario.blinder.present:
         _add_blinder(plant, scenario)
 
@@ -190,18 +191,18 @@ def AddTbasWorld(builder: DiagramBuilder, scenario: WorldScenario,
     if scenario.distractor.present:
         (distractor,) = parser.AddModelsFromUrl(
             "package://tbas_drake/distractor.sdf")
-    rack = [AddRackObject(plant, load_tool(entry.tool), i, entry.pose_W,
-                          friction) for i, entry in enumerate(scenario.rack)]
+    rack = [AddRackObject(plant, load_tool(entry.tool), i, friction)
+            for i, entry in enumerate(scenario.rack)]
     # Link 3's tip is the open hand: it closes round what it touches and
     # never pushes a rack object (below); the gripper filters links 1-2
     # against the object it holds.
     gripper = AddGripper(plant, scene_graph,
                          plant.GetBodyByName(HAND_BODY_NAME, arm), rack,
-                         link_bodies[:-1])
+                         link_bodies[:-1], support=table_bodies)
     plant.Finalize()
-    set_rack_default_poses(plant, rack,
-                           [entry.pose_W for entry in scenario.rack])
-    filter_peg_collisions(plant, scene_graph, rack)
+    set_rack_default_poses(plant, rack, rack_start_poses(
+        plant, arm, scenario, initial_arm_q))
+    filter_feet_collisions(plant, scene_graph, rack, support=table_bodies)
 
     if target_body is not None:
         x, y = scenario.target.position_W
@@ -237,6 +238,27 @@ def AddTbasWorld(builder: DiagramBuilder, scenario: WorldScenario,
         tactile_contacts=skin.get_output_port(),
         color_image=image_port, post_body=post_body, rack=rack,
         gripper=gripper)
+
+
+def rack_start_poses(plant: MultibodyPlant, arm, scenario: WorldScenario,
+                     initial_arm_q) -> list:
+    """Each rack object's planar pose at start: its scenario pose, or for
+    the one in the hand, G's pose with the arm at `initial_arm_q` (the
+    object's frame is its file's G)."""
+    poses = [list(entry.pose_W) for entry in scenario.rack]
+    held = scenario.rack_in_hand()
+    if held is not None:
+        if initial_arm_q is None:
+            raise ValueError("a rack object in the hand needs the arm's "
+                             "initial configuration")
+        context = plant.CreateDefaultContext()
+        plant.SetPositions(context, arm, np.asarray(initial_arm_q, float))
+        X_WG = plant.GetFrameByName("grip", arm).CalcPoseInWorld(context)
+        R = X_WG.rotation().matrix()
+        p = X_WG.translation()
+        poses[held] = [float(p[0]), float(p[1]),
+                       float(np.arctan2(R[1, 0], R[0, 0]))]
+    return poses
 
 
 def _exclude_self_collisions(plant: MultibodyPlant, scene_graph,
