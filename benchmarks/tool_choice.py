@@ -2,9 +2,11 @@
 the rack (the paper's branch and T in the default layout, the
 order they are laid in, and so their places, shuffled per target) and
 takes the object whose outline it scores best; against it, the robot
-handed the T, on the same targets: the default one, two beyond the T's
-pull reach ((0.023, 0.894), (0.27, 0.885)) and seeded random targets
-under the screen (target seed 1).
+handed the T (welded), and the robot holding the T as a rack object with
+the branch on the table (it may put the T down and take the branch: a
+swap), on the same targets: the default one, two beyond the T's pull
+reach ((0.023, 0.894), (0.27, 0.885)) and seeded random targets under the
+screen (target seed 1).
 
     .venv/bin/python benchmarks/tool_choice.py [--targets 4] [--jobs 2]
         [--out DIR]
@@ -17,8 +19,14 @@ last line is one JSON object: `success_rate` (rack), `fixed_tool_success_
 rate` (the T), `first_choice_right` (over targets beyond the T's reach:
 the object first taken can pull the target in, by the oracle),
 `first_choice` (the objects taken, counted), `retrieved` and
-`fixed_tool_retrieved` (targets truly brought out), `release_mass_error` and
-`swap_time_s` (null: no episode put a tool down), `episodes`, `errors`.
+`fixed_tool_retrieved` (targets truly brought out), `swap_success_rate`
+and `swap_retrieved` (the robot holding the T), `swaps` (episodes that put
+a tool down), `release_mass_error` (the worst, over the check swings
+after a release, of the bare hand's estimated held mass as a share of the
+hand's), `release_tracking_ratio` (the worst, over joints and check
+swings, of the check swing's rms tracking error over a bare-armed
+swing's), `swap_time_s` (median, from the decision to swap to the next
+tool's polygon and inertia in the body schema), `episodes`, `errors`.
 """
 
 import argparse
@@ -44,6 +52,8 @@ DEFAULT_RANDOM_TARGETS = 4
 DEFAULT_JOBS = 2
 DEFAULT_OUT = Path(__file__).resolve().parent / "out" / "tool_choice"
 RACK_LABEL = "rack"
+SWAP_LABEL = "holdT"
+ASSIMILATED_EVENT = "tool polygon and inertia in the body schema"
 EXIT_BAD_INPUT = 2
 
 
@@ -58,20 +68,25 @@ def _arguments(argv):
     return parser.parse_args(argv)
 
 
-def rack_scenario_file(order, folder: Path) -> str:
-    """A scenario with the rack laid out in `order` (the hand empty)."""
+def rack_scenario_file(order, folder: Path, holding: str | None = None
+                       ) -> str:
+    """A scenario with the rack laid out in `order` (the hand empty, or
+    `holding` one of them from the start)."""
     from tbas_drake.experiments.cli import rack_for
     from tbas_drake.experiments.scenario import load_scenario
 
     scenario = load_scenario()
-    rack = rack_for(scenario, list(order))
+    rack = rack_for(scenario, list(order), holding)
     folder.mkdir(parents=True, exist_ok=True)
-    path = folder / ("rack_" + "_".join(order) + ".yaml")
+    name = "rack_" + "_".join(order) + (f"_holding_{holding}" if holding
+                                        else "")
+    path = folder / f"{name}.yaml"
     path.write_text(json.dumps({
         "tool": None,
         "distractor": {"center_W": list(scenario.distractor.center_W)},
-        "rack": [{"tool": item.tool, "pose_W": list(item.pose_W)}
-                 for item in rack]}, indent=2) + "\n")
+        "rack": [{"tool": item.tool, "pose_W": list(item.pose_W),
+                  "in_hand": item.in_hand} for item in rack]},
+        indent=2) + "\n")
     return str(path)
 
 
@@ -88,6 +103,11 @@ def plan_cases(targets, folder: Path) -> list[EpisodeSpec]:
             overrides=(("tool", None),), tool_label=RACK_LABEL))
         plan.append(EpisodeSpec(tool=FIXED_TOOL, target_W=tuple(target),
                                 seed=0))
+        plan.append(EpisodeSpec(
+            tool=SWAP_LABEL, target_W=tuple(target), seed=0,
+            scenario=rack_scenario_file(RACK_TOOLS, folder / "scenarios",
+                                        holding=FIXED_TOOL),
+            overrides=(("tool", None),), tool_label=SWAP_LABEL))
     return plan
 
 
@@ -108,9 +128,54 @@ def _rate(records) -> float | None:
             sum(bool(r["success"]) for r in scored) / len(scored))
 
 
-def figures(plan, records: dict, reaches: dict) -> dict:
+def swap_time_s(record) -> float | None:
+    """From the decision to swap (the second grasp's choice) to the next
+    tool's polygon and inertia in the body schema; None without a swap."""
+    tools = record.get("tools") or []
+    if len(tools) < 2 or not tools[1].get("choice"):
+        return None
+    decided = tools[1]["choice"]["t_s"]
+    learned = [e["t_s"] for e in record.get("events") or []
+               if e["event"] == ASSIMILATED_EVENT
+               and e["t_s"] > tools[1]["t_grasp_s"]]
+    return round(learned[0] - decided, 2) if learned else None
+
+
+def bare_swing_tracking() -> list[float]:
+    """The rms tracking of a bare-armed swing (an identify episode with
+    the hand empty), per joint."""
+    from tbas_drake.experiments.episode import run_episode, swing_tracking_rms
+    from tbas_drake.experiments.scenario import load_scenario
+
+    scenario = load_scenario()
+    scenario.tool = None
+    result = run_episode(scenario, empty_hand=True, mode="identify",
+                         frame_rate_hz=0.0)
+    return swing_tracking_rms(result.handles, result.log,
+                              result.handles.swing)
+
+
+def _swap_figures(swapping: list, bare_rms) -> dict:
+    checks = [c for r in swapping for c in r.get("release_checks") or []]
+    errors = [c["release_mass_error"] for c in checks
+              if c["release_mass_error"] is not None]
+    ratios = [max(c / b for c, b in zip(check["tracking_rms_rad"], bare_rms))
+              for check in checks if check.get("tracking_rms_rad")]
+    times = sorted(t for t in map(swap_time_s, swapping) if t is not None)
+    return {
+        "swap_success_rate": _rate(swapping),
+        "swap_retrieved": sum(bool(r.get("target_out")) for r in swapping),
+        "swaps": sum(len(r.get("tools") or []) > 1 for r in swapping),
+        "release_mass_error": max(errors) if errors else None,
+        "release_tracking_ratio": round(max(ratios), 3) if ratios else None,
+        "swap_time_s": times[len(times) // 2] if times else None,
+    }
+
+
+def figures(plan, records: dict, reaches: dict, bare_rms) -> dict:
     rack = [records[s.episode_id] for s in plan if s.tool == RACK_LABEL]
     fixed = [records[s.episode_id] for s in plan if s.tool == FIXED_TOOL]
+    swapping = [records[s.episode_id] for s in plan if s.tool == SWAP_LABEL]
     far, right, taken = 0, 0, {}
     for spec, record in ((s, records[s.episode_id]) for s in plan
                          if s.tool == RACK_LABEL):
@@ -121,9 +186,6 @@ def figures(plan, records: dict, reaches: dict) -> dict:
             far += 1
             right += bool(first) and math.hypot(*spec.target_W) <= (
                 reaches["per_tool"][first])
-    checks = [c for r in rack for c in r.get("release_checks") or []]
-    errors = [c["release_mass_error"] for c in checks
-              if c["release_mass_error"] is not None]
     return {
         "success_rate": _rate(rack),
         "fixed_tool_success_rate": _rate(fixed),
@@ -135,10 +197,10 @@ def figures(plan, records: dict, reaches: dict) -> dict:
         "first_choice_right": None if not far else right / far,
         "far_targets": far,
         "first_choice": taken,
-        "release_mass_error": max(errors) if errors else None,
-        "swap_time_s": None,
-        "episodes": len(rack) + len(fixed),
-        "errors": sum(r.get("outcome") == "error" for r in rack + fixed),
+        **_swap_figures(swapping, bare_rms),
+        "episodes": len(rack) + len(fixed) + len(swapping),
+        "errors": sum(r.get("outcome") == "error"
+                      for r in rack + fixed + swapping),
     }
 
 
@@ -160,17 +222,20 @@ def main(argv=None) -> int:
     reaches = oracle_reaches()
     run_evaluation(plan, args.out, workers=args.jobs, progress=not args.quiet,
                    plots=False, reaches={RACK_LABEL: reaches[RACK_LABEL],
-                                         FIXED_TOOL: reaches[FIXED_TOOL]})
+                                         FIXED_TOOL: reaches[FIXED_TOOL],
+                                         SWAP_LABEL: reaches[RACK_LABEL]})
     records = {s.episode_id: json.loads(
         record_path(args.out, s).read_text())
         for s in plan}
     for spec in plan:
         r = records[spec.episode_id]
-        first = (r.get("tools") or [{}])[0].get("object", "–")
+        held = "+".join(t["object"] for t in r.get("tools") or []) or "–"
         print(f"{spec.label:>5} target {spec.target_W}: {r['outcome']:>9} "
-              f"({'right' if r.get('success') else 'wrong'}), took {first}, "
+              f"({'right' if r.get('success') else 'wrong'}), held {held}, "
               f"{r.get('sim_time_s', 0):.1f} s")
-    print(json.dumps(figures(plan, records, reaches)))
+    bare_rms = bare_swing_tracking()
+    print(f"bare swing tracking rms (rad): {bare_rms}")
+    print(json.dumps(figures(plan, records, reaches, bare_rms)))
     return 0
 
 

@@ -380,3 +380,31 @@ def test_rack_object_rests_at_the_working_plane_on_three_feet():
                 for k in range(3))
     assert abs(total) == pytest.approx(rig.tool.mass_kg * GRAVITY, rel=1e-3)
 
+
+
+def test_a_rack_object_in_the_hand_is_one_at_most_and_no_welded_tool():
+    scenario = _rack_scenario(_GOOD)
+    scenario.rack.append(RackItem("I", in_hand=True))
+    assert validate_world(scenario) is scenario
+    assert scenario.holding == "I" and scenario.rack_in_hand() == 1
+    scenario.rack.append(RackItem("F", in_hand=True))
+    with pytest.raises(ScenarioError, match="only one rack object"):
+        validate_world(scenario)
+    scenario.rack.pop()
+    scenario.tool = "T"
+    with pytest.raises(ScenarioError, match="tool must be null"):
+        validate_world(scenario)
+
+
+def test_a_rack_object_in_the_hand_starts_at_the_grip():
+    scenario = _rack_scenario(_GOOD)
+    scenario.target.present = False
+    scenario.rack.append(RackItem("I", in_hand=True))
+    world = AddTbasWorld(DiagramBuilder(), scenario, None,
+                         initial_arm_q=Q_GRASP)
+    plant = world.plant
+    context = plant.CreateDefaultContext()
+    X_WG = plant.GetFrameByName("grip", world.arm).CalcPoseInWorld(context)
+    X_WO = plant.EvalBodyPoseInWorld(context, world.rack[1].body)
+    _assert_rigid(X_WG, X_WO, position_m=1e-9, angle_rad=1e-9)
+    assert world.gripper.object_at_hand(plant, context).name == "I"

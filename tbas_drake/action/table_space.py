@@ -168,14 +168,15 @@ def candidate_poses(shape: Polygon):
                                 math.remainder(theta, 2 * math.pi)])
 
 
-def put_down_places(held_G: Polygon, others, fixed, table: Polygon):
+def put_down_places(held_G: Polygon, others, fixed):
     """(pose, q): where a tool held at G with outline `held_G` may be let
-    go, in candidate_poses' order: on the `table`, clear of `fixed` and of
-    the `others`, the arm at q there clear of the others (links 1-2 of
-    the tool too), and the hand able to back off clear of everything."""
+    go, in candidate_poses' order: clear of `fixed` and of the `others`,
+    the arm at q there clear of the others (links 1-2 of the tool too),
+    and the hand able to back off clear of everything. (The rings lie on
+    the table and in the camera's view.)"""
     for pose in candidate_poses(held_G):
         shape = outline_at(held_G, pose)
-        if not table.contains(shape) or not clear_of(shape, others, fixed):
+        if not clear_of(shape, others, fixed):
             continue
         q = arm_clear_at(pose, others, shape)
         if q is not None and approach_clear(pose, others, shape):

@@ -67,6 +67,10 @@ def _add_run_command(commands):
                      help="tools (names or files) lying on the table in "
                      "the default layout; the hand starts empty and the "
                      "robot takes the one whose shape can do the job")
+    run.add_argument("--holding", metavar="TOOL",
+                     help="with --rack: this one of the rack's tools starts "
+                     "in the hand (the robot may put it down and take "
+                     "another)")
     run.add_argument("--replay", action="store_true",
                      help="also write replay.html: the episode in 3-D, a "
                      "Meshcat recording that a browser plays offline")
@@ -128,8 +132,11 @@ def _prepare_scenario(args):
         if args.tool is not None:
             raise BadInput("tbas run: --rack starts with an empty hand; "
                            "not with --tool")
-        scenario.rack = rack_for(scenario, args.rack)
+        scenario.rack = rack_for(scenario, args.rack,
+                                 getattr(args, "holding", None))
         scenario.tool = None
+    elif getattr(args, "holding", None):
+        raise BadInput("tbas run: --holding names one of the --rack's tools")
     if args.seed is not None:
         scenario.seed = args.seed
     if getattr(args, "no_target", False):
@@ -148,9 +155,19 @@ def _prepare_scenario(args):
     return scenario, tool
 
 
-def rack_for(scenario, names) -> list:
+def _hand_at_start(scenario, tool) -> str:
+    """What the hand holds at start and what lies on the table, for the
+    progress line."""
+    rack = [e.tool for e in scenario.rack if not e.in_hand]
+    lying = f", on the table {' '.join(rack)}" if rack else ""
+    held = tool.name if tool is not None else scenario.holding
+    return f"tool {held or 'nothing'}{lying}"
+
+
+def rack_for(scenario, names, holding: str | None = None) -> list:
     """The rack of `names` in the default layout, the distractor moved out
-    of its way (rack_layout.RACK_DISTRACTOR_CENTER_W)."""
+    of its way (rack_layout.RACK_DISTRACTOR_CENTER_W); `holding` (one of
+    `names`) starts in the hand, the others lie on the table."""
     from tbas_drake.experiments.rack_layout import (
         RACK_DISTRACTOR_CENTER_W,
         RackLayoutError,
@@ -158,12 +175,19 @@ def rack_for(scenario, names) -> list:
     )
     from tbas_drake.world.scenario import RackItem
 
+    if holding is not None and holding not in names:
+        raise BadInput(f"tbas run: --holding {holding}: not one of the "
+                       f"--rack's tools ({' '.join(names)})")
     scenario.distractor.center_W = list(RACK_DISTRACTOR_CENTER_W)
+    lying = [name for name in names if name != holding]
     try:
-        layout = default_rack_layout(names, scenario)
+        layout = default_rack_layout(lying, scenario)
     except (RackLayoutError, ValueError) as e:
         raise BadInput(f"tbas run: --rack: {e}") from None
-    return [RackItem(tool=name, pose_W=pose) for name, pose in layout]
+    rack = [RackItem(tool=name, pose_W=pose) for name, pose in layout]
+    if holding is not None:
+        rack.append(RackItem(tool=holding, in_hand=True))
+    return rack
 
 
 def _staged(out: Path):
@@ -235,8 +259,8 @@ def _run_episode_command(args) -> int:
         memory = load_memory(args.memory or DEFAULT_MEMORY)
     say = None if args.quiet else (lambda line: print(line, flush=True))
     if say:
-        what = tool.name if tool else "nothing"
-        say(f"tbas {args.command}: tool {what}, seed {scenario.seed}, "
+        say(f"tbas {args.command}: {_hand_at_start(scenario, tool)}, "
+            f"seed {scenario.seed}, "
             f"time bound {scenario.time_limit_s:.0f} s")
     video = args.command == "run" and not getattr(args, "no_video", False)
     frame_rate = VIDEO_FRAME_RATE_HZ if video else FRAME_RATE_HZ
@@ -300,8 +324,12 @@ def _write_figures(result, scenario, staging: Path, command: str,
             from tbas_drake.experiments.figure_data import screen_of
             from tbas_drake.experiments.figures_rack import rack_figure
 
-            rack_figure(record["tools"][0]["choice"], screen_of(scenario),
-                        staging / "rack_choice.png")
+            # The last choice that took an object (a handed one is none).
+            choices = [t["choice"] for t in record["tools"] if t["choice"]]
+            taken = [c for c in choices if c["chosen"] is not None]
+            if choices:
+                rack_figure((taken or choices)[-1], screen_of(scenario),
+                            staging / "rack_choice.png")
         if video:
             figures.camera_video(log.frames, log.frame_times_s,
                                  staging / "camera.mp4", fps=frame_rate)

@@ -135,16 +135,18 @@ class TbasDiagram:
 
 def make_swing(scenario: Scenario, *, pickup: bool = False) -> Swing:
     """The scenario's swing; after a pickup's PICKUP_S when the robot
-    first takes a tool from the table."""
-    return Swing(rest_s=scenario.swing.rest_s + (PICKUP_S if pickup else 0),
+    first takes a tool from the table (not when it holds one from the
+    start)."""
+    delay = PICKUP_S if pickup and scenario.rack_in_hand() is None else 0.0
+    return Swing(rest_s=scenario.swing.rest_s + delay,
                  duration_s=scenario.swing.duration_s)
 
 
 def takes_tool_from_table(scenario: Scenario, tool: ToolSpec | None,
                           mode: str) -> bool:
-    """Whether the episode starts with an empty hand beside objects lying
-    on the table (the scenario's rack, no tool held): the robot takes
-    one."""
+    """Whether the episode starts beside objects lying on the table (the
+    scenario's rack, no tool welded in the hand): the robot takes one, or
+    holds one of them from the start and may put it down."""
     return (mode == "run" and tool is None and scenario.tool is None
             and bool(scenario.rack))
 
@@ -210,6 +212,9 @@ def build_tbas_diagram(scenario: Scenario, tool: ToolSpec | None = None, *,
     if mode not in ("run", "identify", "learn"):
         raise ValueError(f"unknown mode {mode!r}")
     pickup = takes_tool_from_table(scenario, tool, mode)
+    if scenario.rack_in_hand() is not None and not pickup:
+        raise ValueError("a rack object in the hand at start is for `run` "
+                         "with no other tool")
     if tool is None and not (empty_hand or pickup):
         tool = load_carryable_tool(scenario.tool)
     if memory is None and mode == "run":
@@ -246,6 +251,7 @@ def build_tbas_diagram(scenario: Scenario, tool: ToolSpec | None = None, *,
                           use_localization=use_localization,
                           learn_pokes=learn_pokes if mode == "learn" else 0)
     setup.pickup = pickup
+    setup.holds_at_start = pickup and scenario.rack_in_hand() is not None
     controller = _add_planner_and_controller(wiring, setup, planner_ports)
     monitor = _add_monitor(builder, world, wiring.systems["hand_kinematics"],
                            wiring.systems, end_time_s=end_time_s,

@@ -13,6 +13,7 @@ from pydrake.systems.analysis import (
     SimulatorStatus,
 )
 
+from tbas_drake.action.swing import Swing
 from tbas_drake.core.arm_model import ArmParameters
 from tbas_drake.experiments.action_record import action_log_record
 from tbas_drake.experiments.diagram import (
@@ -173,10 +174,31 @@ def _tools_record(grasps: list, log: EpisodeLog, status) -> list[dict]:
     return entries
 
 
-def _release_checks(log: EpisodeLog, status) -> list[dict]:
+def swing_tracking_rms(handles: TbasDiagram, log: EpisodeLog,
+                       swing: Swing) -> list[float] | None:
+    """Per joint, the rms of q − q_d over `swing` (from its start to its
+    end) at the monitor's samples: the true joint angles against the
+    swing's own path. None without samples in it."""
+    times = np.asarray(log.times_s)
+    inside = (times >= swing.rest_s) & (times <= swing.end_s)
+    if not inside.any():
+        return None
+    plant, arm = handles.world.plant, handles.world.arm
+    n = plant.num_positions()  # the log holds the plant's state, q then v
+    q = np.array([plant.GetPositionsFromArray(arm,
+                                              log.plant_positions[k][:n])
+                  for k in np.flatnonzero(inside)])
+    q_d, _, _ = swing.sample(times[inside])
+    return [round(float(v), 6)
+            for v in np.sqrt(np.mean((q - q_d.T) ** 2, axis=0))]
+
+
+def _release_checks(handles: TbasDiagram, log: EpisodeLog,
+                    status) -> list[dict]:
     """After each release, the bare hand's check swing: what the inertia
     estimator then says the hand holds (its mass; the hand alone holds
-    nothing), and that error as a share of the bare hand's own mass."""
+    nothing), that error as a share of the bare hand's own mass, and the
+    joints' tracking over it (swing_tracking_rms)."""
     checks = status.pickup.get("checks", []) if status is not None else []
     hand_kg = ArmParameters().hand.mass_kg
     found = []
@@ -184,9 +206,14 @@ def _release_checks(log: EpisodeLog, status) -> list[dict]:
         estimate = _last(log, "inertia", check["swing_end_s"]
                          + RELEASE_CHECK_AFTER_S)
         held = None if estimate is None else float(estimate.mass_kg)
+        swing = Swing(rest_s=check["swing_start_s"],
+                      duration_s=check["swing_end_s"] - check["swing_start_s"],
+                      home_q=handles.swing.home_q)
         found.append(dict(check, held_mass_kg=held,
                           release_mass_error=None if held is None
-                          else abs(held) / hand_kg))
+                          else abs(held) / hand_kg,
+                          tracking_rms_rad=swing_tracking_rms(handles, log,
+                                                              swing)))
     return found
 
 
@@ -235,7 +262,7 @@ def make_record(scenario: Scenario, handles: TbasDiagram, log: EpisodeLog,
         "target": {"initial_W": initial, "final_W": final},
     }
     record["tools"] = _tools_record(grasps, log, status)
-    record["release_checks"] = _release_checks(log, status)
+    record["release_checks"] = _release_checks(handles, log, status)
     record["target_off_table"] = handles.monitor.target_off_table(log)
     record["target_tipped"] = handles.monitor.target_tipped(log)
     if status is not None:
@@ -279,6 +306,7 @@ def run_episode(scenario: Scenario, *, tool: ToolSpec | None = None,
     end = handles.end_time_s
     said = 0
     try:
+        hand.follow(context)  # a rack object in the hand from the start
         simulator.Initialize()
         while context.get_time() < end - TIME_SLACK_S:
             target = min(end, context.get_time() + chunk_s)

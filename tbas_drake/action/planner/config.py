@@ -140,6 +140,10 @@ class PlannerSetup:
     # Objects may lie on the table and the hand starts empty: take one
     # (pickup.py) before the swing, which then starts at swing.rest_s.
     pickup: bool = False
+    # With `pickup`: the hand starts closed on one of them (it may put it
+    # down); it swings at once and looks at the table once it has learned
+    # what it holds.
+    holds_at_start: bool = False
 
 
 @dataclass(frozen=True)

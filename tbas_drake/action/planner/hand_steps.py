@@ -3,7 +3,7 @@ of pickup.py and swap.py, by status.pickup["stage"]."""
 
 from tbas_drake.action.planner import pickup, swap
 from tbas_drake.action.planner.config import Planning
-from tbas_drake.action.planner.status import PlannerStatus
+from tbas_drake.action.planner.status import Phase, PlannerStatus, enter
 from tbas_drake.core.messages import Observations
 
 
@@ -14,6 +14,8 @@ def step_pickup(planning: Planning, status: PlannerStatus,
     stage = status.pickup.setdefault("stage", "look")
     if stage == "look":
         pickup.look(planning, status, observations, t, q)
+        if status.pickup["stage"] == "seen":
+            _after_look_from_hand(planning, status, schema, t, q)
         return False
     if stage in swap.STAGES:
         return swap.step_swap(planning, status, schema, t, q)
@@ -29,6 +31,16 @@ def step_pickup(planning: Planning, status: PlannerStatus,
     elif stage == "wait" and t >= pickup.swing_start_s(planning, status):
         pickup.start_swing(planning, status, t)
     return False
+
+
+def _after_look_from_hand(planning: Planning, status: PlannerStatus, schema,
+                          t: float, q):
+    """With the learned tool in the hand and the table seen: swap it if
+    another object is predicted better (swap.recheck_choice; before any
+    contact the belief is the prior over the screen), else search."""
+    if not swap.recheck_choice(planning, status, t, q, schema, None):
+        status.motion = None  # hold where it looked from
+        enter(status, t, Phase.SEARCH)
 
 
 __all__ = ["step_pickup"]

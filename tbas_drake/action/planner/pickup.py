@@ -212,23 +212,42 @@ def swing_motion(planning: Planning, start_s: float) -> Motion:
         home_q=swing.home_q).trajectory())
 
 
+def look_from_hand(status: PlannerStatus, t, q):
+    """The hand held a tool from the start, now learned (so the camera's
+    self mask covers it): look at the table from where the swing ended
+    (look, timed from now)."""
+    say(status, t, "look at the table")
+    status.pickup.update(stage="look", _look_from=float(t))
+    status.motion = Motion(MotionKind.HOLD, hold(q, t, LOOK_S))
+    enter(status, t, Phase.PICKUP)
+
+
 def look(planning: Planning, status: PlannerStatus, observations, t, q):
+    """Two views of the table LOOK_S apart, then the choice: the best
+    object to take, or with a tool in the hand (look_from_hand), only what
+    lies there (stage "seen")."""
     pickup = status.pickup
+    start = pickup.get("_look_from", 0.0)
     if "_first" not in pickup:
-        if t >= FIRST_VIEW_S and observations.time_s >= 0:
+        if t >= start + FIRST_VIEW_S and observations.time_s >= start:
             pickup["_first"] = {o.id: np.asarray(o.center_W, float)
                                 for o in observations.objects}
         return
-    if t < LOOK_S:
+    if t < start + LOOK_S:
         return
     objects = lying_objects(planning.setup, pickup.pop("_first"),
                             observations)
-    if not objects:
-        finish(status, t, "not_found", "no object lies on the table", q)
-        return
     scores = object_scores(planning, objects, None)
     say_scores(status, t, objects, scores)
     pickup.update(_seen=objects, _scores=scores, _tried=[])
+    if status.grip_closed:
+        # Handed one of them: the record's first grasp was no choice.
+        pickup.update(stage="seen", choices=[choice_record(
+            t, objects, scores, None)])
+        return
+    if not objects:
+        finish(status, t, "not_found", "no object lies on the table", q)
+        return
     for chosen in ranked(scores):
         if start_reach(planning, status, t, q, chosen):
             pickup["choices"] = [choice_record(t, objects, scores, chosen)]

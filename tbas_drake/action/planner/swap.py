@@ -2,12 +2,17 @@
 target lies where the held tool cannot pull it from (the not-found rule),
 but another object on the table could (its predicted pull probability
 under the likelihood at least the not-found mass), the robot puts the tool
-back where it took it, lets go, backs off, swings the bare hand once (the
-body schema and the inertia estimate show the hand empty again), and takes
-the other. Stages (status.pickup["stage"]): return → open → back → home →
-check_wait → check, then pickup.py's reach onwards.
+back where it took it (one held from the start: at a free place), lets
+go, backs off, swings the bare hand once (the body schema and the inertia
+estimate show the hand empty again), and takes the other. Stages
+(status.pickup["stage"]): return → open → back → home → check_wait →
+check, then pickup.py's reach onwards.
 """
 
+import itertools
+
+import numpy as np
+from shapely.geometry import Polygon, box
 
 from tbas_drake.action.motion_planning.timing import hold
 from tbas_drake.action.planner.config import Planning
@@ -36,11 +41,17 @@ from tbas_drake.action.planner.status import (
     finish,
     say,
 )
+from tbas_drake.action.table_space import keep_out, outline_at, put_down_places
 from tbas_drake.action.tool_choice import pull_probability
 from tbas_drake.action.tool_function import ChoiceSetup, pull_reach_m
-from tbas_drake.core.messages import Likelihood
+from tbas_drake.core.messages import Likelihood, ObservedObject
 
 STAGES = ("return", "open", "back", "home", "check_wait", "check")
+# A tool held from the start is put down at the first of this many free
+# places a carry reaches.
+PUT_DOWN_TRIES = 3
+# The id of a tool put down in the record's choices (no camera track).
+PUT_DOWN_ID = -1
 # Once learned, the tool is swapped only for one predicted this much
 # likelier to pull the target in (the predictions from the camera's
 # outline are a few cm of reach off).
@@ -105,11 +116,8 @@ def swap_if_better(planning: Planning, status: PlannerStatus, t, q, schema,
     chosen = order[0]
     say_scores(status, t, objects, scores)
     say(status, t, f"object {objects[chosen].id} reaches where this tool "
-        "cannot pull from: put the tool back")
-    motion = carry_motion(
-        planning, tool_polygon(schema),
-        obstacles_of(planning, objects, leave_out=pickup["chosen"]),
-        pickup["_q_close"], t, q)
+        "cannot pull from: put the tool down")
+    motion = _put_down_motion(planning, status, tool_polygon(schema), t, q)
     if motion is None:
         return False  # no way back: it ends not found with this tool
     close_action_log(status, t)
@@ -121,6 +129,46 @@ def swap_if_better(planning: Planning, status: PlannerStatus, t, q, schema,
     status.motion = Motion(MotionKind.TRANSIT, motion)
     enter(status, t, Phase.PICKUP)
     return True
+
+
+def _put_down_motion(planning: Planning, status: PlannerStatus, held_G, t,
+                     q):
+    """The carry that puts the tool down: back where the hand closed on
+    it, or for one held from the start, to the first free place
+    (table_space.put_down_places) of PUT_DOWN_TRIES that a carry reaches;
+    where it will lie then joins the objects seen (and tried). None when
+    no carry plans."""
+    pickup = status.pickup
+    objects = pickup["_seen"]
+    obstacles = obstacles_of(planning, objects, leave_out=pickup.get("chosen"))
+    if "_q_close" in pickup:
+        return carry_motion(planning, held_G, obstacles, pickup["_q_close"],
+                            t, q)
+    setup = planning.setup
+    (x0, x1), (y0, y1) = setup.blinder_x, setup.blinder_y
+    shape = Polygon(held_G)
+    places = put_down_places(shape, [Polygon(o.contour_W) for o in objects],
+                             keep_out(box(x0, y0, x1, y1), setup.swing))
+    for pose, q_goal in itertools.islice(places, PUT_DOWN_TRIES):
+        motion = carry_motion(planning, held_G, obstacles, q_goal, t, q)
+        if motion is not None:
+            lying = outline_at(shape, pose)
+            say(status, t, "put it down at ({:.3f}, {:.3f})".format(
+                *lying.centroid.coords[0]))
+            pickup["_tried"] = pickup["_tried"] + [len(objects)]
+            pickup["_seen"] = objects + [_put_down_object(lying)]
+            return motion
+    return None
+
+
+def _put_down_object(lying: Polygon) -> ObservedObject:
+    """What the robot knows of a tool it put down: its learned outline where
+    it let go (no camera id: PUT_DOWN_ID)."""
+    x, y = lying.centroid.coords[0]
+    return ObservedObject(
+        id=PUT_DOWN_ID, color=(0.0, 0.0, 0.0), center_W=np.array([x, y]),
+        axis_angle_rad=0.0, area_m2=float(lying.area),
+        contour_W=np.asarray(lying.exterior.coords)[:-1])
 
 
 def _home(planning: Planning, status: PlannerStatus, t, q):

@@ -47,6 +47,7 @@ from tbas_drake.action.planner.config import (
 )
 from tbas_drake.action.planner.hand_steps import step_pickup
 from tbas_drake.action.planner.learning import step_learning
+from tbas_drake.action.planner.pickup import look_from_hand
 from tbas_drake.action.planner.status import (
     Motion,
     MotionKind,
@@ -151,6 +152,9 @@ def step_assimilate(planning: Planning, status: PlannerStatus,
     if setup.pickup and schema.tool_polygon_G is None:
         # The hand closed on nothing it could learn: no tool to search with.
         finish(status, t, "not_found", "nothing in the hand", q)
+    elif setup.pickup and "_seen" not in status.pickup:
+        # It held this one from the start: now, the others on the table.
+        look_from_hand(status, t, q)
     elif setup.pickup and recheck_choice(planning, status, t, q, schema,
                                          likelihood):
         pass  # another object on the table will do better: a swap
@@ -210,7 +214,8 @@ class RetrievalPlanner(LeafSystem):
             "memory", AbstractValue.Make(AssociativeMemory(0.0)))
         self._status = self.DeclareAbstractState(AbstractValue.Make(
             PlannerStatus(phase=Phase.PICKUP if setup.pickup
-                          else Phase.SWING)))
+                          and not setup.holds_at_start else Phase.SWING,
+                          grip_closed=setup.holds_at_start)))
         self.DeclarePeriodicUnrestrictedUpdateEvent(
             period_sec=1.0 / config.rate_hz, offset_sec=0.0,
             update=self._update)
