@@ -1,9 +1,9 @@
 """Choosing a tool from the table. The robot starts bare-handed beside
-the rack (the paper's branch and T in the default layout, the
+the rack (the paper's T, F, branch and cloud in the default layout, the
 order they are laid in, and so their places, shuffled per target) and
 takes the object whose outline it scores best; against it, the robot
 handed the T (welded), and the robot holding the T as a rack object with
-the branch on the table (it may put the T down and take the branch: a
+the others on the table (it may put the T down and take another: a
 swap), on the same targets: the default one, two beyond the T's pull
 reach ((0.023, 0.894), (0.27, 0.885)) and seeded random targets under the
 screen (target seed 1).
@@ -38,10 +38,8 @@ import sys
 
 from tbas_drake.experiments.evaluation.plan import EpisodeSpec, random_targets
 
-# Two of the paper's tools: with the F as well, the default layout left no
-# path to carry the F out from between the others (docs/results/
-# tool_choice.md); the cloud does not fit at all.
-RACK_TOOLS = ("branch", "T")
+# The paper's four tools (the I is the T's stem alone).
+RACK_TOOLS = ("T", "F", "branch", "cloud")
 FIXED_TOOL = "T"
 DEFAULT_TARGET = (0.05, 0.78)
 # Beyond the T's pull reach, within the F's and the branch's (the
@@ -105,7 +103,7 @@ def plan_cases(targets, folder: Path) -> list[EpisodeSpec]:
                                 seed=0))
         plan.append(EpisodeSpec(
             tool=SWAP_LABEL, target_W=tuple(target), seed=0,
-            scenario=rack_scenario_file(RACK_TOOLS, folder / "scenarios",
+            scenario=rack_scenario_file(order, folder / "scenarios",
                                         holding=FIXED_TOOL),
             overrides=(("tool", None),), tool_label=SWAP_LABEL))
     return plan

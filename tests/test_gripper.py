@@ -24,6 +24,7 @@ from tbas_drake.core.arm_plant import AddArm
 from tbas_drake.experiments.scenario import load_scenario
 from tbas_drake.world.gripper import AddGripper
 from tbas_drake.world.rack import (
+    DISTRACTOR_RGB,
     AddRackObject,
     filter_feet_collisions,
     set_rack_default_poses,
@@ -408,3 +409,29 @@ def test_a_rack_object_in_the_hand_starts_at_the_grip():
     X_WO = plant.EvalBodyPoseInWorld(context, world.rack[1].body)
     _assert_rigid(X_WG, X_WO, position_m=1e-9, angle_rad=1e-9)
     assert world.gripper.object_at_hand(plant, context).name == "I"
+
+
+def test_a_rack_object_the_camera_could_not_tell_apart_is_refused(tmp_path):
+    """The distractor's colour, read from its model file here, and a tool
+    0.12 from it in RGB (the camera's tolerance is 0.15)."""
+    import re
+
+    from tbas_drake.core.paths import MODELS_DIR
+    from tbas_drake.experiments.scenario import validate_scenario
+
+    sdf = (MODELS_DIR / "distractor.sdf").read_text()
+    rgb = [float(v) for v in re.search(
+        r"<diffuse>([\d.]+) ([\d.]+) ([\d.]+)", sdf).groups()]
+    blue = tmp_path / "blue.yaml"
+    blue.write_text("name: blue\ncolor: [0.20, 0.55, 0.90]\nthickness: 0.02"
+                    "\nmass: 0.2\nparts:\n  - [[0, -0.012], [0.3, -0.012], "
+                    "[0.3, 0.012], [0, 0.012]]\n")
+    np.testing.assert_allclose(rgb, DISTRACTOR_RGB)
+    assert np.linalg.norm(np.subtract(rgb, [0.20, 0.55, 0.90])) < 0.15
+    scenario = _rack_scenario((str(blue), [-0.25, 0.25, 2.3]),
+                              distractor=True)
+    scenario.distractor.center_W = [-0.62, 0.80]
+    with pytest.raises(ScenarioError, match="from the distractor's"):
+        validate_scenario(scenario, "test")
+    scenario.distractor.present = False
+    assert validate_scenario(scenario, "test") is scenario

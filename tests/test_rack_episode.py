@@ -6,6 +6,7 @@ they lay (all against ground truth)."""
 
 import math
 
+from grasp_checks import assert_learned_where_held
 import numpy as np
 import pytest
 
@@ -16,8 +17,8 @@ from tbas_drake.experiments.scenario import load_scenario, validate_scenario
 from tbas_drake.experiments.scoring.outcome import target_retrieved
 from tbas_drake.world.tools import load_tool
 
-PAPER_TOOLS = ["branch", "T"]
-# The objects not taken may shift by this much at most (the peg contacts'
+PAPER_TOOLS = ["T", "F", "branch", "cloud"]
+# The objects not taken may shift by this much at most (the feet's contact
 # settling is micrometres).
 STILL_M = 0.005
 
@@ -58,8 +59,7 @@ def test_the_robot_takes_the_best_scored_object_and_retrieves(rack_episode):
     assert np.linalg.norm(np.asarray(seen[choice["chosen"]]["center_W"])
                           - true_centre) < 0.02
     # It learned that object, in the frame it held it at.
-    assert grasp["body_schema"]["iou_truth"] > 0.8
-    assert grasp["inertia"]["rel_error"]["mass"] < 0.02
+    assert_learned_where_held(grasp, entry.tool)
     assert record["contact_scoring"]["false_contacts"] == 0
     assert record["contact_scoring"]["missed_contacts"] == 0
     assert record["release_checks"] == []

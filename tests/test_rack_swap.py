@@ -8,6 +8,7 @@ the plant's poses, the gripper's state, the tools' files."""
 
 import math
 
+from grasp_checks import assert_learned_where_held
 import numpy as np
 from pydrake.math import RigidTransform
 import pytest
@@ -19,6 +20,7 @@ from tbas_drake.experiments.episode import run_episode, swing_tracking_rms
 from tbas_drake.experiments.scenario import load_scenario, validate_scenario
 from tbas_drake.experiments.scoring.outcome import target_retrieved
 from tbas_drake.world.rack import outline_W
+from tbas_drake.world.scenario import TABLE_X_RANGE, TABLE_Y_RANGE
 from tbas_drake.world.tools import load_tool
 
 # Beyond the T's pull reach (0.87 m), within the branch's (0.92 m).
@@ -74,8 +76,7 @@ def test_it_puts_the_t_down_takes_the_branch_and_retrieves(swap_episode):
     assert first["t_release_s"] < second["t_grasp_s"]
     # Both learned against the object in the frame it was held at.
     for grasp in (first, second):
-        assert grasp["body_schema"]["iou_truth"] > 0.8, grasp["object"]
-        assert grasp["inertia"]["rel_error"]["mass"] < 0.02, grasp["object"]
+        assert_learned_where_held(grasp, grasp["object"])
     # The swap's choice took the object the hand then closed on: the
     # branch's true outline holds the chosen outline's centre.
     choice = second["choice"]
@@ -99,6 +100,8 @@ def test_the_t_stands_where_it_was_put_down_out_of_the_way(swap_episode):
     lying = outline_W(load_tool("T"), [x, y, theta])
     (x0, x1), (y0, y1) = scenario.blinder.x_range, scenario.blinder.y_range
     assert not lying.intersects(box(x0, y0, x1, y1))
+    assert box(TABLE_X_RANGE[0], TABLE_Y_RANGE[0], TABLE_X_RANGE[1],
+               TABLE_Y_RANGE[1]).contains(lying)
     branch = next(e for e in scenario.rack if e.tool == "branch")
     assert not lying.intersects(outline_W(load_tool("branch"), branch.pose_W))
     # Where the robot said it put it down (its learned outline's centre)

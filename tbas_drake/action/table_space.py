@@ -41,12 +41,12 @@ SWING_TOOL_HALF_WIDTH_M = 0.11
 _SWING_SAMPLE_S = 0.01
 # Candidate centres: distances from the base, polar angles (degrees from
 # W's x, counter-clockwise), and the step between them.
-RING_RADII_M = (0.28, 0.32, 0.36, 0.40, 0.44, 0.48, 0.52)
+RING_RADII_M = (0.28, 0.32, 0.36, 0.40, 0.44, 0.48, 0.52, 0.56, 0.60)
 # The principal axis' turn from tangential (degrees), tried in this order:
 # tangential first, then ever more oblique.
 AXIS_OFFSETS_DEG = (90.0, 75.0, -75.0, 60.0, -60.0, 45.0, -45.0, 30.0,
                     -30.0, 15.0, -15.0, 0.0)
-POLAR_START_DEG = 200.0
+POLAR_START_DEG = 260.0
 POLAR_STOP_DEG = -30.0
 POLAR_STEP_DEG = 2.0
 # An arm link touching an object by less than this area (G on the
@@ -168,15 +168,16 @@ def candidate_poses(shape: Polygon):
                                 math.remainder(theta, 2 * math.pi)])
 
 
-def put_down_places(held_G: Polygon, others, fixed):
+def put_down_places(held_G: Polygon, others, fixed, table: Polygon):
     """(pose, q): where a tool held at G with outline `held_G` may be let
-    go, in candidate_poses' order: clear of `fixed` and of the `others`,
-    the arm at q there clear of the others (links 1-2 of the tool too),
-    and the hand able to back off clear of everything. (The rings lie on
-    the table and in the camera's view.)"""
+    go, in candidate_poses' order: on the `table` CLEARANCE_M in from its
+    edge (its feet must stand on it), clear of `fixed` and of the
+    `others`, the arm at q there clear of the others (links 1-2 of the
+    tool too), and the hand able to back off clear of everything."""
+    inside = table.buffer(-CLEARANCE_M)
     for pose in candidate_poses(held_G):
         shape = outline_at(held_G, pose)
-        if not clear_of(shape, others, fixed):
+        if not inside.contains(shape) or not clear_of(shape, others, fixed):
             continue
         q = arm_clear_at(pose, others, shape)
         if q is not None and approach_clear(pose, others, shape):

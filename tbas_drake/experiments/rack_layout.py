@@ -8,7 +8,8 @@ it is the experimenter laying out the table, not anything the robot knows.
 
 Each object's pose (x, y, θ) puts its frame (the tool file's G) at (x, y)
 turned by θ. A pose is admitted when the outline
-  - is on the table, every vertex in the camera's image;
+  - is on the table, every vertex IN_VIEW_MARGIN_PX inside the camera's
+    image;
   - is clear of the screen, the work area between it and the base
     (work_area), the distractor's path, the arm's base and the swing's
     sweep (the arm and a tool of up to SWING_TOOL_LENGTH_M in the
@@ -44,6 +45,10 @@ from tbas_drake.world.scenario import TABLE_X_RANGE, TABLE_Y_RANGE
 from tbas_drake.world.tools import ToolSpec, load_tool
 
 MAX_RACK_OBJECTS = 5
+# An outline at the image's edge loses its border pixels to the
+# segmentation (the branch laid 1.4 px from it was seen with its reach
+# 10 cm short of its file's): objects lie this far inside.
+IN_VIEW_MARGIN_PX = 3.0
 # Where a rack scenario's distractor circles: up and left of the screen,
 # out of the way of the objects on the left of the base.
 RACK_DISTRACTOR_CENTER_W = (-0.62, 0.80)
@@ -54,9 +59,11 @@ class RackLayoutError(ValueError):
 
 
 def _in_view(shape, camera: CameraModel) -> bool:
+    """Every vertex IN_VIEW_MARGIN_PX inside the image."""
     uv = camera.plane_to_pixel(np.asarray(shape.exterior.coords),
                                WORKING_PLANE_Z)
-    return bool(np.all((uv >= 0) & (uv <= [camera.width, camera.height])))
+    return bool(np.all((uv >= IN_VIEW_MARGIN_PX) & (
+        uv <= np.array([camera.width, camera.height]) - IN_VIEW_MARGIN_PX)))
 
 
 def grip_poses_W(tool: ToolSpec, pose_W) -> list[np.ndarray]:

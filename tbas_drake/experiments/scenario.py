@@ -14,6 +14,7 @@ file on top of it, so a scenario file overrides only what it names.
 import dataclasses as dc
 from pathlib import Path
 
+import numpy as np
 from pydrake.common.yaml import yaml_load_typed
 
 from tbas_drake.action.arm_controller import ArmControllerConfig
@@ -28,12 +29,14 @@ from tbas_drake.sensation.inertia_estimator import InertiaEstimatorConfig
 from tbas_drake.sensation.visual_haptic_memory import (
     VisualHapticMemoryConfig,
 )
+from tbas_drake.world.rack import DISTRACTOR_RGB
 from tbas_drake.world.scenario import (
     ScenarioError,
     WorldScenario,
     locate_schema_problem,
     validate_world,
 )
+from tbas_drake.world.tools import load_tool
 
 DEFAULT_SCENARIO = MODELS_DIR / "scenarios" / "default.yaml"
 
@@ -101,7 +104,33 @@ def validate_scenario(s: Scenario, source: str = "scenario") -> Scenario:
         problems = getattr(s, name).problems()
         if problems:
             raise ScenarioError(f"{source}: {name}.{problems[0]}")
+    _check_rack_colors(s, source)
     return s
+
+
+def _check_rack_colors(s: Scenario, source: str):
+    """The camera tells objects apart by colour (camera_segmenter's
+    color_tolerance): a rack object as near in colour to another, to the
+    tool in the hand or to the distractor would be one object with it."""
+    if not s.rack:
+        return
+    tolerance = s.camera_segmenter.color_tolerance
+    named = [(f"rack[{i}] ({load_tool(e.tool).name})", load_tool(e.tool).color)
+             for i, e in enumerate(s.rack)]
+    others = list(named)
+    if s.tool is not None:
+        others.append((f"the tool {load_tool(s.tool).name}",
+                       load_tool(s.tool).color))
+    if s.distractor.present:
+        others.append(("the distractor", DISTRACTOR_RGB))
+    for i, (what, color) in enumerate(named):
+        for other, other_color in others[i + 1:]:
+            distance = float(np.linalg.norm(np.subtract(color, other_color)))
+            if distance <= tolerance:
+                raise ScenarioError(
+                    f"{source}: {what}'s colour is {distance:.2f} from "
+                    f"{other}'s (the camera needs more than "
+                    f"camera_segmenter.color_tolerance {tolerance})")
 
 
 def default_scenario() -> Scenario:

@@ -53,6 +53,9 @@ _TARGET_RADIUS_M = 0.03
 # The distractor: a 6 × 4 cm box on its circle (models/distractor.sdf);
 # its sweep is the annulus of the circle ± the box's half diagonal.
 _DISTRACTOR_HALF_DIAGONAL_M = 0.5 * math.hypot(0.06, 0.04)
+# Its colour (models/distractor.sdf's diffuse): no rack object may look
+# like it to the camera.
+DISTRACTOR_RGB = (0.15, 0.45, 0.95)
 
 
 @dataclass(frozen=True)

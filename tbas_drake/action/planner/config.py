@@ -127,6 +127,9 @@ class PlannerSetup:
     swing: Swing = field(default_factory=Swing)
     blinder_x: tuple[float, float] = (-0.35, 0.35)
     blinder_y: tuple[float, float] = (0.55, 0.95)
+    # The table top the robot is told of (a tool put down stands on it).
+    table_x: tuple[float, float] = (-1.2, 1.2)
+    table_y: tuple[float, float] = (-0.6, 1.4)
     target_radius_m: float | None = None
     target_color: tuple[float, float, float] | None = None
     bare_reach_m: float = BARE_REACH_M

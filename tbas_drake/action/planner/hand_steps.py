@@ -3,7 +3,14 @@ of pickup.py and swap.py, by status.pickup["stage"]."""
 
 from tbas_drake.action.planner import pickup, swap
 from tbas_drake.action.planner.config import Planning
-from tbas_drake.action.planner.status import Phase, PlannerStatus, enter
+from tbas_drake.action.planner.pickup_motions import back_off_motion
+from tbas_drake.action.planner.status import (
+    Motion,
+    MotionKind,
+    Phase,
+    PlannerStatus,
+    enter,
+)
 from tbas_drake.core.messages import Observations
 
 
@@ -25,7 +32,13 @@ def step_pickup(planning: Planning, status: PlannerStatus,
         pickup.close_hand(planning, status, t, q)
         return True
     if stage == "close":
-        pickup.carry(planning, status, t, q)
+        return pickup.carry(planning, status, t, q)
+    if stage == "let_go":
+        status.pickup["stage"] = "retry"
+        status.motion = Motion(MotionKind.RELEASE,
+                               back_off_motion(planning, t, q))
+    elif stage == "retry":
+        pickup.retry(planning, status, t, q)
     elif stage == "carry":
         pickup.to_swing(planning, status, t, q, "at the swing's start")
     elif stage == "wait" and t >= pickup.swing_start_s(planning, status):

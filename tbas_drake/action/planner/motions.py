@@ -32,6 +32,8 @@ from tbas_drake.action.planner.status import (
     log_action,
     say,
 )
+from tbas_drake.action.planner.swap import swap_if_better
+from tbas_drake.action.planner.transits import transit
 from tbas_drake.core.ties import first_max
 
 # A hold while the camera looks (after a release or a look).
@@ -43,15 +45,6 @@ _LANE_KEY_DECIMALS = 3
 # this fraction of its mass per sweep.
 _OPEN_BAND_SHARE = 0.5
 _SWEPT_DISCOUNT = 0.5
-# Cylinders that cover the hidden region for the transit to a sweep:
-# centres this far apart, of this radius.
-_REGION_OBSTACLE_SPACING_M = 0.1
-_REGION_OBSTACLE_RADIUS_M = 0.07
-# From inside the region (after a pull) the transit goes round the likely
-# target (and where the pull let go of it) with this margin, and at this
-# fraction of the velocity limits.
-_AROUND_TARGET_MARGIN_M = 0.02
-_THROUGH_REGION_SPEED_SCALE = 0.5
 # A retreat goes back to where the tool was this long before the contact
 # (free space: it just came from there), then holds while the likelihood
 # settles.
@@ -82,17 +75,6 @@ _LOOK_JOINT1_OFFSETS_RAD = (1.0, -1.0, 0.6, -0.6)
 _SAME_LOOK_RAD = 0.05
 
 
-def _region_obstacles(region):
-    """Cylinders covering the hidden region, so transits go round it."""
-    spacing = _REGION_OBSTACLE_SPACING_M
-    x0, y0, x1, y1 = region.bounds
-    obstacles = []
-    for x in np.arange(x0 + spacing / 2, x1, spacing):
-        for y in np.arange(y0 + spacing / 2, y1, spacing):
-            obstacles.append((float(x), float(y), _REGION_OBSTACLE_RADIUS_M))
-    return obstacles
-
-
 def _lane_key(lane) -> float:
     return round(lane.hand_radius_m, _LANE_KEY_DECIMALS)
 
@@ -118,32 +100,6 @@ def _next_lane(planning: Planning, status: PlannerStatus, lanes,
     return lanes[first_max(masses)]
 
 
-def _transit(planning: Planning, status: PlannerStatus, t, q, start,
-             region, polygon, likelihood):
-    """The path to a sweep's start, round the hidden region; from inside
-    it, round the likely target, slower; straight if neither plans."""
-    setup = planning.setup
-    model = CollisionModel(polygon, _region_obstacles(region))
-    path = plan_joint_path(model, q, start, seed=setup.seed + status.actions)
-    limits = None
-    if path is None and not model.is_free(q):
-        # The arm is in the region (after a pull): go round where the
-        # target most likely is, and where the pull let go of it, rather
-        # than straight through it, and not at full speed.
-        around = [p for p in (likelihood.most_likely_W,
-                              status.released_W) if p is not None]
-        model = CollisionModel(polygon, [
-            (p[0], p[1], setup.target_radius_m + _AROUND_TARGET_MARGIN_M)
-            for p in around])
-        path = plan_joint_path(model, q, start,
-                               seed=setup.seed + status.actions)
-        limits = _THROUGH_REGION_SPEED_SCALE * np.asarray(
-            planning.arm.parameters.velocity_limit_rad_s)
-    if path is None:
-        path = [q, start]  # the start is clear of the region
-    return time_parameterize(path, start_time_s=t, velocity_limits=limits)
-
-
 def plan_sweep(planning: Planning, status: PlannerStatus, t, q, likelihood,
                polygon):
     """The innate search: joint 1 sweeps the tool over the band of radii
@@ -159,6 +115,8 @@ def plan_sweep(planning: Planning, status: PlannerStatus, t, q, likelihood,
         return
     lane = _next_lane(planning, status, lanes, likelihood)
     if lane is None:
+        if swap_if_better(planning, status, t, q, polygon, likelihood):
+            return  # another object on the table reaches further
         why = ("touched it, but no face of the tool can get behind "
                "it from there: out of reach" if status.contacts_seen
                else "no touch")
@@ -173,11 +131,11 @@ def plan_sweep(planning: Planning, status: PlannerStatus, t, q, likelihood,
     end = np.array([lane.end_q1, lane.q2, lane.q3])
     if abs(q[0] - end[0]) < abs(q[0] - start[0]):
         start, end = end, start
-    transit = _transit(planning, status, t, q, start, region, polygon,
+    to_start = transit(planning, status, t, q, start, region, polygon,
                        likelihood)
     duration = abs(end[0] - start[0]) / config.sweep_speed_rad_s
     sweep = quintic_segment(start, end, 0.0, duration)
-    status.motion = Motion(MotionKind.TRANSIT, transit)
+    status.motion = Motion(MotionKind.TRANSIT, to_start)
     status.queue = [Motion(MotionKind.SWEEP, sweep, stop_on_contact=True)]
     status.actions += 1
     log_action(status, t, ActionRecord(

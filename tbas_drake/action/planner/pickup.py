@@ -268,7 +268,10 @@ def close_hand(planning: Planning, status: PlannerStatus, t, q):
     status.motion = Motion(MotionKind.HOLD, hold(q, t, CLOSE_HOLD_S))
 
 
-def carry(planning: Planning, status: PlannerStatus, t, q):
+def carry(planning: Planning, status: PlannerStatus, t, q) -> bool:
+    """To the swing's start with the object; where no carry plans, let it
+    go where it lies and take the next (let_go); True when the hand's
+    command changed."""
     pickup = status.pickup
     objects, chosen = pickup["_seen"], pickup["chosen"]
     held_G = outline_in_G(objects[chosen].contour_W, pickup["_grip"])
@@ -276,9 +279,8 @@ def carry(planning: Planning, status: PlannerStatus, t, q):
         planning, held_G, obstacles_of(planning, objects, leave_out=chosen),
         planning.setup.swing.home_q, t, q)
     if motion is None:
-        finish(status, t, "not_found", "no path carries the object clear "
-               "of the others", q)
-        return
+        return let_go(status, t, q, f"no path carries object "
+                      f"{objects[chosen].id} clear of the others")
     if status.hand_epoch.index > 0:
         start = motion.end_time() + planning.setup.swing.rest_s
         new_epoch(status, start, start + planning.setup.swing.duration_s)
@@ -290,6 +292,38 @@ def carry(planning: Planning, status: PlannerStatus, t, q):
     say(status, t, "carry to the swing's start")
     pickup["stage"] = "carry"
     status.motion = Motion(MotionKind.TRANSIT, motion)
+    return False
+
+
+def let_go(status: PlannerStatus, t, q, why: str) -> bool:
+    """Opens the hand on an object that cannot be carried out (it lies
+    where it lay), to back off and take the next untried one (stages
+    let_go → retry); not found when none is left. True when the hand's
+    command changed."""
+    pickup = status.pickup
+    order = ranked(pickup["_scores"], [k for k in range(len(pickup["_seen"]))
+                                       if k not in pickup["_tried"]])
+    if not order:
+        finish(status, t, "not_found", why, q)
+        return False
+    say(status, t, why + ": let go, take the next")
+    status.grip_closed = False
+    new_epoch(status)
+    pickup.update(stage="let_go", _next=order)
+    status.motion = Motion(MotionKind.HOLD, hold(q, t, CLOSE_HOLD_S))
+    return True
+
+
+def retry(planning: Planning, status: PlannerStatus, t, q):
+    """Backed off from an object let go: reach the next that plans."""
+    pickup = status.pickup
+    objects, scores = pickup["_seen"], pickup["_scores"]
+    for k in pickup["_next"]:
+        if start_reach(planning, status, t, q, k):
+            pickup["choices"] = pickup["choices"] + [
+                choice_record(t, objects, scores, k)]
+            return
+    finish(status, t, "not_found", "no path to another object", q)
 
 
 def start_swing(planning: Planning, status: PlannerStatus, t):

@@ -14,6 +14,7 @@ import itertools
 import numpy as np
 from shapely.geometry import Polygon, box
 
+from tbas_drake.action.motion_planning.collision import CollisionModel
 from tbas_drake.action.motion_planning.timing import hold
 from tbas_drake.action.planner.config import Planning
 from tbas_drake.action.planner.estimates import tool_polygon
@@ -41,6 +42,8 @@ from tbas_drake.action.planner.status import (
     finish,
     say,
 )
+from tbas_drake.action.planner.transits import transit
+from tbas_drake.action.retrieval_geometry import occluded_region
 from tbas_drake.action.table_space import keep_out, outline_at, put_down_places
 from tbas_drake.action.tool_choice import pull_probability
 from tbas_drake.action.tool_function import ChoiceSetup, pull_reach_m
@@ -96,15 +99,16 @@ def recheck_choice(planning: Planning, status: PlannerStatus, t, q, schema,
         return False
     held = held_probability(planning, schema, likelihood)
     say(status, t, f"the learned tool: p {held:.3f}")
-    return swap_if_better(planning, status, t, q, schema, likelihood,
-                          at_least=held + RECHECK_MARGIN)
+    return swap_if_better(planning, status, t, q, tool_polygon(schema),
+                          likelihood, at_least=held + RECHECK_MARGIN)
 
 
-def swap_if_better(planning: Planning, status: PlannerStatus, t, q, schema,
+def swap_if_better(planning: Planning, status: PlannerStatus, t, q, held_G,
                    likelihood: Likelihood,
                    at_least: float | None = None) -> bool:
-    """Starts putting the tool back if another object would do better (at
-    least `at_least` likely: better_object)."""
+    """Starts putting the tool (its learned outline `held_G`) down if
+    another object would do better (at least `at_least` likely:
+    better_object)."""
     if not planning.setup.pickup or not status.grip_closed:
         return False
     found = better_object(planning, status, likelihood, at_least)
@@ -117,7 +121,7 @@ def swap_if_better(planning: Planning, status: PlannerStatus, t, q, schema,
     say_scores(status, t, objects, scores)
     say(status, t, f"object {objects[chosen].id} reaches where this tool "
         "cannot pull from: put the tool down")
-    motion = _put_down_motion(planning, status, tool_polygon(schema), t, q)
+    motion = _put_down_motion(planning, status, held_G, t, q, likelihood)
     if motion is None:
         return False  # no way back: it ends not found with this tool
     close_action_log(status, t)
@@ -132,23 +136,45 @@ def swap_if_better(planning: Planning, status: PlannerStatus, t, q, schema,
 
 
 def _put_down_motion(planning: Planning, status: PlannerStatus, held_G, t,
-                     q):
-    """The carry that puts the tool down: back where the hand closed on
-    it, or for one held from the start, to the first free place
-    (table_space.put_down_places) of PUT_DOWN_TRIES that a carry reaches;
-    where it will lie then joins the objects seen (and tried). None when
-    no carry plans."""
+                     q, likelihood: Likelihood | None):
+    """The motion that puts the tool down: out of the hidden region to the
+    swing's home if the search left the tool there (transits.transit),
+    then the carry back where the hand closed on it, or for one held from
+    the start, to the first free place (table_space.put_down_places) of
+    PUT_DOWN_TRIES that a carry reaches; where it will lie then joins the
+    objects seen (and tried). None when no carry plans."""
+    pickup = status.pickup
+    obstacles = obstacles_of(planning, pickup["_seen"],
+                             leave_out=pickup.get("chosen"))
+    lead = None
+    if not CollisionModel(held_G, obstacles).is_free(q):
+        setup = planning.setup
+        home = np.asarray(setup.swing.home_q, float)
+        lead = transit(planning, status, t, q, home, occluded_region(
+            setup.blinder_x, setup.blinder_y), held_G,
+            likelihood or Likelihood())
+        t, q = lead.end_time(), home
+    motion = _carry_down(planning, status, held_G, obstacles, t, q)
+    if motion is not None and lead is not None:
+        lead.ConcatenateInTime(motion)
+        motion = lead
+    return motion
+
+
+def _carry_down(planning: Planning, status: PlannerStatus, held_G,
+                obstacles, t, q):
     pickup = status.pickup
     objects = pickup["_seen"]
-    obstacles = obstacles_of(planning, objects, leave_out=pickup.get("chosen"))
     if "_q_close" in pickup:
         return carry_motion(planning, held_G, obstacles, pickup["_q_close"],
                             t, q)
     setup = planning.setup
     (x0, x1), (y0, y1) = setup.blinder_x, setup.blinder_y
     shape = Polygon(held_G)
+    (tx0, tx1), (ty0, ty1) = setup.table_x, setup.table_y
     places = put_down_places(shape, [Polygon(o.contour_W) for o in objects],
-                             keep_out(box(x0, y0, x1, y1), setup.swing))
+                             keep_out(box(x0, y0, x1, y1), setup.swing),
+                             box(tx0, ty0, tx1, ty1))
     for pose, q_goal in itertools.islice(places, PUT_DOWN_TRIES):
         motion = carry_motion(planning, held_G, obstacles, q_goal, t, q)
         if motion is not None:

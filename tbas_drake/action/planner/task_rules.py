@@ -278,7 +278,7 @@ def not_found_without_mass(planning: Planning, status, inputs, t,
         status.released_W = None
         if motions.plan_look(planning, status, t, q, polygon, released):
             return True
-    if swap_if_better(planning, status, t, q, inputs.schema, likelihood):
+    if swap_if_better(planning, status, t, q, polygon, likelihood):
         return True
     finish(status, t, "not_found",
            f"mass within reach {mass:.3f} (where a face of the tool can "

@@ -1,0 +1,36 @@
+"""What the robot learned of a tool it held from the table, checked in the
+frame the world says it held it at (the record's `grasp_G`, read from the
+plant), shared by the rack episode tests."""
+
+from shapely.geometry import Polygon
+
+from tbas_drake.experiments.grasps import tool_in_grip
+from tbas_drake.world.tools import load_tool
+
+# The learned outline against the true one in the grasp's frame. It is
+# pixel-limited (2.4 cm stems and arms at the camera's 1.25 cm pixels) and
+# lies 0.5-1 cm further out along G's x than the truth: measured 0.75-0.87
+# over five grasps of the T and the branch (the handed tools' evaluation
+# median is 0.87-0.95). The same outline in a frame that ignores the
+# grasp's offset (G at the file's G) gave 0.46-0.59: the bound and the
+# margin tell the two apart.
+LEARNED_IOU = 0.7
+FRAME_MARGIN = 0.1
+MASS_REL_ERROR = 0.02
+
+
+def assert_learned_where_held(grasp: dict, tool_file: str):
+    """The body schema's outline (IoU) and the inertia (mass) of the tool
+    held at grasp["grasp_G"] match the tool file there."""
+    learned = Polygon(grasp["body_schema"]["polygon_G"])
+    spec = load_tool(tool_file)
+
+    def iou(grasp_O):
+        truth = tool_in_grip(spec, grasp_O).shape_G
+        return learned.intersection(truth).area / learned.union(truth).area
+
+    held = iou(grasp["grasp_G"])
+    assert held > LEARNED_IOU, (grasp["object"], held)
+    if max(abs(v) for v in grasp["grasp_G"]) > 1e-3:
+        assert held > iou((0.0, 0.0, 0.0)) + FRAME_MARGIN, grasp["object"]
+    assert grasp["inertia"]["rel_error"]["mass"] < MASS_REL_ERROR
