@@ -1,8 +1,9 @@
 """A whole episode with the paper's four tools lying on the table and the
-hand empty: the robot scores each outline it sees, takes the best, learns
-it (polygon and inertia, against the object in the frame it was grasped
-at), and brings the target out; the objects it did not take stay where
-they lay (all against ground truth)."""
+hand empty: the robot scores each outline it sees, takes the best (one it
+cannot carry out from between the others it lets go, and takes the next
+best), learns it (polygon and inertia, against the object in the frame it
+was grasped at), and brings the target out; the objects it did not use
+stay where they lay (all against ground truth)."""
 
 import math
 
@@ -34,6 +35,15 @@ def rack_episode():
                                  frame_rate_hz=0.0)
 
 
+def _true_centre(scenario, name):
+    entry = next(item for item in scenario.rack if item.tool == name)
+    tool = load_tool(entry.tool)
+    x, y, theta = entry.pose_W
+    c, s = math.cos(theta), math.sin(theta)
+    centroid = np.array(tool.shape_G.centroid.coords[0])
+    return np.array([x, y]) + np.array([[c, -s], [s, c]]) @ centroid
+
+
 def test_the_robot_takes_the_best_scored_object_and_retrieves(rack_episode):
     scenario, result = rack_episode
     record = result.record
@@ -41,25 +51,26 @@ def test_the_robot_takes_the_best_scored_object_and_retrieves(rack_episode):
     blinder = scenario.blinder
     assert target_retrieved(record["target"]["final_W"], blinder.x_range,
                             blinder.y_range)
-    (grasp,) = record["tools"]
-    choice = grasp["choice"]
-    seen = choice["objects"]
-    assert len(seen) == len(PAPER_TOOLS)
-    best = max(o["score"] for o in seen)
-    assert seen[choice["chosen"]]["score"] == best
-    # What the hand closed on (ground truth) is the object it chose: the
-    # true centroid of the grasped tool is the chosen outline's centre.
-    entry = next(item for item in scenario.rack
-                 if item.tool == grasp["object"])
-    tool = load_tool(entry.tool)
-    x, y, theta = entry.pose_W
-    c, s = math.cos(theta), math.sin(theta)
-    centroid = np.array(tool.shape_G.centroid.coords[0])
-    true_centre = np.array([x, y]) + np.array([[c, -s], [s, c]]) @ centroid
-    assert np.linalg.norm(np.asarray(seen[choice["chosen"]]["center_W"])
-                          - true_centre) < 0.02
-    # It learned that object, in the frame it held it at.
-    assert_learned_where_held(grasp, entry.tool)
+    # Any object it could not carry out it let go (then took the next).
+    *let_go, used = record["tools"]
+    assert all(g["t_release_s"] is not None for g in let_go)
+    assert used["t_release_s"] is None
+    tried = []
+    for grasp in record["tools"]:
+        choice = grasp["choice"]
+        seen = choice["objects"]
+        assert len(seen) == len(PAPER_TOOLS)
+        best = max(seen[k]["score"] for k in range(len(seen))
+                   if k not in tried)
+        assert seen[choice["chosen"]]["score"] == best
+        tried.append(choice["chosen"])
+        # What the hand closed on (ground truth) is the object it chose:
+        # the grasped tool's true centroid is the chosen outline's centre.
+        assert np.linalg.norm(
+            np.asarray(seen[choice["chosen"]]["center_W"])
+            - _true_centre(scenario, grasp["object"])) < 0.02
+    # It learned the one it used, in the frame it held it at.
+    assert_learned_where_held(used, used["object"])
     assert record["contact_scoring"]["false_contacts"] == 0
     assert record["contact_scoring"]["missed_contacts"] == 0
     assert record["release_checks"] == []
@@ -67,13 +78,13 @@ def test_the_robot_takes_the_best_scored_object_and_retrieves(rack_episode):
 
 def test_the_objects_not_taken_lie_where_they_lay(rack_episode):
     scenario, result = rack_episode
-    (grasp,) = result.record["tools"]
+    used = result.record["tools"][-1]
     world = result.handles.world
     plant = world.plant
     context = plant.GetMyContextFromRoot(result.simulator.get_context())
     for item, entry in zip(world.rack, scenario.rack):
-        if item.name == grasp["object"]:
-            continue
+        if item.name == used["object"]:
+            continue  # (one let go lies where it lay)
         x, y, _ = planar_pose(plant.EvalBodyPoseInWorld(context, item.body))
         assert math.hypot(x - entry.pose_W[0], y - entry.pose_W[1]) < (
             STILL_M), item.name
