@@ -6,8 +6,11 @@ controller, with no TBAS system in the diagram, in one process.
 
 The bare diagram is tbas_drake.world.scene.AddTbasWorld (plant, scene graph,
 sensors, distractor drive, camera) + a TrajectorySource of the episode's
-swing (held at home once it ends) + an InverseDynamicsController on the
-bare arm's own MultibodyPlant + a FrameSampler that takes the camera's
+swing (held at home once it ends) + Drake's C++ computed torque on the
+bare arm's own MultibodyPlant (an InverseDynamics fed the PD's desired
+acceleration by a MatrixGain: InverseDynamicsController's law without its
+PID's integral state, so that neither diagram has continuous state) + a
+FrameSampler that takes the camera's
 colour image when the TBAS segmenter does: every frame of the swing, then
 at tbas_drake.experiments.diagram.WATCH_RATE_HZ (so the camera renders
 exactly as often
@@ -32,9 +35,9 @@ from pydrake.common import RandomGenerator
 from pydrake.common.value import AbstractValue
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
-from pydrake.systems.controllers import InverseDynamicsController
+from pydrake.systems.controllers import InverseDynamics
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import TrajectorySource
+from pydrake.systems.primitives import MatrixGain, Multiplexer, TrajectorySource
 from pydrake.systems.sensors import ImageRgba8U
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
@@ -47,6 +50,11 @@ from tbas_drake.experiments.scenario import load_scenario  # noqa: E402
 from tbas_drake.world.scene import AddTbasWorld  # noqa: E402
 from tbas_drake.world.tools import load_tool  # noqa: E402
 
+# The bare scene's joint PD on the acceleration (InverseDynamicsController's
+# kp, kd with ki = 0 before).
+_BARE_KP = 100.0
+_BARE_KD = 20.0
+
 
 def _arm_only_plant(time_step: float) -> MultibodyPlant:
     """The bare arm alone, for the inverse-dynamics controller's model."""
@@ -54,6 +62,24 @@ def _arm_only_plant(time_step: float) -> MultibodyPlant:
     AddArm(plant)
     plant.Finalize()
     return plant
+
+
+def add_bare_controller(builder, plant, desired_state, arm_state, actuation):
+    """τ = ID(q, v, Kp (q_d − q) + Kd (v_d − v)) with C++ systems only."""
+    n = plant.num_velocities()
+    kp, kd = _BARE_KP * np.eye(n), _BARE_KD * np.eye(n)
+    states = builder.AddNamedSystem("controller_states",
+                                    Multiplexer([2 * n, 2 * n]))
+    pd = builder.AddNamedSystem("controller_pd",
+                                MatrixGain(np.hstack([kp, kd, -kp, -kd])))
+    dynamics = builder.AddNamedSystem("controller", InverseDynamics(plant))
+    builder.Connect(desired_state, states.get_input_port(0))
+    builder.Connect(arm_state, states.get_input_port(1))
+    builder.Connect(states.get_output_port(), pd.get_input_port())
+    builder.Connect(pd.get_output_port(),
+                    dynamics.get_input_port_desired_acceleration())
+    builder.Connect(arm_state, dynamics.get_input_port_estimated_state())
+    builder.Connect(dynamics.get_output_port_generalized_force(), actuation)
 
 
 class FrameSampler(LeafSystem):
@@ -91,23 +117,11 @@ def run_bare(scenario, tool, sim_time_s: float) -> dict:
     source = builder.AddNamedSystem(
         "swing", TrajectorySource(swing.trajectory(), 1)
     )
-    controller = builder.AddNamedSystem(
-        "controller",
-        InverseDynamicsController(
-            _arm_only_plant(scenario.plant.time_step),
-            kp=np.full(3, 100.0),
-            ki=np.zeros(3),
-            kd=np.full(3, 20.0),
-            has_reference_acceleration=False,
-        ),
-    )
-    builder.Connect(
-        world.arm_state, controller.get_input_port_estimated_state()
-    )
-    builder.Connect(
-        source.get_output_port(), controller.get_input_port_desired_state()
-    )
-    builder.Connect(controller.get_output_port_control(), world.arm_actuation)
+    # The controller's model outlives the diagram's build (InverseDynamics
+    # keeps a pointer to it).
+    arm_plant = _arm_only_plant(scenario.plant.time_step)
+    add_bare_controller(builder, arm_plant, source.get_output_port(),
+                        world.arm_state, world.arm_actuation)
     camera_sampler = builder.AddNamedSystem(
         "camera_sampler",
         FrameSampler(1.0 / scenario.camera.fps, swing.end_s,
@@ -115,6 +129,7 @@ def run_bare(scenario, tool, sim_time_s: float) -> dict:
     )
     builder.Connect(world.color_image, camera_sampler.get_input_port())
     diagram = builder.Build()
+    assert diagram.CreateDefaultContext().num_continuous_states() == 0
     simulator = Simulator(diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)
     context = simulator.get_mutable_context()

@@ -242,3 +242,36 @@ def test_wrist_sensor_reports_the_mean_of_the_last_window_of_samples():
         expected = samples[max(0, k - 4):k + 1].sum(axis=0) / 5
         np.testing.assert_allclose(
             mean.get_output_port().Eval(context), expected, atol=1e-12)
+
+
+def test_distractor_moves_on_its_circle_and_the_world_has_no_continuous_state():
+    """Oracle: the scenario's circle, centre + r (cos ωt, sin ωt), yaw ωt.
+    The stateless PD drive tracks it within the error a PD leaves on the
+    carriage (m r ω² / Kp ≈ 1.6 mm), and the world alone has no continuous
+    state for the Simulator to integrate between plant steps."""
+    scenario = load_scenario()
+    config = scenario.distractor
+    builder = DiagramBuilder()
+    world = AddTbasWorld(builder, scenario, None, initial_arm_q=HOME_Q)
+    idle = builder.AddSystem(ConstantVectorSource(np.zeros(3)))
+    builder.Connect(idle.get_output_port(), world.arm_actuation)
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    assert context.num_continuous_states() == 0
+    plant = world.plant
+    omega = 2 * np.pi / config.period_s
+    seen = []
+    for t in (1.0, 1.75, 2.5, 3.25):
+        simulator.AdvanceTo(t)
+        x, y, yaw = plant.GetPositions(plant.GetMyContextFromRoot(context),
+                                       world.distractor)
+        expected = (np.asarray(config.center_W)
+                    + config.radius_m * np.array([np.cos(omega * t),
+                                                  np.sin(omega * t)]))
+        assert np.linalg.norm([x, y] - expected) < 0.005
+        assert yaw == pytest.approx(omega * t, abs=0.02)
+        seen.append((x, y))
+    # A quarter period apart, the box is a quarter circle's chord away.
+    chord = config.radius_m * np.sqrt(2)
+    assert np.linalg.norm(np.subtract(seen[1], seen[0])) > 0.9 * chord

@@ -23,9 +23,8 @@ from pydrake.multibody.plant import (
     MultibodyPlant,
 )
 from pydrake.multibody.tree import RigidBody, SpatialInertia
-from pydrake.systems.controllers import PidController
 from pydrake.systems.framework import DiagramBuilder, InputPort, OutputPort
-from pydrake.systems.primitives import TrajectorySource
+from pydrake.systems.primitives import MatrixGain, Multiplexer, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from tbas_drake.core.arm_plant import AddArm
@@ -249,21 +248,32 @@ def _exclude_self_collisions(plant: MultibodyPlant, scene_graph,
         CollisionFilterDeclaration().ExcludeWithin(geometries))
 
 
+def distractor_pd_gain() -> np.ndarray:
+    """The distractor's drive as one matrix: u = Kp (q_d − q) + Kd (v_d − v)
+    on [q_d, v_d, q, v]. A PD with no integral term has no state: the
+    diagram then has no continuous state, and the Simulator takes the
+    plant's discrete steps without integrating anything between them."""
+    kp, kd = np.diag(_DISTRACTOR_KP), np.diag(_DISTRACTOR_KD)
+    return np.hstack([kp, kd, -kp, -kd])
+
+
 def _add_distractor_drive(builder: DiagramBuilder, plant: MultibodyPlant,
                           distractor, trajectory: PiecewisePolynomial):
-    """The distractor starts at its path's start and a PID drive keeps it
-    on the path."""
+    """The distractor starts at its path's start and a PD drive (C++
+    primitives, stateless) keeps it on the path."""
     plant.SetDefaultPositions(distractor, trajectory.value(0.0)[:, 0])
     source = builder.AddNamedSystem(
         "distractor_path", TrajectorySource(trajectory, 1))
-    pid = builder.AddNamedSystem("distractor_drive", PidController(
-        kp=np.array(_DISTRACTOR_KP), ki=np.zeros(len(_DISTRACTOR_KP)),
-        kd=np.array(_DISTRACTOR_KD)))
+    state_size = 2 * len(_DISTRACTOR_KP)
+    states = builder.AddNamedSystem(
+        "distractor_states", Multiplexer([state_size, state_size]))
+    drive = builder.AddNamedSystem("distractor_drive",
+                                   MatrixGain(distractor_pd_gain()))
+    builder.Connect(source.get_output_port(), states.get_input_port(0))
     builder.Connect(plant.get_state_output_port(distractor),
-                    pid.get_input_port_estimated_state())
-    builder.Connect(source.get_output_port(),
-                    pid.get_input_port_desired_state())
-    builder.Connect(pid.get_output_port_control(),
+                    states.get_input_port(1))
+    builder.Connect(states.get_output_port(), drive.get_input_port())
+    builder.Connect(drive.get_output_port(),
                     plant.get_actuation_input_port(distractor))
 
 
