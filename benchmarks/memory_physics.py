@@ -42,6 +42,15 @@ from tbas_drake.world.scene import TARGET_HEIGHT_M, AddTbasWorld  # noqa: E402
 OUT = Path(__file__).resolve().parent / "out"
 START_W = (0.5, 0.45)
 PULSE_S = 0.005
+
+
+def pulse_duration_s(time_step: float) -> float:
+    """PULSE_S in whole plant steps: the discrete plant holds the force it
+    reads at a step's start over the whole step, so a pulse of 2.5 steps
+    (5 ms at 2 ms) would deliver 3 steps' impulse, 1.2 J, and slide the
+    target 1.44 times as far as J predicts."""
+    return time_step * max(1, round(PULSE_S / time_step))
+
 PULSE_START_S = 0.2
 SETTLE_S = 1.2
 
@@ -106,8 +115,10 @@ def poke(simulator, diagram, plant, body, pulse, impulse, z):
     diagram.SetDefaultContext(context)
     diagram.get_input_port(0).FixValue(context, np.zeros(3))
     pulse_context = pulse.GetMyMutableContextFromRoot(context)
+    duration = pulse_duration_s(plant.time_step())
     pulse_context.get_mutable_numeric_parameter(0).SetFromVector(
-        [impulse[0] / PULSE_S, impulse[1] / PULSE_S, PULSE_START_S, PULSE_S, z]
+        [impulse[0] / duration, impulse[1] / duration, PULSE_START_S,
+         duration, z]
     )
     plant_context = plant.GetMyContextFromRoot(context)
     simulator.Initialize()
@@ -158,7 +169,7 @@ def main(argv=None):
 
     summary = {
         "k_theory_m_per_N2s2": k_theory,
-        "pulse_s": PULSE_S,
+        "pulse_s": pulse_duration_s(plant.time_step()),
         "wall_s": wall,
     }
     fig, ax = plt.subplots(figsize=(6, 4.5))
