@@ -5,6 +5,7 @@ camera) and the distractor's own drive.
 """
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 from pydrake.geometry import (
@@ -13,6 +14,7 @@ from pydrake.geometry import (
     CollisionFilterDeclaration,
     Cylinder,
     ProximityProperties,
+    SceneGraph,
     Sphere,
 )
 from pydrake.math import RigidTransform
@@ -25,6 +27,7 @@ from pydrake.multibody.plant import (
 from pydrake.multibody.tree import RigidBody, SpatialInertia
 from pydrake.systems.framework import DiagramBuilder, InputPort, OutputPort
 from pydrake.systems.primitives import MatrixGain, Multiplexer, TrajectorySource
+from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 from pydrake.trajectories import PiecewisePolynomial
 
 from tbas_drake.core.arm_plant import AddArm
@@ -154,13 +157,25 @@ def distractor_trajectory(scenario: WorldScenario,
     return PiecewisePolynomial.CubicShapePreserving(times, samples, True)
 
 
-def AddTbasWorld(builder: DiagramBuilder, scenario: WorldScenario,
-                 tool: ToolSpec | None, *, hand_path=None,
-                 initial_arm_q=None) -> World:
-    """Adds the plant, scene graph, sensors and distractor drive to
-    `builder`. `tool=None` leaves the hand empty. The plant's default state
-    has the arm at `initial_arm_q` and the distractor at its path's start."""
-    plant, scene_graph = AddMultibodyPlant(scenario.plant, builder)
+class _Bodies(NamedTuple):
+    """What _add_bodies added (ground truth)."""
+
+    arm: object  # ModelInstanceIndex
+    link_bodies: list[RigidBody]
+    tool_body: RigidBody | None
+    target_body: RigidBody | None
+    post_body: RigidBody | None
+    distractor: object | None  # ModelInstanceIndex
+    rack: list[RackObject]
+
+
+def _add_bodies(plant: MultibodyPlant, scenario: WorldScenario,
+                tool: ToolSpec | None) -> _Bodies:
+    """The world's bodies and their geometry on `plant`, before Finalize:
+    the arm, the table, the screen, the tool, the target, the post, the
+    distractor and the rack. The physics plant and the camera's copy of it
+    (_add_camera_scene) are both built here, so that their positions agree
+    element by element."""
     parser = Parser(plant)
     arm = AddArm(plant, parser)
     parser.AddModelsFromUrl("package://tbas_drake/table.sdf")
@@ -191,6 +206,19 @@ def AddTbasWorld(builder: DiagramBuilder, scenario: WorldScenario,
             "package://tbas_drake/distractor.sdf")
     rack = [AddRackObject(plant, load_tool(entry.tool), i, entry.pose_W,
                           friction) for i, entry in enumerate(scenario.rack)]
+    return _Bodies(arm, link_bodies, tool_body, target_body, post_body,
+                   distractor, rack)
+
+
+def AddTbasWorld(builder: DiagramBuilder, scenario: WorldScenario,
+                 tool: ToolSpec | None, *, hand_path=None,
+                 initial_arm_q=None) -> World:
+    """Adds the plant, scene graph, sensors and distractor drive to
+    `builder`. `tool=None` leaves the hand empty. The plant's default state
+    has the arm at `initial_arm_q` and the distractor at its path's start."""
+    plant, scene_graph = AddMultibodyPlant(scenario.plant, builder)
+    (arm, link_bodies, tool_body, target_body, post_body, distractor,
+     rack) = _add_bodies(plant, scenario, tool)
     # Link 3's tip is the open hand: it closes round what it touches and
     # never pushes a rack object (below); the gripper filters links 1-2
     # against the object it holds.
@@ -225,7 +253,7 @@ def AddTbasWorld(builder: DiagramBuilder, scenario: WorldScenario,
         _add_distractor_drive(builder, plant, distractor,
                               distractor_trajectory(scenario, hand_path))
     camera_model, image_port = AddOverheadCamera(
-        builder, scene_graph, scenario)
+        builder, _add_camera_scene(builder, plant, scenario, tool), scenario)
     return World(
         plant=plant, scene_graph=scene_graph, arm=arm, tool=tool,
         tool_body=tool_body, target_body=target_body, distractor=distractor,
@@ -236,6 +264,32 @@ def AddTbasWorld(builder: DiagramBuilder, scenario: WorldScenario,
         tactile_contacts=skin.get_output_port(),
         color_image=image_port, post_body=post_body, rack=rack,
         gripper=gripper)
+
+
+def _add_camera_scene(builder: DiagramBuilder, plant: MultibodyPlant,
+                      scenario: WorldScenario,
+                      tool: ToolSpec | None) -> SceneGraph:
+    """The camera's own SceneGraph: a copy of the world's bodies, posed from
+    `plant`'s positions by Drake's MultibodyPositionToGeometryPose. A
+    SceneGraph hands its poses to every render engine whenever anything
+    queries it, and the contact solver queries the physics' at every plant
+    step; the camera renders at most 30 times a second. On a scene of its
+    own the renderer is posed only when it renders (docs/results/speed.md:
+    the world's step costs about a quarter less)."""
+    camera_plant = MultibodyPlant(scenario.plant.time_step)
+    camera_scene = builder.AddNamedSystem("camera_scene_graph", SceneGraph())
+    camera_plant.RegisterAsSourceForSceneGraph(camera_scene)
+    _add_bodies(camera_plant, scenario, tool)
+    camera_plant.Finalize()
+    poses = builder.AddNamedSystem(
+        "camera_poses",
+        MultibodyPositionToGeometryPose(camera_plant,
+                                        input_multibody_state=True))
+    builder.Connect(plant.get_state_output_port(), poses.get_input_port())
+    builder.Connect(poses.get_output_port(),
+                    camera_scene.get_source_pose_port(
+                        camera_plant.get_source_id()))
+    return camera_scene
 
 
 def _exclude_self_collisions(plant: MultibodyPlant, scene_graph,
