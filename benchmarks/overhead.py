@@ -129,7 +129,6 @@ def run_bare(scenario, tool, sim_time_s: float) -> dict:
     )
     builder.Connect(world.color_image, camera_sampler.get_input_port())
     diagram = builder.Build()
-    assert diagram.CreateDefaultContext().num_continuous_states() == 0
     simulator = Simulator(diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)
     context = simulator.get_mutable_context()
@@ -145,6 +144,8 @@ def run_bare(scenario, tool, sim_time_s: float) -> dict:
         "wall_s": wall,
         "cpu_s": cpu,
         "sim_time_s": sim_time_s,
+        # 0: the Simulator integrates nothing between plant steps.
+        "continuous_states": context.num_continuous_states(),
         "final_q_error_rad": float(
             np.max(np.abs(q - np.asarray(swing.home_q)))
         ),
@@ -192,7 +193,8 @@ def main():
             f"({tbas['outcome']}) in {tbas['wall_s']:.2f} s wall, "
             f"{tbas['cpu_s']:.2f} s CPU (CPU includes building); bare "
             f"in {bare['wall_s']:.2f} s wall, {bare['cpu_s']:.2f} s CPU "
-            f"(swing tracked to {bare['final_q_error_rad']:.1e} rad)",
+            f"(swing tracked to {bare['final_q_error_rad']:.1e} rad; "
+            f"{bare['continuous_states']} continuous states)",
             flush=True,
         )
     tbas_wall = statistics.median(r["wall_s"] for r in tbas_runs)

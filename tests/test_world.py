@@ -275,3 +275,41 @@ def test_distractor_moves_on_its_circle_and_the_world_has_no_continuous_state():
     # A quarter period apart, the box is a quarter circle's chord away.
     chord = config.radius_m * np.sqrt(2)
     assert np.linalg.norm(np.subtract(seen[1], seen[0])) > 0.9 * chord
+
+
+def test_camera_scene_renders_what_the_physics_scene_would():
+    """Oracle: the same camera on the physics SceneGraph itself (where it
+    was before it had a scene of its own). After the arm, the tool and the
+    distractor have moved, the two images agree pixel for pixel; the
+    physics SceneGraph holds no renderer, so it poses none at each step."""
+    from pydrake.geometry import MakeRenderEngineVtk, RenderEngineVtkParams
+    from pydrake.systems.sensors import RgbdSensor
+    scenario = load_scenario()
+    scenario.target.position_W = [-0.45, 0.45]  # in view, not hidden
+    config = scenario.camera
+    builder = DiagramBuilder()
+    world = AddTbasWorld(builder, scenario, load_tool("T"),
+                         initial_arm_q=HOME_Q)
+    scene_graph = world.scene_graph
+    assert not scene_graph.HasRenderer(config.renderer_name)
+    scene_graph.AddRenderer(config.renderer_name, MakeRenderEngineVtk(
+        RenderEngineVtkParams(default_clear_color=[0.0, 0.0, 0.0])))
+    color_camera, depth_camera = config.MakeCameras()
+    reference = builder.AddSystem(RgbdSensor(
+        parent_id=scene_graph.world_frame_id(),
+        X_PB=config.X_PB.GetDeterministicValue(),
+        color_camera=color_camera, depth_camera=depth_camera))
+    builder.Connect(scene_graph.get_query_output_port(),
+                    reference.query_object_input_port())
+    push = builder.AddSystem(ConstantVectorSource([0.6, -0.4, 0.1]))
+    builder.Connect(push.get_output_port(), world.arm_actuation)
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    start = np.array(_eval(world.color_image, context).data)
+    simulator.AdvanceTo(0.4)
+    seen = np.array(_eval(world.color_image, context).data)
+    expected = np.array(_eval(reference.color_image_output_port(),
+                              context).data)
+    assert np.count_nonzero(np.any(seen != start, axis=2)) > 50  # it moved
+    np.testing.assert_array_equal(seen, expected)
