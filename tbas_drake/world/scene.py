@@ -171,11 +171,9 @@ class _Bodies(NamedTuple):
 
 def _add_bodies(plant: MultibodyPlant, scenario: WorldScenario,
                 tool: ToolSpec | None) -> _Bodies:
-    """The world's bodies and their geometry on `plant`, before Finalize:
-    the arm, the table, the screen, the tool, the target, the post, the
-    distractor and the rack. The physics plant and the camera's copy of it
-    (_add_camera_scene) are both built here, so that their positions agree
-    element by element."""
+    """The world's bodies and geometry on `plant`, before Finalize. The
+    physics plant and the camera's copy (_add_camera_scene) are both built
+    here, so that their positions agree element by element."""
     parser = Parser(plant)
     arm = AddArm(plant, parser)
     parser.AddModelsFromUrl("package://tbas_drake/table.sdf")
@@ -269,13 +267,11 @@ def AddTbasWorld(builder: DiagramBuilder, scenario: WorldScenario,
 def _add_camera_scene(builder: DiagramBuilder, plant: MultibodyPlant,
                       scenario: WorldScenario,
                       tool: ToolSpec | None) -> SceneGraph:
-    """The camera's own SceneGraph: a copy of the world's bodies, posed from
-    `plant`'s positions by Drake's MultibodyPositionToGeometryPose. A
-    SceneGraph hands its poses to every render engine whenever anything
-    queries it, and the contact solver queries the physics' at every plant
-    step; the camera renders at most 30 times a second. On a scene of its
-    own the renderer is posed only when it renders (docs/results/speed.md:
-    the world's step costs about a quarter less)."""
+    """The camera's own SceneGraph: a copy of the world's bodies posed from
+    `plant`'s state (MultibodyPositionToGeometryPose). A SceneGraph poses
+    every render engine whenever it is queried, and the contact solver
+    queries the physics' at every step: here VTK is posed only when the
+    camera renders (docs/results/speed.md)."""
     camera_plant = MultibodyPlant(scenario.plant.time_step)
     camera_scene = builder.AddNamedSystem("camera_scene_graph", SceneGraph())
     camera_plant.RegisterAsSourceForSceneGraph(camera_scene)
