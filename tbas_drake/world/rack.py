@@ -218,3 +218,24 @@ def rack_problem(s, tools: list[ToolSpec], held_name: str | None,
                     f"within {MAX_RACK_DISTANCE_M} m of the base)")
         outlines.append((i, shape))
     return None
+
+
+def rack_start_poses(plant: MultibodyPlant, arm, scenario,
+                     initial_arm_q) -> list:
+    """Each rack object's planar pose at start: its scenario pose, or for
+    the one in the hand, G's pose with the arm at `initial_arm_q` (the
+    object's frame is its file's G)."""
+    poses = [list(entry.pose_W) for entry in scenario.rack]
+    held = scenario.rack_in_hand()
+    if held is not None:
+        if initial_arm_q is None:
+            raise ValueError("a rack object in the hand needs the arm's "
+                             "initial configuration")
+        context = plant.CreateDefaultContext()
+        plant.SetPositions(context, arm, np.asarray(initial_arm_q, float))
+        X_WG = plant.GetFrameByName("grip", arm).CalcPoseInWorld(context)
+        R = X_WG.rotation().matrix()
+        p = X_WG.translation()
+        poses[held] = [float(p[0]), float(p[1]),
+                       float(np.arctan2(R[1, 0], R[0, 0]))]
+    return poses

@@ -5,6 +5,7 @@ camera) and the distractor's own drive.
 """
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 from pydrake.geometry import (
@@ -13,6 +14,7 @@ from pydrake.geometry import (
     CollisionFilterDeclaration,
     Cylinder,
     ProximityProperties,
+    SceneGraph,
     Sphere,
 )
 from pydrake.math import RigidTransform
@@ -23,9 +25,9 @@ from pydrake.multibody.plant import (
     MultibodyPlant,
 )
 from pydrake.multibody.tree import RigidBody, SpatialInertia
-from pydrake.systems.controllers import PidController
 from pydrake.systems.framework import DiagramBuilder, InputPort, OutputPort
-from pydrake.systems.primitives import TrajectorySource
+from pydrake.systems.primitives import MatrixGain, Multiplexer, TrajectorySource
+from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 from pydrake.trajectories import PiecewisePolynomial
 
 from tbas_drake.core.arm_plant import AddArm
@@ -35,6 +37,7 @@ from tbas_drake.world.rack import (
     AddRackObject,
     RackObject,
     filter_feet_collisions,
+    rack_start_poses,
     set_rack_default_poses,
 )
 from tbas_drake.world.scenario import WorldScenario
@@ -155,13 +158,24 @@ def distractor_trajectory(scenario: WorldScenario,
     return PiecewisePolynomial.CubicShapePreserving(times, samples, True)
 
 
-def AddTbasWorld(builder: DiagramBuilder, scenario: WorldScenario,
-                 tool: ToolSpec | None, *, hand_path=None,
-                 initial_arm_q=None) -> World:
-    """Adds the plant, scene graph, sensors and distractor drive to
-    `builder`. `tool=None` leaves the hand empty. The plant's default state
-    has the arm at `initial_arm_q` and the distractor at its path's start."""
-    plant, scene_graph = AddMultibodyPlant(scenario.plant, builder)
+class _Bodies(NamedTuple):
+    """What _add_bodies added (ground truth)."""
+
+    arm: object  # ModelInstanceIndex
+    link_bodies: list[RigidBody]
+    tool_body: RigidBody | None
+    target_body: RigidBody | None
+    post_body: RigidBody | None
+    distractor: object | None  # ModelInstanceIndex
+    rack: list[RackObject]
+    table_bodies: list[RigidBody]  # what rack objects' feet stand on
+
+
+def _add_bodies(plant: MultibodyPlant, scenario: WorldScenario,
+                tool: ToolSpec | None) -> _Bodies:
+    """The world's bodies and geometry on `plant`, before Finalize. The
+    physics plant and the camera's copy (_add_camera_scene) are both built
+    here, so that their positions agree element by element."""
     parser = Parser(plant)
     arm = AddArm(plant, parser)
     parser.AddModelsFromUrl("package://tbas_drake/table.sdf")
@@ -193,6 +207,19 @@ def AddTbasWorld(builder: DiagramBuilder, scenario: WorldScenario,
             "package://tbas_drake/distractor.sdf")
     rack = [AddRackObject(plant, load_tool(entry.tool), i, friction)
             for i, entry in enumerate(scenario.rack)]
+    return _Bodies(arm, link_bodies, tool_body, target_body, post_body,
+                   distractor, rack, table_bodies)
+
+
+def AddTbasWorld(builder: DiagramBuilder, scenario: WorldScenario,
+                 tool: ToolSpec | None, *, hand_path=None,
+                 initial_arm_q=None) -> World:
+    """Adds the plant, scene graph, sensors and distractor drive to
+    `builder`. `tool=None` leaves the hand empty. The plant's default state
+    has the arm at `initial_arm_q` and the distractor at its path's start."""
+    plant, scene_graph = AddMultibodyPlant(scenario.plant, builder)
+    (arm, link_bodies, tool_body, target_body, post_body, distractor,
+     rack, table_bodies) = _add_bodies(plant, scenario, tool)
     # Link 3's tip is the open hand: it closes round what it touches and
     # never pushes a rack object (below); the gripper filters links 1-2
     # against the object it holds.
@@ -227,7 +254,7 @@ def AddTbasWorld(builder: DiagramBuilder, scenario: WorldScenario,
         _add_distractor_drive(builder, plant, distractor,
                               distractor_trajectory(scenario, hand_path))
     camera_model, image_port = AddOverheadCamera(
-        builder, scene_graph, scenario)
+        builder, _add_camera_scene(builder, plant, scenario, tool), scenario)
     return World(
         plant=plant, scene_graph=scene_graph, arm=arm, tool=tool,
         tool_body=tool_body, target_body=target_body, distractor=distractor,
@@ -240,25 +267,28 @@ def AddTbasWorld(builder: DiagramBuilder, scenario: WorldScenario,
         gripper=gripper)
 
 
-def rack_start_poses(plant: MultibodyPlant, arm, scenario: WorldScenario,
-                     initial_arm_q) -> list:
-    """Each rack object's planar pose at start: its scenario pose, or for
-    the one in the hand, G's pose with the arm at `initial_arm_q` (the
-    object's frame is its file's G)."""
-    poses = [list(entry.pose_W) for entry in scenario.rack]
-    held = scenario.rack_in_hand()
-    if held is not None:
-        if initial_arm_q is None:
-            raise ValueError("a rack object in the hand needs the arm's "
-                             "initial configuration")
-        context = plant.CreateDefaultContext()
-        plant.SetPositions(context, arm, np.asarray(initial_arm_q, float))
-        X_WG = plant.GetFrameByName("grip", arm).CalcPoseInWorld(context)
-        R = X_WG.rotation().matrix()
-        p = X_WG.translation()
-        poses[held] = [float(p[0]), float(p[1]),
-                       float(np.arctan2(R[1, 0], R[0, 0]))]
-    return poses
+def _add_camera_scene(builder: DiagramBuilder, plant: MultibodyPlant,
+                      scenario: WorldScenario,
+                      tool: ToolSpec | None) -> SceneGraph:
+    """The camera's own SceneGraph: a copy of the world's bodies posed from
+    `plant`'s state (MultibodyPositionToGeometryPose). A SceneGraph poses
+    every render engine whenever it is queried, and the contact solver
+    queries the physics' at every step: here VTK is posed only when the
+    camera renders (docs/results/speed.md)."""
+    camera_plant = MultibodyPlant(scenario.plant.time_step)
+    camera_scene = builder.AddNamedSystem("camera_scene_graph", SceneGraph())
+    camera_plant.RegisterAsSourceForSceneGraph(camera_scene)
+    _add_bodies(camera_plant, scenario, tool)
+    camera_plant.Finalize()
+    poses = builder.AddNamedSystem(
+        "camera_poses",
+        MultibodyPositionToGeometryPose(camera_plant,
+                                        input_multibody_state=True))
+    builder.Connect(plant.get_state_output_port(), poses.get_input_port())
+    builder.Connect(poses.get_output_port(),
+                    camera_scene.get_source_pose_port(
+                        camera_plant.get_source_id()))
+    return camera_scene
 
 
 def _exclude_self_collisions(plant: MultibodyPlant, scene_graph,
@@ -271,21 +301,32 @@ def _exclude_self_collisions(plant: MultibodyPlant, scene_graph,
         CollisionFilterDeclaration().ExcludeWithin(geometries))
 
 
+def distractor_pd_gain() -> np.ndarray:
+    """The distractor's drive as one matrix: u = Kp (q_d − q) + Kd (v_d − v)
+    on [q_d, v_d, q, v]. A PD with no integral term has no state: the
+    diagram then has no continuous state, and the Simulator takes the
+    plant's discrete steps without integrating anything between them."""
+    kp, kd = np.diag(_DISTRACTOR_KP), np.diag(_DISTRACTOR_KD)
+    return np.hstack([kp, kd, -kp, -kd])
+
+
 def _add_distractor_drive(builder: DiagramBuilder, plant: MultibodyPlant,
                           distractor, trajectory: PiecewisePolynomial):
-    """The distractor starts at its path's start and a PID drive keeps it
-    on the path."""
+    """The distractor starts at its path's start and a PD drive (C++
+    primitives, stateless) keeps it on the path."""
     plant.SetDefaultPositions(distractor, trajectory.value(0.0)[:, 0])
     source = builder.AddNamedSystem(
         "distractor_path", TrajectorySource(trajectory, 1))
-    pid = builder.AddNamedSystem("distractor_drive", PidController(
-        kp=np.array(_DISTRACTOR_KP), ki=np.zeros(len(_DISTRACTOR_KP)),
-        kd=np.array(_DISTRACTOR_KD)))
+    state_size = 2 * len(_DISTRACTOR_KP)
+    states = builder.AddNamedSystem(
+        "distractor_states", Multiplexer([state_size, state_size]))
+    drive = builder.AddNamedSystem("distractor_drive",
+                                   MatrixGain(distractor_pd_gain()))
+    builder.Connect(source.get_output_port(), states.get_input_port(0))
     builder.Connect(plant.get_state_output_port(distractor),
-                    pid.get_input_port_estimated_state())
-    builder.Connect(source.get_output_port(),
-                    pid.get_input_port_desired_state())
-    builder.Connect(pid.get_output_port_control(),
+                    states.get_input_port(1))
+    builder.Connect(states.get_output_port(), drive.get_input_port())
+    builder.Connect(drive.get_output_port(),
                     plant.get_actuation_input_port(distractor))
 
 
