@@ -168,3 +168,34 @@ def test_the_recheck_swaps_only_for_a_clearly_likelier_object():
     assert held == 1.0
     assert better_object(planning, status, near,
                          held + RECHECK_MARGIN) is None
+
+
+def _score(p: float):
+    from tbas_drake.action.tool_choice import ToolScore
+    from tbas_drake.action.tool_function import Grip
+
+    return ToolScore(Grip((0.0, 0.0), 0.0), pull_reach_m=0.9,
+                     pull_probability=p, sweep_width_m=0.2, score=p)
+
+
+def test_an_object_that_cannot_be_carried_out_is_let_go_for_the_next():
+    """Objects scored 0.9, 0.5, 0.7: the first, held, has no carry path.
+    The hand opens (a command change), and the next are the other two,
+    best first; with none left untried, the episode ends not found."""
+    from tbas_drake.action.planner.pickup import let_go
+    from tbas_drake.action.planner.status import Phase, PlannerStatus
+
+    status = PlannerStatus(phase=Phase.PICKUP, grip_closed=True)
+    status.pickup.update(_seen=[object(), object(), object()],
+                         _scores=[_score(0.9), _score(0.5), _score(0.7)],
+                         _tried=[0], chosen=0)
+    epoch = status.hand_epoch.index
+    assert let_go(status, 5.0, np.zeros(3), "no path")
+    assert not status.grip_closed
+    assert status.hand_epoch.index == epoch + 1
+    assert status.pickup["stage"] == "let_go"
+    assert status.pickup["_next"] == [2, 1]
+    status.grip_closed = True
+    status.pickup["_tried"] = [0, 1, 2]
+    assert not let_go(status, 9.0, np.zeros(3), "no path")
+    assert status.phase == Phase.DONE and status.outcome == "not_found"
