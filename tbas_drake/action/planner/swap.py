@@ -119,11 +119,16 @@ def swap_if_better(planning: Planning, status: PlannerStatus, t, q, held_G,
     objects = pickup["_seen"]
     chosen = order[0]
     say_scores(status, t, objects, scores)
-    say(status, t, f"object {objects[chosen].id} reaches where this tool "
-        "cannot pull from: put the tool down")
     motion = _put_down_motion(planning, status, held_G, t, q, likelihood)
     if motion is None:
-        return False  # no way back: it ends not found with this tool
+        say(status, t, f"object {objects[chosen].id} would do better, but "
+            "no path puts this tool down")
+        return False  # it ends not found with this tool
+    say(status, t, f"object {objects[chosen].id} reaches where this tool "
+        "cannot pull from: put the tool down")
+    if "_put_down_at" in pickup:
+        say(status, t, "put it down at ({:.3f}, {:.3f})".format(
+            *pickup.pop("_put_down_at")))
     close_action_log(status, t)
     pickup.update(
         stage="return", _next=order, _scores=scores,
@@ -179,8 +184,7 @@ def _carry_down(planning: Planning, status: PlannerStatus, held_G,
         motion = carry_motion(planning, held_G, obstacles, q_goal, t, q)
         if motion is not None:
             lying = outline_at(shape, pose)
-            say(status, t, "put it down at ({:.3f}, {:.3f})".format(
-                *lying.centroid.coords[0]))
+            pickup["_put_down_at"] = lying.centroid.coords[0]
             pickup["_tried"] = pickup["_tried"] + [len(objects)]
             pickup["_seen"] = objects + [_put_down_object(lying)]
             return motion
