@@ -251,6 +251,8 @@ BAD_COMMANDS = {
                                     "not one of the --rack's tools"),
     "holding without a rack": (["run", "--holding", "T"],
                                "names one of the --rack's tools"),
+    "identify holding a rack object": (["identify", "--scenario",
+                                        "IN_HAND"], "is for tbas run"),
     "an empty hand and no rack": (["run", "--scenario", "EMPTY_HAND"],
                                   "no object lies on the table"),
     "learning with an empty hand": (["learn", "--scenario", "EMPTY_HAND"],
@@ -319,6 +321,10 @@ def _files(tmp_path: Path) -> dict:
     files["CORRUPT"] = str(tmp_path / "corrupt.json")
     (tmp_path / "empty_hand.yaml").write_text("tool: null\n")
     files["EMPTY_HAND"] = str(tmp_path / "empty_hand.yaml")
+    (tmp_path / "in_hand.yaml").write_text(
+        "tool: null\ndistractor: {center_W: [-0.62, 0.80]}\n"
+        "rack:\n  - {tool: T, in_hand: true}\n")
+    files["IN_HAND"] = str(tmp_path / "in_hand.yaml")
     (tmp_path / "malformed.yaml").write_text("target: [oops\n")
     files["MALFORMED_SCENARIO"] = str(tmp_path / "malformed.yaml")
     return files

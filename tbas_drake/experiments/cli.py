@@ -145,6 +145,9 @@ def _prepare_scenario(args):
         scenario.target.present = True
         scenario.target.position_W = list(args.target)
     validate_scenario(scenario, "command line")
+    if args.command != "run" and scenario.rack_in_hand() is not None:
+        raise BadInput(f"tbas {args.command}: a rack object in the hand at "
+                       "start (in_hand) is for tbas run")
     empty = getattr(args, "empty_hand", False) or scenario.tool is None
     if args.command == "run" and empty and not scenario.rack:
         raise BadInput("tbas run: the hand is empty and no object lies on "
