@@ -1,10 +1,12 @@
-"""What the robot learned of a tool it held from the table, checked in the
-frame the world says it held it at (the record's `grasp_G`, read from the
-plant), shared by the rack episode tests."""
+"""Checks shared by the rack episode tests: that the target truly came out,
+and what the robot learned of a tool it held from the table, in the frame
+the world says it held it at (the record's `grasp_G`, read from the
+plant)."""
 
 from shapely.geometry import Polygon
 
 from tbas_drake.experiments.grasps import tool_in_grip
+from tbas_drake.experiments.scoring.outcome import target_retrieved
 from tbas_drake.world.tools import load_tool
 
 # The learned outline against the true one in the grasp's frame. It is
@@ -34,3 +36,14 @@ def assert_learned_where_held(grasp: dict, tool_file: str):
     if max(abs(v) for v in grasp["grasp_G"]) > 1e-3:
         assert held > iou((0.0, 0.0, 0.0)) + FRAME_MARGIN, grasp["object"]
     assert grasp["inertia"]["rel_error"]["mass"] < MASS_REL_ERROR
+
+
+def assert_brought_out(scenario, record: dict):
+    """The episode says retrieved, the true target lies out from under the
+    screen, and no contact was felt falsely or missed."""
+    assert record["outcome"] == "retrieved", record["events"]
+    blinder = scenario.blinder
+    assert target_retrieved(record["target"]["final_W"], blinder.x_range,
+                            blinder.y_range)
+    assert record["contact_scoring"]["false_contacts"] == 0
+    assert record["contact_scoring"]["missed_contacts"] == 0

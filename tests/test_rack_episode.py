@@ -12,7 +12,7 @@ files, the plant's poses."""
 
 import math
 
-from grasp_checks import assert_learned_where_held
+from grasp_checks import assert_brought_out, assert_learned_where_held
 import numpy as np
 import pytest
 from shapely.geometry import Point, Polygon
@@ -21,7 +21,6 @@ from tbas_drake.experiments.cli import rack_for
 from tbas_drake.experiments.episode import run_episode
 from tbas_drake.experiments.grasps import planar_pose
 from tbas_drake.experiments.scenario import load_scenario, validate_scenario
-from tbas_drake.experiments.scoring.outcome import target_retrieved
 from tbas_drake.world.rack import outline_W
 from tbas_drake.world.tools import load_tool
 
@@ -75,10 +74,7 @@ def test_the_new_rake_is_taken_learned_and_brings_the_target_out(
         unseen_tool_episode):
     scenario, result = unseen_tool_episode
     record = result.record
-    assert record["outcome"] == "retrieved", record["events"]
-    blinder = scenario.blinder
-    assert target_retrieved(record["target"]["final_W"], blinder.x_range,
-                            blinder.y_range)
+    assert_brought_out(scenario, record)
     (grasp,) = record["tools"]
     assert grasp["object"] == "rake"
     choice = grasp["choice"]
@@ -91,8 +87,6 @@ def test_the_new_rake_is_taken_learned_and_brings_the_target_out(
         Polygon(chosen["outline_W"]).centroid)
     rake = next(e.tool for e in scenario.rack if e.tool.endswith("rake.yaml"))
     assert_learned_where_held(grasp, rake)
-    assert record["contact_scoring"]["false_contacts"] == 0
-    assert record["contact_scoring"]["missed_contacts"] == 0
     assert record["release_checks"] == []
 
 

@@ -8,7 +8,7 @@ the plant's poses, the gripper's state, the tools' files."""
 
 import math
 
-from grasp_checks import assert_learned_where_held
+from grasp_checks import assert_brought_out, assert_learned_where_held
 import numpy as np
 from pydrake.math import RigidTransform
 import pytest
@@ -18,7 +18,6 @@ from tbas_drake.core.arm_model import WORKING_PLANE_Z
 from tbas_drake.experiments.cli import rack_for
 from tbas_drake.experiments.episode import run_episode, swing_tracking_rms
 from tbas_drake.experiments.scenario import load_scenario, validate_scenario
-from tbas_drake.experiments.scoring.outcome import target_retrieved
 from tbas_drake.world.rack import outline_W
 from tbas_drake.world.scenario import TABLE_X_RANGE, TABLE_Y_RANGE
 from tbas_drake.world.tools import load_tool
@@ -60,10 +59,7 @@ def _body_pose(result, name) -> RigidTransform:
 def test_it_puts_the_t_down_takes_the_branch_and_retrieves(swap_episode):
     scenario, result = swap_episode
     record = result.record
-    assert record["outcome"] == "retrieved", record["events"]
-    blinder = scenario.blinder
-    assert target_retrieved(record["target"]["final_W"], blinder.x_range,
-                            blinder.y_range)
+    assert_brought_out(scenario, record)
     first, second = record["tools"]
     assert (first["object"], second["object"]) == ("T", "branch")
     # The T was handed (no choice took it), held at its file's G.
@@ -81,8 +77,6 @@ def test_it_puts_the_t_down_takes_the_branch_and_retrieves(swap_episode):
     branch = next(e for e in scenario.rack if e.tool == "branch")
     assert outline_W(load_tool("branch"), branch.pose_W).buffer(0.01).contains(
         Polygon(chosen["outline_W"]).centroid)
-    assert record["contact_scoring"]["false_contacts"] == 0
-    assert record["contact_scoring"]["missed_contacts"] == 0
 
 
 def test_the_t_stands_where_it_was_put_down_out_of_the_way(swap_episode):

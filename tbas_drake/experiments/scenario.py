@@ -115,12 +115,13 @@ def _check_rack_colors(s: Scenario, source: str):
     if not s.rack:
         return
     tolerance = s.camera_segmenter.color_tolerance
-    named = [(f"rack[{i}] ({load_tool(e.tool).name})", load_tool(e.tool).color)
-             for i, e in enumerate(s.rack)]
+    tools = [load_tool(e.tool) for e in s.rack]
+    named = [(f"rack[{i}] ({tool.name})", tool.color)
+             for i, tool in enumerate(tools)]
     others = list(named)
     if s.tool is not None:
-        others.append((f"the tool {load_tool(s.tool).name}",
-                       load_tool(s.tool).color))
+        held = load_tool(s.tool)
+        others.append((f"the tool {held.name}", held.color))
     if s.distractor.present:
         others.append(("the distractor", DISTRACTOR_RGB))
     for i, (what, color) in enumerate(named):

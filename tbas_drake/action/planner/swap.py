@@ -119,16 +119,20 @@ def swap_if_better(planning: Planning, status: PlannerStatus, t, q, held_G,
     objects = pickup["_seen"]
     chosen = order[0]
     say_scores(status, t, objects, scores)
-    motion = _put_down_motion(planning, status, held_G, t, q, likelihood)
+    motion, lying = _put_down_motion(planning, status, held_G, t, q,
+                                     likelihood)
     if motion is None:
         say(status, t, f"object {objects[chosen].id} would do better, but "
             "no path puts this tool down")
         return False  # it ends not found with this tool
     say(status, t, f"object {objects[chosen].id} reaches where this tool "
         "cannot pull from: put the tool down")
-    if "_put_down_at" in pickup:
+    if lying is not None:
+        # Where it will lie is an object on the table, not to be taken.
         say(status, t, "put it down at ({:.3f}, {:.3f})".format(
-            *pickup.pop("_put_down_at")))
+            *lying.centroid.coords[0]))
+        pickup.update(_tried=pickup["_tried"] + [len(objects)],
+                      _seen=objects + [_put_down_object(lying)])
     close_action_log(status, t)
     pickup.update(
         stage="return", _next=order, _scores=scores,
@@ -146,8 +150,9 @@ def _put_down_motion(planning: Planning, status: PlannerStatus, held_G, t,
     swing's home if the search left the tool there (transits.transit),
     then the carry back where the hand closed on it, or for one held from
     the start, to the first free place (table_space.put_down_places) of
-    PUT_DOWN_TRIES that a carry reaches; where it will lie then joins the
-    objects seen (and tried). None when no carry plans."""
+    PUT_DOWN_TRIES that a carry reaches. (motion, where it will lie: its
+    outline in W, None when it goes back where it was taken); (None,
+    None) when no carry plans."""
     pickup = status.pickup
     obstacles = obstacles_of(planning, pickup["_seen"],
                              leave_out=pickup.get("chosen"))
@@ -159,36 +164,32 @@ def _put_down_motion(planning: Planning, status: PlannerStatus, held_G, t,
             setup.blinder_x, setup.blinder_y), held_G,
             likelihood or Likelihood())
         t, q = lead.end_time(), home
-    motion = _carry_down(planning, status, held_G, obstacles, t, q)
+    motion, lying = _carry_down(planning, status, held_G, obstacles, t, q)
     if motion is not None and lead is not None:
         lead.ConcatenateInTime(motion)
         motion = lead
-    return motion
+    return motion, lying
 
 
 def _carry_down(planning: Planning, status: PlannerStatus, held_G,
                 obstacles, t, q):
     pickup = status.pickup
-    objects = pickup["_seen"]
     if "_q_close" in pickup:
         return carry_motion(planning, held_G, obstacles, pickup["_q_close"],
-                            t, q)
+                            t, q), None
     setup = planning.setup
     (x0, x1), (y0, y1) = setup.blinder_x, setup.blinder_y
     shape = Polygon(held_G)
     (tx0, tx1), (ty0, ty1) = setup.table_x, setup.table_y
-    places = put_down_places(shape, [Polygon(o.contour_W) for o in objects],
+    places = put_down_places(shape, [Polygon(o.contour_W)
+                                     for o in pickup["_seen"]],
                              keep_out(box(x0, y0, x1, y1), setup.swing),
                              box(tx0, ty0, tx1, ty1))
     for pose, q_goal in itertools.islice(places, PUT_DOWN_TRIES):
         motion = carry_motion(planning, held_G, obstacles, q_goal, t, q)
         if motion is not None:
-            lying = outline_at(shape, pose)
-            pickup["_put_down_at"] = lying.centroid.coords[0]
-            pickup["_tried"] = pickup["_tried"] + [len(objects)]
-            pickup["_seen"] = objects + [_put_down_object(lying)]
-            return motion
-    return None
+            return motion, outline_at(shape, pose)
+    return None, None
 
 
 def _put_down_object(lying: Polygon) -> ObservedObject:
