@@ -199,3 +199,37 @@ def test_an_object_that_cannot_be_carried_out_is_let_go_for_the_next():
     status.pickup["_tried"] = [0, 1, 2]
     assert not let_go(status, 9.0, np.zeros(3), "no path")
     assert status.phase == Phase.DONE and status.outcome == "not_found"
+
+
+@pytest.mark.parametrize("start_s", [26.301, 26.349])
+def test_a_later_swing_starts_on_time_between_planner_updates(start_s):
+    """The hand waits at the swing's home for a swing (its epoch's) that
+    starts between two planner updates (20 Hz). The desired state follows
+    the swing from its start, not from the first update after it: 30 ms
+    in, it is the scripted swing's q_d and v_d (Swing.sample), where a
+    hold until that update would still be at home (2 mrad short)."""
+    from tbas_drake.action.planner.hand_steps import step_pickup
+    from tbas_drake.action.planner.status import Phase, PlannerStatus
+    from tbas_drake.action.swing import Swing
+    from tbas_drake.core.hand_epoch import HandEpoch
+
+    planning = _planning()
+    home = np.asarray(planning.setup.swing.home_q)
+    status = PlannerStatus(phase=Phase.PICKUP, grip_closed=True,
+                           hand_epoch=HandEpoch(2, start_s, start_s + 5.0))
+    status.pickup["stage"] = "carry"  # the carry has ended at home
+    step_pickup(planning, status, Observations(), None, 26.20, home)
+    assert status.pickup["stage"] == "wait"
+    step_pickup(planning, status, Observations(), None, 26.30, home)
+    assert status.phase == Phase.PICKUP  # not started yet at 26.30
+    at = start_s + 0.03
+    swing = Swing(rest_s=start_s, duration_s=5.0, home_q=tuple(home))
+    q_d, v_d, _ = swing.sample(at)
+    state = np.asarray(status.motion.desired_state(at))
+    np.testing.assert_allclose(state[:3], q_d[:, 0], atol=1e-7)
+    # The swing's path is a cubic Hermite spline through samples 10 ms
+    # apart: between them its velocity is off by about 0.02 %.
+    np.testing.assert_allclose(state[3:6], v_d[:, 0], rtol=1e-3)
+    assert np.max(np.abs(q_d[:, 0] - home)) > 1e-4  # the swing has moved
+    step_pickup(planning, status, Observations(), None, 26.35, home)
+    assert status.phase == Phase.SWING

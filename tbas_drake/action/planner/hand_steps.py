@@ -26,6 +26,12 @@ def step_pickup(planning: Planning, status: PlannerStatus,
         return False
     if stage in swap.STAGES:
         return swap.step_swap(planning, status, schema, t, q)
+    if stage == "wait":
+        # The swing's motion is already set (to_swing): only its phase
+        # waits for its start.
+        if t >= pickup.swing_start_s(planning, status):
+            pickup.start_swing(status, t)
+        return False
     if status.motion is not None and t < status.motion.end_s:
         return False
     if stage == "reach":
@@ -41,8 +47,6 @@ def step_pickup(planning: Planning, status: PlannerStatus,
         pickup.retry(planning, status, t, q)
     elif stage == "carry":
         pickup.to_swing(planning, status, t, q, "at the swing's start")
-    elif stage == "wait" and t >= pickup.swing_start_s(planning, status):
-        pickup.start_swing(planning, status, t)
     return False
 
 

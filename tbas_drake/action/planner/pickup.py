@@ -190,12 +190,15 @@ def start_reach(planning: Planning, status: PlannerStatus, t, q,
 
 
 def to_swing(planning: Planning, status: PlannerStatus, t, q, why: str):
-    """Hold until the swing starts (the first: the setup's; a later one:
-    its epoch's)."""
+    """Wait at the swing's home for the swing to start (the first: the
+    setup's; a later one: its epoch's). The swing's own path holds the
+    home until its start, so it starts on time: a hold that the swing
+    replaced at the first update after its start would make the desired
+    state jump by what the swing moved in between (up to a planner
+    period's worth: 2 mrad)."""
     say(status, t, why)
     status.pickup["stage"] = "wait"
-    start = swing_start_s(planning, status)
-    status.motion = Motion(MotionKind.HOLD, hold(q, t, max(start - t, 0.0)))
+    status.motion = swing_motion(planning, swing_start_s(planning, status))
 
 
 def swing_start_s(planning: Planning, status: PlannerStatus) -> float:
@@ -205,7 +208,8 @@ def swing_start_s(planning: Planning, status: PlannerStatus) -> float:
 
 
 def swing_motion(planning: Planning, start_s: float) -> Motion:
-    """The scripted swing, starting at `start_s` (from the swing's home)."""
+    """The scripted swing starting at `start_s`, held at the swing's home
+    before then."""
     swing = planning.setup.swing
     return Motion(MotionKind.SWING, Swing(
         rest_s=start_s, duration_s=swing.duration_s,
@@ -326,10 +330,7 @@ def retry(planning: Planning, status: PlannerStatus, t, q):
     finish(status, t, "not_found", "no path to another object", q)
 
 
-def start_swing(planning: Planning, status: PlannerStatus, t):
-    if status.hand_epoch.index == 0:
-        status.motion = None  # the setup's swing: the desired state's own
-    else:
-        status.motion = swing_motion(planning, status.hand_epoch.swing_start_s)
+def start_swing(status: PlannerStatus, t):
+    """The swing (to_swing's motion) has started."""
     status.pickup["stage"] = "swing"
     enter(status, t, Phase.SWING)

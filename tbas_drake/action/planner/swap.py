@@ -5,8 +5,8 @@ under the likelihood at least the not-found mass), the robot puts the tool
 back where it took it (one held from the start: at a free place), lets
 go, backs off, swings the bare hand once (the body schema and the inertia
 estimate show the hand empty again), and takes the other. Stages
-(status.pickup["stage"]): return → open → back → home → check_wait →
-check, then pickup.py's reach onwards.
+(status.pickup["stage"]): return → open → back → home → check, then
+pickup.py's reach onwards.
 """
 
 import itertools
@@ -49,7 +49,7 @@ from tbas_drake.action.tool_choice import pull_probability
 from tbas_drake.action.tool_function import ChoiceSetup, pull_reach_m
 from tbas_drake.core.messages import Likelihood, ObservedObject
 
-STAGES = ("return", "open", "back", "home", "check_wait", "check")
+STAGES = ("return", "open", "back", "home", "check")
 # A tool held from the start is put down at the first of this many free
 # places a carry reaches.
 PUT_DOWN_TRIES = 3
@@ -242,11 +242,8 @@ def step_swap(planning: Planning, status: PlannerStatus, schema, t,
     elif stage == "back":
         _home(planning, status, t, q)
     elif stage == "home":
-        pickup["stage"] = "check_wait"
-        start = status.hand_epoch.swing_start_s
-        status.motion = Motion(MotionKind.HOLD, hold(q, t, max(start - t,
-                                                               0.0)))
-    elif stage == "check_wait":
+        # The swing's own path holds the home until its start: it starts
+        # on time (see pickup.to_swing).
         pickup["stage"] = "check"
         status.motion = swing_motion(planning, status.hand_epoch.swing_start_s)
     elif stage == "check" and not any(
