@@ -134,9 +134,11 @@ def approach_clear(hand_pose, others, own) -> bool:
         for q in ik_solutions(short))
 
 
-def clear_of(shape: Polygon, others, fixed) -> bool:
-    """`shape` grown by CLEARANCE_M meets nothing of `fixed` or `others`."""
-    grown = shape.buffer(CLEARANCE_M)
+def clear_of(shape: Polygon, others, fixed,
+             clearance_m: float = CLEARANCE_M) -> bool:
+    """`shape` grown by `clearance_m` meets nothing of `fixed` or
+    `others`."""
+    grown = shape.buffer(clearance_m)
     return not any(grown.intersects(obstacle)
                    for obstacle in [*fixed, *others])
 

@@ -13,8 +13,13 @@ turned by θ. A pose is admitted when the outline
   - is clear of the screen, the work area between it and the base
     (work_area), the distractor's path, the arm's base and the swing's
     sweep (the arm and a tool of up to SWING_TOOL_LENGTH_M in the
-    hand, over the whole swing), by CLEARANCE_M;
-  - is clear of the objects laid before it by CLEARANCE_M;
+    hand, over the whole swing), and of the objects laid before it, by
+    the first of
+    LAYOUT_CLEARANCES_M at which every object of the rack finds a place
+    (wider where they fit: at table_space's CLEARANCE_M, 15 of the 96
+    objects of the paper's four tools' 24 orders had no path out for the
+    hand or no carry out between their neighbours; at 6 cm, 3 of the 32
+    in the eight orders that had such an object);
 and both ends of its principal axis (grip_points) are reachable by the bare
 arm with G's x axis pointing into the object, the links there clear of
 the objects laid before it and links 1 and 2 clear of this one (link 3
@@ -30,6 +35,7 @@ from shapely.geometry import box
 
 from tbas_drake.action.swing import Swing
 from tbas_drake.action.table_space import (
+    CLEARANCE_M,
     approach_clear,
     arm_clear_at,
     candidate_poses,
@@ -45,6 +51,8 @@ from tbas_drake.world.scenario import TABLE_X_RANGE, TABLE_Y_RANGE
 from tbas_drake.world.tools import ToolSpec, load_tool
 
 MAX_RACK_OBJECTS = 5
+# The clearances between objects, widest first.
+LAYOUT_CLEARANCES_M = (0.06, CLEARANCE_M)
 # An outline at the image's edge loses its border pixels to the
 # segmentation (the branch laid 1.4 px from it was seen with its reach
 # 10 cm short of its file's): objects lie this far inside.
@@ -83,14 +91,14 @@ def _can_be_taken(tool, pose, shape, others) -> bool:
                for grip in grip_poses_W(tool, pose))
 
 
-def _admitted(tool, pose, placed, fixed, camera) -> bool:
+def _admitted(tool, pose, placed, fixed, camera, clearance_m) -> bool:
     shape = outline_W(tool, pose)
     table = box(TABLE_X_RANGE[0], TABLE_Y_RANGE[0], TABLE_X_RANGE[1],
                 TABLE_Y_RANGE[1])
     if not table.contains(shape) or not _in_view(shape, camera):
         return False
     shapes = [outline_W(t, p) for t, p in placed]
-    if not clear_of(shape, shapes, fixed):
+    if not clear_of(shape, shapes, fixed, clearance_m):
         return False
     if not _can_be_taken(tool, pose, shape, shapes):
         return False
@@ -121,17 +129,28 @@ def default_rack_layout(names, scenario=None) -> list[tuple[str, list]]:
         fixed += keep_out(box(x0, y0, x1, y1), swing)
     else:
         fixed.append(swing_sweep(swing))
-    placed, layout = [], []
-    for name in names:
-        tool = load_tool(name)
+    tools = [load_tool(name) for name in names]
+    for clearance_m in LAYOUT_CLEARANCES_M:
+        poses = _laid_out(tools, fixed, camera, clearance_m)
+        if len(poses) == len(tools):
+            return [(name, [float(v) for v in pose])
+                    for name, pose in zip(names, poses)]
+    raise RackLayoutError(f"no place on the table for {names[len(poses)]} "
+                          "(see experiments/rack_layout.py's rules)")
+
+
+def _laid_out(tools, fixed, camera, clearance_m) -> list:
+    """The tools' poses, in order, each at `clearance_m` from those before
+    it, up to the first that has no admitted pose."""
+    placed = []
+    for tool in tools:
         pose = next((p for p in candidate_poses(tool.shape_G)
-                     if _admitted(tool, p, placed, fixed, camera)), None)
+                     if _admitted(tool, p, placed, fixed, camera,
+                                  clearance_m)), None)
         if pose is None:
-            raise RackLayoutError(f"no place on the table for {name} (see "
-                                  "experiments/rack_layout.py's rules)")
+            break
         placed.append((tool, pose))
-        layout.append((name, [float(v) for v in pose]))
-    return layout
+    return [pose for _, pose in placed]
 
 
 __all__ = ["RACK_DISTRACTOR_CENTER_W", "default_rack_layout",

@@ -88,12 +88,18 @@ def obstacles_of(planning: Planning, objects,
 
 def reach_motion(planning: Planning, objects, grip: Grip, t, q):
     """RRT-Connect round every object to APPROACH_M short of the grip, then
-    in along G's x, slowly; None when no path plans."""
+    in along G's x, slowly; None when no path plans, even with every
+    outline shrunk by half a camera pixel and half the padding (as a
+    carry: where the hand waits between two objects, its links may come
+    closer than the padding to them)."""
     pose = grip_pose_W(grip)
-    model = CollisionModel(None, obstacles_of(planning, objects))
-    path = plan_to_hand_pose(model, q, approach_pose_W(grip),
-                             seed=planning.setup.seed)
-    if path is None:
+    for around, options in _padded_attempts(obstacles_of(planning, objects)):
+        path = plan_to_hand_pose(CollisionModel(None, around, **options), q,
+                                 approach_pose_W(grip),
+                                 seed=planning.setup.seed)
+        if path is not None:
+            break
+    else:
         return None
     q_grip = solve_ik_nearest(pose, path[-1], planning.arm.parameters)
     if q_grip is None:
@@ -116,6 +122,14 @@ def _eroded(outline, by_m: float):
     return np.asarray(shrunk.exterior.coords)[:-1]
 
 
+def _padded_attempts(obstacles):
+    """(obstacles, CollisionModel options): as they are, then each outline
+    shrunk by SEEN_OUTLINE_EROSION_M with CLOSE_PADDING_M of padding."""
+    return ((obstacles, {}),
+            ([PolygonObstacle.of(_eroded(o.outline_W, SEEN_OUTLINE_EROSION_M))
+              for o in obstacles], {"padding_m": CLOSE_PADDING_M}))
+
+
 def carry_motion(planning: Planning, held_G, obstacles, q_goal, t, q):
     """To `q_goal` with `held_G` (the held object's outline in G, or None:
     the bare hand) in the collision model, round `obstacles`
@@ -124,13 +138,9 @@ def carry_motion(planning: Planning, held_G, obstacles, q_goal, t, q):
     and half the padding. Never straight through: a carry that does not
     plan would push what lies there."""
     q_goal = np.asarray(q_goal, float)
-    attempts = ((held_G, obstacles, {}),
-                (_eroded(held_G, SEEN_OUTLINE_EROSION_M),
-                 [PolygonObstacle.of(_eroded(o.outline_W,
-                                             SEEN_OUTLINE_EROSION_M))
-                  for o in obstacles],
-                 {"padding_m": CLOSE_PADDING_M}))
-    for held, around, options in attempts:
+    held_outlines = (held_G, _eroded(held_G, SEEN_OUTLINE_EROSION_M))
+    for held, (around, options) in zip(held_outlines,
+                                       _padded_attempts(obstacles)):
         path = plan_joint_path(CollisionModel(held, around, **options), q,
                                q_goal, seed=planning.setup.seed,
                                attempts=CARRY_ATTEMPTS,
