@@ -233,3 +233,33 @@ def test_a_later_swing_starts_on_time_between_planner_updates(start_s):
     assert np.max(np.abs(q_d[:, 0] - home)) > 1e-4  # the swing has moved
     step_pickup(planning, status, Observations(), None, 26.35, home)
     assert status.phase == Phase.SWING
+
+
+def test_the_recheck_weighs_the_learned_mass_against_the_effort_limits():
+    """The hook's learned outline pulls in everything the belief holds.
+    Learned at the T's mass (0.22 kg, 20 cm out) the scripted swing needs
+    an eighth of an effort limit, and the hook is kept; learned at 5 kg it
+    needs 3.6 times one, and it predicts nothing (the arm cannot steer
+    it). The bare hand's swing needs 5 %."""
+    from tbas_drake.action.planner.swap import effort_ratio, held_probability
+    from tbas_drake.core.messages import BodySchema, InertiaEstimate
+
+    planning = _planning()
+    hook = np.array([[0.0, -0.012], [0.30, -0.012], [0.30, 0.10],
+                     [0.276, 0.10], [0.276, 0.012], [0.0, 0.012]])
+    near = _belief_at((0.0, 0.6))
+
+    def learned(mass_kg, com_x_m):
+        inertia = InertiaEstimate(valid=True, mass_kg=mass_kg,
+                                  com_G=np.array([com_x_m, 0.0]),
+                                  izz_com_kgm2=mass_kg * 0.3**2 / 12)
+        return BodySchema(tool_polygon_G=hook, inertia=inertia,
+                          assimilated=True)
+
+    light, heavy = learned(0.22, 0.20), learned(5.0, 0.30)
+    assert effort_ratio(planning, BodySchema()) == pytest.approx(0.05,
+                                                                 abs=0.01)
+    assert effort_ratio(planning, light) < 0.2
+    assert effort_ratio(planning, heavy) > 3.0
+    assert held_probability(planning, light, near) == 1.0
+    assert held_probability(planning, heavy, near) == 0.0

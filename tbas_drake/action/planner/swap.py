@@ -14,8 +14,10 @@ import itertools
 import numpy as np
 from shapely.geometry import Polygon, box
 
+from tbas_drake.action.arm_controller import payload_from_schema
 from tbas_drake.action.motion_planning.collision import CollisionModel
 from tbas_drake.action.motion_planning.timing import hold
+from tbas_drake.action.payload_effort import swing_effort_ratio
 from tbas_drake.action.planner.config import Planning
 from tbas_drake.action.planner.estimates import tool_polygon
 from tbas_drake.action.planner.pickup import (
@@ -81,10 +83,21 @@ def better_object(planning: Planning, status: PlannerStatus,
     return order, scores
 
 
+def effort_ratio(planning: Planning, schema) -> float:
+    """The swing's peak joint torque with the learned inertia in the hand,
+    over the joint's effort limit (payload_effort)."""
+    return swing_effort_ratio(planning.arm, payload_from_schema(schema),
+                              planning.setup.swing)
+
+
 def held_probability(planning: Planning, schema,
                      likelihood: Likelihood) -> float:
     """What the choice's own rule predicts of the tool now in the hand,
-    from its learned outline: the belief's mass within its pull reach."""
+    from its learned outline and inertia: the belief's mass within its
+    pull reach, or 0 when the arm cannot swing what it weighs within its
+    effort limits (effort_ratio over 1)."""
+    if effort_ratio(planning, schema) > 1.0:
+        return 0.0
     setup = ChoiceSetup.from_planning(planning)
     reach = pull_reach_m(tool_polygon(schema), setup)
     return pull_probability(reach, likelihood, setup)
@@ -94,11 +107,13 @@ def recheck_choice(planning: Planning, status: PlannerStatus, t, q, schema,
                    likelihood: Likelihood) -> bool:
     """Once the tool is learned: if another object on the table is
     predicted likelier by RECHECK_MARGIN to pull the target in than the
-    learned tool, put this one back and take that one."""
+    learned tool (its outline and its mass: held_probability), put this
+    one back and take that one."""
     if not planning.setup.pickup or not status.grip_closed:
         return False
     held = held_probability(planning, schema, likelihood)
-    say(status, t, f"the learned tool: p {held:.3f}")
+    say(status, t, f"the learned tool: p {held:.3f}, the swing needs "
+        f"{effort_ratio(planning, schema):.2f} of an effort limit")
     return swap_if_better(planning, status, t, q, tool_polygon(schema),
                           likelihood, at_least=held + RECHECK_MARGIN)
 
