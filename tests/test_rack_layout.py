@@ -20,6 +20,7 @@ from tbas_drake.action.table_space import (
 from tbas_drake.core.arm_model import WORKING_PLANE_Z, ArmModel
 from tbas_drake.core.camera_model import CameraModel
 from tbas_drake.experiments.rack_layout import (
+    LAYOUT_CLEARANCES_M,
     RackLayoutError,
     default_rack_layout,
 )
@@ -147,13 +148,56 @@ def test_layout_meets_its_rules(layout, rack_scenario):
         assert shape.distance(centre) >= (s.distractor.radius_m
                                           + box_half_diagonal)
         assert shape.distance(Point(0, 0)) <= 0.60
-        assert all(shape.distance(other) >= CLEARANCE_M - 1e-9
+        # The four fit at the wider clearance.
+        assert all(shape.distance(other) >= LAYOUT_CLEARANCES_M[0] - 1e-9
                    for other in outlines)
         assert all(not shape.intersects(swept) for swept in swing_shapes)
         # The hand can take it at one end of its principal axis at least.
         assert any(_newton_reach([*point, math.atan2(into[1], into[0])])
                    for point, into in _axis_ends_W(tool, np.asarray(pose)))
         outlines.append(shape)
+
+
+def test_each_of_four_can_be_reached_and_carried_out(rack_scenario):
+    """The paper's four tools, laid out: the robot's own planners
+    (pickup_motions), given the true outlines, reach a grip of each from
+    the swing's home and carry it back there round the others. At 4.5 cm
+    apart, the branch in this order could not be carried out from between
+    the F and the cloud."""
+    from types import SimpleNamespace
+
+    from tbas_drake.action.planner.config import PlannerConfig, Planning
+    from tbas_drake.action.planner.pickup import reachable_grips
+    from tbas_drake.action.planner.pickup_motions import (
+        carry_motion,
+        obstacles_of,
+        reach_motion,
+    )
+    from tbas_drake.action.tool_function import outline_in_G
+    from tbas_drake.experiments.diagram import planner_setup
+
+    layout = default_rack_layout(["T", "F", "branch", "cloud"],
+                                 rack_scenario)
+    setup = planner_setup(rack_scenario, Swing(), None)
+    setup.target_radius_m, setup.pickup = 0.03, True
+    planning = Planning(PlannerConfig(), setup, ARM)
+    home = np.asarray(setup.swing.home_q)
+    objects = [SimpleNamespace(contour_W=np.asarray(_outline(
+        load_tool(name), np.asarray(pose)).exterior.coords)[:-1])
+        for name, pose in layout]
+    for k, (name, _) in enumerate(layout):
+        taken = False
+        for grip in reachable_grips(planning, objects[k].contour_W):
+            reach = reach_motion(planning, objects, grip, 0.0, home)
+            if reach is None:
+                continue
+            q_grip = reach.value(reach.end_time()).ravel()
+            carry = carry_motion(
+                planning, outline_in_G(objects[k].contour_W, grip),
+                obstacles_of(planning, objects, leave_out=k), home, 0.0,
+                q_grip)
+            taken = taken or carry is not None
+        assert taken, name
 
 
 def test_layout_is_a_valid_rack_and_deterministic(layout, rack_scenario):

@@ -16,10 +16,10 @@ turned by θ. A pose is admitted when the outline
     hand, over the whole swing), and of the objects laid before it, by
     the first of
     LAYOUT_CLEARANCES_M at which every object of the rack finds a place
-    (wider where they fit: at table_space's CLEARANCE_M, 15 of the 96
-    objects of the paper's four tools' 24 orders had no path out for the
-    hand or no carry out between their neighbours; at 6 cm, 3 of the 32
-    in the eight orders that had such an object);
+    (wider where they fit: at table_space's CLEARANCE_M, the robot's
+    planners could not reach or carry out 15 of the 96 objects of the
+    paper's four tools' 24 orders; at 6 cm, 3 of the 32 of eight of the
+    orders that had such an object);
 and both ends of its principal axis (grip_points) are reachable by the bare
 arm with G's x axis pointing into the object, the links there clear of
 the objects laid before it and links 1 and 2 clear of this one (link 3
