@@ -162,6 +162,7 @@ def planner_setup(scenario: Scenario, swing: Swing,
         swing=swing, blinder_x=tuple(scenario.blinder.x_range),
         blinder_y=tuple(scenario.blinder.y_range),
         table_x=tuple(TABLE_X_RANGE), table_y=tuple(TABLE_Y_RANGE),
+        swing_settle_s=scenario.swing.rest_s,
         time_limit_s=scenario.time_limit_s, seed=scenario.seed,
         use_localization=use_localization, identify_only=identify_only,
         learn_pokes=learn_pokes)

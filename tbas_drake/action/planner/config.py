@@ -147,6 +147,10 @@ class PlannerSetup:
     # down); it swings at once and looks at the table once it has learned
     # what it holds.
     holds_at_start: bool = False
+    # A later swing (after a grasp, or the check after a release) starts
+    # this long after the hand is back at the swing's home: the scenario's
+    # own rest before its swing, without the first pickup's time.
+    swing_settle_s: float = Swing().rest_s
 
 
 @dataclass(frozen=True)

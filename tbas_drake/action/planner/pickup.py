@@ -286,7 +286,7 @@ def carry(planning: Planning, status: PlannerStatus, t, q) -> bool:
         return let_go(status, t, q, f"no path carries object "
                       f"{objects[chosen].id} clear of the others")
     if status.hand_epoch.index > 0:
-        start = motion.end_time() + planning.setup.swing.rest_s
+        start = motion.end_time() + planning.setup.swing_settle_s
         new_epoch(status, start, start + planning.setup.swing.duration_s)
     elif motion.end_time() > planning.setup.swing.rest_s:
         # The modules learn over the setup's swing: it cannot wait.

@@ -227,7 +227,7 @@ def _home(planning: Planning, status: PlannerStatus, t, q):
         finish(status, t, "not_found", "no path from the rack to the "
                "swing's start", q)
         return
-    start = motion.end_time() + planning.setup.swing.rest_s
+    start = motion.end_time() + planning.setup.swing_settle_s
     new_epoch(status, start, start + planning.setup.swing.duration_s)
     pickup.update(stage="home", checks=pickup.get("checks", []) + [{
         "swing_start_s": round(start, 3),
