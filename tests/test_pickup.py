@@ -263,3 +263,32 @@ def test_the_recheck_weighs_the_learned_mass_against_the_effort_limits():
     assert effort_ratio(planning, heavy) > 3.0
     assert held_probability(planning, light, near) == 1.0
     assert held_probability(planning, heavy, near) == 0.0
+
+
+def test_a_carry_after_a_first_grasp_schedules_its_swing_half_a_second_on():
+    """The first swing of a rack episode starts after the first pickup's
+    time (the setup's swing at 16.5 s); the swing after a second grasp
+    starts the scenario's rest (swing_settle_s, 0.5 s) after its carry
+    ends, not 16.5 s."""
+    from tbas_drake.action.motion_planning.kinematics import solve_ik_nearest
+    from tbas_drake.action.planner.config import PlannerConfig, Planning
+    from tbas_drake.action.planner.pickup import carry, reachable_grips
+    from tbas_drake.action.planner.status import Phase, PlannerStatus
+    from tbas_drake.action.swing import Swing
+    from tbas_drake.core.arm_model import ArmModel
+    from tbas_drake.core.hand_epoch import HandEpoch
+
+    setup = PlannerSetup(target_radius_m=0.03, pickup=True,
+                         swing=Swing(rest_s=16.5), swing_settle_s=0.5)
+    planning = Planning(PlannerConfig(), setup, ArmModel())
+    lying = _object(1, (-0.45, -0.20))
+    grip = reachable_grips(planning, lying.contour_W)[0]
+    q = solve_ik_nearest(grip_pose_W(grip), np.asarray(setup.swing.home_q),
+                         planning.arm.parameters)
+    status = PlannerStatus(phase=Phase.PICKUP, grip_closed=True,
+                           hand_epoch=HandEpoch(2))
+    status.pickup.update(_seen=[lying], chosen=0, _grip=grip, _tried=[0])
+    carry(planning, status, 30.0, q)
+    assert status.pickup["stage"] == "carry"
+    assert status.hand_epoch.swing_start_s == pytest.approx(
+        status.motion.end_s + 0.5)
