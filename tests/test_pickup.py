@@ -292,3 +292,33 @@ def test_a_carry_after_a_first_grasp_schedules_its_swing_half_a_second_on():
     assert status.pickup["stage"] == "carry"
     assert status.hand_epoch.swing_start_s == pytest.approx(
         status.motion.end_s + 0.5)
+
+
+def test_an_object_let_go_for_want_of_a_way_out_is_retried_once():
+    """The hook was let go where it lay (no carry path); the stub was
+    taken instead. With the stub in the hand (taken from the table: put
+    down elsewhere, it no longer blocks the way), the hook is a candidate
+    again, once; with a tool held from the start (nothing taken away) it
+    is not."""
+    from tbas_drake.action.planner.status import PlannerStatus
+    from tbas_drake.action.planner.swap import better_object
+
+    planning = _planning()
+    hook = np.array([[0.0, -0.012], [0.30, -0.012], [0.30, 0.10],
+                     [0.276, 0.10], [0.276, 0.012], [0.0, 0.012]])
+    objects = [_object(1, (-0.45, 0.10), half=(0.03, 0.01)),
+               ObservedObject(id=2, color=(0.2, 0.2, 0.8),
+                              center_W=np.array([-0.3, 0.3]),
+                              axis_angle_rad=0.0,
+                              contour_W=hook + [-0.45, 0.3],
+                              area_m2=Polygon(hook).area)]
+    near = _belief_at((0.0, 0.6))
+    status = PlannerStatus(pickup={
+        "_seen": objects, "_tried": [1, 0], "_blocked": [1], "chosen": 0,
+        "_q_close": np.zeros(3)})
+    order, _ = better_object(planning, status, near)
+    assert order == [1]
+    status.pickup["_retried"] = [1]
+    assert better_object(planning, status, near) is None
+    del status.pickup["_retried"], status.pickup["_q_close"]
+    assert better_object(planning, status, near) is None

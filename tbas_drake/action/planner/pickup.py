@@ -313,7 +313,10 @@ def let_go(status: PlannerStatus, t, q, why: str) -> bool:
     say(status, t, why + ": let go, take the next")
     status.grip_closed = False
     new_epoch(status)
-    pickup.update(stage="let_go", _next=order)
+    # Blocked where it lies: once another is taken away, worth a retry
+    # (swap.better_object).
+    pickup.update(stage="let_go", _next=order,
+                  _blocked=pickup.get("_blocked", []) + [pickup["chosen"]])
     status.motion = Motion(MotionKind.HOLD, hold(q, t, CLOSE_HOLD_S))
     return True
 

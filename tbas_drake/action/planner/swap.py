@@ -75,12 +75,25 @@ def better_object(planning: Planning, status: PlannerStatus,
     pickup = status.pickup
     objects = pickup.get("_seen") or []
     scores = object_scores(planning, objects, likelihood)
+    retriable = _retriable(pickup)
     order = ranked(scores, [k for k in range(len(objects))
-                            if k not in pickup["_tried"]])
+                            if k not in pickup["_tried"] or k in retriable])
     needed = planning.config.not_found_mass if at_least is None else at_least
     if not order or scores[order[0]].pull_probability < needed:
         return None
     return order, scores
+
+
+def _retriable(pickup: dict) -> list[int]:
+    """Objects let go where they lay for want of a carry path (pickup.
+    let_go), not retried yet, while the hand holds another taken from the
+    table: put down elsewhere, that one no longer lies where it did, and
+    the way out may be clear. Each is retried once."""
+    if "_q_close" not in pickup:
+        return []  # the hand's tool was held from the start
+    held = pickup.get("chosen")
+    return [k for k in pickup.get("_blocked", [])
+            if k != held and k not in pickup.get("_retried", [])]
 
 
 def effort_ratio(planning: Planning, schema) -> float:
@@ -134,20 +147,31 @@ def swap_if_better(planning: Planning, status: PlannerStatus, t, q, held_G,
     objects = pickup["_seen"]
     chosen = order[0]
     say_scores(status, t, objects, scores)
+    retry = chosen in _retriable(pickup)
     motion, lying = _put_down_motion(planning, status, held_G, t, q,
-                                     likelihood)
+                                     likelihood, elsewhere=retry)
     if motion is None:
         say(status, t, f"object {objects[chosen].id} would do better, but "
             "no path puts this tool down")
         return False  # it ends not found with this tool
     say(status, t, f"object {objects[chosen].id} reaches where this tool "
         "cannot pull from: put the tool down")
+    if retry:
+        say(status, t, f"object {objects[chosen].id} was blocked: put this "
+            "tool down elsewhere and try it again")
+        pickup["_retried"] = pickup.get("_retried", []) + [chosen]
     if lying is not None:
-        # Where it will lie is an object on the table, not to be taken.
+        # Where it will lie is an object on the table, not to be taken;
+        # taken from the table, it no longer lies where it did.
         say(status, t, "put it down at ({:.3f}, {:.3f})".format(
             *lying.centroid.coords[0]))
-        pickup.update(_tried=pickup["_tried"] + [len(objects)],
-                      _seen=objects + [_put_down_object(lying)])
+        if "_q_close" in pickup:
+            objects = list(objects)
+            objects[pickup["chosen"]] = _put_down_object(lying)
+            pickup["_seen"] = objects
+        else:
+            pickup.update(_tried=pickup["_tried"] + [len(objects)],
+                          _seen=objects + [_put_down_object(lying)])
     close_action_log(status, t)
     pickup.update(
         stage="return", _next=order, _scores=scores,
@@ -160,14 +184,15 @@ def swap_if_better(planning: Planning, status: PlannerStatus, t, q, held_G,
 
 
 def _put_down_motion(planning: Planning, status: PlannerStatus, held_G, t,
-                     q, likelihood: Likelihood | None):
+                     q, likelihood: Likelihood | None, *,
+                     elsewhere: bool = False):
     """The motion that puts the tool down: out of the hidden region to the
     swing's home if the search left the tool there (transits.transit),
     then the carry back where the hand closed on it, or for one held from
-    the start, to the first free place (table_space.put_down_places) of
-    PUT_DOWN_TRIES that a carry reaches. (motion, where it will lie: its
-    outline in W, None when it goes back where it was taken); (None,
-    None) when no carry plans."""
+    the start (or `elsewhere`), to the first free place
+    (table_space.put_down_places) of PUT_DOWN_TRIES that a carry reaches.
+    (motion, where it will lie: its outline in W, None when it goes back
+    where it was taken); (None, None) when no carry plans."""
     pickup = status.pickup
     obstacles = obstacles_of(planning, pickup["_seen"],
                              leave_out=pickup.get("chosen"))
@@ -179,7 +204,8 @@ def _put_down_motion(planning: Planning, status: PlannerStatus, held_G, t,
             setup.blinder_x, setup.blinder_y), held_G,
             likelihood or Likelihood())
         t, q = lead.end_time(), home
-    motion, lying = _carry_down(planning, status, held_G, obstacles, t, q)
+    motion, lying = _carry_down(planning, status, held_G, obstacles, t, q,
+                                elsewhere)
     if motion is not None and lead is not None:
         lead.ConcatenateInTime(motion)
         motion = lead
@@ -187,9 +213,9 @@ def _put_down_motion(planning: Planning, status: PlannerStatus, held_G, t,
 
 
 def _carry_down(planning: Planning, status: PlannerStatus, held_G,
-                obstacles, t, q):
+                obstacles, t, q, elsewhere: bool):
     pickup = status.pickup
-    if "_q_close" in pickup:
+    if "_q_close" in pickup and not elsewhere:
         return carry_motion(planning, held_G, obstacles, pickup["_q_close"],
                             t, q), None
     setup = planning.setup
