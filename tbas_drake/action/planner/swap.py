@@ -85,10 +85,10 @@ def better_object(planning: Planning, status: PlannerStatus,
 
 
 def _retriable(pickup: dict) -> list[int]:
-    """Objects let go where they lay for want of a carry path (pickup.
-    let_go), not retried yet, while the hand holds another taken from the
-    table: put down elsewhere, that one no longer lies where it did, and
-    the way out may be clear. Each is retried once."""
+    """Objects let go where they lay for want of a carry path
+    (pickup.let_go), not retried yet, while the hand holds another taken
+    from the table: put down elsewhere, that one no longer lies where it
+    did, and the way out may be clear. Each is retried once."""
     if "_q_close" not in pickup:
         return []  # the hand's tool was held from the start
     held = pickup.get("chosen")
