@@ -103,13 +103,15 @@ def effort_ratio(planning: Planning, schema) -> float:
                               planning.setup.swing)
 
 
-def held_probability(planning: Planning, schema,
-                     likelihood: Likelihood) -> float:
+def held_probability(planning: Planning, schema, likelihood: Likelihood,
+                     effort: float | None = None) -> float:
     """What the choice's own rule predicts of the tool now in the hand,
     from its learned outline and inertia: the belief's mass within its
     pull reach, or 0 when the arm cannot swing what it weighs within its
-    effort limits (effort_ratio over 1)."""
-    if effort_ratio(planning, schema) > 1.0:
+    effort limits (`effort`, default effort_ratio, over 1)."""
+    if effort is None:
+        effort = effort_ratio(planning, schema)
+    if effort > 1.0:
         return 0.0
     setup = ChoiceSetup.from_planning(planning)
     reach = pull_reach_m(tool_polygon(schema), setup)
@@ -124,9 +126,10 @@ def recheck_choice(planning: Planning, status: PlannerStatus, t, q, schema,
     one back and take that one."""
     if not planning.setup.pickup or not status.grip_closed:
         return False
-    held = held_probability(planning, schema, likelihood)
+    effort = effort_ratio(planning, schema)
+    held = held_probability(planning, schema, likelihood, effort)
     say(status, t, f"the learned tool: p {held:.3f}, the swing needs "
-        f"{effort_ratio(planning, schema):.2f} of an effort limit")
+        f"{effort:.2f} of an effort limit")
     return swap_if_better(planning, status, t, q, tool_polygon(schema),
                           likelihood, at_least=held + RECHECK_MARGIN)
 
