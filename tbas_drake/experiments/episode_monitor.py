@@ -156,10 +156,14 @@ class EpisodeMonitor(LeafSystem):
         self._target_slice = target_position_slice
         # The held tool's body, or every body that may be grasped (the
         # objects on the table: only the one in the hand meets the target).
+        # (As ints: at every plant step, BodyIndex comparisons and hashes
+        # are a third of the contact scan's cost.)
         self._tool_bodies = frozenset(
+            int(index) for index in
             ([tool_body_index] if tool_body_index is not None else [])
             + list(tool_body_indices))
-        self._target_body_index = target_body_index
+        self._target_body_index = (None if target_body_index is None
+                                   else int(target_body_index))
         self._plant_state = self.DeclareVectorInputPort(
             "plant_state", num_positions)
         self._contact_results = self.DeclareAbstractInputPort(
@@ -355,15 +359,13 @@ class EpisodeMonitor(LeafSystem):
     def _sample_true_contacts(self, context):
         if not self._tool_bodies or self._target_body_index is None:
             return
-        target = self._target_body_index
-        log = self.log(context)
+        target, tools = self._target_body_index, self._tool_bodies
         results = self._contact_results.Eval(context)
         for k in range(results.num_point_pair_contacts()):
             info = results.point_pair_contact_info(k)
-            a, b = info.bodyA_index(), info.bodyB_index()
-            if (a == target and b in self._tool_bodies) or (
-                    b == target and a in self._tool_bodies):
-                log.target_contacts.append(
+            a, b = int(info.bodyA_index()), int(info.bodyB_index())
+            if (a == target and b in tools) or (b == target and a in tools):
+                self.log(context).target_contacts.append(
                     (context.get_time(), np.array(info.contact_point()),
                      float(np.linalg.norm(info.contact_force()))))
 

@@ -6,6 +6,7 @@ into convex pieces first (convex_decomposition).
 """
 
 from dataclasses import dataclass
+import functools
 import logging
 import time
 
@@ -100,7 +101,21 @@ def convex_decomposition(
     by at most `concavity_tolerance_m` (Hausdorff; Hertel–Mehlhorn style,
     so a noisy contour's small dents do not split the shape). The union of
     the pieces covers the polygon, within the simplification."""
-    shape = Polygon(np.asarray(polygon, dtype=float))
+    points = np.ascontiguousarray(polygon, dtype=float)
+    pieces = _convex_decomposition(
+        points.tobytes(), points.shape, simplify_tolerance_m,
+        concavity_tolerance_m, max_pieces)
+    return [piece.copy() for piece in pieces]
+
+
+# A planner builds several collision models of one learned polygon in an
+# action (its transits, strikes and pulls); the pieces are a pure function
+# of the outline's bytes.
+@functools.lru_cache(maxsize=32)
+def _convex_decomposition(points_bytes, points_shape, simplify_tolerance_m,
+                          concavity_tolerance_m, max_pieces):
+    polygon = np.frombuffer(points_bytes).reshape(points_shape)
+    shape = Polygon(polygon)
     if not shape.is_valid:
         shape = shapely.make_valid(shape)
     if shape.geom_type != "Polygon":
@@ -160,7 +175,7 @@ def convex_decomposition(
     for p in pieces:
         ring = shapely.orient_polygons(p.convex_hull).exterior
         result.append(np.asarray(ring.coords)[:-1])
-    return result
+    return tuple(result)
 
 
 def _add_tool(plant, arm, pieces_G, thickness_m: float):
