@@ -10,6 +10,7 @@ a held object moves as r_a = r_o + R_o l, linear in the hand's motion.
 
 import copy
 from dataclasses import dataclass, field, replace
+import functools
 import math
 
 import numpy as np
@@ -88,10 +89,16 @@ def canonical_correlations(
 def _centred(X: np.ndarray, Y: np.ndarray):
     """The centred blocks, their floors and X'Y (see
     canonical_correlations)."""
-    Xc = X - X.mean(axis=0)
-    Yc = Y - Y.mean(axis=0)
-    floor_x = _RELATIVE_FLOOR * max(float(np.sum(Xc**2)), _SMALLEST_VARIANCE)
-    floor_y = _RELATIVE_FLOOR * max(float(np.sum(Yc**2)), _SMALLEST_VARIANCE)
+    # np.add.reduce is what mean() and np.sum() reduce with (the mean
+    # divided by the count), without their per-call overhead (this runs
+    # per object at every camera frame).
+    n = len(X)
+    Xc = X - np.add.reduce(X, axis=0) / n
+    Yc = Y - np.add.reduce(Y, axis=0) / n
+    floor_x = _RELATIVE_FLOOR * max(
+        float(np.add.reduce(Xc**2, axis=None)), _SMALLEST_VARIANCE)
+    floor_y = _RELATIVE_FLOOR * max(
+        float(np.add.reduce(Yc**2, axis=None)), _SMALLEST_VARIANCE)
     return Xc, Yc, floor_x, floor_y, Xc.T @ Yc
 
 
@@ -99,7 +106,7 @@ def ridge_canonical_correlations(
     pairs: list, *, ridge: float
 ) -> list[np.ndarray]:
     """canonical_correlations(X, Y, ridge=ridge) with ridge > 0 for each
-    (X, Y) of `pairs` (float arrays, n >= 2 rows; the blocks' shapes the
+    (X, Y) of `pairs` (float64 arrays, n >= 2 rows; the blocks' shapes the
     same in every pair), with one stacked call of each linear-algebra
     routine for all of them (the same routine, matrix by matrix, so the
     same values as one call per pair).
@@ -108,21 +115,58 @@ def ridge_canonical_correlations(
     conditioned, so their Cholesky factors (L L' = R'R, the same R up to
     row signs) serve as well as the QR, for a fraction of the cost (this
     runs per object at every camera frame)."""
-    gram_x, gram_y, crosses = [], [], []
-    for X, Y in pairs:
-        n, p = X.shape
-        q = Y.shape[1]
-        Xc, Yc, floor_x, floor_y, cross = _centred(X, Y)
-        gram_x.append(Xc.T @ Xc + (n * ridge + floor_x) * np.eye(p))
-        gram_y.append(Yc.T @ Yc + (n * ridge + floor_y) * np.eye(q))
-        crosses.append(cross)
-    Lx = np.linalg.cholesky(np.array(gram_x))
-    Ly = np.linalg.cholesky(np.array(gram_y))
-    left = np.linalg.solve(Lx, np.array(crosses)).transpose(0, 2, 1)
+    count = len(pairs)
+    p, q = pairs[0][0].shape[1], pairs[0][1].shape[1]
+    gram_x = np.empty((count, p, p))
+    gram_y = np.empty((count, q, q))
+    crosses = np.empty((count, p, q))
+    # The pairs of one length are centred and multiplied as one stack:
+    # the same element-wise operations, row-by-row sums and matrix
+    # products, block by block, as _centred's on each pair, in a few
+    # calls instead of a dozen per pair.
+    by_length: dict[int, list[int]] = {}
+    for i, (X, _) in enumerate(pairs):
+        by_length.setdefault(len(X), []).append(i)
+    for n, members in by_length.items():
+        X = np.array([pairs[i][0] for i in members], dtype=float)
+        Y = np.array([pairs[i][1] for i in members], dtype=float)
+        Xc = X - np.add.reduce(X, axis=1, keepdims=True) / n
+        Yc = Y - np.add.reduce(Y, axis=1, keepdims=True) / n
+        # (Each block's sum of squares alone: one contiguous block, as in
+        # _centred.)
+        squares_x, squares_y = Xc**2, Yc**2
+        ridge_x = [
+            n * ridge + _RELATIVE_FLOOR * max(
+                float(np.add.reduce(block, axis=None)), _SMALLEST_VARIANCE)
+            for block in squares_x
+        ]
+        ridge_y = [
+            n * ridge + _RELATIVE_FLOOR * max(
+                float(np.add.reduce(block, axis=None)), _SMALLEST_VARIANCE)
+            for block in squares_y
+        ]
+        Xt = Xc.transpose(0, 2, 1)
+        gram_x[members] = (
+            Xt @ Xc + np.array(ridge_x)[:, None, None] * _identity(p))
+        gram_y[members] = (
+            Yc.transpose(0, 2, 1) @ Yc
+            + np.array(ridge_y)[:, None, None] * _identity(q))
+        crosses[members] = Xt @ Yc
+    Lx = np.linalg.cholesky(gram_x)
+    Ly = np.linalg.cholesky(gram_y)
+    left = np.linalg.solve(Lx, crosses).transpose(0, 2, 1)
     M = np.linalg.solve(Ly, left).transpose(0, 2, 1)
     k = min(M.shape[1:])
     rho = np.linalg.svd(M, compute_uv=False)[:, :k]
     return list(np.clip(rho, 0.0, 1.0))
+
+
+@functools.cache
+def _identity(size: int) -> np.ndarray:
+    """np.eye(size), made once (read only: callers scale a copy)."""
+    identity = np.eye(size)
+    identity.flags.writeable = False
+    return identity
 
 
 def _wrap_half_turn(angle):
@@ -286,6 +330,7 @@ class CcaContingency(LeafSystem):
         self._increment_frames = max(
             1, int(round(config.increment_s / period_s))
         )
+        self._increment_span_s = self._increment_frames * period_s
         self._capacity = (
             int(np.ceil(config.window_s / period_s)) + _SPARE_SAMPLES
         )
@@ -419,31 +464,17 @@ class CcaContingency(LeafSystem):
                 continue
             gap = t - s.last_time[k]
             if np.isfinite(gap) and 0 < gap <= self._max_gap_s:
-                hand_velocity = (
-                    np.array(
-                        [
-                            *(hand_pose[:2] - s.last_hand_pose[k, :2]),
-                            _wrap_turn(hand_pose[2] - s.last_hand_pose[k, 2]),
-                        ]
-                    )
-                    / gap
-                )
-                object_velocity = (
-                    np.array(
-                        [
-                            *(obj.center_W - s.last_center[k]),
-                            _wrap_half_turn(
-                                obj.axis_angle_rad - s.last_angle[k]
-                            ),
-                        ]
-                    )
-                    / gap
+                # The hand's change, then the object's, filled in place
+                # (the same values as stacking them, in fewer calls).
+                change = np.empty(_SAMPLE_SIZE)
+                change[:2] = hand_pose[:2] - s.last_hand_pose[k, :2]
+                change[2] = _wrap_turn(hand_pose[2] - s.last_hand_pose[k, 2])
+                change[3:5] = obj.center_W - s.last_center[k]
+                change[5] = _wrap_half_turn(
+                    obj.axis_angle_rad - s.last_angle[k]
                 )
                 i = s.head[k]
-                s.samples[k, i] = (
-                    np.concatenate([hand_velocity, object_velocity])
-                    / self._sample_scale
-                )
+                s.samples[k, i] = change / gap / self._sample_scale
                 s.sample_times[k, i] = t
                 s.head[k] = (i + 1) % self._capacity
             s.last_time[k] = t
@@ -470,11 +501,12 @@ class CcaContingency(LeafSystem):
         )
         if recent.size < self._min_samples:
             return None
-        recent = recent[np.argsort(times[recent])]
-        window, times = s.samples[k][recent], times[recent]
+        times = times[recent]
+        order = times.argsort()
+        window, times = s.samples[k][recent[order]], times[order]
         lag = self._increment_frames
         spans = times[lag:] - times[:-lag]
-        usable = np.abs(spans - lag * self._period_s) < (
+        usable = np.abs(spans - self._increment_span_s) < (
             _SPAN_TOLERANCE_PERIODS * self._period_s
         )
         increments = (window[lag:] - window[:-lag])[usable]

@@ -30,7 +30,16 @@ def remember_hand(
 ):
     """The hand at time t, over the oldest entry (in place: the caller owns
     the arrays)."""
-    oldest = int(np.argmin(np.nan_to_num(times, nan=-np.inf)))
+    # An empty (NaN) entry is the oldest. (np.nan_to_num, which says so
+    # in one call, costs more than the rest of the update; with every
+    # time finite it changes nothing.)
+    empty = np.isnan(times)
+    if empty.any():
+        oldest = int(empty.argmax())
+    elif np.isfinite(times).all():
+        oldest = int(times.argmin())
+    else:
+        oldest = int(np.argmin(np.nan_to_num(times, nan=-np.inf)))
     times[oldest] = t
     poses[oldest] = hand_pose
 
