@@ -143,17 +143,30 @@ def median(values: np.ndarray):
     object and frame): the middle value, or the mean of the two middle
     values in the array's own precision, as np.median takes it."""
     half = len(values) // 2
+    # (np.partition is this copy and partition, behind a wrapper.)
+    part = values.copy(order="K")
     if len(values) % 2:
-        return np.partition(values, half, axis=0)[half]
-    part = np.partition(values, (half - 1, half), axis=0)
+        part.partition(half, axis=0)
+        return part[half]
+    part.partition((half - 1, half), axis=0)
     return (part[half - 1] + part[half]) / 2
 
 
 def masked(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """values[mask] for (h, w, k) values and an (h, w) mask, several times
     faster than numpy's boolean index over trailing channels."""
-    flat = values.reshape(-1, values.shape[-1])
-    return np.take(flat, np.flatnonzero(mask), axis=0)
+    return masked_at(values, mask_index(mask))
+
+
+def mask_index(mask: np.ndarray) -> np.ndarray:
+    """np.flatnonzero(mask), without its wrappers' overhead."""
+    return mask.ravel().nonzero()[0]
+
+
+def masked_at(values: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """masked(values, mask) given mask_index(mask), so that one mask's
+    index serves several arrays."""
+    return values.reshape(-1, values.shape[-1]).take(index, axis=0)
 
 
 def inside_convex(x: np.ndarray, y: np.ndarray, polygon: np.ndarray):
@@ -198,12 +211,14 @@ def bounding_box(mask: np.ndarray):
 
 def principal_axis_angle(points: np.ndarray, weights: np.ndarray) -> float:
     """The principal axis of weighted points (n, 2), in (-π/2, π/2]."""
-    w = weights / weights.sum()
+    # (np.add.reduce is what .sum() reduces with, without its wrapper.)
+    w = weights / np.add.reduce(weights)
     mean = w @ points
     d = points - mean
-    m20 = w @ (d[:, 0] ** 2)
-    m02 = w @ (d[:, 1] ** 2)
-    m11 = w @ (d[:, 0] * d[:, 1])
+    dx, dy = d[:, 0], d[:, 1]
+    m20 = w @ (dx**2)
+    m02 = w @ (dy**2)
+    m11 = w @ (dx * dy)
     angle = 0.5 * np.arctan2(2 * m11, m20 - m02)
     if angle <= -np.pi / 2:
         angle += np.pi
@@ -312,6 +327,13 @@ def colored_parts(
     return colored
 
 
+def vector_length(vector: np.ndarray):
+    """np.linalg.norm(vector) of a real 1-D vector, bit for bit: the root of
+    its dot product with itself, as norm takes it, without norm's
+    overhead."""
+    return np.sqrt(vector.dot(vector))
+
+
 def match_track(
     color: np.ndarray, track_colors: list, tolerance: float, closed: int = -1
 ) -> int:
@@ -320,7 +342,7 @@ def match_track(
     `track_colors`."""
     if track_colors:
         distances = [
-            np.inf if k == closed else np.linalg.norm(color - c)
+            np.inf if k == closed else vector_length(color - c)
             for k, c in enumerate(track_colors)
         ]
         best = int(np.argmin(distances))
@@ -406,11 +428,13 @@ def describe_object(
     pixel_W = plane.pixel_W[rows, cols]
     # Coverage of each pixel by the object: the projection of its colour
     # change onto the object's own contrast against the table.
-    coverage = blend_share(masked(difference, mask), color - table_color)
-    if coverage.sum() <= 0:
+    index = mask_index(mask)
+    coverage = blend_share(masked_at(difference, index), color - table_color)
+    total = coverage.sum()
+    if total <= 0:
         return None
-    points = masked(pixel_W, mask)
-    center = coverage @ points / coverage.sum()
+    points = masked_at(pixel_W, index)
+    center = coverage @ points / total
     solid = np.zeros(mask.shape, np.uint8)
     solid[mask] = coverage >= _SOLID_COVERAGE
     contour = outline_W(
@@ -425,7 +449,7 @@ def describe_object(
         center_W=center,
         axis_angle_rad=principal_axis_angle(points, coverage),
         contour_W=contour,
-        area_m2=float(coverage.sum()) * plane.pixel_area_m2,
+        area_m2=float(total) * plane.pixel_area_m2,
     )
 
 
@@ -445,15 +469,15 @@ def describe_self(
     if box is None:
         return None
     box = slice(box[0], box[1]), slice(box[2], box[3])
-    mask = self_mask[box] & foreground[box]
-    area = int(np.count_nonzero(mask))
+    index = mask_index(self_mask[box] & foreground[box])
+    area = len(index)
     if area < min_area:
         return None
     weights = np.ones(area)
-    points = masked(plane.pixel_W[box], mask)
+    points = masked_at(plane.pixel_W[box], index)
     return ObservedObject(
         id=self_id,
-        color=tuple(median(masked(pixels[box], mask)) / COLOR_SCALE),
+        color=tuple(median(masked_at(pixels[box], index)) / COLOR_SCALE),
         center_W=weights @ points / weights.sum(),
         axis_angle_rad=principal_axis_angle(points, weights),
         contour_W=np.zeros((0, 2)),

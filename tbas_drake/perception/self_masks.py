@@ -152,16 +152,20 @@ def tool_mask(
         shape = shape.buffer(0)
     pixel_m = math.sqrt(plane.pixel_area_m2)
     reach = shape.buffer(pixel_m * _HALF_PIXEL_DIAGONAL + margin_m)
-    # Only the pixels whose centres fall in the band's pixel box are tested.
-    uv = plane.to_pixels(np.asarray(reach.exterior.coords))
-    r0, r1, c0, c1 = pixel_box(uv[:, 0], uv[:, 1], difference.shape[:2])
+    # Only the pixels whose centres fall in the band's pixel box are tested
+    # (the box only bounds the test: ImagePlane.project will do).
+    u, v = plane.project(shapely.get_coordinates(reach.exterior))
+    r0, r1, c0, c1 = pixel_box(u, v, difference.shape[:2])
     mask = np.zeros(difference.shape[:2], bool)
     if r1 <= r0 or c1 <= c0:
         return mask
     box = slice(r0, r1), slice(c0, c1)
     px, py = plane.pixel_x[box], plane.pixel_y[box]
     core = shapely.contains_xy(shape, px, py)
-    band = shapely.contains_xy(reach, px, py) & ~core
+    # The band is outside the core: only the pixels outside it are tested.
+    band = np.zeros_like(core)
+    outside = ~core
+    band[outside] = shapely.contains_xy(reach, px[outside], py[outside])
     mask[box] = core
     if tool_color is not None and band.any():
         towards_tool = tool_color * COLOR_SCALE - table_color
