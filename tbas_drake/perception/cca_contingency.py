@@ -410,14 +410,14 @@ class CcaContingency(LeafSystem):
             # Once the tool is found the correlations change only with new
             # frames (at the watch rate, a third of the updates): remember
             # the hand and keep the judgement.
-            s = replace(s, hand_times=np.copy(s.hand_times),
-                        hand_poses=np.copy(s.hand_poses))
+            s = replace(s, hand_times=s.hand_times.copy(order="K"),
+                        hand_poses=s.hand_poses.copy(order="K"))
             remember_hand(s.hand_times, s.hand_poses, hand_pose, t)
             return s
         s = replace(
             s,
             **{
-                k: np.copy(getattr(s, k))
+                k: getattr(s, k).copy(order="K")
                 for k in (
                     "hand_times",
                     "hand_poses",
@@ -443,10 +443,10 @@ class CcaContingency(LeafSystem):
         return self._judge(s, t)
 
     def _slot(self, s: CcaState, obj_id: int, is_self: bool) -> int | None:
-        found = np.flatnonzero(s.slot_ids == obj_id)
+        found = (s.slot_ids == obj_id).nonzero()[0]
         if found.size:
             return int(found[0])
-        free = np.flatnonzero(s.slot_ids < 0)
+        free = (s.slot_ids < 0).nonzero()[0]
         if not free.size:
             return None
         k = int(free[0])
@@ -496,9 +496,10 @@ class CcaContingency(LeafSystem):
         """Slot k's velocity increments over `increment_s` in the window,
         or None when there are too few for a correlation (it reads 0)."""
         times = s.sample_times[k]
-        recent = np.flatnonzero(
+        # (1-D: .nonzero() is np.flatnonzero without its wrappers.)
+        recent = (
             times >= t - self._window_s - _TIME_TOLERANCE_S
-        )
+        ).nonzero()[0]
         if recent.size < self._min_samples:
             return None
         times = times[recent]
@@ -535,7 +536,7 @@ class CcaContingency(LeafSystem):
     def _judge(self, s: CcaState, t: float) -> CcaState:
         previous = s.contingency
         ids, correlations = [], []
-        slots = np.flatnonzero(s.slot_ids >= 0)
+        slots = (s.slot_ids >= 0).nonzero()[0]
         for k, rho in zip(slots, self._correlations(s, slots, t)):
             ids.append(int(s.slot_ids[k]))
             correlations.append(rho)
@@ -548,7 +549,7 @@ class CcaContingency(LeafSystem):
         if tool_id < 0:
             qualifying = [
                 k
-                for k in np.flatnonzero(s.slot_ids >= 0)
+                for k in slots
                 if not np.isnan(s.above_since[k])
             ]
             sustained = [

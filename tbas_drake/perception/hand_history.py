@@ -48,7 +48,7 @@ def hand_pose_at(
     times: np.ndarray, poses: np.ndarray, t: float
 ) -> np.ndarray | None:
     """The hand pose remembered at time t (None when there is none)."""
-    match = np.flatnonzero(np.abs(times - t) < _SAME_TIME_S)
+    match = (np.abs(times - t) < _SAME_TIME_S).nonzero()[0]
     if not match.size:
         return None
     return poses[match[0]]
