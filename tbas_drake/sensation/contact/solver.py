@@ -10,6 +10,7 @@ object, expressed in W; ContactEstimate.torque_z_Nm its moment about Go.
 
 import copy
 from dataclasses import replace
+import math
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -193,8 +194,12 @@ class ContactLineSolver(LeafSystem):
     def _expected_G(self, context) -> np.ndarray | None:
         if not self._expected.HasValue(context):
             return None
-        expected = np.asarray(self._expected.Eval(context), dtype=float)
-        return expected if np.all(np.isfinite(expected)) else None
+        expected = self._expected.Eval(context)
+        # Plain floats for the test (100 Hz; the port is NaN most of the
+        # time).
+        if not all(math.isfinite(v) for v in expected.tolist()):
+            return None
+        return np.asarray(expected, dtype=float)
 
     def step(
         self,

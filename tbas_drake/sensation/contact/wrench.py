@@ -25,7 +25,9 @@ ArmParameters.hand), the two bodies summed as one rigid body at G.
 """
 
 from dataclasses import dataclass
+import functools
 import math
+import struct
 
 import numpy as np
 
@@ -40,6 +42,10 @@ from tbas_drake.sensation.inertia_least_squares import (
     mean_start_weight,
     parameters_from_mass_properties,
 )
+
+# Distinct tool inertias whose sum with the hand is kept: the estimate
+# changes during the swing only, and the step needs the sum at 100 Hz.
+_CACHED_INERTIAS = 256
 
 
 @dataclass(frozen=True)
@@ -75,8 +81,16 @@ def with_hand(mass_kg: float, com_G, izz_com_kgm2: float,
     together (their parameters θ add); the tool's own without a hand."""
     if hand is None:
         return mass_kg, (float(com_G[0]), float(com_G[1])), izz_com_kgm2
+    # Keyed on the bits (0.0 and -0.0, or NaNs, are distinct keys).
+    key = struct.pack("<4d", mass_kg, com_G[0], com_G[1], izz_com_kgm2)
+    return _with_hand_of_key(key, hand)
+
+
+@functools.lru_cache(maxsize=_CACHED_INERTIAS)
+def _with_hand_of_key(key: bytes, hand: PlanarBody):
+    mass_kg, cx, cy, izz_com_kgm2 = struct.unpack("<4d", key)
     theta = parameters_from_mass_properties(
-        mass_kg, com_G, izz_com_kgm2) + body_parameters(hand)
+        mass_kg, (cx, cy), izz_com_kgm2) + body_parameters(hand)
     mass, com, izz = mass_properties_from_parameters(theta)
     return mass, (float(com[0]), float(com[1])), izz
 
