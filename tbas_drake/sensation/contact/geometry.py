@@ -60,6 +60,10 @@ class PolygonGeometry:
         return shapely.LinearRing(self.vertices)
 
     @functools.cached_property
+    def ring_length(self) -> float:
+        return self.ring.length
+
+    @functools.cached_property
     def polygon(self) -> Polygon:
         return Polygon(self.vertices)
 

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import math
 
 import numpy as np
-from shapely.geometry import LineString
+import shapely
 
 from tbas_drake.sensation.contact.geometry import ccw_geometry
 
@@ -50,7 +50,9 @@ class Candidate:
     outward_normal_G: np.ndarray
 
 
-def _crossing_points(ring, line: LineString) -> list[tuple[float, float]]:
+def _crossing_points(
+    ring, line: shapely.LineString
+) -> list[tuple[float, float]]:
     """Where `line` meets `ring`: each point, and the midpoint of each
     stretch along an edge."""
     crossing = ring.intersection(line)
@@ -78,11 +80,14 @@ def line_polygon_candidates(
     of the two). A stretch of the line lying along an edge counts as one
     candidate at the stretch's midpoint."""
     geometry_G = ccw_geometry(vertices_G)
-    line = LineString(
-        [
-            line_point - half_length_m * line_direction,
-            line_point + half_length_m * line_direction,
-        ]
+    line = shapely.linestrings(
+        np.array(
+            [
+                line_point - half_length_m * line_direction,
+                line_point + half_length_m * line_direction,
+            ],
+            dtype=float,
+        )
     )
     points = _crossing_points(geometry_G.ring, line)
     if not points:
@@ -95,16 +100,16 @@ def line_polygon_candidates(
     t = np.clip(np.einsum("pij,ij->pi", rel, d) / length2, 0.0, 1.0)
     gap = rel - t[:, :, None] * d[None, :, :]
     distances = np.einsum("pij,pij->pi", gap, gap)
+    least = distances.min(axis=1, keepdims=True)
+    edges = np.argmax(distances <= least + _SAME_DISTANCE2_M2, axis=1)
     normals = geometry_G.normals
     candidates = []
-    for p, row in zip(points, distances):
+    for p, (x, y), k in zip(points, points.tolist(), edges.tolist()):
         if any(
-            abs(p[0] - c.point_G[0]) + abs(p[1] - c.point_G[1])
-            < _SAME_POINT_M
+            abs(x - c.point_G[0]) + abs(y - c.point_G[1]) < _SAME_POINT_M
             for c in candidates
         ):
             continue
-        k = int(np.argmax(row <= row.min() + _SAME_DISTANCE2_M2))
         candidates.append(Candidate(p.copy(), k, normals[k]))
     return candidates
 

@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 import shapely
-from shapely.geometry import LineString, Polygon
+from shapely.geometry import Polygon
 
 from tbas_drake.core.planar import cross2, perp, rotation
 from tbas_drake.sensation.contact.config import PruningConfig
@@ -81,13 +81,14 @@ def friction_cone_angle(
     and an admissible outward normal at the candidate (0 inside the fan)."""
     if normals is None:
         normals = edge_outward_normals(vertices_G)
-    direction = _unit(force_G)
-    return min(
-        _angle_to_fan(direction, a, b)
-        for a, b in _normal_fan(
-            vertices_G, normals, candidate, config.vertex_tolerance_m
-        )
+    return _angle_to_fans(
+        _unit(force_G),
+        _normal_fan(vertices_G, normals, candidate, config.vertex_tolerance_m),
     )
+
+
+def _angle_to_fans(direction: np.ndarray, fans) -> float:
+    return min(_angle_to_fan(direction, a, b) for a, b in fans)
 
 
 def friction_cone_limit(config: PruningConfig) -> float:
@@ -147,15 +148,33 @@ def occupied_before(
 def smoothed_normal(ring, point_G: np.ndarray, arc_m: float) -> np.ndarray:
     """The outward normal of the chord between the boundary points arc_m/2
     before and after `point_G` along a counter-clockwise ring."""
-    length = ring.length
-    at = ring.project(shapely.Point(point_G))
-    a = ring.interpolate((at - arc_m / 2) % length)
-    b = ring.interpolate((at + arc_m / 2) % length)
-    tangent = np.array([b.x - a.x, b.y - a.y])
-    norm = np.linalg.norm(tangent)
-    if norm < _MIN_NORM:
-        return np.zeros(2)
-    return np.array([tangent[1], -tangent[0]]) / norm
+    return smoothed_normals(ring, ring.length, [point_G], arc_m)[0]
+
+
+def smoothed_normals(ring, length: float, points_G, arc_m: float) -> list:
+    """smoothed_normal of each point (`length` is the ring's), with one
+    GEOS call for the projections and one for the chords' ends."""
+    if not len(points_G):
+        return []
+    at = shapely.line_locate_point(
+        ring, shapely.points(np.asarray(points_G, dtype=float))
+    ).tolist()
+    ends = []
+    for distance in at:
+        ends.append((distance - arc_m / 2) % length)
+        ends.append((distance + arc_m / 2) % length)
+    xy = shapely.get_coordinates(
+        shapely.line_interpolate_point(ring, np.array(ends))
+    ).tolist()
+    normals = []
+    for (ax, ay), (bx, by) in zip(xy[0::2], xy[1::2]):
+        tangent = np.array([bx - ax, by - ay])
+        norm = np.linalg.norm(tangent)
+        if norm < _MIN_NORM:
+            normals.append(np.zeros(2))
+        else:
+            normals.append(np.array([tangent[1], -tangent[0]]) / norm)
+    return normals
 
 
 def _nearest_in_fan(
@@ -181,11 +200,15 @@ def object_center_direction(
     """Where, from the candidate, the touched object's centre lies: the
     admissible outward normal (the edge's, a corner's fan, or the smoothed
     boundary normal) nearest the force on the object."""
-    direction = _unit(force_G)
-    options = [
-        _nearest_in_fan(direction, a, b)
-        for a, b in _normal_fan(vertices_G, normals, candidate, tolerance_m)
-    ]
+    return _center_direction(
+        _unit(force_G),
+        _normal_fan(vertices_G, normals, candidate, tolerance_m),
+        smoothed_normal_G,
+    )
+
+
+def _center_direction(direction, fans, smoothed_normal_G) -> np.ndarray:
+    options = [_nearest_in_fan(direction, a, b) for a, b in fans]
     if np.linalg.norm(smoothed_normal_G) > _MIN_SMOOTHED_NORMAL:
         options.append(smoothed_normal_G)
     return max(options, key=lambda u: float(u @ direction))
@@ -211,10 +234,23 @@ def has_clearance(
 ) -> bool:
     """Whether the segment from the candidate out along its face normal
     stays clear of the tool for `clearance_m` (the object fits there)."""
-    p = candidate.point_G
-    n = candidate.outward_normal_G
-    segment = LineString([p + _CLEARANCE_START_M * n, p + clearance_m * n])
-    return not shape.intersects(segment)
+    return _have_clearance(shape, [candidate], clearance_m)[0]
+
+
+def _have_clearance(shape: Polygon, candidates, clearance_m: float) -> list:
+    """has_clearance of each candidate, in one GEOS call."""
+    segments = shapely.linestrings(
+        np.array(
+            [
+                [
+                    c.point_G + _CLEARANCE_START_M * c.outward_normal_G,
+                    c.point_G + clearance_m * c.outward_normal_G,
+                ]
+                for c in candidates
+            ]
+        )
+    )
+    return (~shapely.intersects(shape, segments)).tolist()
 
 
 @dataclass
@@ -237,7 +273,13 @@ class _Sieve:
         self.skipped = False
 
     def keep(self, test) -> None:
-        passed = [c for c in self.survivors if test(c)]
+        self.keep_each(lambda survivors: [test(c) for c in survivors])
+
+    def keep_each(self, test_all) -> None:
+        """keep, with a test of all the survivors at once (a list of
+        bools, one per survivor)."""
+        results = test_all(self.survivors) if self.survivors else []
+        passed = [c for c, ok in zip(self.survivors, results) if ok]
         if passed or self.strict:
             self.survivors = passed
         elif self.survivors:
@@ -247,11 +289,13 @@ class _Sieve:
 @dataclass
 class _ForceOnFaces:
     """The force's direction and, per candidate (by id), the boundary's
-    normal smoothed over normal_arc_m and the force's angle to the face."""
+    normal smoothed over normal_arc_m, the force's angle to the face and
+    the candidate's normal fans (_normal_fan, at vertex_tolerance_m)."""
 
     direction: np.ndarray
     smoothed: dict[int, np.ndarray]
     cone: dict[int, float]
+    fans: dict[int, list]
 
 
 def _force_on_faces(
@@ -261,8 +305,18 @@ def _force_on_faces(
     config: PruningConfig,
 ) -> _ForceOnFaces:
     direction = _unit(force_G)
-    smoothed = {
-        id(c): smoothed_normal(geometry_G.ring, c.point_G, config.normal_arc_m)
+    normals = smoothed_normals(
+        geometry_G.ring,
+        geometry_G.ring_length,
+        [c.point_G for c in candidates],
+        config.normal_arc_m,
+    )
+    smoothed = {id(c): n for c, n in zip(candidates, normals)}
+    fans = {
+        id(c): _normal_fan(
+            geometry_G.vertices, geometry_G.normals, c,
+            config.vertex_tolerance_m,
+        )
         for c in candidates
     }
     # The force's angle to the face: to the edge's normal (or a corner's
@@ -270,27 +324,20 @@ def _force_on_faces(
     # ever is smaller (a learned outline's short edges are noisy).
     cone = {
         id(c): min(
-            friction_cone_angle(
-                geometry_G.vertices, c, force_G, config, geometry_G.normals
-            ),
+            _angle_to_fans(direction, fans[id(c)]),
             math.acos(float(np.clip(smoothed[id(c)] @ direction, -1, 1))),
         )
         for c in candidates
     }
-    return _ForceOnFaces(direction, smoothed, cone)
+    return _ForceOnFaces(direction, smoothed, cone, fans)
 
 
-def _room_test(geometry_G, shape, faces: _ForceOnFaces, force_G, config):
+def _room_test(shape, faces: _ForceOnFaces, config):
     """Room for an object of config.object_radius_m at the candidate."""
 
     def has_room(c: Candidate) -> bool:
-        center_direction = object_center_direction(
-            geometry_G.vertices,
-            geometry_G.normals,
-            c,
-            force_G,
-            faces.smoothed[id(c)],
-            config.vertex_tolerance_m,
+        center_direction = _center_direction(
+            faces.direction, faces.fans[id(c)], faces.smoothed[id(c)]
         )
         return has_room_for_object(
             shape, c, center_direction, config.object_radius_m
@@ -303,12 +350,20 @@ def _free_space_test(vertices_G, pose_W, past_poses_W, config):
     """The candidate's W point (the tool at `pose_W`) was not inside the
     tool at its past poses."""
     R = rotation(pose_W[2])
+    shrunk = polygon_geometry(vertices_G).shrunk(config.free_space_margin_m)
 
-    def free(c: Candidate) -> bool:
-        point_W = pose_W[:2] + R @ c.point_G
-        return not occupied_before(
-            vertices_G, point_W, past_poses_W, config.free_space_margin_m
-        )
+    def free(candidates: list[Candidate]) -> list[bool]:
+        # occupied_before of every candidate at once (the same arithmetic,
+        # element for element).
+        if shrunk is None:
+            return [True] * len(candidates)
+        point_W = np.array([pose_W[:2] + R @ c.point_G for c in candidates])
+        d = point_W[:, None, :] - past_poses_W[None, :, :2]
+        c, s = np.cos(past_poses_W[:, 2]), np.sin(past_poses_W[:, 2])
+        x_G = c * d[..., 0] + s * d[..., 1]
+        y_G = -s * d[..., 0] + c * d[..., 1]
+        inside = shapely.contains_xy(shrunk, x_G, y_G)
+        return (~np.any(inside, axis=1)).tolist()
 
     return free
 
@@ -374,19 +429,24 @@ def prune_candidates(
     sieve = _Sieve(candidates, strict)
     shape = geometry_G.with_hand(hand_G)
     if config.clearance_m > 0:
-        sieve.keep(lambda c: has_clearance(shape, c, config.clearance_m))
-    faces = _force_on_faces(geometry_G, candidates, force_G, config)
+        sieve.keep_each(
+            lambda survivors: _have_clearance(
+                shape, survivors, config.clearance_m
+            )
+        )
+    # Only the survivors are tested and ranked from here on.
+    faces = _force_on_faces(geometry_G, sieve.survivors, force_G, config)
     limit = friction_cone_limit(config)
     sieve.keep(lambda c: faces.cone[id(c)] <= limit)
     if config.object_radius_m is not None:
-        sieve.keep(_room_test(geometry_G, shape, faces, force_G, config))
+        sieve.keep(_room_test(shape, faces, config))
     if twists_G:
         tol = config.approach_speed_tolerance_m_s
         sieve.keep(
             lambda c: max(approach_speed(c, t) for t in twists_G) >= -tol
         )
     if pose_W is not None and past_poses_W is not None and len(past_poses_W):
-        sieve.keep(
+        sieve.keep_each(
             _free_space_test(geometry_G.vertices, pose_W, past_poses_W, config)
         )
     if expected_G is not None:
