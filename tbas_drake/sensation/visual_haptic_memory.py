@@ -199,6 +199,14 @@ class VisualHapticMemory(LeafSystem):
         state = context.get_discrete_state(self._grid_index).get_value()
         return state.reshape(self._grid.shape).copy()
 
+    def _probability_view(self, context) -> np.ndarray:
+        """probability() without the copy, for readers that make new
+        arrays (the update, the summary's own copy)."""
+        state = context.get_discrete_state(self._grid_index).get_value()
+        view = state.reshape(self._grid.shape)
+        view.setflags(write=False)
+        return view
+
     def learning_state(self, context) -> LearningState:
         return context.get_abstract_state(self._learning_index).get_value()
 
@@ -371,7 +379,8 @@ class VisualHapticMemory(LeafSystem):
         book[_REACH] = tool_reach_m(inputs.schema, self._bare_reach_m)
 
     def _update(self, context, state):
-        p = self.probability(context)
+        # Every step below makes a new array: p itself is never written.
+        p = self._probability_view(context)
         book = context.get_discrete_state(self._book_index).get_value().copy()
         learning = self.learning_state(context)
         inputs = self._read_inputs(context, book)
@@ -393,7 +402,7 @@ class VisualHapticMemory(LeafSystem):
         # output has no direct feedthrough.
         book = context.get_discrete_state(self._book_index).get_value()
         output.set_value(summarize(
-            self.probability(context), self._grid, float(book[_REACH]),
+            self._probability_view(context), self._grid, float(book[_REACH]),
             float(book[_UPDATE_TIME])))
 
     def _calc_memory(self, context, output):

@@ -142,10 +142,19 @@ def tool_reach_m(
     return bare_reach_m + float(np.max(np.hypot(*np.asarray(polygon).T)))
 
 
+@functools.lru_cache(maxsize=_CACHED_GRIDS)
+def _within_reach(grid: GridSpec, reach_m: float) -> np.ndarray:
+    """The cells whose centre is within `reach_m` of the base (read-only;
+    the reach changes only when the tool does)."""
+    mask = cell_geometry(grid)[2] <= reach_m
+    mask.setflags(write=False)
+    return mask
+
+
 def summarize(
     probability: np.ndarray, grid: GridSpec, reach_m: float, time_s: float
 ) -> Likelihood:
-    X, Y, R = cell_geometry(grid)
+    X, Y, _ = cell_geometry(grid)
     # Ties (a flat prior): the first cell in row-major order.
     i, j = np.unravel_index(first_max(probability), probability.shape)
     return Likelihood(
@@ -155,7 +164,9 @@ def summarize(
         probability=probability.copy(),
         most_likely_W=np.array([X[i, j], Y[i, j]]),
         entropy_bits=entropy_bits(probability),
-        mass_within_reach=float(np.sum(probability[R <= reach_m])),
+        mass_within_reach=float(
+            np.sum(probability[_within_reach(grid, reach_m)])
+        ),
     )
 
 
