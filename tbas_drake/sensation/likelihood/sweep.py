@@ -29,6 +29,11 @@ _WINDOW_MARGIN_M = 1e-9
 # The exact fallback's (poses, cells, edges) arrays stay below this many
 # elements per chunk of poses.
 _MAX_CHUNK_ELEMENTS = 400_000
+# distance_to_polygon takes the exact distance (hypot) of the edges whose
+# squared distance is at most this factor of the least, plus this much
+# (m², for squares that underflow): far beyond the few ulps of rounding.
+_NEAR_TIE = 1.0 + 1e-9
+_NEAR_TIE_M2 = 1e-290
 # Distinct grown polygons kept (one per tool outline and clearance).
 _CACHED_POLYGONS = 32
 
@@ -66,7 +71,14 @@ def distance_to_polygon(points: np.ndarray, polygon: np.ndarray):
         )
         qx = a[:, 0] + t * ab[:, 0]
         qy = a[:, 1] + t * ab[:, 1]
-        d = np.hypot(px - qx, py - qy)
+        dx, dy = px - qx, py - qy
+        # hypot (the slow part) only for the edges whose squared distance
+        # is within rounding of the least: any other edge's distance is
+        # larger, so it can neither be nor tie the nearest.
+        d2 = dx * dx + dy * dy
+        close = d2 <= d2.min(axis=1, keepdims=True) * _NEAR_TIE + _NEAR_TIE_M2
+        d = np.full(d2.shape, np.inf)
+        d[close] = np.hypot(dx[close], dy[close])
         k = np.argmin(d, axis=1)
         rows = np.arange(len(points))
         best = d[rows, k]
