@@ -6,6 +6,7 @@ y down in the image); W is the world.
 """
 
 from dataclasses import dataclass
+import functools
 
 import numpy as np
 from pydrake.math import RigidTransform
@@ -38,16 +39,25 @@ class CameraModel:
         """(n, 2) pixel coordinates (column u, row v; pixel centres at
         integer + 0.5) to (n, 2) points (x, y) of the plane z = z_W."""
         uv = np.atleast_2d(np.asarray(uv, dtype=float))
-        rays_C = np.column_stack([
-            (uv[:, 0] - self.center_x) / self.focal_x,
-            (uv[:, 1] - self.center_y) / self.focal_y,
-            np.ones(len(uv)),
-        ])
-        R_WC = self.X_WC.rotation().matrix()
-        p_WC = self.X_WC.translation()
-        rays_W = rays_C @ R_WC.T
-        scale = (z_W - p_WC[2]) / rays_W[:, 2]
-        return (p_WC[None, :] + scale[:, None] * rays_W)[:, :2]
+        # The rays filled in place, the pose read once (this runs for every
+        # object's outline at every frame).
+        rays_C = np.empty((len(uv), 3))
+        np.subtract(uv[:, 0], self.center_x, out=rays_C[:, 0])
+        rays_C[:, 0] /= self.focal_x
+        np.subtract(uv[:, 1], self.center_y, out=rays_C[:, 1])
+        rays_C[:, 1] /= self.focal_y
+        rays_C[:, 2] = 1.0
+        rays_W = rays_C @ self._R_WC.T
+        scale = (z_W - self._p_WC[2]) / rays_W[:, 2]
+        return (self._p_WC[None, :] + scale[:, None] * rays_W)[:, :2]
+
+    @functools.cached_property
+    def _R_WC(self) -> np.ndarray:
+        return self.X_WC.rotation().matrix()
+
+    @functools.cached_property
+    def _p_WC(self) -> np.ndarray:
+        return self.X_WC.translation()
 
     def plane_to_pixel(self, xy_W: np.ndarray, z_W: float) -> np.ndarray:
         """(n, 2) points of the plane z = z_W to (n, 2) pixel coordinates."""

@@ -33,8 +33,6 @@ class ImagePlane:
     pixel_y: np.ndarray  # (h, w) y alone
     R_CW: np.ndarray  # (3, 3)
     p_CW: np.ndarray  # (3,)
-    R_WC: np.ndarray  # (3, 3) as the camera's pose gives it
-    p_WC: np.ndarray  # (3,)
     pixel_area_m2: float  # one pixel's area on the plane
 
     @staticmethod
@@ -55,8 +53,6 @@ class ImagePlane:
             pixel_y=np.ascontiguousarray(pixel_W[..., 1]),
             R_CW=X_CW.rotation().matrix(),
             p_CW=X_CW.translation(),
-            R_WC=camera.X_WC.rotation().matrix(),
-            p_WC=camera.X_WC.translation(),
             pixel_area_m2=camera.meters_per_pixel(plane_z_W) ** 2,
         )
 
@@ -77,21 +73,8 @@ class ImagePlane:
         return u, v
 
     def to_W(self, uv: np.ndarray) -> np.ndarray:
-        """Image coordinates (n, 2) to points of the plane in W: the
-        camera model's pixel_to_plane term for term (the same values, bit
-        for bit), with the camera's pose read once and the rays filled in
-        place (it runs for every object's outline)."""
-        uv = np.atleast_2d(np.asarray(uv, dtype=float))
-        camera = self.camera
-        rays_C = np.empty((len(uv), 3))
-        np.subtract(uv[:, 0], camera.center_x, out=rays_C[:, 0])
-        rays_C[:, 0] /= camera.focal_x
-        np.subtract(uv[:, 1], camera.center_y, out=rays_C[:, 1])
-        rays_C[:, 1] /= camera.focal_y
-        rays_C[:, 2] = 1.0
-        rays_W = rays_C @ self.R_WC.T
-        scale = (self.plane_z_W - self.p_WC[2]) / rays_W[:, 2]
-        return (self.p_WC[None, :] + scale[:, None] * rays_W)[:, :2]
+        """Image coordinates (n, 2) to points of the plane in W."""
+        return self.camera.pixel_to_plane(uv, self.plane_z_W)
 
     def to_pixels(self, points_W: np.ndarray) -> np.ndarray:
         """Points of the plane (n, 2) to image coordinates (n, 2)."""
