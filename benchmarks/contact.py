@@ -45,7 +45,10 @@ from tbas_drake.sensation.contact.config import (  # noqa: E402
 )
 from tbas_drake.world.tools import load_tool  # noqa: E402
 
-NOISE_LEVELS = {"0": (0.0, 0.0), "default": (0.05, 0.005), "2x": (0.10, 0.010)}
+# σ per wrist report (force N, torque N·m): none, the default's, twice it.
+_DEFAULT_SIGMA = (0.015811388300841896, 0.0015811388300841897)
+NOISE_LEVELS = {"0": (0.0, 0.0), "default": _DEFAULT_SIGMA,
+                "2x": tuple(2 * s for s in _DEFAULT_SIGMA)}
 
 
 def learned_polygon(tool, *, frames: int = 20, seed: int = 0) -> np.ndarray:

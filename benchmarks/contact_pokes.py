@@ -256,8 +256,8 @@ def run_poke(
     plan: PokePlan,
     *,
     schema: BodySchema | None = None,
-    force_sigma_N: float = 0.05,
-    torque_sigma_Nm: float = 0.005,
+    force_sigma_N: float = 0.015811388300841896,
+    torque_sigma_Nm: float = 0.0015811388300841897,
     seed: int = 0,
     config: ContactLineSolverConfig | None = None,
 ) -> PokeResult:

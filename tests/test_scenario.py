@@ -3,6 +3,7 @@ line naming the file and the key."""
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from tbas_drake.core.paths import MODELS_DIR
@@ -22,10 +23,11 @@ def test_fault_scenarios_override_what_they_name():
     faults = MODELS_DIR / "scenarios" / "faults"
     assert load_scenario(faults / "heavy_target.yaml").target.mass_kg == 0.4
     noisy = load_scenario(faults / "wrench_noise_x3.yaml").wrist_sensor
-    assert noisy.force_sigma_N == pytest.approx(3 * 0.05)
+    assert noisy.force_sigma_N == pytest.approx(3 * 0.05 / np.sqrt(10))
     dropped = load_scenario(faults / "dropped_frames.yaml")
     assert dropped.camera_noise.drop_probability == 0.2
-    assert dropped.wrist_sensor.force_sigma_N == 0.05  # the default's
+    assert dropped.wrist_sensor.force_sigma_N == pytest.approx(
+        0.05 / np.sqrt(10))  # the default's
     shifted = load_scenario(faults / "tool_out_of_view.yaml").camera
     assert shifted.X_PB.GetDeterministicValue().translation()[0] == -0.14
 

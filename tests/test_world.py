@@ -75,7 +75,8 @@ def test_wrist_noise_is_seeded_white_and_of_stated_size():
     tool = load_tool("I")
     world, diagram, context = _held_still(scenario, tool, seconds=0.01)
     simulator = Simulator(diagram, context)
-    # One reading per report period: the mean of 10 samples of σ each.
+    # One reading per report period: the mean of 10 samples, of the
+    # stated σ per report.
     period = 1.0 / scenario.wrist_sensor.rate_hz
     samples = scenario.wrist_sensor.samples_per_report(
         scenario.plant.time_step)
@@ -90,8 +91,12 @@ def test_wrist_noise_is_seeded_white_and_of_stated_size():
                                rtol=0.2)
     np.testing.assert_allclose(noise[:, :3].std(0), 0.005 / np.sqrt(10),
                                rtol=0.2)
-    assert scenario.wrist_sensor.report_sigma(scenario.plant.time_step) == (
+    assert scenario.wrist_sensor.report_sigma() == (
         pytest.approx(0.05 / np.sqrt(10)), pytest.approx(0.005 / np.sqrt(10)))
+    # The samples are the report's σ times √10: the noise it drew when σ
+    # was stated per 1 ms sample, to the bit.
+    assert scenario.wrist_sensor.sample_sigma(scenario.plant.time_step) == (
+        0.05, 0.005)
     lag1 = np.corrcoef(noise[:-1, 3], noise[1:, 3])[0, 1]
     assert abs(lag1) < 0.2  # readings do not share samples
     # Same seed, same noise.
@@ -99,6 +104,28 @@ def test_wrist_noise_is_seeded_white_and_of_stated_size():
     second = _held_still(scenario, tool, seconds=0.05)
     np.testing.assert_array_equal(_eval(first[0].wrist_wrench, first[2]),
                                   _eval(second[0].wrist_wrench, second[2]))
+
+
+@pytest.mark.parametrize("time_step", [0.002, 0.005])
+def test_wrist_report_noise_does_not_change_with_the_plant_step(time_step):
+    # σ is stated per report: at a longer step each report averages fewer
+    # samples, each of them noisier by √(10 / N).
+    scenario = load_scenario()
+    scenario.plant.time_step = time_step
+    tool = load_tool("I")
+    world, diagram, context = _held_still(scenario, tool, seconds=0.01)
+    simulator = Simulator(diagram, context)
+    period = 1.0 / scenario.wrist_sensor.rate_hz
+    readings = []
+    for k in range(400):
+        simulator.AdvanceTo(0.01 + period * (k + 1))
+        readings.append(_eval(world.wrist_wrench, context)
+                        - _eval(world.wrist_wrench_noise_free, context))
+    noise = np.array(readings)
+    np.testing.assert_allclose(noise[:, 3:].std(0), 0.05 / np.sqrt(10),
+                               rtol=0.2)
+    np.testing.assert_allclose(noise[:, :3].std(0), 0.005 / np.sqrt(10),
+                               rtol=0.2)
 
 
 def test_wrist_bias_is_added():

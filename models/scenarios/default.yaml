@@ -28,11 +28,12 @@ camera:
   X_PB:
     translation: [0.0, 0.35, 2.0]
     rotation: !Rpy {deg: [180.0, 0.0, 0.0]}
-# The wrist sensor samples at every plant step (σ per sample) and reports
-# the mean of each 1/rate_hz window.
+# The wrist sensor reports the mean of each 1/rate_hz window of plant steps,
+# with white noise of σ per report (0.05/√10 N and 0.005/√10 N·m: the
+# project's figure since its start, once stated per 1 ms sample).
 wrist_sensor:
-  force_sigma_N: 0.05
-  torque_sigma_Nm: 0.005
+  force_sigma_N: 0.015811388300841896
+  torque_sigma_Nm: 0.0015811388300841897
   bias: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
   rate_hz: 100.0
 camera_noise:

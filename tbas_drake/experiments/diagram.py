@@ -281,7 +281,7 @@ def _add_proprioception(w: _Wiring):
     w.hand_state = hand.GetOutputPort("hand_state")
     time_step = w.scenario.plant.time_step
     w.samples_per_period = sensor.samples_per_report(time_step)
-    force_sigma_N, torque_sigma_Nm = sensor.report_sigma(time_step)
+    force_sigma_N, torque_sigma_Nm = sensor.report_sigma()
     w.systems["inertia"] = AddInertiaEstimator(
         w.builder, wrist_wrench_port=w.world.wrist_wrench,
         hand_state_port=w.hand_state, arm_state_port=w.world.arm_state,

@@ -96,7 +96,7 @@ def _reading_sigmas(scenario: Scenario) -> tuple[float, float]:
     return replace(
         sensor, force_sigma_N=sensor.force_sigma_N or default.force_sigma_N,
         torque_sigma_Nm=sensor.torque_sigma_Nm or default.torque_sigma_Nm,
-    ).report_sigma(scenario.plant.time_step)
+    ).report_sigma()
 
 
 def _add_estimator(builder, world, hand, scenario: Scenario, swing: Swing,

@@ -67,13 +67,18 @@ class PostConfig:
 
 @dc.dataclass
 class WristSensorConfig:
-    """The wrist force/torque sensor samples the wrench at every plant step,
-    with white noise of σ per sample, and reports the mean of its samples
-    over each report period 1 / rate_hz (its anti-aliasing filter), plus a
-    constant bias."""
+    """The wrist force/torque sensor reports at rate_hz. Each report is the
+    mean of the wrench at the plant steps of its period (its anti-aliasing
+    filter), plus white noise of σ per report (as a datasheet states a
+    sensor's noise at its output rate: the report's noise does not change
+    with the plant's step), plus a constant bias."""
 
-    force_sigma_N: float = 0.05
-    torque_sigma_Nm: float = 0.005
+    # σ of one 100 Hz report. The project's figure since its first
+    # commit, once stated per 1 ms sample (0.05 N, 0.005 N·m, ten samples
+    # a report): 0.05/√10 and 0.005/√10 to the bit, so that at 1 ms the
+    # sensor draws exactly the noise it drew then.
+    force_sigma_N: float = 0.015811388300841896
+    torque_sigma_Nm: float = 0.0015811388300841897
     # Constant bias [τx, τy, τz, fx, fy, fz].
     bias: list[float] = dc.field(default_factory=lambda: [0.0] * 6)
     rate_hz: float = 100.0  # reports per second
@@ -82,10 +87,15 @@ class WristSensorConfig:
         """Plant steps averaged into one report."""
         return max(1, round(1.0 / (self.rate_hz * time_step)))
 
-    def report_sigma(self, time_step: float) -> tuple[float, float]:
-        """(force σ, torque σ) of one report: the mean of N samples."""
+    def report_sigma(self) -> tuple[float, float]:
+        """(force σ, torque σ) of one report."""
+        return self.force_sigma_N, self.torque_sigma_Nm
+
+    def sample_sigma(self, time_step: float) -> tuple[float, float]:
+        """(force σ, torque σ) of the noise drawn at each plant step: the
+        mean of N such samples has the report's σ."""
         root = math.sqrt(self.samples_per_report(time_step))
-        return self.force_sigma_N / root, self.torque_sigma_Nm / root
+        return self.force_sigma_N * root, self.torque_sigma_Nm * root
 
 
 @dc.dataclass

@@ -1,6 +1,6 @@
 """The robot's sensors on the plant: the wrist force/torque sensor (the
-wrist weld's reaction, seeded noise, the mean of each report period, a
-bias), the tactile skin on the links, and the overhead camera.
+wrist weld's reaction, the mean of each report period, seeded noise of a
+stated σ per report, a bias), the tactile skin on the links, and the overhead camera.
 
 Sensor models turn plant state into what a real sensor reports; they live
 in the world, apart from the TBAS modules, which see only their output
@@ -152,7 +152,8 @@ def AddWristWrenchSensor(
     scenario: WorldScenario,
 ) -> tuple[OutputPort, OutputPort]:
     """The wrench sampled at every plant step with seeded white noise,
-    reported as the mean of the last report period, plus a constant bias.
+    reported as the mean of the last report period (whose noise then has
+    the config's σ per report), plus a constant bias.
     Returns (the mean of the ideal samples, the sensor's report)."""
     config = scenario.wrist_sensor
     time_step = scenario.plant.time_step
@@ -163,8 +164,11 @@ def AddWristWrenchSensor(
                     ideal.get_input_port())
     noise = builder.AddNamedSystem("wrist_noise", RandomSource(
         RandomDistribution.kGaussian, WRENCH_SIZE, time_step))
-    sigma = np.array([config.torque_sigma_Nm] * _TORQUES
-                     + [config.force_sigma_N] * _FORCES)
+    # Each sample's σ is the report's times √N: the report's noise is the
+    # datasheet's at any plant step.
+    force_sigma_N, torque_sigma_Nm = config.sample_sigma(time_step)
+    sigma = np.array([torque_sigma_Nm] * _TORQUES
+                     + [force_sigma_N] * _FORCES)
     scale = builder.AddNamedSystem("wrist_noise_sigma", Gain(sigma))
     builder.Connect(noise.get_output_port(), scale.get_input_port())
     # The ideal and the noise part are averaged apart, so that the

@@ -84,8 +84,8 @@ class ContactLineSolver(LeafSystem):
 
     Stated sensitivity: contacts of ≥ 0.5 N lasting ≥ 20 ms are detected,
     and strikes of ≥ 2.5 mN·s (onset_N over one 10 ms reading);
-    no false contact in free motion at the default noise (σf 0.05 N) with
-    the exact inertia.
+    no false contact in free motion at the default noise (σf 0.016 N a
+    report) with the exact inertia.
 
     ContactEstimate fields: force_W is the force the tool applies to the
     touched object (in W, filtered over `detection.filter_time_constant_s`),
