@@ -20,9 +20,9 @@ from pydrake.systems.primitives import ConstantValueSource, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 from shapely.geometry import Point, Polygon
 
-from tbas_drake.action.arm_controller import AddArmController
 from tbas_drake.core.arm_model import ArmModel
 from tbas_drake.core.messages import BodySchema, InertiaEstimate
+from tbas_drake.experiments.arm_control import AddArmControl
 from tbas_drake.experiments.scenario import default_scenario
 from tbas_drake.perception.hand_kinematics import AddHandKinematics
 from tbas_drake.sensation.contact.config import ContactLineSolverConfig
@@ -290,11 +290,10 @@ def run_poke(
         plan.times, plan.q, np.zeros(3), np.zeros(3)
     )
     desired = builder.AddSystem(TrajectorySource(q_traj, 2))
-    AddArmController(
+    AddArmControl(
         builder,
+        world,
         desired_state_port=desired.get_output_port(),
-        arm_state_port=world.arm_state,
-        actuation_port=world.arm_actuation,
         body_schema_port=schema_source.get_output_port(),
     )
     solver = AddContactLineSolver(

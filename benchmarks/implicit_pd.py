@@ -6,12 +6,13 @@ against the same gains as SAP's implicit PD on the arm's joint actuators.
 
 The bare arm of models/arm.sdf (empty hand, no contact) swings the
 scenario's scripted swing at each step size. "explicit": the ArmController
-as the episodes use it (computed torque + joint PD). "implicit": the
-controller's computed torque only, as feed-forward, and its joint gains
-set as each JointActuator's PdControllerGains, which SAP integrates
-implicitly. SAP's PD pulls the state at the end of the step towards the
-desired state it is given, so it is given the swing one step ahead
-(`--no-lead` gives it the present one: the arm then lags by a step).
+as the episodes use it (computed torque + joint PD). "implicit" (the
+episodes' default since issue 32): the controller's computed torque only,
+as feed-forward, and its joint gains set as each JointActuator's
+PdControllerGains, which SAP integrates implicitly. SAP's PD pulls the
+state at the end of the step towards the desired state it is given, so
+the controller gives it the swing one step ahead (`--no-lead` gives it the
+present one: the arm then lags by a step).
 Printed per case: the rms tracking error per joint, the largest error and
 speed, and the CPU time. The last line is one JSON object with the rms
 errors (mrad) per case.
@@ -28,11 +29,7 @@ from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 from pydrake.multibody.tree import JointActuatorIndex, PdControllerGains
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import (
-    MatrixGain,
-    TrajectorySource,
-    VectorLogSink,
-)
+from pydrake.systems.primitives import TrajectorySource, VectorLogSink
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
@@ -53,40 +50,28 @@ def _set_implicit_gains(plant, config: ArmControllerConfig):
             PdControllerGains(p=config.kp_joint[i], d=config.kd_joint[i]))
 
 
-def _connect_implicit_desired_state(builder, plant, arm, swing, lead_s):
-    """[q_d, v_d] of the swing `lead_s` ahead into the plant's PD."""
-    ahead = swing.trajectory()
-    ahead.shiftRight(-lead_s)
-    source = builder.AddSystem(TrajectorySource(ahead, 2))
-    # The source gives [q, v, v̇]; the plant's PD takes [q, v].
-    select = builder.AddSystem(MatrixGain(np.hstack([
-        np.eye(2 * NUM_JOINTS), np.zeros((2 * NUM_JOINTS, NUM_JOINTS))])))
-    builder.Connect(source.get_output_port(), select.get_input_port())
-    builder.Connect(select.get_output_port(),
-                    plant.get_desired_state_input_port(arm))
-
-
 def track_swing(time_step_s: float, implicit: bool, lead: bool) -> dict:
     builder = DiagramBuilder()
     plant, _ = AddMultibodyPlant(MultibodyPlantConfig(
         time_step=time_step_s, discrete_contact_approximation="lagged"),
         builder)
     arm = AddArm(plant)
-    config = ArmControllerConfig()
+    config = ArmControllerConfig(
+        joint_loop="implicit" if implicit else "explicit")
     if implicit:
         _set_implicit_gains(plant, config)
-        config = ArmControllerConfig(kp_joint=[0.0] * NUM_JOINTS,
-                                     kd_joint=[0.0] * NUM_JOINTS)
     plant.Finalize()
     swing = Swing()
     source = builder.AddSystem(TrajectorySource(swing.trajectory(), 2))
+    # The controller gives the drives the swing one step ahead (lead) or
+    # at the present step (no lead: a lead of 0 s).
     AddArmController(builder, desired_state_port=source.get_output_port(),
                      arm_state_port=plant.get_state_output_port(arm),
                      actuation_port=plant.get_actuation_input_port(arm),
+                     drive_setpoint_port=plant.get_desired_state_input_port(
+                         arm),
+                     time_step_s=time_step_s if lead else 0.0,
                      config=config)
-    if implicit:
-        _connect_implicit_desired_state(builder, plant, arm, swing,
-                                        time_step_s if lead else 0.0)
     state_log = builder.AddSystem(VectorLogSink(2 * NUM_JOINTS, time_step_s))
     builder.Connect(plant.get_state_output_port(arm),
                     state_log.get_input_port())

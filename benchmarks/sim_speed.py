@@ -16,8 +16,8 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import TrajectorySource
 
-from tbas_drake.action.arm_controller import AddArmController
 from tbas_drake.action.swing import Swing
+from tbas_drake.experiments.arm_control import AddArmControl
 from tbas_drake.experiments.episode import run_episode
 from tbas_drake.experiments.scenario import load_scenario
 from tbas_drake.world.scene import AddTbasWorld
@@ -49,9 +49,7 @@ def swing_rtf(camera: bool) -> float:
                          hand_path=swing.hand_path(),
                          initial_arm_q=swing.home_q)
     source = builder.AddSystem(TrajectorySource(swing.trajectory(), 2))
-    AddArmController(builder, desired_state_port=source.get_output_port(),
-                     arm_state_port=world.arm_state,
-                     actuation_port=world.arm_actuation)
+    AddArmControl(builder, world, desired_state_port=source.get_output_port())
     if camera:
         grabber = builder.AddSystem(FrameGrabber(scenario.camera.fps))
         builder.Connect(world.color_image, grabber.get_input_port())

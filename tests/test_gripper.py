@@ -18,9 +18,9 @@ from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 import pytest
 
-from tbas_drake.action.arm_controller import AddArmController
 from tbas_drake.core.arm_model import WORKING_PLANE_Z, ArmModel
 from tbas_drake.core.arm_plant import AddArm
+from tbas_drake.experiments.arm_control import AddArmControl
 from tbas_drake.experiments.scenario import load_scenario
 from tbas_drake.world.gripper import AddGripper
 from tbas_drake.world.rack import (
@@ -273,9 +273,7 @@ def _world_with_rack(tool_name="T"):
     path = PiecewisePolynomial.CubicHermite(times, knots,
                                             np.zeros_like(knots))
     source = builder.AddSystem(TrajectorySource(path, 2))
-    AddArmController(builder, desired_state_port=source.get_output_port(),
-                     arm_state_port=world.arm_state,
-                     actuation_port=world.arm_actuation)
+    AddArmControl(builder, world, desired_state_port=source.get_output_port())
     diagram = builder.Build()
     simulator = Simulator(diagram)
     return world, simulator

@@ -1,11 +1,13 @@
 """ArmController: computed-torque control of the arm from the robot's own
-model, extended with the tool once the body schema holds its inertia."""
+model, extended with the tool once the body schema holds its inertia, and
+the joint drives' PD setpoint."""
 
 from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.primitives import MatrixGain
 
 from tbas_drake.core.arm_model import NUM_JOINTS, ArmModel, PlanarBody
 from tbas_drake.core.messages import DESIRED_STATE_SIZE, BodySchema
@@ -22,21 +24,34 @@ def payload_from_schema(schema: BodySchema) -> PlanarBody | None:
                       float(inertia.izz_com_kgm2))
 
 
+# Where the joint-level PD runs: in the joint drives, which the plant
+# integrates implicitly (SAP), or in this system's Python, explicitly.
+JOINT_LOOPS = ("implicit", "explicit")
+
+
 @dataclass
 class ArmControllerConfig:
     """The controller's gains (pydrake.common.yaml.yaml_load_typed loads
     it): Kp, Kd of the acceleration the computed torque asks for (the same
     for every joint) and the joint-level PD's Kp_joint, Kd_joint (one per
     joint); `use_body_schema` False keeps the bare-arm model even once the
-    body schema holds the tool's inertia."""
+    body schema holds the tool's inertia.
+
+    `joint_loop` "implicit" (the default) runs the joint PD in the arm's
+    joint drives, as a servo drive closes its position loop on its own
+    encoder: the gains are the plant's actuators' PdControllerGains, which
+    SAP integrates implicitly, and the desired state goes to the plant one
+    step ahead (SAP pulls the state at the step's end towards it). Explicit
+    (in this system's Python) the loop is unstable with the bare hand
+    beyond a 1 ms step: kd·h/I ≈ 2.3 on joint 3 at 2 ms (I ≈ 1.3e-3 kg·m²),
+    past the explicit limit of 2."""
 
     kp: float = 100.0
     kd: float = 20.0
-    # kd·h/I < 2 keeps the joint PD stable at the 1 ms step for the bare
-    # hand (I ≈ 1e-3 kg·m² about joint 3).
     kp_joint: list[float] = field(default_factory=lambda: [60.0, 40.0, 25.0])
     kd_joint: list[float] = field(default_factory=lambda: [6.0, 4.0, 1.5])
     use_body_schema: bool = True
+    joint_loop: str = "implicit"
 
     def problems(self) -> list[str]:
         """One line per invalid field, naming it; empty when valid."""
@@ -50,6 +65,9 @@ class ArmControllerConfig:
             if len(values) != NUM_JOINTS or not all(v >= 0 for v in values):
                 found.append(f"{name}: must be {NUM_JOINTS} gains, none "
                              f"negative, got {values}")
+        if self.joint_loop not in JOINT_LOOPS:
+            found.append(f"joint_loop: must be one of {', '.join(JOINT_LOOPS)}"
+                         f", got {self.joint_loop!r}")
         return found
 
 
@@ -60,6 +78,10 @@ class ArmController(LeafSystem):
     the tool at G (the body-schema extension of control), plus a joint-level
     PD that keeps the arm stable while the model misses the tool. Torques are
     clipped to the joint effort limits.
+
+    With `joint_loop` "implicit" this system's output is the computed torque
+    alone, the joint drives' feed-forward: the drives add the joint PD and
+    clip the sum to the effort limits (AddArmController wires them).
 
     .. pydrake_system::
 
@@ -82,6 +104,7 @@ class ArmController(LeafSystem):
         self._kp_joint = np.asarray(config.kp_joint, dtype=float)
         self._kd_joint = np.asarray(config.kd_joint, dtype=float)
         self._use_body_schema = config.use_body_schema
+        self._explicit = config.joint_loop == "explicit"
         self._limits = np.asarray(self._arm.parameters.effort_limit_Nm)
         # Plain floats for the 1 kHz torque calc (numpy's per-call overhead
         # on 3-vectors is most of its cost).
@@ -126,6 +149,9 @@ class ArmController(LeafSystem):
                 for i in range(n)]
         tau = self._arm.inverse_dynamics_list(q, v, vdot,
                                               self.payload(context))
+        if not self._explicit:
+            output.SetFromVector(tau)  # the drives add the PD and clip
+            return
         kp_joint, kd_joint = self._kp_joint_list, self._kd_joint_list
         limits = self._limit_list
         output.SetFromVector([
@@ -134,11 +160,30 @@ class ArmController(LeafSystem):
             for i in range(n)])
 
 
+def one_step_ahead(time_step_s: float) -> np.ndarray:
+    """[q_d, v_d] one step ahead from [q_d, v_d, v̇_d], as one matrix:
+    q_d + h v_d + h²/2 v̇_d and v_d + h v̇_d (exact for the planner's
+    motions but for a jerk term of h³/6, below 1e-6 rad at 5 ms)."""
+    n, h = NUM_JOINTS, time_step_s
+    eye = np.eye(n)
+    zero = np.zeros((n, n))
+    return np.block([[eye, h * eye, h * h / 2 * eye],
+                     [zero, eye, h * eye]])
+
+
 def AddArmController(builder, *, desired_state_port, arm_state_port,
-                     actuation_port, body_schema_port=None,
+                     actuation_port, drive_setpoint_port=None,
+                     time_step_s: float | None = None,
+                     body_schema_port=None,
                      arm_model: ArmModel | None = None,
                      config: ArmControllerConfig | None = None
                      ) -> ArmController:
+    """The controller, its torque into `actuation_port`. With the implicit
+    joint loop (the config's default) the joint drives' setpoint, one plant
+    step of `time_step_s` ahead of the desired state, goes into
+    `drive_setpoint_port` (the plant's desired state port for the arm,
+    whose actuators carry the config's joint gains)."""
+    config = config or ArmControllerConfig()
     controller = builder.AddSystem(ArmController(arm_model, config=config))
     controller.set_name("arm_controller")
     builder.Connect(desired_state_port,
@@ -148,4 +193,12 @@ def AddArmController(builder, *, desired_state_port, arm_state_port,
         builder.Connect(body_schema_port,
                         controller.GetInputPort("body_schema"))
     builder.Connect(controller.GetOutputPort("joint_torques"), actuation_port)
+    if config.joint_loop == "implicit":
+        if drive_setpoint_port is None or time_step_s is None:
+            raise ValueError("the implicit joint loop needs the drives' "
+                             "setpoint port and the plant's time step")
+        setpoint = builder.AddNamedSystem(
+            "arm_drive_setpoint", MatrixGain(one_step_ahead(time_step_s)))
+        builder.Connect(desired_state_port, setpoint.get_input_port())
+        builder.Connect(setpoint.get_output_port(), drive_setpoint_port)
     return controller

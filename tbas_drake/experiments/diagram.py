@@ -28,7 +28,7 @@ from pathlib import Path
 
 from pydrake.systems.framework import Diagram, DiagramBuilder
 
-from tbas_drake.action.arm_controller import AddArmController, ArmController
+from tbas_drake.action.arm_controller import ArmController
 from tbas_drake.action.planner.config import PlannerSetup
 from tbas_drake.action.planner.status import PlannerStatus
 from tbas_drake.action.planner.system import AddRetrievalPlanner
@@ -43,6 +43,7 @@ from tbas_drake.core.messages import (
     Observations,
 )
 from tbas_drake.core.paths import DEFAULT_MEMORY
+from tbas_drake.experiments.arm_control import AddArmControl
 from tbas_drake.experiments.episode_monitor import EpisodeMonitor
 from tbas_drake.experiments.payload import load_carryable_tool
 from tbas_drake.experiments.perception_stage import AddPerception
@@ -368,9 +369,9 @@ def _add_planner_and_controller(w: _Wiring, setup: PlannerSetup,
         if system.HasInputPort("hand_epoch"):
             w.builder.Connect(planner.GetOutputPort("hand_epoch"),
                               system.GetInputPort("hand_epoch"))
-    controller = AddArmController(
-        w.builder, desired_state_port=planner.GetOutputPort("desired_state"),
-        arm_state_port=w.world.arm_state, actuation_port=w.world.arm_actuation,
+    controller = AddArmControl(
+        w.builder, w.world,
+        desired_state_port=planner.GetOutputPort("desired_state"),
         body_schema_port=w.body_schema, arm_model=w.arm_model,
         config=w.scenario.arm_controller)
     w.systems["controller"] = controller

@@ -20,10 +20,11 @@ from pydrake.systems.primitives import (
     VectorLogSink,
 )
 
-from tbas_drake.action.arm_controller import AddArmController, ArmController
+from tbas_drake.action.arm_controller import ArmController
 from tbas_drake.action.swing import Swing
 from tbas_drake.core.arm_model import NUM_JOINTS, ArmModel
 from tbas_drake.core.messages import BodySchema, InertiaEstimate
+from tbas_drake.experiments.arm_control import AddArmControl
 from tbas_drake.experiments.scenario import Scenario
 from tbas_drake.perception.hand_kinematics import AddHandKinematics
 from tbas_drake.sensation.inertia_estimator import (
@@ -78,11 +79,10 @@ def _add_swing_control(builder, world, swing: Swing, arm_model: ArmModel,
             ConstantValueSource(AbstractValue.Make(body_schema)),
         )
         schema_port = schema_source.get_output_port()
-    return AddArmController(
+    return AddArmControl(
         builder,
+        world,
         desired_state_port=source.get_output_port(),
-        arm_state_port=world.arm_state,
-        actuation_port=world.arm_actuation,
         body_schema_port=schema_port,
         arm_model=arm_model,
     )

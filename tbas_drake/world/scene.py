@@ -24,7 +24,7 @@ from pydrake.multibody.plant import (
     CoulombFriction,
     MultibodyPlant,
 )
-from pydrake.multibody.tree import RigidBody, SpatialInertia
+from pydrake.multibody.tree import PdControllerGains, RigidBody, SpatialInertia
 from pydrake.systems.framework import DiagramBuilder, InputPort, OutputPort
 from pydrake.systems.primitives import MatrixGain, Multiplexer, TrajectorySource
 from pydrake.systems.rendering import MultibodyPositionToGeometryPose
@@ -114,7 +114,9 @@ class World:
     camera_model: CameraModel
     # What the robot senses and commands:
     arm_state: OutputPort  # encoders [q, v]
-    arm_actuation: InputPort  # joint torques
+    arm_actuation: InputPort  # joint torques (the drives' feed-forward)
+    # The joint drives' PD setpoint [q_d, v_d] (set_joint_drive_gains).
+    arm_drive_setpoint: InputPort
     # [τ, f] in G, the mean of each report period, noisy and noise-free.
     wrist_wrench: OutputPort
     wrist_wrench_noise_free: OutputPort
@@ -126,6 +128,17 @@ class World:
     # monitor and tests.
     rack: list[RackObject] = field(default_factory=list)
     gripper: Gripper | None = None
+
+    def set_joint_drive_gains(self, kp: list[float], kd: list[float]):
+        """The arm's joint drives' PD gains, one per joint: each actuator's
+        PdControllerGains, which SAP integrates implicitly at every step,
+        about the setpoint at `arm_drive_setpoint`, added to the torque at
+        `arm_actuation` and clipped to the effort limit. Contexts made
+        afterwards have them."""
+        actuators = self.plant.GetJointActuatorIndices(self.arm)
+        for index, p, d in zip(actuators, kp, kd, strict=True):
+            self.plant.get_joint_actuator(index).set_controller_gains(
+                PdControllerGains(p=float(p), d=float(d)))
 
     def target_xy_slice(self) -> slice | None:
         """Where the target's x, y sit in the plant's positions (None
@@ -269,6 +282,7 @@ def AddTbasWorld(builder: DiagramBuilder, scenario: WorldScenario,
         camera_model=camera_model,
         arm_state=plant.get_state_output_port(arm),
         arm_actuation=plant.get_actuation_input_port(arm),
+        arm_drive_setpoint=plant.get_desired_state_input_port(arm),
         wrist_wrench=wrench_noisy, wrist_wrench_noise_free=wrench_ideal,
         tactile_contacts=skin.get_output_port(),
         color_image=image_port, post_body=post_body, rack=rack,

@@ -1,6 +1,7 @@
 """The robot's sensors on the plant: the wrist force/torque sensor (the
 wrist weld's reaction, the mean of each report period, seeded noise of a
-stated σ per report, a bias), the tactile skin on the links, and the overhead camera.
+stated σ per report, a bias), the tactile skin on the links, and the
+overhead camera.
 
 Sensor models turn plant state into what a real sensor reports; they live
 in the world, apart from the TBAS modules, which see only their output
