@@ -14,7 +14,11 @@ median error (samples with a true contact force ≥ 0.5 N), and the mean
 number of candidates before and after pruning while in contact; then the
 totals against the targets (median ≤ 3 mm true, ≤ 10 mm learned).
 
-    .venv/bin/python benchmarks/contact.py [--tools I T] [--jobs 2]
+    .venv/bin/python benchmarks/contact.py [--tools I T] [--jobs 2] \
+        [--time-step 0.002]
+
+`contact_figures()` returns the totals at one plant step (for
+benchmarks/time_step.py).
 """
 
 import argparse
@@ -101,23 +105,24 @@ def learned_polygon(tool, *, frames: int = 20, seed: int = 0) -> np.ndarray:
     return polygon_from_occupancy(occupancy, grid)
 
 
-def _run(job):
-    name, face, label, sigma, polygon, object_radius_m = job
-    tool = load_tool(name)
-    plan = contact_pokes.plan_poke(tool, face)
+def _run(job: dict) -> dict:
+    cpu_start = time.process_time()
+    tool = load_tool(job["tool"])
+    plan = contact_pokes.plan_poke(tool, job["face"])
     schema = contact_pokes.true_schema(tool)
-    if polygon is not None:
-        schema.tool_polygon_G = polygon
+    if job["polygon"] is not None:
+        schema.tool_polygon_G = job["polygon"]
     result = contact_pokes.run_poke(
         tool,
         plan,
         schema=schema,
-        force_sigma_N=sigma[0],
-        torque_sigma_Nm=sigma[1],
-        seed=face,
+        force_sigma_N=job["sigma"][0],
+        torque_sigma_Nm=job["sigma"][1],
+        seed=job["face"],
         config=ContactLineSolverConfig(
-            pruning=PruningConfig(object_radius_m=object_radius_m)
+            pruning=PruningConfig(object_radius_m=job["object_radius_m"])
         ),
+        time_step_s=job["time_step_s"],
     )
     errors = result.errors_m(min_force_N=0.5)
     in_contact = result.estimate_in_contact()
@@ -125,14 +130,124 @@ def _run(job):
     survivors = np.array(result.num_survivors)[in_contact]
     truth = result.truth_in_contact(min_force_N=0.5)
     return dict(
-        tool=name,
-        face=face,
-        label=label,
+        tool=job["tool"],
+        face=job["face"],
+        label=job["label"],
         error=float(np.median(errors)) if len(errors) else np.nan,
         candidates=float(candidates.mean()) if len(candidates) else np.nan,
         survivors=float(survivors.mean()) if len(survivors) else np.nan,
         detected=float(in_contact[truth].mean()) if truth.any() else np.nan,
+        cpu_s=time.process_time() - cpu_start,
     )
+
+
+def build_jobs(
+    tools,
+    *,
+    max_faces: int = 12,
+    noise_levels=tuple(NOISE_LEVELS),
+    learned: bool = True,
+    object_radius_m: float | None = contact_pokes.POST_RADIUS_M,
+    time_step_s: float | None = None,
+    log=print,
+) -> list[dict]:
+    """One job per tool × pokeable face × variant: the true polygon at
+    each of `noise_levels` (keys of NOISE_LEVELS) and, if `learned`, the
+    learned polygon at the default noise."""
+    jobs = []
+    for name in tools:
+        tool = load_tool(name)
+        polygon = learned_polygon(tool)
+        iou = (
+            Polygon(polygon).intersection(tool.shape_G).area
+            / Polygon(polygon).union(tool.shape_G).area
+        )
+        plans = contact_pokes.feasible_faces(tool)[:max_faces]
+        log(
+            f"{name}: {len(plans)} pokeable faces "
+            f"{[p.face_index for p in plans]}, learned polygon "
+            f"{len(polygon)} vertices, IoU {iou:.3f}"
+        )
+        common = dict(
+            tool=name, object_radius_m=object_radius_m,
+            time_step_s=time_step_s)
+        for plan in plans:
+            for key in noise_levels:
+                jobs.append(dict(
+                    common, face=plan.face_index, label=f"true σ={key}",
+                    sigma=NOISE_LEVELS[key], polygon=None))
+            if learned:
+                jobs.append(dict(
+                    common, face=plan.face_index,
+                    label="learned σ=default",
+                    sigma=NOISE_LEVELS["default"], polygon=polygon))
+    return jobs
+
+
+def run_jobs(
+    jobs: list[dict], processes: int = 2, progress: bool = True
+) -> list[dict]:
+    """The pokes' rows, in the order of `jobs`."""
+    with ProcessPoolExecutor(processes) as pool:
+        return list(
+            tqdm(
+                pool.map(_run, jobs),
+                total=len(jobs),
+                desc="pokes",
+                file=sys.stderr,
+                disable=not progress,
+            )
+        )
+
+
+def summarize(rows: list[dict], tool: str | None = None) -> dict:
+    """Per variant (label): pokes, median, p90 and max of the per-poke
+    error (mm), mean candidates and survivors in contact, and the mean
+    fraction of true-contact samples detected; over all tools, or `tool`'s
+    pokes only."""
+    summary = {}
+    for label in dict.fromkeys(r["label"] for r in rows):
+        sel = [
+            r
+            for r in rows
+            if r["label"] == label and (tool is None or r["tool"] == tool)
+        ]
+        if not sel:
+            continue
+        e = np.array([r["error"] for r in sel]) * 1e3
+        summary[label] = dict(
+            pokes=len(sel),
+            median_mm=float(np.nanmedian(e)),
+            p90_mm=float(np.nanpercentile(e, 90)),
+            max_mm=float(np.nanmax(e)),
+            candidates=float(np.nanmean([r["candidates"] for r in sel])),
+            survivors=float(np.nanmean([r["survivors"] for r in sel])),
+            detected=float(np.nanmean([r["detected"] for r in sel])),
+        )
+    return summary
+
+
+def contact_figures(
+    tools=("I", "T", "F", "branch", "cloud"),
+    *,
+    max_faces: int = 12,
+    processes: int = 2,
+    time_step_s: float | None = None,
+    noise_levels=("default",),
+    learned: bool = True,
+    progress: bool = True,
+    log=print,
+) -> dict:
+    """The figures at one plant step (None: the scenario's): `summarize`
+    over all tools, and the CPU seconds of this process and of the pokes'
+    workers."""
+    cpu_start = time.process_time()
+    jobs = build_jobs(
+        tools, max_faces=max_faces, noise_levels=noise_levels,
+        learned=learned, time_step_s=time_step_s, log=log)
+    rows = run_jobs(jobs, processes, progress)
+    cpu_s = time.process_time() - cpu_start + sum(r["cpu_s"] for r in rows)
+    return dict(summarize(rows), cpu_s=cpu_s)
 
 
 def main():
@@ -142,6 +257,12 @@ def main():
     )
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--max-faces", type=int, default=12)
+    parser.add_argument(
+        "--time-step",
+        type=float,
+        default=None,
+        help="the plant's step in s (default: the scenario's)",
+    )
     parser.add_argument(
         "--no-object-radius",
         action="store_true",
@@ -153,52 +274,14 @@ def main():
         None if args.no_object_radius else contact_pokes.POST_RADIUS_M
     )
     start = time.time()
-    jobs = []
-    for name in args.tools:
-        tool = load_tool(name)
-        learned = learned_polygon(tool)
-        iou = (
-            Polygon(learned).intersection(tool.shape_G).area
-            / Polygon(learned).union(tool.shape_G).area
-        )
-        plans = contact_pokes.feasible_faces(tool)[: args.max_faces]
-        print(
-            f"{name}: {len(plans)} pokeable faces "
-            f"{[p.face_index for p in plans]}, learned polygon "
-            f"{len(learned)} vertices, IoU {iou:.3f}",
-            flush=True,
-        )
-        for plan in plans:
-            for label, sigma in NOISE_LEVELS.items():
-                jobs.append(
-                    (
-                        name,
-                        plan.face_index,
-                        f"true σ={label}",
-                        sigma,
-                        None,
-                        object_radius_m,
-                    )
-                )
-            jobs.append(
-                (
-                    name,
-                    plan.face_index,
-                    "learned σ=default",
-                    NOISE_LEVELS["default"],
-                    learned,
-                    object_radius_m,
-                )
-            )
-    with ProcessPoolExecutor(args.jobs) as pool:
-        rows = list(
-            tqdm(
-                pool.map(_run, jobs),
-                total=len(jobs),
-                desc="pokes",
-                file=sys.stderr,
-            )
-        )
+    jobs = build_jobs(
+        args.tools,
+        max_faces=args.max_faces,
+        object_radius_m=object_radius_m,
+        time_step_s=args.time_step,
+        log=lambda line: print(line, flush=True),
+    )
+    rows = run_jobs(jobs, args.jobs)
     print()
     print(
         f"{'tool':7s} {'polygon, noise':20s} {'pokes':>5s} "
@@ -206,39 +289,26 @@ def main():
         f"{'kept':>5s} "
         f"{'detected':>8s}"
     )
-    labels = [f"true σ={k}" for k in NOISE_LEVELS] + ["learned σ=default"]
     for name in args.tools + ["all"]:
-        for label in labels:
-            sel = [
-                r
-                for r in rows
-                if r["label"] == label and (name == "all" or r["tool"] == name)
-            ]
-            if not sel:
-                continue
-            e = np.array([r["error"] for r in sel]) * 1e3
+        summary = summarize(rows, None if name == "all" else name)
+        for label, f in summary.items():
             print(
-                f"{name:7s} {label:20s} {len(sel):5d} "
-                f"{np.nanmedian(e):9.2f} {np.nanpercentile(e, 90):7.2f} "
-                f"{np.nanmax(e):7.1f} "
-                f"{np.nanmean([r['candidates'] for r in sel]):5.2f} "
-                f"{np.nanmean([r['survivors'] for r in sel]):5.2f} "
-                f"{np.nanmean([r['detected'] for r in sel]):8.3f}"
+                f"{name:7s} {label:20s} {f['pokes']:5d} "
+                f"{f['median_mm']:9.2f} {f['p90_mm']:7.2f} "
+                f"{f['max_mm']:7.1f} "
+                f"{f['candidates']:5.2f} "
+                f"{f['survivors']:5.2f} "
+                f"{f['detected']:8.3f}"
             )
-    true_default = np.array(
-        [r["error"] for r in rows if r["label"] == "true σ=default"]
-    )
-    learned = np.array(
-        [r["error"] for r in rows if r["label"] == "learned σ=default"]
-    )
+    total = summarize(rows)
     print()
     print(
         f"target true polygon, default noise: median "
-        f"{np.nanmedian(true_default) * 1e3:.2f} mm (≤ 3 mm)"
+        f"{total['true σ=default']['median_mm']:.2f} mm (≤ 3 mm)"
     )
     print(
         f"target learned polygon, default noise: median "
-        f"{np.nanmedian(learned) * 1e3:.2f} mm (≤ 10 mm)"
+        f"{total['learned σ=default']['median_mm']:.2f} mm (≤ 10 mm)"
     )
     print(f"wall time {time.time() - start:.0f} s")
 

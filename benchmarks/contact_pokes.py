@@ -23,7 +23,10 @@ from shapely.geometry import Point, Polygon
 from tbas_drake.core.arm_model import ArmModel
 from tbas_drake.core.messages import BodySchema, InertiaEstimate
 from tbas_drake.experiments.arm_control import AddArmControl
-from tbas_drake.experiments.scenario import default_scenario
+from tbas_drake.experiments.scenario import (
+    default_scenario,
+    validate_scenario,
+)
 from tbas_drake.perception.hand_kinematics import AddHandKinematics
 from tbas_drake.sensation.contact.config import ContactLineSolverConfig
 from tbas_drake.sensation.contact.geometry import (
@@ -260,10 +263,16 @@ def run_poke(
     torque_sigma_Nm: float = 0.0015811388300841897,
     seed: int = 0,
     config: ContactLineSolverConfig | None = None,
+    time_step_s: float | None = None,
 ) -> PokeResult:
     """Simulates one poke and records the truth and the solver's output
-    every millisecond."""
+    every millisecond. `time_step_s` sets the plant's step (None: the
+    default scenario's); the wrist noise is per report, so it does not
+    change with the step."""
     scenario = default_scenario()
+    if time_step_s is not None:
+        scenario.plant.time_step = time_step_s
+        validate_scenario(scenario, f"plant step {time_step_s} s")
     scenario.target = replace(scenario.target, present=False)
     scenario.distractor = replace(scenario.distractor, present=False)
     scenario.post = replace(

@@ -2,7 +2,7 @@
 ArmController's joint PD in Python (explicit, as the episodes run it)
 against the same gains as SAP's implicit PD on the arm's joint actuators.
 
-    .venv/bin/python benchmarks/implicit_pd.py
+    .venv/bin/python benchmarks/implicit_pd.py [--steps 1 2 2.5 5]
 
 The bare arm of models/arm.sdf (empty hand, no contact) swings the
 scenario's scripted swing at each step size. "explicit": the ArmController
@@ -41,7 +41,7 @@ from tbas_drake.action.swing import Swing  # noqa: E402
 from tbas_drake.core.arm_model import NUM_JOINTS  # noqa: E402
 from tbas_drake.core.arm_plant import AddArm  # noqa: E402
 
-STEPS_S = (0.001, 0.002, 0.005)
+STEPS_S = (0.001, 0.002, 0.005)  # the default of --steps
 
 
 def _set_implicit_gains(plant, config: ArmControllerConfig):
@@ -105,9 +105,12 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--no-lead", action="store_true",
                         help="give SAP's PD the present desired state")
+    parser.add_argument("--steps", type=float, nargs="+",
+                        default=[1e3 * step for step in STEPS_S],
+                        help="plant steps in ms")
     args = parser.parse_args()
     figures = {}
-    for step in STEPS_S:
+    for step in (ms / 1e3 for ms in args.steps):
         for implicit in (False, True):
             name = f"{'implicit' if implicit else 'explicit'}_{step * 1e3:g}ms"
             result = track_swing(step, implicit, lead=not args.no_lead)

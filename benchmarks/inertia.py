@@ -11,7 +11,11 @@ Prints (relative errors in %; COG error is |c_est − c_true| / |c_true|):
 5. joint tracking error over the swing with the tool held: the bare-arm
    model against the model extended with the identified tool.
 
-    .venv/bin/python benchmarks/inertia.py [--jobs N] [--seeds N]
+    .venv/bin/python benchmarks/inertia.py [--jobs N] [--seeds N] \
+        [--time-step 0.002]
+
+`identification_figures()` returns the full swing's errors at one plant
+step (for benchmarks/time_step.py).
 """
 
 import argparse
@@ -29,7 +33,10 @@ from tbas_drake.experiments.identification import (  # noqa: E402
     body_schema_with,
     run_identification_swing,
 )
-from tbas_drake.experiments.scenario import load_scenario  # noqa: E402
+from tbas_drake.experiments.scenario import (  # noqa: E402
+    load_scenario,
+    validate_scenario,
+)
 from tbas_drake.world.tools import builtin_tool_names, load_tool  # noqa: E402
 
 BIAS = [0.01, -0.02, 0.02, 0.3, -0.2, 0.5]
@@ -64,7 +71,11 @@ parts:
 
 
 def run(job: dict) -> dict:
+    cpu_start = time.process_time()
     scenario = load_scenario()
+    if job.get("time_step_s") is not None:
+        scenario.plant.time_step = job["time_step_s"]
+        validate_scenario(scenario, f"plant step {job['time_step_s']} s")
     scenario.seed = job.get("seed", 0)
     noise = job.get("noise", 1.0)
     scenario.wrist_sensor.force_sigma_N *= noise
@@ -95,7 +106,46 @@ def run(job: dict) -> dict:
         out["extended_rms"] = extended.tracking_rms_rad
         out["bare_max"] = result.tracking_max_rad
         out["extended_max"] = extended.tracking_max_rad
+    out["cpu_s"] = time.process_time() - cpu_start
     return out
+
+
+def identification_figures(
+    tools=None,
+    *,
+    seeds: int = 3,
+    processes: int = 2,
+    time_step_s: float | None = None,
+) -> dict:
+    """The 5 s swing at the default noise (the tests' case) for each tool
+    (default: the built-in ones) × seed at the plant step `time_step_s`
+    (None: the scenario's): the median and max over them of each relative
+    error, the runs rejected, and the CPU seconds of this process and of
+    the workers."""
+    cpu_start = time.process_time()
+    jobs = [
+        dict(tool=tool, seed=seed, duration_s=5.0, time_step_s=time_step_s)
+        for tool in (tools or builtin_tool_names())
+        for seed in range(seeds)
+    ]
+    with Pool(processes) as pool:
+        results = pool.map(run, jobs, chunksize=1)
+    accepted = [r["errors"] for r in results if r["errors"] is not None]
+    figures = {}
+    for k in ("mass", "com", "izz"):
+        values = [e[k] for e in accepted]
+        figures[f"{k}_median"] = float(np.median(values)) if values else None
+        figures[f"{k}_max"] = float(np.max(values)) if values else None
+    figures["runs"] = len(results)
+    figures["rejected"] = [
+        f"{r['name']} seed {r['seed']}: {r['reason']}"
+        for r in results
+        if r["errors"] is None
+    ]
+    figures["cpu_s"] = time.process_time() - cpu_start + sum(
+        r["cpu_s"] for r in results
+    )
+    return figures
 
 
 def fmt_errors(errors) -> str:
@@ -108,6 +158,12 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument(
+        "--time-step",
+        type=float,
+        default=None,
+        help="the plant's step in s (default: the scenario's)",
+    )
     args = parser.parse_args()
     tools = builtin_tool_names()
     tmp = Path(tempfile.mkdtemp(prefix="tbas_unseen_tools_"))
@@ -144,6 +200,8 @@ def main():
             jobs.append(dict(table="unseen", tool=path, noise=noise))
         jobs.append(dict(table="track", tool=path, track=True))
 
+    for job in jobs:
+        job["time_step_s"] = args.time_step
     start = time.perf_counter()
     with Pool(args.jobs) as pool:
         results = pool.map(run, jobs, chunksize=1)

@@ -11,9 +11,12 @@ it (z = 0.03), to show the tipping that a push above the centre of mass
 causes. This script reads ground truth: it validates the physics, it is not
 a TBAS module.
 
-    .venv/bin/python benchmarks/memory_physics.py [--pokes N] [--seed S]
+    .venv/bin/python benchmarks/memory_physics.py [--pokes N] [--seed S] \
+        [--time-step 0.002]
 
-Prints the fit and writes benchmarks/out/memory_physics.png and .json.
+Prints the fit and writes benchmarks/out/memory_physics.png and .json
+(memory_physics_2ms.png and .json with --time-step 0.002). `measure()`
+returns the fit at one plant step (for benchmarks/time_step.py).
 """
 
 import argparse
@@ -35,7 +38,10 @@ from pydrake.systems.analysis import Simulator  # noqa: E402
 from pydrake.systems.framework import DiagramBuilder, LeafSystem  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from tbas_drake.experiments.scenario import load_scenario  # noqa: E402
+from tbas_drake.experiments.scenario import (  # noqa: E402
+    load_scenario,
+    validate_scenario,
+)
 from tbas_drake.sensation.associative_memory import learn_memory, predict  # noqa: E402
 from tbas_drake.world.scene import TARGET_HEIGHT_M, AddTbasWorld  # noqa: E402
 
@@ -93,8 +99,11 @@ def _vector(values):
     return BasicVector(np.asarray(values, dtype=float))
 
 
-def build():
+def build(time_step_s: float | None = None):
     scenario = load_scenario()
+    if time_step_s is not None:
+        scenario.plant.time_step = time_step_s
+        validate_scenario(scenario, f"plant step {time_step_s} s")
     scenario.distractor.present = False
     scenario.target.position_W = list(START_W)
     builder = DiagramBuilder()
@@ -141,24 +150,25 @@ def poke(simulator, diagram, plant, body, pulse, impulse, z):
     return (end - start)[:2], math.degrees(max_tilt), float(speed)
 
 
-def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--pokes", type=int, default=40)
-    parser.add_argument("--seed", type=int, default=0)
-    args = parser.parse_args(argv)
-    scenario, diagram, plant, body, pulse = build()
+def measure(pokes: int = 40, seed: int = 0,
+            time_step_s: float | None = None) -> tuple[dict, dict]:
+    """The fit's summary (with the CPU seconds it took) and the pokes
+    (J, displacement, max tilt, final speed) per case, at the plant step
+    `time_step_s` (None: the scenario's)."""
+    cpu_start = time.process_time()
+    scenario, diagram, plant, body, pulse = build(time_step_s)
     simulator = Simulator(diagram)
     mass, mu, g = scenario.target.mass_kg, scenario.target.friction, 9.81
     # Drake combines the two surfaces' coefficients as 2μ1μ2/(μ1+μ2).
     mu_table = scenario.table_friction
     mu = 2 * mu * mu_table / (mu + mu_table)
     k_theory = 1.0 / (2 * mass**2 * mu * g)
-    rng = np.random.default_rng(args.seed)
+    rng = np.random.default_rng(seed)
     results = {}
     wall = time.time()
     for label, z in (("com", TARGET_HEIGHT_M / 2), ("tool_plane", 0.03)):
         rows = []
-        for _ in range(args.pokes):
+        for _ in range(pokes):
             angle = rng.uniform(0.0, np.pi)  # away from the arm at y = 0
             magnitude = rng.uniform(0.04, 0.2)
             J = magnitude * np.array([math.cos(angle), math.sin(angle)])
@@ -169,13 +179,11 @@ def main(argv=None):
 
     summary = {
         "k_theory_m_per_N2s2": k_theory,
+        "time_step_s": plant.time_step(),
         "pulse_s": pulse_duration_s(plant.time_step()),
         "wall_s": wall,
     }
-    fig, ax = plt.subplots(figsize=(6, 4.5))
     for label, rows in results.items():
-        J2 = np.array([r[0] @ r[0] for r in rows])
-        s = np.array([np.linalg.norm(r[1]) for r in rows])
         tilt = np.array([r[2] for r in rows])
         train = [(r[0], 0.0, r[1]) for r in rows[::2]]
         held = rows[1::2]
@@ -203,12 +211,35 @@ def main(argv=None):
             "sigma0_m": full.sigma0_m,
             "sigma_slope": full.sigma_slope,
         }
+    summary["cpu_s"] = time.process_time() - cpu_start
+    return summary, results
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--pokes", type=int, default=40)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--time-step",
+        type=float,
+        default=None,
+        help="the plant's step in s (default: the scenario's)",
+    )
+    args = parser.parse_args(argv)
+    summary, results = measure(args.pokes, args.seed, args.time_step)
+    k_theory = summary["k_theory_m_per_N2s2"]
+    wall = summary["wall_s"]
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    for label, rows in results.items():
+        J2 = np.array([r[0] @ r[0] for r in rows])
+        s = np.array([np.linalg.norm(r[1]) for r in rows])
+        k_fit = summary[label]["k_fit_m_per_N2s2"]
         ax.scatter(J2, s, s=14, label=f"pushed at z = {label}")
         xs = np.linspace(0, J2.max() * 1.05, 50)
         ax.plot(
             xs,
-            full.a_m_per_N2s2 * xs,
-            label=f"fit ({label}): s = {full.a_m_per_N2s2:.2f}·J²",
+            k_fit * xs,
+            label=f"fit ({label}): s = {k_fit:.2f}·J²",
         )
     xs = np.linspace(
         0,
@@ -224,8 +255,11 @@ def main(argv=None):
     ax.legend(fontsize=8)
     OUT.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
-    fig.savefig(OUT / "memory_physics.png", dpi=120)
-    (OUT / "memory_physics.json").write_text(json.dumps(summary, indent=2))
+    name = "memory_physics"
+    if args.time_step is not None:
+        name += f"_{args.time_step * 1e3:g}ms"
+    fig.savefig(OUT / f"{name}.png", dpi=120)
+    (OUT / f"{name}.json").write_text(json.dumps(summary, indent=2))
     for label in results:
         r = summary[label]
         print(
@@ -236,7 +270,7 @@ def main(argv=None):
             f"({100 * r['held_out_median_rel_error']:.1f} %), max tilt "
             f"{r['max_tilt_deg']:.1f}°"
         )
-    print(f"wall {wall:.1f} s; figure {OUT / 'memory_physics.png'}")
+    print(f"wall {wall:.1f} s; figure {OUT / f'{name}.png'}")
     print(json.dumps(summary))
 
 

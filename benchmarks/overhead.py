@@ -17,13 +17,19 @@ exactly as often
 in both). Both run to the TBAS episode's simulated time.
 
 Wall and process CPU times are both printed: on a shared machine the CPU
-time is the steadier figure. The last line is the JSON object
-{"tbas_wall_s", "bare_wall_s", "ratio"} (medians over the repeats), with
-extra keys for CPU times, simulated time and the median of the repeats'
-own ratios (TBAS and bare run back to back).
+time is the steadier figure. `--time-steps 0.001 0.002` compares plant
+steps, interleaved in every repeat (this machine drifts). The last line is
+the JSON object {"tbas_wall_s", "bare_wall_s", "ratio", "sim_time_s",
+"cpu_s_per_sim_s", "real_time_factor", ...} (medians over the repeats;
+`cpu_s_per_sim_s` is the episode's process CPU time, building included,
+per simulated second, and `real_time_factor` its simulated time over the
+simulation's wall time), with extra keys for CPU times and the median of
+the repeats' own ratios (TBAS and bare run back to back), and
+`by_time_step` when several steps are compared.
 """
 
 import argparse
+import copy
 import json
 from pathlib import Path
 import statistics
@@ -46,7 +52,10 @@ from tbas_drake.core.arm_model import ArmModel  # noqa: E402
 from tbas_drake.core.arm_plant import AddArm  # noqa: E402
 from tbas_drake.experiments.diagram import WATCH_RATE_HZ, make_swing  # noqa: E402
 from tbas_drake.experiments.episode import run_episode  # noqa: E402
-from tbas_drake.experiments.scenario import load_scenario  # noqa: E402
+from tbas_drake.experiments.scenario import (  # noqa: E402
+    load_scenario,
+    validate_scenario,
+)
 from tbas_drake.world.scene import AddTbasWorld  # noqa: E402
 from tbas_drake.world.tools import load_tool  # noqa: E402
 
@@ -162,6 +171,41 @@ def run_tbas(scenario, tool) -> dict:
         "cpu_s": cpu,
         "sim_time_s": record["sim_time_s"],
         "outcome": record["outcome"],
+        "actions": record["actions"],
+    }
+
+
+def _figures(tbas_runs: list, bare_runs: list) -> dict:
+    """Medians over the repeats of one variant."""
+    median = statistics.median
+    tbas_wall = median(r["wall_s"] for r in tbas_runs)
+    bare_wall = median(r["wall_s"] for r in bare_runs)
+    tbas_cpu = median(r["cpu_s"] for r in tbas_runs)
+    bare_cpu = median(r["cpu_s"] for r in bare_runs)
+    sim = median(r["sim_time_s"] for r in tbas_runs)
+    # Each repeat runs the two back to back: their ratio is the steadier
+    # figure on a machine whose speed drifts between repeats.
+    paired = median(t["wall_s"] / b["wall_s"]
+                    for t, b in zip(tbas_runs, bare_runs))
+    return {
+        "tbas_wall_s": round(tbas_wall, 3),
+        "bare_wall_s": round(bare_wall, 3),
+        "ratio": round(tbas_wall / bare_wall, 3),
+        "tbas_cpu_s": round(tbas_cpu, 3),
+        "bare_cpu_s": round(bare_cpu, 3),
+        "cpu_ratio": round(tbas_cpu / bare_cpu, 3),
+        "paired_ratio_median": round(paired, 3),
+        "sim_time_s": round(sim, 3),
+        # What users wait for: process CPU per simulated second (building
+        # included) and the simulation's real-time factor.
+        "cpu_s_per_sim_s": round(median(r["cpu_s"] / r["sim_time_s"]
+                                        for r in tbas_runs), 3),
+        "real_time_factor": round(median(r["sim_time_s"] / r["wall_s"]
+                                         for r in tbas_runs), 3),
+        "bare_cpu_s_per_sim_s": round(median(r["cpu_s"] / r["sim_time_s"]
+                                             for r in bare_runs), 3),
+        "outcomes": sorted({r["outcome"] for r in tbas_runs}),
+        "repeats": len(tbas_runs),
     }
 
 
@@ -174,6 +218,10 @@ def main():
     )
     parser.add_argument("--scenario", default=None)
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument(
+        "--time-steps", type=float, nargs="*", default=None,
+        help="plant steps (s) to compare, interleaved in each repeat; the "
+        "last line's figures are the first's (default: the scenario's)")
     args = parser.parse_args()
     scenario = (
         load_scenario(args.scenario) if args.scenario else (load_scenario())
@@ -181,50 +229,44 @@ def main():
     if args.tool:
         scenario.tool = args.tool
     tool = load_tool(scenario.tool)
-    tbas_runs, bare_runs = [], []
+    steps = args.time_steps or [scenario.plant.time_step]
+    variants = {}
+    for step in steps:
+        variant = copy.deepcopy(scenario)
+        variant.plant.time_step = step
+        validate_scenario(variant)
+        variants[f"{step * 1e3:g}ms"] = variant
+    runs = {name: ([], []) for name in variants}
     for k in range(args.repeats):
-        tbas = run_tbas(scenario, tool)
-        bare = run_bare(scenario, tool, tbas["sim_time_s"])
-        tbas_runs.append(tbas)
-        bare_runs.append(bare)
+        for name, variant in variants.items():
+            tbas = run_tbas(variant, tool)
+            bare = run_bare(variant, tool, tbas["sim_time_s"])
+            runs[name][0].append(tbas)
+            runs[name][1].append(bare)
+            print(
+                f"run {k} {name}: ratio "
+                f"{tbas['wall_s'] / bare['wall_s']:.2f}; "
+                f"TBAS {tbas['sim_time_s']:.2f} s simulated "
+                f"({tbas['outcome']}, {tbas['actions']} actions) in "
+                f"{tbas['wall_s']:.2f} s wall, {tbas['cpu_s']:.2f} s CPU "
+                f"(CPU includes building); bare in {bare['wall_s']:.2f} s "
+                f"wall, {bare['cpu_s']:.2f} s CPU (swing tracked to "
+                f"{bare['final_q_error_rad']:.1e} rad; "
+                f"{bare['continuous_states']} continuous states)",
+                flush=True,
+            )
+    figures = {name: _figures(*pair) for name, pair in runs.items()}
+    for name, f in figures.items():
         print(
-            f"run {k}: ratio {tbas['wall_s'] / bare['wall_s']:.2f}; "
-            f"TBAS {tbas['sim_time_s']:.2f} s simulated "
-            f"({tbas['outcome']}) in {tbas['wall_s']:.2f} s wall, "
-            f"{tbas['cpu_s']:.2f} s CPU (CPU includes building); bare "
-            f"in {bare['wall_s']:.2f} s wall, {bare['cpu_s']:.2f} s CPU "
-            f"(swing tracked to {bare['final_q_error_rad']:.1e} rad; "
-            f"{bare['continuous_states']} continuous states)",
-            flush=True,
+            f"{name}: sim time {f['sim_time_s']:.2f} s: TBAS real-time "
+            f"factor {f['real_time_factor']:.2f}, "
+            f"{f['cpu_s_per_sim_s']:.3f} CPU s per simulated s; bare "
+            f"{f['sim_time_s'] / f['bare_wall_s']:.2f}× real time"
         )
-    tbas_wall = statistics.median(r["wall_s"] for r in tbas_runs)
-    bare_wall = statistics.median(r["wall_s"] for r in bare_runs)
-    tbas_cpu = statistics.median(r["cpu_s"] for r in tbas_runs)
-    bare_cpu = statistics.median(r["cpu_s"] for r in bare_runs)
-    sim = statistics.median(r["sim_time_s"] for r in tbas_runs)
-    # Each repeat runs the two back to back: their ratio is the steadier
-    # figure on a machine whose speed drifts between repeats.
-    paired = statistics.median(t["wall_s"] / b["wall_s"]
-                               for t, b in zip(tbas_runs, bare_runs))
-    print(
-        f"sim time {sim:.2f} s: TBAS real-time factor {sim / tbas_wall:.2f}"
-        f", bare {sim / bare_wall:.2f}"
-    )
-    print(
-        json.dumps(
-            {
-                "tbas_wall_s": round(tbas_wall, 3),
-                "bare_wall_s": round(bare_wall, 3),
-                "ratio": round(tbas_wall / bare_wall, 3),
-                "tbas_cpu_s": round(tbas_cpu, 3),
-                "bare_cpu_s": round(bare_cpu, 3),
-                "cpu_ratio": round(tbas_cpu / bare_cpu, 3),
-                "paired_ratio_median": round(paired, 3),
-                "sim_time_s": round(sim, 3),
-                "repeats": args.repeats,
-            }
-        )
-    )
+    last = dict(figures[next(iter(figures))])
+    if len(figures) > 1:
+        last["by_time_step"] = figures
+    print(json.dumps(last))
 
 
 if __name__ == "__main__":

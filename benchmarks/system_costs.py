@@ -1,6 +1,7 @@
 """What each Python LeafSystem costs in a full default episode.
 
-    .venv/bin/python benchmarks/system_costs.py [--tool T] [--json PATH]
+    .venv/bin/python benchmarks/system_costs.py [--tool T] [--scenario F]
+        [--json PATH]
 
 Before the diagram is built, LeafSystem's Declare*Event and
 Declare*OutputPort are wrapped (in this process only) so that every bound
@@ -157,6 +158,8 @@ def print_table(rows, systems_total_s):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--tool", default="T")
+    parser.add_argument("--scenario", default=None,
+                        help="a scenario file (default: the default's)")
     parser.add_argument(
         "--json", type=Path, default=None, help="also write the figures here"
     )
@@ -165,7 +168,7 @@ def main(argv=None):
     timer = CallbackTimer()
     timer.install()
     try:
-        scenario = load_scenario()
+        scenario = load_scenario(args.scenario)
         tool = load_tool(args.tool)
         cpu_start, wall_start = time.process_time(), time.perf_counter()
         result = run_episode(scenario, tool=tool)
