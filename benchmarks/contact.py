@@ -118,7 +118,7 @@ def _run(job: dict) -> dict:
         schema=schema,
         force_sigma_N=job["sigma"][0],
         torque_sigma_Nm=job["sigma"][1],
-        seed=job["face"],
+        seed=job["face"] + job.get("seed_offset", 0),
         config=ContactLineSolverConfig(
             pruning=PruningConfig(object_radius_m=job["object_radius_m"])
         ),
