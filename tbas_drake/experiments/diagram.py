@@ -43,8 +43,12 @@ from tbas_drake.core.messages import (
     Observations,
 )
 from tbas_drake.core.paths import DEFAULT_MEMORY
-from tbas_drake.experiments.episode_monitor import EpisodeMonitor
-from tbas_drake.experiments.payload import load_carryable_tool
+from tbas_drake.experiments.episode_monitor import (
+    EpisodeMonitor,
+    TargetContactGate,
+    geometry_reach_m,
+)
+from tbas_drake.experiments.payload import JOINT_NAMES, load_carryable_tool
 from tbas_drake.experiments.perception_stage import AddPerception
 from tbas_drake.experiments.scenario import Scenario
 from tbas_drake.perception.hand_kinematics import (
@@ -60,7 +64,12 @@ from tbas_drake.sensation.inertia_estimator import AddInertiaEstimator
 from tbas_drake.sensation.likelihood.visibility import occluders_from_blinder
 from tbas_drake.sensation.visual_haptic_memory import AddVisualHapticMemory
 from tbas_drake.world.scenario import TABLE_X_RANGE, TABLE_Y_RANGE
-from tbas_drake.world.scene import AddTbasWorld, World
+from tbas_drake.world.scene import (
+    AddTbasWorld,
+    World,
+    free_body_velocity_xy_slice,
+    free_body_xy_slice,
+)
 from tbas_drake.world.tools import ToolSpec
 
 # Once the tool is assimilated the robot only watches for the target coming
@@ -415,6 +424,45 @@ _MONITORED = {
 }
 
 
+def target_contact_gate(world: World) -> TargetContactGate | None:
+    """The monitor's contact gate (ground truth: the plant's bodies and
+    their geometry): the welded tool rides on G, at the end of the arm's
+    links (ArmModel's lengths, models/arm.sdf's numbers), the rack's
+    objects and the target are free bodies. None without a target or a
+    tool."""
+    if world.target_body is None or (world.tool_body is None
+                                     and not world.rack):
+        return None
+    plant = world.plant
+    inspector = world.scene_graph.model_inspector()
+
+    def state_xy(body):
+        return (free_body_xy_slice(body).start,
+                free_body_velocity_xy_slice(plant, body).start)
+
+    arm_joints, link_lengths_m, hand_tool_reach_m = (), (), 0.0
+    if world.tool_body is not None:
+        joints = [plant.GetJointByName(name, world.arm)
+                  for name in JOINT_NAMES]
+        arm_joints = tuple(
+            (joint.position_start(),
+             plant.num_positions() + joint.velocity_start())
+            for joint in joints)
+        link_lengths_m = ArmModel().parameters.link_lengths_m
+        hand_tool_reach_m = geometry_reach_m(plant, inspector,
+                                             world.tool_body)
+    return TargetContactGate(
+        time_step_s=plant.time_step(),
+        target_xy=state_xy(world.target_body),
+        target_reach_m=geometry_reach_m(plant, inspector, world.target_body),
+        arm_joints=arm_joints, link_lengths_m=link_lengths_m,
+        hand_tool_reach_m=hand_tool_reach_m,
+        free_bodies=tuple(
+            (*state_xy(item.body),
+             geometry_reach_m(plant, inspector, item.body))
+            for item in world.rack))
+
+
 def _add_monitor(builder, world: World, hand, systems, *, end_time_s,
                  frame_rate_hz):
     plant = world.plant
@@ -432,7 +480,8 @@ def _add_monitor(builder, world: World, hand, systems, *, end_time_s,
         end_time_s=end_time_s,
         # Drake's contacts at every plant step: a strike lasts 1-2 ms.
         true_contact_rate_hz=1.0 / plant.time_step(),
-        target_position_slice=world.target_xy_slice()))
+        target_position_slice=world.target_xy_slice(),
+        contact_gate=target_contact_gate(world)))
     builder.Connect(plant.get_state_output_port(),
                     monitor.GetInputPort("plant_state"))
     builder.Connect(plant.get_contact_results_output_port(),

@@ -9,6 +9,7 @@ import math
 
 import numpy as np
 from pydrake.common.value import AbstractValue
+from pydrake.geometry import Box, Convex, Cylinder, Mesh, Sphere
 from pydrake.multibody.plant import ContactResults
 from pydrake.systems.framework import EventStatus, LeafSystem
 from pydrake.systems.sensors import ImageRgba8U
@@ -20,6 +21,13 @@ from tbas_drake.world.scenario import TABLE_X_RANGE, TABLE_Y_RANGE
 # A target leaning more than this from the vertical was knocked over.
 TIPPED_RAD = math.radians(45.0)
 _QUATERNION_SIZE = 4
+# The contact gate's slack beyond its bound (TargetContactGate). The bound
+# needs none for penetration (geometries in contact share a point), nor for
+# the step's motion (the gate tests the positions the contact results were
+# computed from); this covers rounding, any contact margin of Drake's (none
+# for point contact) and, if the plant's output ports were not sampled,
+# one step of motion (20 m/s at 1 ms).
+GATE_MARGIN_M = 0.02
 
 
 @dataclass
@@ -82,6 +90,119 @@ class LikelihoodMoment:
 
 FIRST_CONTACT = "first contact"
 
+
+@dataclass(frozen=True)
+class TargetContactGate:
+    """Where the bodies that may touch the target sit in the plant's state
+    [q; v], and how far their collision geometry reaches from their body
+    frame's origin (geometry_reach_m): the monitor scans Drake's contacts
+    only while some such body's origin lies within its reach, the target's
+    and GATE_MARGIN_M of the target's origin, in the plane (two geometries
+    that touch are closer than that whatever their orientation).
+
+    A discrete plant's contact results at a step are those it computed,
+    with its sampled output ports (Drake's default), from the positions one
+    step before: q_{n-1} = q_n - h v_n, as it steps q_{n+1} = q_n + h
+    v_{n+1} (joint angles, free bodies' translations). The gate tests
+    those positions.
+
+    The welded tool's body frame is the arm's grip frame G, found by the
+    arm's planar forward kinematics (base at W's origin) from its joint
+    angles; free bodies (the rack's objects, the target) by their x and
+    their velocity's x (y follows each)."""
+
+    time_step_s: float
+    # The target's: (index of x, index of vx) in the state, and its reach.
+    target_xy: tuple[int, int]
+    target_reach_m: float
+    # The welded tool (empty without one): the arm's joints' (index of q,
+    # index of v) in the state, its link lengths up to G and the tool's
+    # reach from G.
+    arm_joints: tuple[tuple[int, int], ...] = ()
+    link_lengths_m: tuple[float, ...] = ()
+    hand_tool_reach_m: float = 0.0
+    # Free bodies that may touch the target: (index of x, index of vx,
+    # reach).
+    free_bodies: tuple[tuple[int, int, float], ...] = ()
+    margin_m: float = GATE_MARGIN_M
+
+    def near_function(self):
+        """A function of the plant's state vector, true when some tool
+        body may touch the target. (Plain floats in a closure: it runs at
+        every plant step, where numpy's per-call overhead would cost more
+        than the arithmetic.)"""
+        h = self.time_step_s
+        tx, tvx = self.target_xy
+        slack = self.target_reach_m + self.margin_m
+        arm = tuple((i, iv, length) for (i, iv), length in zip(
+            self.arm_joints, self.link_lengths_m))
+        hand_sq = (self.hand_tool_reach_m + slack) ** 2
+        free = tuple((i, iv, (reach + slack) ** 2)
+                     for i, iv, reach in self.free_bodies)
+        cos, sin = math.cos, math.sin
+
+        def near(state) -> bool:
+            s = state.tolist()
+            x0 = s[tx] - h * s[tvx]
+            y0 = s[tx + 1] - h * s[tvx + 1]
+            if arm:
+                angle = x = y = 0.0
+                for i, iv, length in arm:
+                    angle += s[i] - h * s[iv]
+                    x += length * cos(angle)
+                    y += length * sin(angle)
+                dx, dy = x - x0, y - y0
+                if dx * dx + dy * dy <= hand_sq:
+                    return True
+            for i, iv, reach_sq in free:
+                dx = s[i] - h * s[iv] - x0
+                dy = s[i + 1] - h * s[iv + 1] - y0
+                if dx * dx + dy * dy <= reach_sq:
+                    return True
+            return False
+
+        return near
+
+
+def geometry_reach_m(plant, inspector, body) -> float:
+    """How far from `body`'s frame origin its collision geometry reaches
+    (the largest distance of any of its points, in 3D: a bound on the
+    planar one in any orientation). `inspector` is the SceneGraph's model
+    inspector."""
+    reach = 0.0
+    for geometry in plant.GetCollisionGeometriesForBody(body):
+        X_BS = inspector.GetPoseInFrame(geometry)
+        reach = max(reach, _shape_reach_m(inspector.GetShape(geometry),
+                                          X_BS))
+    return reach
+
+
+def _shape_reach_m(shape, X_BS) -> float:
+    """The largest distance from B's origin of a point of `shape` (in its
+    frame S at X_BS)."""
+    if isinstance(shape, Sphere):
+        return float(np.linalg.norm(X_BS.translation())) + shape.radius()
+    if isinstance(shape, (Convex, Mesh)):
+        hull = shape.GetConvexHull()
+        points_S = np.array([hull.vertex(k)
+                             for k in range(hull.num_vertices())]).T
+    elif isinstance(shape, Box):
+        half = np.array([shape.width(), shape.depth(), shape.height()]) / 2
+        points_S = np.array([[sx, sy, sz] for sx in (-1, 1)
+                             for sy in (-1, 1) for sz in (-1, 1)]).T
+        points_S = points_S * half[:, np.newaxis]
+    elif isinstance(shape, Cylinder):
+        # The farthest point lies on a rim circle: the one on the far side
+        # of the mid-plane from B's origin.
+        p_SoBo_S = X_BS.inverse().translation()
+        radial = math.hypot(p_SoBo_S[0], p_SoBo_S[1]) + shape.radius()
+        axial = abs(p_SoBo_S[2]) + shape.length() / 2
+        return math.hypot(radial, axial)
+    else:
+        raise TypeError(f"no reach for a {type(shape).__name__}")
+    return float(np.max(np.linalg.norm(X_BS.multiply(points_S), axis=0)))
+
+
 _SCALARS = (bool, int, float, str, type(None), np.generic)
 
 
@@ -125,11 +246,12 @@ class EpisodeMonitor(LeafSystem):
     rate) it logs the contact estimate; at `true_contact_rate_hz` (every
     plant step: a strike lasts 1-2 ms and would fall between 10 ms
     samples) Drake's point contacts between the tool and the target
-    (`target_contacts`). Also at `contact_rate_hz` it copies the whole
-    likelihood map at the moments of the paper's Fig. 8
-    (`likelihood_moments`): once the map has taken in the first felt
-    contact (its update time past the contact's report), and at the end of
-    each action of the planner's action log.
+    (`target_contacts`), with a `contact_gate` (TargetContactGate) only
+    at the steps where some tool body may touch the target. Also at
+    `contact_rate_hz` it copies the whole likelihood map at the moments of
+    the paper's Fig. 8 (`likelihood_moments`): once the map has taken in
+    the first felt contact (its update time past the contact's report), and
+    at the end of each action of the planner's action log.
 
     .. pydrake_system::
 
@@ -151,8 +273,11 @@ class EpisodeMonitor(LeafSystem):
                  end_time_s: float | None = None,
                  contact_rate_hz: float = 100.0,
                  true_contact_rate_hz: float = 1000.0,
-                 target_position_slice: slice | None = None):
+                 target_position_slice: slice | None = None,
+                 contact_gate: TargetContactGate | None = None):
         super().__init__()
+        self._near_target = (None if contact_gate is None
+                             else contact_gate.near_function())
         self._target_slice = target_position_slice
         # The held tool's body, or every body that may be grasped (the
         # objects on the table: only the one in the hand meets the target).
@@ -359,6 +484,12 @@ class EpisodeMonitor(LeafSystem):
     def _sample_true_contacts(self, context):
         if not self._tool_bodies or self._target_body_index is None:
             return
+        near = self._near_target
+        if near is not None and not near(self._plant_state.Eval(context)):
+            return
+        self._scan_true_contacts(context)
+
+    def _scan_true_contacts(self, context):
         target, tools = self._target_body_index, self._tool_bodies
         results = self._contact_results.Eval(context)
         for k in range(results.num_point_pair_contacts()):

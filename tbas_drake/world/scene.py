@@ -86,6 +86,8 @@ _POST_MASS_KG = 1.0
 _POST_RGBA = (0.5, 0.5, 0.5, 1.0)
 # A floating body's positions start with its orientation's quaternion.
 _QUATERNION_SIZE = 4
+# Its velocities start with its angular velocity.
+_ANGULAR_VELOCITY_SIZE = 3
 # The distractor's path is sampled this often, until a while after the
 # episode's time limit; an in-step phase blends into the circle over
 # _IN_STEP_BLEND_S.
@@ -132,10 +134,25 @@ class World:
         without a target)."""
         if self.target_body is None:
             return None
-        # A floating body's positions: quaternion, then translation.
-        start = (self.target_body.floating_positions_start()
-                 + _QUATERNION_SIZE)
-        return slice(start, start + 2)
+        return free_body_xy_slice(self.target_body)
+
+
+def free_body_xy_slice(body: RigidBody) -> slice:
+    """Where a free body's x, y (its frame's origin in W) sit in the
+    plant's positions."""
+    # A floating body's positions: quaternion, then translation.
+    start = body.floating_positions_start() + _QUATERNION_SIZE
+    return slice(start, start + 2)
+
+
+def free_body_velocity_xy_slice(plant: MultibodyPlant,
+                                body: RigidBody) -> slice:
+    """Where a free body's origin's velocity in W, vx and vy, sit in the
+    plant's state [q; v]."""
+    # A floating body's velocities: angular, then translational.
+    start = (plant.num_positions() + body.floating_velocities_start_in_v()
+             + _ANGULAR_VELOCITY_SIZE)
+    return slice(start, start + 2)
 
 
 def distractor_trajectory(scenario: WorldScenario,
@@ -408,4 +425,5 @@ def _add_post(plant: MultibodyPlant, scenario: WorldScenario) -> RigidBody:
 
 
 __all__ = ["AddTbasWorld", "World", "ARM_LINK_NAMES", "TARGET_RADIUS_M",
-           "TARGET_HEIGHT_M", "TARGET_FOOT_RADIUS_M", "distractor_trajectory"]
+           "TARGET_HEIGHT_M", "TARGET_FOOT_RADIUS_M", "distractor_trajectory",
+           "free_body_velocity_xy_slice", "free_body_xy_slice"]
