@@ -55,6 +55,10 @@ NOISE_LEVELS = {"0": (0.0, 0.0), "default": _DEFAULT_SIGMA,
                 "2x": tuple(2 * s for s in _DEFAULT_SIGMA)}
 
 
+# A noise draw's seeds: each poke's own (its face index) plus draw × this.
+NOISE_DRAW_SEED_OFFSET = 1000
+
+
 def learned_polygon(tool, *, frames: int = 20, seed: int = 0) -> np.ndarray:
     """The tool's outline as a camera of the default resolution would learn
     it (see the module docstring)."""
@@ -235,19 +239,28 @@ def contact_figures(
     time_step_s: float | None = None,
     noise_levels=("default",),
     learned: bool = True,
+    noise_draws: int = 1,
     progress: bool = True,
     log=print,
 ) -> dict:
     """The figures at one plant step (None: the scenario's): `summarize`
-    over all tools, and the CPU seconds of this process and of the pokes'
-    workers."""
+    over all tools and `noise_draws` draws of the sensor's noise (each poke
+    again with its seed offset by NOISE_DRAW_SEED_OFFSET; the p90 of one
+    draw's 38 pokes rests on its 4 worst), each draw's median and p90, and
+    the CPU seconds of this process and of the pokes' workers."""
     cpu_start = time.process_time()
     jobs = build_jobs(
         tools, max_faces=max_faces, noise_levels=noise_levels,
         learned=learned, time_step_s=time_step_s, log=log)
+    jobs = [dict(job, seed_offset=draw * NOISE_DRAW_SEED_OFFSET)
+            for draw in range(noise_draws) for job in jobs]
     rows = run_jobs(jobs, processes, progress)
     cpu_s = time.process_time() - cpu_start + sum(r["cpu_s"] for r in rows)
-    return dict(summarize(rows), cpu_s=cpu_s)
+    per_draw = [summarize([r for r, job in zip(rows, jobs)
+                           if job["seed_offset"] == draw
+                           * NOISE_DRAW_SEED_OFFSET])
+                for draw in range(noise_draws)]
+    return dict(summarize(rows), cpu_s=cpu_s, draws=per_draw)
 
 
 def main():

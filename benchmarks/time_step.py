@@ -9,8 +9,10 @@ report, so every step here sees the same noise per report.
 Per step, from the benchmarks that measure each figure:
 - contact (contact.py: pokes against a post, scored against Drake's
   ContactResults): median and p90 of the per-poke error, true polygon at
-  the default noise, and the fraction of true-contact samples detected;
-  the learned polygon's median and p90;
+  the default noise, pooled over `--noise-draws` draws of the wrist noise
+  (one draw's p90 rests on its 4 worst pokes of 38, and moved by 1.28-1.83
+  mm between draws at one step), each draw's p90, and the fraction of
+  true-contact samples detected; the learned polygon's median and p90;
 - memory (memory_physics.py): k_fit/theory, R² and the held-out median
   error, pushed at the centre of mass and at the tool plane;
 - identification (inertia.py: the 5 s swing at the default noise, as the
@@ -86,14 +88,18 @@ def _contact_part(steps_ms, args, log) -> dict:
             time_step_s=ms / 1e3,
             noise_levels=("default",),
             learned=True,
+            noise_draws=args.noise_draws,
             progress=False,
             log=lambda line: None,
         )
         true, learned = f[TRUE], f[LEARNED]
+        draws_p90 = [d[TRUE]["p90_mm"] for d in f["draws"]]
         out[_key(ms)] = dict(
             pokes=true["pokes"],
             true_median_mm=true["median_mm"],
             true_p90_mm=true["p90_mm"],
+            # One draw's p90 of each noise draw: its spread is the noise's.
+            true_p90_mm_per_draw=draws_p90,
             true_detected=true["detected"],
             learned_median_mm=learned["median_mm"],
             learned_p90_mm=learned["p90_mm"],
@@ -287,6 +293,9 @@ def main(argv=None):
     parser.add_argument("--pokes", type=int, default=40,
                         help="pulses per case (memory)")
     parser.add_argument("--memory-seed", type=int, default=0)
+    parser.add_argument("--noise-draws", type=int, default=3,
+                        help="draws of the wrist noise per poke (contact); "
+                        "the figures pool them")
     parser.add_argument("--seeds", type=int, default=3,
                         help="seeds per tool (identification)")
     parser.add_argument("--parts", nargs="+", choices=PARTS,
