@@ -1,9 +1,7 @@
 """Running one episode headless and turning its log into the episode record
 (docs/design.md, "The episode record")."""
 
-import contextlib
 from dataclasses import dataclass
-import gc
 import math
 import time
 
@@ -49,12 +47,6 @@ NO_FRAMES_HZ = 0.0
 RELEASE_CHECK_AFTER_S = 0.5
 # An end time reached but for rounding is reached.
 TIME_SLACK_S = 1e-9
-# Python's cyclic garbage collector during a simulation: a first-generation
-# pass every this many allocations (Python's default: 700). The modules
-# allocate many short-lived numpy objects at every step, and at the
-# default the collector took 13-15 % of a default episode's CPU
-# (benchmarks/gc_cost.py). Garbage is still collected.
-SIMULATION_GC_THRESHOLD = 50_000
 
 
 @dataclass
@@ -302,21 +294,6 @@ def _simulate(simulator, context, end: float, chunk_s: float,
             break
 
 
-@contextlib.contextmanager
-def simulation_gc():
-    """The objects alive before the simulation (the diagram, the modules'
-    models) are set apart from the collector's scans, and it collects
-    less often; both are restored afterwards."""
-    threshold = gc.get_threshold()
-    gc.freeze()
-    gc.set_threshold(SIMULATION_GC_THRESHOLD, *threshold[1:])
-    try:
-        yield
-    finally:
-        gc.set_threshold(*threshold)
-        gc.unfreeze()
-
-
 def run_episode(scenario: Scenario, *, tool: ToolSpec | None = None,
                 empty_hand: bool = False, mode: str = "run",
                 memory=None, memory_path=None, use_localization: bool = True,
@@ -349,9 +326,8 @@ def run_episode(scenario: Scenario, *, tool: ToolSpec | None = None,
     outcome, message = None, None
     end = handles.end_time_s
     try:
-        with simulation_gc():
-            _simulate(simulator, context, end, chunk_s, hand, planner,
-                      planner_context, progress)
+        _simulate(simulator, context, end, chunk_s, hand, planner,
+                  planner_context, progress)
         if not np.all(np.isfinite(plant.GetPositions(plant_context))):
             raise RuntimeError("the simulation diverged (non-finite state)")
     except RuntimeError as e:
