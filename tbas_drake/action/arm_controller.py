@@ -2,7 +2,7 @@
 model, extended with the tool once the body schema holds its inertia, and
 the joint drives' PD setpoint."""
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -25,8 +25,14 @@ def payload_from_schema(schema: BodySchema) -> PlanarBody | None:
 
 
 # Where the joint-level PD runs: in the joint drives, which the plant
-# integrates implicitly (SAP), or in this system's Python, explicitly.
-JOINT_LOOPS = ("implicit", "explicit")
+# integrates implicitly (SAP), or in this system's Python, explicitly;
+# "auto" chooses by the plant's step (resolve_joint_loop).
+JOINT_LOOPS = ("auto", "implicit", "explicit")
+# The longest step "auto" runs explicitly: the step the explicit loop was
+# tuned and measured at, a digital joint controller at 1 kHz (sampled,
+# computed, held, as a real one runs). Past about 1.7 ms it is unstable
+# with the bare hand (kd·h/I > 2 on joint 3, I ≈ 1.3e-3 kg·m²).
+EXPLICIT_MAX_STEP_S = 1e-3
 
 
 @dataclass
@@ -37,21 +43,22 @@ class ArmControllerConfig:
     joint); `use_body_schema` False keeps the bare-arm model even once the
     body schema holds the tool's inertia.
 
-    `joint_loop` "implicit" (the default) runs the joint PD in the arm's
-    joint drives, as a servo drive closes its position loop on its own
-    encoder: the gains are the plant's actuators' PdControllerGains, which
-    SAP integrates implicitly, and the desired state goes to the plant one
-    step ahead (SAP pulls the state at the step's end towards it). Explicit
-    (in this system's Python) the loop is unstable with the bare hand
-    beyond a 1 ms step: kd·h/I ≈ 2.3 on joint 3 at 2 ms (I ≈ 1.3e-3 kg·m²),
-    past the explicit limit of 2."""
+    `joint_loop` "explicit" runs the joint PD in this system's Python at
+    every plant step, as a digital joint controller samples, computes and
+    holds; "implicit" runs it in the arm's joint drives: the gains are the
+    plant's actuators' PdControllerGains, which SAP integrates implicitly,
+    and the desired state goes to the plant one step ahead (SAP pulls the
+    state at the step's end towards it). Explicit, the loop is unstable
+    with the bare hand beyond about 1.7 ms (kd·h/I ≈ 2.3 on joint 3 at
+    2 ms, I ≈ 1.3e-3 kg·m², past the explicit limit of 2). "auto" (the
+    default) is explicit up to EXPLICIT_MAX_STEP_S, implicit beyond."""
 
     kp: float = 100.0
     kd: float = 20.0
     kp_joint: list[float] = field(default_factory=lambda: [60.0, 40.0, 25.0])
     kd_joint: list[float] = field(default_factory=lambda: [6.0, 4.0, 1.5])
     use_body_schema: bool = True
-    joint_loop: str = "implicit"
+    joint_loop: str = "auto"
 
     def problems(self) -> list[str]:
         """One line per invalid field, naming it; empty when valid."""
@@ -104,7 +111,9 @@ class ArmController(LeafSystem):
         self._kp_joint = np.asarray(config.kp_joint, dtype=float)
         self._kd_joint = np.asarray(config.kd_joint, dtype=float)
         self._use_body_schema = config.use_body_schema
-        self._explicit = config.joint_loop == "explicit"
+        # "auto" with no plant step known is explicit (AddArmController
+        # resolves it by the step).
+        self._explicit = config.joint_loop != "implicit"
         self._limits = np.asarray(self._arm.parameters.effort_limit_Nm)
         # Plain floats for the 1 kHz torque calc (numpy's per-call overhead
         # on 3-vectors is most of its cost).
@@ -160,6 +169,17 @@ class ArmController(LeafSystem):
             for i in range(n)])
 
 
+def resolve_joint_loop(config: ArmControllerConfig,
+                       time_step_s: float | None) -> ArmControllerConfig:
+    """The config with "auto" made "explicit" or "implicit" for a plant
+    stepping at `time_step_s` (None: explicit, no plant step known)."""
+    if config.joint_loop != "auto":
+        return config
+    explicit = (time_step_s is None
+                or time_step_s <= EXPLICIT_MAX_STEP_S * (1 + 1e-9))
+    return replace(config, joint_loop="explicit" if explicit else "implicit")
+
+
 def one_step_ahead(time_step_s: float) -> np.ndarray:
     """[q_d, v_d] one step ahead from [q_d, v_d, v̇_d], as one matrix:
     q_d + h v_d + h²/2 v̇_d and v_d + h v̇_d (exact for the planner's
@@ -179,11 +199,12 @@ def AddArmController(builder, *, desired_state_port, arm_state_port,
                      config: ArmControllerConfig | None = None
                      ) -> ArmController:
     """The controller, its torque into `actuation_port`. With the implicit
-    joint loop (the config's default) the joint drives' setpoint, one plant
-    step of `time_step_s` ahead of the desired state, goes into
-    `drive_setpoint_port` (the plant's desired state port for the arm,
-    whose actuators carry the config's joint gains)."""
-    config = config or ArmControllerConfig()
+    joint loop (the config's, or "auto"'s at a `time_step_s` above
+    EXPLICIT_MAX_STEP_S) the joint drives' setpoint, one plant step ahead
+    of the desired state, goes into `drive_setpoint_port` (the plant's
+    desired state port for the arm, whose actuators carry the config's
+    joint gains)."""
+    config = resolve_joint_loop(config or ArmControllerConfig(), time_step_s)
     controller = builder.AddSystem(ArmController(arm_model, config=config))
     controller.set_name("arm_controller")
     builder.Connect(desired_state_port,

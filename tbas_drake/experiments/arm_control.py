@@ -8,6 +8,7 @@ from tbas_drake.action.arm_controller import (
     AddArmController,
     ArmController,
     ArmControllerConfig,
+    resolve_joint_loop,
 )
 from tbas_drake.core.arm_model import ArmModel
 from tbas_drake.world.scene import World
@@ -20,9 +21,11 @@ def AddArmControl(builder: DiagramBuilder, world: World, *,
                   config: ArmControllerConfig | None = None
                   ) -> ArmController:
     """The ArmController on `world`'s encoders and drives. With the implicit
-    joint loop the config's joint gains become the drives' (before the
-    diagram's Context is made)."""
-    config = config or ArmControllerConfig()
+    joint loop (the config's, or "auto"'s at the world's step) the config's
+    joint gains become the drives' (before the diagram's Context is
+    made)."""
+    config = resolve_joint_loop(config or ArmControllerConfig(),
+                                world.plant.time_step())
     if config.joint_loop == "implicit":
         world.set_joint_drive_gains(config.kp_joint, config.kd_joint)
     return AddArmController(
