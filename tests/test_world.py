@@ -70,23 +70,30 @@ def _hand_weight_wrench(world, root_context):
     return np.concatenate([np.cross(M.get_com(), f), f])
 
 
-def test_wrist_noise_is_seeded_white_and_of_stated_size():
-    scenario = load_scenario()
-    tool = load_tool("I")
-    world, diagram, context = _held_still(scenario, tool, seconds=0.01)
+def _report_noise(scenario, reports: int = 400) -> np.ndarray:
+    """The wrist's reports minus their noise-free part, one row per report
+    period, with the I held still."""
+    world, diagram, context = _held_still(scenario, load_tool("I"),
+                                          seconds=0.01)
     simulator = Simulator(diagram, context)
-    # One reading per report period: the mean of 10 samples, of the
-    # stated σ per report.
     period = 1.0 / scenario.wrist_sensor.rate_hz
-    samples = scenario.wrist_sensor.samples_per_report(
-        scenario.plant.time_step)
-    assert samples == 10
     readings = []
-    for k in range(400):
+    for k in range(reports):
         simulator.AdvanceTo(0.01 + period * (k + 1))
         readings.append(_eval(world.wrist_wrench, context)
                         - _eval(world.wrist_wrench_noise_free, context))
-    noise = np.array(readings)
+    return np.array(readings)
+
+
+def test_wrist_noise_is_seeded_white_and_of_stated_size():
+    scenario = load_scenario()
+    tool = load_tool("I")
+    # One reading per report period: the mean of 10 samples, of the
+    # stated σ per report.
+    samples = scenario.wrist_sensor.samples_per_report(
+        scenario.plant.time_step)
+    assert samples == 10
+    noise = _report_noise(scenario)
     np.testing.assert_allclose(noise[:, 3:].std(0), 0.05 / np.sqrt(10),
                                rtol=0.2)
     np.testing.assert_allclose(noise[:, :3].std(0), 0.005 / np.sqrt(10),
@@ -112,16 +119,7 @@ def test_wrist_report_noise_does_not_change_with_the_plant_step(time_step):
     # samples, each of them noisier by √(10 / N).
     scenario = load_scenario()
     scenario.plant.time_step = time_step
-    tool = load_tool("I")
-    world, diagram, context = _held_still(scenario, tool, seconds=0.01)
-    simulator = Simulator(diagram, context)
-    period = 1.0 / scenario.wrist_sensor.rate_hz
-    readings = []
-    for k in range(400):
-        simulator.AdvanceTo(0.01 + period * (k + 1))
-        readings.append(_eval(world.wrist_wrench, context)
-                        - _eval(world.wrist_wrench_noise_free, context))
-    noise = np.array(readings)
+    noise = _report_noise(scenario)
     np.testing.assert_allclose(noise[:, 3:].std(0), 0.05 / np.sqrt(10),
                                rtol=0.2)
     np.testing.assert_allclose(noise[:, :3].std(0), 0.005 / np.sqrt(10),
