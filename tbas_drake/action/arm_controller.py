@@ -182,8 +182,8 @@ def resolve_joint_loop(config: ArmControllerConfig,
 
 def one_step_ahead(time_step_s: float) -> np.ndarray:
     """[q_d, v_d] one step ahead from [q_d, v_d, v̇_d], as one matrix:
-    q_d + h v_d + h²/2 v̇_d and v_d + h v̇_d (exact for the planner's
-    motions but for a jerk term of h³/6, below 1e-6 rad at 5 ms)."""
+    q_d + h v_d + h²/2 v̇_d and v_d + h v̇_d (the planner's polynomials
+    but for their jerk's terms, h³/6 and h²/2 times the jerk)."""
     n, h = NUM_JOINTS, time_step_s
     eye = np.eye(n)
     zero = np.zeros((n, n))
