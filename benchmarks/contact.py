@@ -47,10 +47,11 @@ from tbas_drake.sensation.contact.config import (  # noqa: E402
     ContactLineSolverConfig,
     PruningConfig,
 )
+from tbas_drake.world.scenario import WristSensorConfig  # noqa: E402
 from tbas_drake.world.tools import load_tool  # noqa: E402
 
 # σ per wrist report (force N, torque N·m): none, the default's, twice it.
-_DEFAULT_SIGMA = (0.015811388300841896, 0.0015811388300841897)
+_DEFAULT_SIGMA = WristSensorConfig().report_sigma()
 NOISE_LEVELS = {"0": (0.0, 0.0), "default": _DEFAULT_SIGMA,
                 "2x": tuple(2 * s for s in _DEFAULT_SIGMA)}
 

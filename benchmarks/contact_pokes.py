@@ -34,6 +34,7 @@ from tbas_drake.sensation.contact.geometry import (
     polygon_from_shape,
 )
 from tbas_drake.sensation.contact.solver import AddContactLineSolver
+from tbas_drake.world.scenario import WristSensorConfig
 from tbas_drake.world.scene import AddTbasWorld
 from tbas_drake.world.tools import ToolSpec, load_tool
 
@@ -46,6 +47,9 @@ _HOLD_S = 0.5
 _RETRACT_S = 0.4
 _APPROACH_M = 0.04
 _PUSH_M = 0.008
+
+# The default wrist noise, σ per report (force N, torque N·m).
+_DEFAULT_SIGMA = WristSensorConfig().report_sigma()
 
 
 def _rotation(phi):
@@ -259,8 +263,8 @@ def run_poke(
     plan: PokePlan,
     *,
     schema: BodySchema | None = None,
-    force_sigma_N: float = 0.015811388300841896,
-    torque_sigma_Nm: float = 0.0015811388300841897,
+    force_sigma_N: float = _DEFAULT_SIGMA[0],
+    torque_sigma_Nm: float = _DEFAULT_SIGMA[1],
     seed: int = 0,
     config: ContactLineSolverConfig | None = None,
     time_step_s: float | None = None,

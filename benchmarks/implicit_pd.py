@@ -7,12 +7,13 @@ against the same gains as SAP's implicit PD on the arm's joint actuators.
 The bare arm of models/arm.sdf (empty hand, no contact) swings the
 scenario's scripted swing at each step size. "explicit": the ArmController
 as the episodes use it (computed torque + joint PD). "implicit" (the
-episodes' default since issue 32): the controller's computed torque only,
-as feed-forward, and its joint gains set as each JointActuator's
-PdControllerGains, which SAP integrates implicitly. SAP's PD pulls the
-state at the end of the step towards the desired state it is given, so
-the controller gives it the swing one step ahead (`--no-lead` gives it the
-present one: the arm then lags by a step).
+episodes' loop past a 1 ms step, `joint_loop: auto`): the controller's
+computed torque only, as feed-forward, and its joint gains set as each
+JointActuator's PdControllerGains, which SAP integrates implicitly. SAP's
+PD pulls the state at the end of the step towards the desired state it is
+given, so the controller gives it the swing one step ahead (`--no-lead`
+gives it the present one: the arm then lags by a step).
+
 Printed per case: the rms tracking error per joint, the largest error and
 speed, and the CPU time. The last line is one JSON object with the rms
 errors (mrad) per case.
