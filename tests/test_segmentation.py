@@ -13,6 +13,8 @@ from tbas_drake.perception.segmentation import (
     bounding_box,
     bounding_slices,
     color_difference,
+    colored_parts,
+    contrasted,
     describe_object,
     describe_self,
     inside_convex,
@@ -202,6 +204,39 @@ def test_a_component_of_one_colour_or_close_colours_is_not_split():
     parts = split_by_colour(difference, distance, component, component,
                             min_area=7, split_angle_rad=np.radians(15.0))
     assert parts == [component]
+
+
+def test_a_small_target_against_the_large_screen_is_split_off():
+    """A target at the screen's edge in the image: 16 red pixels touching
+    1600 grey ones, the red a little less far from the table's colour
+    than the grey (so the component's median half is all grey)."""
+    shape = (40, 44)
+    difference = np.zeros(shape + (3,), np.float32)
+    component = np.zeros(shape, bool)
+    component[:, :40] = True
+    difference[:, :40] = (120.0, 120.0, 120.0)
+    target = np.zeros(shape, bool)
+    target[10:14, 40:44] = True
+    component |= target
+    difference[target] = (200.0, -10.0, -10.0)
+    distance = np.linalg.norm(difference, axis=2).astype(np.float32)
+    assert distance[target].max() < distance[~target & component].min()
+    pixels = difference + np.array(TABLE, np.float32)
+    parts = colored_parts(pixels, difference, distance, component,
+                          min_area=3, split_angle_rad=np.radians(15.0))
+    assert len(parts) == 2
+    masks = {p.tobytes() for p, _ in parts}
+    assert masks == {target.tobytes(), (component & ~target).tobytes()}
+    red = next(c for p, c in parts if p[10, 41])
+    np.testing.assert_allclose(red, np.array(TABLE) + (200, -10, -10))
+
+
+def test_the_contrasted_pixels_are_those_at_half_the_largest_distance():
+    distance = np.array([[1.0, 4.0, 5.0, 8.0, 20.0]])
+    component = np.array([[True, True, True, True, False]])
+    # Half of the component's largest, 8, is 4.
+    np.testing.assert_array_equal(contrasted(distance, component),
+                                  [[False, True, True, True, False]])
 
 
 def test_a_colour_continues_the_nearest_track_within_tolerance():

@@ -40,11 +40,9 @@ _MAX_16_BIT_LABEL = 0xFFFF
 # so that a split is reproducible).
 _COLOURS_PER_SPLIT = 2
 _KMEANS_SEED = 0
-# Two clusters of directions θ apart spread about sin(θ)/2 about their mean.
-_SPREAD_PER_SINE = 0.5
-# A range this close to twice the spread is left to np.std (Popoviciu's
-# bound only settles the test below it).
-_RANGE_TEST_MARGIN = 1 - 1e-3
+# A colour split looks at the pixels at least this share of the
+# component's largest contrast (see contrasted).
+_CONTRASTED_SHARE = 0.5
 # One pixel of margin around an object's crop, for its outline.
 _OUTLINE_MARGIN_PX = 1
 # The outline follows the pixels the object covers at least half.
@@ -247,6 +245,15 @@ def solid_half(distance: np.ndarray, component: np.ndarray) -> np.ndarray:
     return component & (distance >= median(distance[component]))
 
 
+def contrasted(distance: np.ndarray, component: np.ndarray) -> np.ndarray:
+    """The component's pixels at least _CONTRASTED_SHARE of its largest
+    distance from the table's colour: whole pixels of every object in it,
+    however small (a median would keep only the larger object's), and
+    not the blends at its edges, whose directions noise turns."""
+    return component & (
+        distance >= _CONTRASTED_SHARE * distance[component].max())
+
+
 def split_by_colour(
     difference: np.ndarray,
     distance: np.ndarray,
@@ -260,8 +267,8 @@ def split_by_colour(
     different colours that touch (a target against the tool) make one
     connected component. A pixel's colour is a blend of an object's and
     the table's, so its direction away from the table's colour is the
-    object's whatever the blend: the directions of the component's more
-    contrasted half (`solid`, see solid_half) are split in two by k-means,
+    object's whatever the blend: the directions of the component's
+    contrasted pixels (`solid`, see contrasted) are split in two by k-means,
     and when the two differ by more than `split_angle_rad` each pixel goes
     to the nearer (each part at least `min_area` pixels). Unsplit, the list
     holds `component` itself."""
@@ -273,16 +280,16 @@ def split_by_colour(
     channels = [
         difference[..., c][solid] / solid_distance for c in range(3)
     ]
-    spread = _SPREAD_PER_SINE * np.sin(split_angle_rad)
-    # A standard deviation is at most half the range (Popoviciu), so a
-    # range well below twice the spread settles the test for a
-    # fraction of np.std's cost.
-    half_range = max(0.5 * (c.max() - c.min()) for c in channels)
-    if half_range < _RANGE_TEST_MARGIN * spread:
+    # A second colour shows as at least min_area directions more than
+    # half the split angle from the mean: so it does however small its
+    # part (a target against the screen is a hundredth of it).
+    mean = np.array([c.mean() for c in channels])
+    mean /= max(float(np.linalg.norm(mean)), _DIVISION_FLOOR)
+    cosines = channels[0] * mean[0] + channels[1] * mean[1] + (
+        channels[2] * mean[2])
+    if np.count_nonzero(cosines < np.cos(0.5 * split_angle_rad)) < min_area:
         return [component]
     samples = np.column_stack(channels)
-    if samples.std(axis=0).max() < spread:
-        return [component]
     samples = samples.astype(float)
     directions = difference / np.maximum(distance, _DIVISION_FLOOR)[..., None]
     centers, _ = kmeans2(
@@ -315,7 +322,7 @@ def colored_parts(
         difference,
         distance,
         component,
-        solid,
+        contrasted(distance, component),
         min_area=min_area,
         split_angle_rad=split_angle_rad,
     )

@@ -185,7 +185,12 @@ def feel_strike(planning: Planning, status: PlannerStatus, inputs, t,
     contact: ContactEstimate = inputs.contact
     felt = contact.contact_count - contacts_before
     impulse = float(np.linalg.norm(contact.impulse_W))
+    if felt == 0:
+        say(status, t, "the strike felt no contact: the target is not "
+            "where it was aimed")
+        return False
     if felt != 1 or contact.on_arm:
+        # on_arm is the last contact's: the strike's only when it felt one.
         say(status, t, f"the strike was felt as {felt} contacts"
             f"{' on the arm' if contact.on_arm else ''}: its impulse "
             "says nothing of the target's mass")
