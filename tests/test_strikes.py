@@ -23,6 +23,7 @@ from tbas_drake.action.planner.strike_expectation import (
     slide_probability,
     strike_chain,
     strike_success,
+    with_delivery,
 )
 from tbas_drake.action.planner.strikes import (
     contact_speed_for_impulse,
@@ -125,6 +126,12 @@ def test_slide_probability_and_the_aim_by_hand():
     assert aimed_slide_m(memory, 0.19, 0.7) == pytest.approx(
         0.19 + 1.5 * 0.029)
     assert aimed_slide_m(memory, 0.19, 0.2) == pytest.approx(0.195)
+    # The impulse delivered 10 % off what was planned: the slide (∝ J²)
+    # 20 % off, σ √(0.029² + 0.038²) at 0.19; the aim rises with it.
+    assert aimed_slide_m(memory, 0.19, 0.7, 0.1) == pytest.approx(
+        0.19 + 1.5 * math.hypot(0.029, 0.2 * 0.19))
+    np.testing.assert_allclose(with_delivery([0.03, 0.0], [0.2, 0.5], 0.1),
+                               [0.05, 0.1])
 
 
 def _belief(center, sigma_m, cell=0.01):

@@ -65,6 +65,12 @@ class PlannerConfig:
     # After a strike, before the camera looks: the target slides for
     # v/(μg), under 0.4 s at the strikes' speeds.
     strike_settle_s: float = 0.5
+    # The relative spread of the impulse a planned strike delivers, added
+    # to the memory's σ of its slide (twice it: s ∝ J²): measured, the
+    # standard deviation of ln(felt / planned) over the 61 strikes faster
+    # than 0.7 m/s felt as one contact in the evaluation at acc91c1 was
+    # 0.107 (docs/results/emergence.md).
+    strike_delivery_spread: float = 0.1
     # The mass the robot expects of what it strikes before its first
     # strike; each strike's felt impulse then refines it.
     strike_target_mass_prior_kg: float = 0.25
@@ -85,7 +91,7 @@ class PlannerConfig:
                 found.append(f"{name}: must be positive, got {value}")
         for name in ("time_bound_margin_s", "settle_s", "face_gap_m",
                      "face_fit_margin_m", "min_drag_gain_m",
-                     "reach_margin_m"):
+                     "reach_margin_m", "strike_delivery_spread"):
             value = getattr(self, name)
             if not value >= 0:
                 found.append(f"{name}: must not be negative, got {value}")

@@ -15,7 +15,7 @@ it slides, that it ends clear of the screen and within the bare hand's
 reach.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import math
 
 import numpy as np
@@ -41,6 +41,7 @@ from tbas_drake.action.planner.strike_expectation import (
     least_slide_m,
     strike_chain,
     strike_success,
+    with_delivery,
 )
 from tbas_drake.action.planner.strikes import (
     contact_speed_for_impulse,
@@ -158,7 +159,8 @@ def _candidates(planning: Planning, polygon, target, schema: BodySchema,
         high = furthest_slide_m(setup, target, u)
         if not (math.isfinite(low) and high > low):
             continue
-        impulse = impulse_for_slide(memory, aimed_slide_m(memory, low, high))
+        impulse = impulse_for_slide(memory, aimed_slide_m(
+            memory, low, high, planning.config.strike_delivery_spread))
         for face in faces:
             hand = geometry.hand_pose_for_face(
                 touching(face, setup.target_radius_m), target, u)
@@ -192,7 +194,8 @@ def _strike_recall(planning: Planning, push, face, direction, gap_m,
         (points - points[0]) @ np.asarray(direction, float))
     speed = np.gradient(travel, times)
     return StrikeRecall(memory, gap_m, travel, np.maximum(speed, 0.0),
-                        effective_mass, target_mass_kg)
+                        effective_mass, target_mass_kg,
+                        planning.config.strike_delivery_spread)
 
 
 def _duration(trajectory) -> float:
@@ -241,6 +244,9 @@ def plan_strike_retrieval(planning: Planning, q, likelihood: Likelihood,
         contact_speed = swing.speed_at_estimate_m_s
         impulse = strike_impulse_Ns(contact_speed, mass, target_mass_kg)
         prediction = predict(memory, impulse * u)
+        spread = planning.config.strike_delivery_spread
+        prediction = replace(prediction, sigma_m=float(with_delivery(
+            prediction.sigma_m, prediction.mean_m, spread)))
         touch = touching(face, setup.target_radius_m)
         run_on = face_travel_m(planning.arm, swing.blow, touch.target_G, u,
                                push.end_time()) - swing.gap_m
@@ -261,7 +267,7 @@ def plan_strike_retrieval(planning: Planning, q, likelihood: Likelihood,
                     + planning.config.strike_settle_s + CHECK_S)
         option = ActionOption("strike", probability, duration)
         chain = strike_chain(setup, memory, likelihood, target, u, span,
-                             prediction, blocked, duration, recall)
+                             prediction, blocked, duration, recall, spread)
         if chain is not None and chain.rate_per_s > option.rate_per_s:
             option = chain
         if best is None or option.rate_per_s > best.option.rate_per_s:

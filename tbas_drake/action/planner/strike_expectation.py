@@ -9,7 +9,7 @@ screen alone is valued as the first of a chain (`strike_chain`). The
 planner takes the action with the higher probability per second of
 simulated time (`choose_action`)."""
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import math
 
 import numpy as np
@@ -157,6 +157,9 @@ class StrikeRecall:
     speed_m_s: np.ndarray
     effective_mass_kg: float
     target_mass_kg: float
+    # The relative spread of the impulse a planned strike delivers (its
+    # slide's, s ∝ J², twice it), added to the memory's σ.
+    delivery_spread: float = 0.0
 
     def __call__(self, offsets_m) -> tuple[np.ndarray, np.ndarray]:
         """(mean, σ) of the slide for each offset."""
@@ -166,8 +169,16 @@ class StrikeRecall:
         recalls = [predict(self.memory, [strike_impulse_Ns(
             v, self.effective_mass_kg, self.target_mass_kg), 0.0])
             for v in speed]
-        return (np.array([r.mean_m for r in recalls]),
-                np.array([r.sigma_m for r in recalls]))
+        mean = np.array([r.mean_m for r in recalls])
+        return mean, with_delivery(np.array([r.sigma_m for r in recalls]),
+                                   mean, self.delivery_spread)
+
+
+def with_delivery(sigma_m, mean_m, delivery_spread: float):
+    """The memory's σ of a slide with the spread of the impulse delivered
+    added: √(σ² + (2·spread·mean)²) (s ∝ J²)."""
+    return np.sqrt(np.square(sigma_m)
+                   + np.square(2.0 * delivery_spread * np.asarray(mean_m)))
 
 
 def impulse_for_slide(memory: AssociativeMemory, slide_m: float) -> float:
@@ -177,11 +188,13 @@ def impulse_for_slide(memory: AssociativeMemory, slide_m: float) -> float:
 
 
 def aimed_slide_m(memory: AssociativeMemory, low_m: float,
-                  high_m: float) -> float:
+                  high_m: float, delivery_spread: float = 0.0) -> float:
     """The slide a strike aims for: _AIM_SIGMAS σ beyond the least that
-    clears the screen (σ the memory's spread there), at most halfway
-    between that and the furthest it may slide."""
-    sigma = predict(memory, [impulse_for_slide(memory, low_m), 0.0]).sigma_m
+    clears the screen (σ the memory's spread there, with the delivery's),
+    at most halfway between that and the furthest it may slide."""
+    sigma = float(with_delivery(predict(
+        memory, [impulse_for_slide(memory, low_m), 0.0]).sigma_m, low_m,
+        delivery_spread))
     return min(low_m + _AIM_SIGMAS * sigma, 0.5 * (low_m + high_m))
 
 
@@ -239,7 +252,8 @@ def strike_chain(setup, memory: AssociativeMemory, likelihood: Likelihood,
                  aim_W, direction, face_span_m: tuple[float, float],
                  prediction: DisplacementPrediction, blocked_at_m: float,
                  duration_s: float,
-                 recall_at: StrikeRecall | None = None) -> ActionOption | None:
+                 recall_at: StrikeRecall | None = None,
+                 delivery_spread: float = 0.0) -> ActionOption | None:
     """A strike too weak to clear the screen alone, valued as the first
     of a chain of strikes along `direction`: each slides the target the
     recalled mean of this one (`prediction`, at the aim), the last aims
@@ -263,7 +277,10 @@ def strike_chain(setup, memory: AssociativeMemory, likelihood: Likelihood,
     if last_high <= last_low:
         return None
     last = predict(memory, [impulse_for_slide(
-        memory, aimed_slide_m(memory, last_low, last_high)), 0.0])
+        memory, aimed_slide_m(memory, last_low, last_high,
+                              delivery_spread)), 0.0])
+    last = replace(last, sigma_m=float(with_delivery(
+        last.sigma_m, last.mean_m, delivery_spread)))
     cells, mass, total = _met_cells(likelihood, aim_W, direction,
                                     face_span_m)
     if not len(cells):
