@@ -9,6 +9,10 @@ per world and tool
 - `quasi_grasp_rate`: of those, the ones retrieved while Drake's
   contacts held the target against the tool on two sides for at least
   QUASI_GRASP_S in all during a pull (`target_held_two_sided_s`);
+- `caged_rate`: the same, held between two faces of the tool
+  (`target_caged_s`: touching one, another within 1 mm on the far side,
+  by Drake's signed distances; a target wedged in the branch's fork
+  rests on its stem alone, 0.5 mm from each prong);
 - the action mix, and the time from the first contact to the retrieval
   (median, with a 95 % bootstrap interval);
 - success, targets tipped and off the table.
@@ -90,19 +94,32 @@ def single_shot(record: dict) -> bool:
     return kinds == ["strike"]
 
 
-def quasi_grasp(record: dict) -> bool:
-    """Retrieved, with the target touched on two sides at once for at
-    least QUASI_GRASP_S during the pulls (`retrieve` actions)."""
-    if record.get("outcome") != "retrieved":
-        return False
+def held_during_pulls_s(record: dict, key: str) -> float:
+    """How long in all the record's `key` intervals overlap its pulls
+    (`retrieve` actions)."""
     pulls = [(float(a["t_start_s"]), float(a["t_end_s"]))
              for a in action_log_of(record) or []
              if a.get("kind") == "retrieve" and a.get("t_end_s") is not None]
     held = 0.0
-    for start, end in record.get("target_held_two_sided_s") or []:
+    for start, end in record.get(key) or []:
         for pull_start, pull_end in pulls:
             held += max(0.0, min(end, pull_end) - max(start, pull_start))
-    return held >= QUASI_GRASP_S
+    return held
+
+
+def quasi_grasp(record: dict) -> bool:
+    """Retrieved, with the target touched on two sides at once for at
+    least QUASI_GRASP_S during the pulls."""
+    return record.get("outcome") == "retrieved" and held_during_pulls_s(
+        record, "target_held_two_sided_s") >= QUASI_GRASP_S
+
+
+def caged(record: dict) -> bool:
+    """Retrieved, with the target held between two faces of the tool
+    (touching one, another within 1 mm on the far side:
+    experiments/caging.py) for at least QUASI_GRASP_S during the pulls."""
+    return record.get("outcome") == "retrieved" and held_during_pulls_s(
+        record, "target_caged_s") >= QUASI_GRASP_S
 
 
 def _rate(flags) -> dict:
@@ -125,6 +142,7 @@ def tool_figures(records: list[dict]) -> dict:
         "success": _rate(r.get("success") for r in records),
         "single_shot_rate": _rate(single_shot(r) for r in reachable),
         "quasi_grasp_rate": _rate(quasi_grasp(r) for r in reachable),
+        "caged_rate": _rate(caged(r) for r in reachable),
         "action_mix": counts,
         "median_first_contact_to_retrieval_s": bootstrap_median(
             [contact_to_retrieval_s(r) for r in reachable]),
@@ -165,6 +183,9 @@ def main(argv=None) -> int:
     parser.add_argument("--masses", nargs="+", type=float,
                         default=[0.2, 1.0])
     parser.add_argument("--frictions", nargs="+", type=float, default=[0.3])
+    parser.add_argument("--worlds", nargs="+", metavar="MASS:FRICTION",
+                        help="these worlds instead of the masses × "
+                        "frictions grid")
     parser.add_argument("--targets", type=int, default=6)
     parser.add_argument("--target-seed", type=int, default=1)
     parser.add_argument("--seeds", type=int, default=1)
@@ -172,15 +193,14 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=Path, default=OUT)
     args = parser.parse_args(argv)
     worlds = {}
-    for mass in args.masses:
-        for friction in args.frictions:
-            records = world_records(run_world(mass, friction, args))
-            worlds[f"m{mass:g}_mu{friction:g}"] = {
-                "target_mass_kg": mass, "target_friction": friction,
-                "tools": {tool: tool_figures(
-                    [r for r in records if r.get("tool") == tool
-                     or (r.get("spec") or {}).get("tool") == tool])
-                    for tool in args.tools}}
+    for mass, friction in _worlds(args):
+        records = world_records(run_world(mass, friction, args))
+        worlds[f"m{mass:g}_mu{friction:g}"] = {
+            "target_mass_kg": mass, "target_friction": friction,
+            "tools": {tool: tool_figures(
+                [r for r in records if r.get("tool") == tool
+                 or (r.get("spec") or {}).get("tool") == tool])
+                for tool in args.tools}}
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "emergence.json").write_text(json.dumps(worlds, indent=1))
     plot(worlds, args.tools, args.out / "emergence.png")
@@ -197,37 +217,61 @@ def main(argv=None) -> int:
             targets_off_table=sum(v["targets_off_table"]
                                   for v in tools.values()),
             quasi_grasp_rate={t: tools[t]["quasi_grasp_rate"]
-                              for t in tools})
+                              for t in tools},
+            caged_rate={t: tools[t]["caged_rate"] for t in tools})
     print(json.dumps(summary))
     return 0
 
 
+def _worlds(args) -> list[tuple[float, float]]:
+    """(mass, friction) of each world to run: --worlds, or the grid."""
+    if not args.worlds:
+        return [(m, f) for m in args.masses for f in args.frictions]
+    worlds = []
+    for text in args.worlds:
+        try:
+            mass, friction = (float(v) for v in text.split(":"))
+        except ValueError:
+            print(f"emergence.py: a world is MASS:FRICTION, got {text!r}",
+                  file=sys.stderr)
+            sys.exit(2)
+        worlds.append((mass, friction))
+    return worlds
+
+
 def plot(worlds: dict, tools, path: Path):
+    """Per world, each tool's single-shot and held-between-two-faces
+    rates with their Wilson intervals."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     names = list(worlds)
-    fig, ax = plt.subplots(figsize=(1.6 + 1.4 * len(names), 3.4))
+    figures = (("single_shot_rate", "single-shot retrievals"),
+               ("caged_rate", "held between two faces"))
+    fig, axes = plt.subplots(1, len(figures), squeeze=False, figsize=(
+        2 * (1.6 + 1.0 * len(names)), 3.4))
     width = 0.8 / len(tools)
-    for k, tool in enumerate(tools):
-        rates, low, high = [], [], []
-        for name in names:
-            figure = worlds[name]["tools"][tool]["single_shot_rate"]
-            rate = figure["rate"] or 0.0
-            interval = figure["interval_95"] or (0.0, 0.0)
-            rates.append(rate)
-            low.append(max(0.0, rate - interval[0]))
-            high.append(max(0.0, interval[1] - rate))
-        x = np.arange(len(names)) + (k - (len(tools) - 1) / 2) * width
-        ax.bar(x, rates, width, yerr=[low, high], capsize=2, label=tool)
-    ax.set_xticks(np.arange(len(names)))
-    ax.set_xticklabels([f"{worlds[n]['target_mass_kg']:g} kg, μ "
-                        f"{worlds[n]['target_friction']:g}" for n in names])
-    ax.set_ylabel("single-shot retrievals (95 % Wilson)")
-    ax.set_ylim(0, 1)
-    ax.legend(fontsize=8)
+    for ax, (key, title) in zip(axes[0], figures):
+        for k, tool in enumerate(tools):
+            rates, low, high = [], [], []
+            for name in names:
+                figure = worlds[name]["tools"][tool][key]
+                rate = figure["rate"] or 0.0
+                interval = figure["interval_95"] or (0.0, 0.0)
+                rates.append(rate)
+                low.append(max(0.0, rate - interval[0]))
+                high.append(max(0.0, interval[1] - rate))
+            x = np.arange(len(names)) + (k - (len(tools) - 1) / 2) * width
+            ax.bar(x, rates, width, yerr=[low, high], capsize=2, label=tool)
+        ax.set_xticks(np.arange(len(names)))
+        ax.set_xticklabels([f"{worlds[n]['target_mass_kg']:g} kg\nμ "
+                            f"{worlds[n]['target_friction']:g}"
+                            for n in names], fontsize=8)
+        ax.set_title(f"{title} (95 % Wilson)", fontsize=9)
+        ax.set_ylim(0, 1)
+    axes[0][0].legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -44,6 +44,7 @@ from tbas_drake.core.messages import (
 )
 from tbas_drake.core.paths import DEFAULT_MEMORY
 from tbas_drake.experiments.arm_control import AddArmControl
+from tbas_drake.experiments.caging import CageTest
 from tbas_drake.experiments.episode_monitor import (
     EpisodeMonitor,
     TargetContactGate,
@@ -480,6 +481,13 @@ def _target_axis_z(world: World):
     return axis_z
 
 
+def _tool_bodies(world: World) -> list:
+    """The held tool's body and the rack objects': what may meet the
+    target."""
+    held = [] if world.tool_body is None else [world.tool_body]
+    return held + [item.body for item in world.rack]
+
+
 def _add_monitor(builder, world: World, hand, systems, *, end_time_s,
                  frame_rate_hz):
     plant = world.plant
@@ -499,7 +507,9 @@ def _add_monitor(builder, world: World, hand, systems, *, end_time_s,
         true_contact_rate_hz=1.0 / plant.time_step(),
         target_position_slice=world.target_xy_slice(),
         target_axis_z=_target_axis_z(world),
-        contact_gate=target_contact_gate(world)))
+        contact_gate=target_contact_gate(world),
+        cage_test=CageTest.of(plant, world.scene_graph, world.target_body,
+                              _tool_bodies(world))))
     builder.Connect(plant.get_state_output_port(),
                     monitor.GetInputPort("plant_state"))
     builder.Connect(plant.get_contact_results_output_port(),
@@ -508,6 +518,9 @@ def _add_monitor(builder, world: World, hand, systems, *, end_time_s,
     builder.Connect(hand.GetOutputPort("hand_state"),
                     monitor.GetInputPort("hand_state"))
     builder.Connect(world.wrist_wrench, monitor.GetInputPort("wrist_wrench"))
+    if monitor.HasInputPort("query"):
+        builder.Connect(world.scene_graph.get_query_output_port(),
+                        monitor.GetInputPort("query"))
     for name, (system_name, port_name, _) in connected.items():
         builder.Connect(systems[system_name].GetOutputPort(port_name),
                         monitor.GetInputPort(name))

@@ -231,7 +231,9 @@ def make_record(scenario: Scenario, handles: TbasDiagram, log: EpisodeLog,
     sample (EpisodeMonitor.target_off_table). `target_tipped` (the same):
     the target was knocked over (EpisodeMonitor.target_tipped).
     `target_held_two_sided_s`: when Drake's contacts had the tool touch
-    the target on two sides at once ([start, end] intervals).
+    the target on two sides at once ([start, end] intervals);
+    `target_caged_s`: when the tool held it between two faces
+    (experiments.caging), the same.
     `action_log`: the planner's actions joined with the memory's
     `experiences` (None: no memory that reports them), as
     action_record.action_log_record says. `tools`: one entry per grasp
@@ -271,6 +273,8 @@ def make_record(scenario: Scenario, handles: TbasDiagram, log: EpisodeLog,
     record["target_tipped"] = handles.monitor.target_tipped(log)
     record["target_held_two_sided_s"] = [
         [round(a, 4), round(b, 4)] for a, b in log.two_sided_s]
+    record["target_caged_s"] = [
+        [round(a, 4), round(b, 4)] for a, b in log.caged_s]
     if status is not None:
         record["events"] = [{"t_s": t, "event": text}
                             for t, text in status.events]

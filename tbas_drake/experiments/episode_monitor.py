@@ -9,12 +9,13 @@ import math
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.geometry import Box, Convex, Cylinder, Mesh, Sphere
+from pydrake.geometry import Box, Convex, Cylinder, Mesh, QueryObject, Sphere
 from pydrake.multibody.plant import ContactResults
 from pydrake.systems.framework import EventStatus, LeafSystem
 from pydrake.systems.sensors import ImageRgba8U
 
 from tbas_drake.core.messages import HAND_STATE_SIZE
+from tbas_drake.experiments.caging import CageTest
 from tbas_drake.sensation.likelihood.grid import mass_within
 from tbas_drake.world.scenario import TABLE_X_RANGE, TABLE_Y_RANGE
 
@@ -48,6 +49,10 @@ class EpisodeLog:
     # Drake's contact forces on it more than 90° apart in the plane): the
     # plant steps' [start, end] intervals, merged.
     two_sided_s: list[list[float]] = field(default_factory=list)
+    # When the tool held the target between two faces (caging.CageTest:
+    # touching it, and its parts within 1 mm of it on two sides more than
+    # 90° apart), as two_sided_s.
+    caged_s: list[list[float]] = field(default_factory=list)
     # Values of optional TBAS ports, by port name: list of (t, value).
     tbas_values: dict[str, list] = field(default_factory=dict)
     # The contact estimate at the contact rate while the robot or Drake
@@ -236,6 +241,15 @@ def _snapshot(value):
     return copied
 
 
+def _extend(intervals: list, t: float, step: float) -> None:
+    """Adds the plant step ending at `t` to [start, end] `intervals`,
+    merged with the last when they meet."""
+    if intervals and t - intervals[-1][1] <= 1.5 * step:
+        intervals[-1][1] = t
+    else:
+        intervals.append([t - step, t])
+
+
 class EpisodeMonitor(LeafSystem):
     """Records ground truth and the TBAS systems' outputs for the episode
     record and figures.
@@ -278,8 +292,10 @@ class EpisodeMonitor(LeafSystem):
                  true_contact_rate_hz: float = 1000.0,
                  target_position_slice: slice | None = None,
                  target_axis_z=None,
-                 contact_gate: TargetContactGate | None = None):
+                 contact_gate: TargetContactGate | None = None,
+                 cage_test: CageTest | None = None):
         super().__init__()
+        self._cage_test = cage_test
         self._near_target = (None if contact_gate is None
                              else contact_gate.near_function())
         self._target_slice = target_position_slice
@@ -299,6 +315,10 @@ class EpisodeMonitor(LeafSystem):
             "plant_state", num_positions)
         self._contact_results = self.DeclareAbstractInputPort(
             "contact_results", AbstractValue.Make(ContactResults()))
+        # SceneGraph's query object, for the cage test's signed distances.
+        self._query = None if cage_test is None else (
+            self.DeclareAbstractInputPort(
+                "query", AbstractValue.Make(QueryObject())))
         self._image = self.DeclareAbstractInputPort(
             "color_image", AbstractValue.Make(ImageRgba8U()))
         self._hand_state = self.DeclareVectorInputPort(
@@ -493,7 +513,7 @@ class EpisodeMonitor(LeafSystem):
         target, tools = self._target_body_index, self._tool_bodies
         results = self._contact_results.Eval(context)
         log, t = self.log(context), context.get_time()
-        on_target = []
+        on_target, touching = [], set()
         for k in range(results.num_point_pair_contacts()):
             info = results.point_pair_contact_info(k)
             a, b = int(info.bodyA_index()), int(info.bodyB_index())
@@ -504,13 +524,15 @@ class EpisodeMonitor(LeafSystem):
                      float(np.linalg.norm(force))))
                 # contact_force() acts on body B.
                 on_target.append(force[:2] if b == target else -force[:2])
+                touching.add(a if b == target else b)
+        step = self.true_contact_period_s
         if any(f @ g < 0 for i, f in enumerate(on_target)
                for g in on_target[i + 1:]):
-            step = self.true_contact_period_s
-            if log.two_sided_s and t - log.two_sided_s[-1][1] <= 1.5 * step:
-                log.two_sided_s[-1][1] = t
-            else:
-                log.two_sided_s.append([t - step, t])
+            _extend(log.two_sided_s, t, step)
+        if touching and self._cage_test is not None and (
+                self._cage_test.holds(self._query.Eval(context), touching,
+                                      on_target)):
+            _extend(log.caged_s, t, step)
 
     def _sample_frame(self, context):
         log = self.log(context)
