@@ -20,6 +20,7 @@ from tbas_drake.core.messages import (
 )
 from tbas_drake.experiments import figures
 from tbas_drake.experiments.episode_monitor import (
+    BEFORE_CONTACT,
     FIRST_CONTACT,
     EpisodeLog,
     LikelihoodMoment,
@@ -375,23 +376,29 @@ def test_the_monitor_logs_the_map_after_the_first_contact_and_each_action():
     sweep_open = ActionRecord(ActionKind.SWEEP, 0.0)
     sweep = ActionRecord(ActionKind.SWEEP, 0.0, 0.3)
     pull_open = ActionRecord(ActionKind.RETRIEVE, 0.3)
-    pull = ActionRecord(ActionKind.RETRIEVE, 0.3, 0.6)
+    pull = ActionRecord(ActionKind.RETRIEVE, 0.3, 5.0)
     touch = ContactEstimate(time_s=0.1, in_contact=True, onset_s=0.07)
-    _at(dut, context, 0.0, actions=[sweep_open])
+    # The first action starts: the map before any contact.
+    _at(dut, context, 0.0, hand_x=0.01, actions=[sweep_open])
     # The contact is reported at 0.1 s; the map updated then has not yet
     # taken it in (it read the solver's state before the report).
     _at(dut, context, 0.1, contact=touch, actions=[sweep_open])
-    assert dut.log(context).likelihood_moments == []
+    assert len(dut.log(context).likelihood_moments) == 1
     _at(dut, context, 0.15, hand_x=0.05, contact=touch, actions=[sweep_open])
     _at(dut, context, 0.2, contact=touch, actions=[sweep_open])
     _at(dut, context, 0.3, hand_x=0.1, actions=[sweep, pull_open])
-    _at(dut, context, 0.4, actions=[sweep, pull_open])
-    _at(dut, context, 0.6, hand_x=0.2, actions=[sweep, pull])
-    _at(dut, context, 0.7, actions=[sweep, pull])
+    # During the pull: 1.5 s and 3 s into it, and no more.
+    for t, x in ((1.7, 0.0), (1.8, 0.12), (3.3, 0.14), (4.8, 0.0)):
+        _at(dut, context, t, hand_x=x, actions=[sweep, pull_open])
+    _at(dut, context, 5.0, hand_x=0.2, actions=[sweep, pull])
+    _at(dut, context, 5.1, actions=[sweep, pull])
     moments = dut.log(context).likelihood_moments
     assert [(m.t_s, m.label, m.action_index) for m in moments] == [
-        (0.15, FIRST_CONTACT, None), (0.3, "sweep", 0), (0.6, "retrieve", 1)]
-    assert [m.hand_pose_W[0] for m in moments] == [0.05, 0.1, 0.2]
+        (0.0, BEFORE_CONTACT, None), (0.15, FIRST_CONTACT, None),
+        (0.3, "sweep", 0), (1.8, "during retrieve", 1),
+        (3.3, "during retrieve", 1), (5.0, "retrieve", 1)]
+    assert [m.hand_pose_W[0] for m in moments] == [
+        0.01, 0.05, 0.1, 0.12, 0.14, 0.2]
     assert all(np.array_equal(m.truth_W, [0.1, 0.8]) for m in moments)
     assert moments[0].likelihood.probability[2, 3] == PEAK
     # A copy: the map the port held is not the one logged.
@@ -430,3 +437,14 @@ def test_rack_figure_draws_every_object_and_marks_the_chosen(tmp_path):
     assert "5: p 0.70\nreach 0.90 m" in texts
     plt.close(fig)
     assert rack_figure(choice, None, tmp_path / "rack.png").stat().st_size
+
+
+def test_fig8_titles_name_the_moment():
+    from tbas_drake.experiments.figures_likelihood import moment_title
+
+    assert moment_title(_moment(0.0, BEFORE_CONTACT, None)) == (
+        "before contact, t = 0.0 s")
+    assert moment_title(_moment(1.8, "during retrieve", 1)) == (
+        "during 2: retrieve, t = 1.8 s")
+    assert moment_title(_moment(5.0, "retrieve", 1)) == (
+        "after 2: retrieve, t = 5.0 s")

@@ -60,8 +60,9 @@ class EpisodeLog:
     contact_estimates: list = field(default_factory=list)
     # Likelihood: a summary at every sample (t, entropy, most likely,
     # mass within 5 cm of the true target or None), and the whole map at
-    # the moments the paper's Fig. 8 shows (LikelihoodMoment): the first
-    # felt contact, and the end of each action.
+    # the moments the paper's Fig. 8 shows (LikelihoodMoment): the start
+    # of the first action (before any contact), the first felt contact,
+    # every DURING_PULL_S into a pull, and the end of each action.
     likelihood_summaries: list = field(default_factory=list)
     likelihood_moments: list = field(default_factory=list)
     # When the contact solver first reported a contact (None before it),
@@ -69,6 +70,9 @@ class EpisodeLog:
     first_contact_felt_s: float | None = None
     first_contact_logged: bool = False
     action_ends_logged: int = 0
+    before_contact_logged: bool = False
+    # (action index, frames logged during it) of the pull in progress.
+    during_logged: tuple = (-1, 0)
     planner_status: object = None  # the planner's last PlannerStatus
     # By port name: (the port's value object at the last sample, its copy
     # in the log). A port whose value is the same object as at the last
@@ -83,10 +87,11 @@ class EpisodeLog:
 
 @dataclass
 class LikelihoodMoment:
-    """The likelihood map at one moment of Fig. 8: `label` is "first
-    contact" or the action's kind, `action_index` the action's place in
-    the action log (None for the first contact); with the true target
-    (None without one) and the hand's pose X_WG (x, y, φ) then."""
+    """The likelihood map at one moment of Fig. 8: `label` is "before
+    contact", "first contact", or the action's kind (at its end) or
+    "during " and the kind, `action_index` the action's place in the
+    action log (None for the first two); with the true target (None
+    without one) and the hand's pose X_WG (x, y, φ) then."""
 
     t_s: float
     label: str
@@ -97,6 +102,13 @@ class LikelihoodMoment:
 
 
 FIRST_CONTACT = "first contact"
+BEFORE_CONTACT = "before contact"
+DURING = "during "
+# A pull (retrieve or drag) shows the map this often while it lasts, at
+# most DURING_PULL_FRAMES times: the mass moving with the target.
+DURING_PULL_S = 1.5
+DURING_PULL_FRAMES = 2
+_PULLS = ("retrieve", "drag")
 
 
 @dataclass(frozen=True)
@@ -461,12 +473,39 @@ class EpisodeMonitor(LeafSystem):
         if phase_port is None or not phase_port.HasValue(context):
             return
         action_log = phase_port.Eval(context).action_log
+        if action_log and not log.before_contact_logged:
+            # The map the first action starts from (none if a contact came
+            # first).
+            log.before_contact_logged = True
+            if not log.first_contact_logged:
+                self._log_moment(log, context, likelihood_port,
+                                 label=BEFORE_CONTACT, action_index=None)
+        self._during_pull_moment(log, context, likelihood_port, action_log)
         ended = sum(1 for action in action_log if action.t_end_s is not None)
         while log.action_ends_logged < ended:
             k = log.action_ends_logged
             self._log_moment(log, context, likelihood_port,
                              label=action_log[k].kind.value, action_index=k)
             log.action_ends_logged += 1
+
+    def _during_pull_moment(self, log, context, likelihood_port,
+                            action_log):
+        """Every DURING_PULL_S into the running pull (at most
+        DURING_PULL_FRAMES of them), the map as it follows the target."""
+        if not action_log or action_log[-1].t_end_s is not None:
+            return
+        k, action = len(action_log) - 1, action_log[-1]
+        if action.kind.value not in _PULLS:
+            return
+        index, frames = log.during_logged
+        frames = frames if index == k else 0
+        due = action.t_start_s + (frames + 1) * DURING_PULL_S
+        if frames < DURING_PULL_FRAMES and context.get_time() >= due:
+            self._log_moment(log, context, likelihood_port,
+                             label=DURING + action.kind.value,
+                             action_index=k)
+            frames += 1
+        log.during_logged = (k, frames)
 
     def _first_contact_moment(self, log, context, contact_port,
                               likelihood_port):

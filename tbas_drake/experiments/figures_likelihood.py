@@ -1,10 +1,15 @@
 """The paper's Fig. 8: the likelihood of the target's position, one row
-per tool, at the first felt contact and after each action."""
+per tool: before any contact, at the first felt contact, during each pull
+and after each action."""
 
 from matplotlib.colors import LogNorm
 import numpy as np
 
-from tbas_drake.experiments.episode_monitor import FIRST_CONTACT
+from tbas_drake.experiments.episode_monitor import (
+    BEFORE_CONTACT,
+    DURING,
+    FIRST_CONTACT,
+)
 from tbas_drake.experiments.figure_data import EpisodeFigureData
 from tbas_drake.experiments.figures_common import (  # plt: pyplot on Agg
     TARGET_COLOR,
@@ -32,8 +37,11 @@ CELL_SIZE_IN = (2.3, 2.0)
 
 def moment_title(moment) -> str:
     """The column's title: which moment, and when."""
-    if moment.label == FIRST_CONTACT:
-        what = "first contact"
+    if moment.label in (FIRST_CONTACT, BEFORE_CONTACT):
+        what = moment.label
+    elif moment.label.startswith(DURING):
+        what = (f"during {moment.action_index + 1}: "
+                f"{moment.label[len(DURING):]}")
     else:
         what = f"after {moment.action_index + 1}: {moment.label}"
     return f"{what}, t = {moment.t_s:.1f} s"
