@@ -90,6 +90,10 @@ BAD = {
         "camera_noise: {drop_probability: 1.0}\n",
         "drop_probability must be in [0, 1)",
     ),
+    "negative stuck opens": (
+        "gripper: {stuck_opens: -1}\n",
+        "gripper.stuck_opens must be a whole number >= 0",
+    ),
     "camera width 0": ("camera: {width: 0}\n", "camera width"),
     "camera too big": ("camera: {width: 5000}\n", "camera width and height"),
     "camera fov 0": (

@@ -197,8 +197,10 @@ def _release_checks(handles: TbasDiagram, log: EpisodeLog,
                     status) -> list[dict]:
     """After each release, the bare hand's check swing: what the inertia
     estimator then says the hand holds (its mass; the hand alone holds
-    nothing), that error as a share of the bare hand's own mass, and the
-    joints' tracking over it (swing_tracking_rms)."""
+    nothing), that error as a share of the bare hand's own mass, the
+    planner's verdict (`released`: whether it judged the hand empty; null
+    if it never judged), and the joints' tracking over it
+    (swing_tracking_rms)."""
     checks = status.pickup.get("checks", []) if status is not None else []
     hand_kg = ArmParameters().hand.mass_kg
     found = []
@@ -214,6 +216,7 @@ def _release_checks(handles: TbasDiagram, log: EpisodeLog,
                           held_mass_kg=held,
                           release_mass_error=None if held is None
                           else abs(held) / hand_kg,
+                          released=check.get("released"),
                           tracking_rms_rad=swing_tracking_rms(handles, log,
                                                               swing)))
     return found
@@ -329,7 +332,7 @@ def run_episode(scenario: Scenario, *, tool: ToolSpec | None = None,
     plant_context = plant.GetMyMutableContextFromRoot(context)
     planner = handles.systems["planner"]
     planner_context = planner.GetMyContextFromRoot(context)
-    hand = HandCommand(handles)
+    hand = HandCommand(handles, scenario.gripper.stuck_opens)
     wall_start = time.perf_counter()
     outcome, message = None, None
     end = handles.end_time_s

@@ -69,13 +69,16 @@ def tool_in_grip(spec: ToolSpec, grasp_O) -> ToolSpec:
 
 
 class HandCommand:
-    """Follows the planner's `grip_command` with the world's hand."""
+    """Follows the planner's `grip_command` with the world's hand; the
+    first `stuck_opens` commands to open it leave it shut (a jammed
+    gripper, GripperConfig)."""
 
-    def __init__(self, handles):
+    def __init__(self, handles, stuck_opens: int = 0):
         self._world = handles.world
         self._planner = handles.systems["planner"]
         self.grasps: list[Grasp] = []
         self._closed = False
+        self._stuck_opens = stuck_opens
 
     def follow(self, root_context) -> bool:
         """Closes or opens the hand if the command changed since; True if
@@ -95,6 +98,8 @@ class HandCommand:
         t = float(root_context.get_time())
         if command:
             self._close(plant, plant_context, geometry_context, t)
+        elif self._stuck_opens > 0 and world.gripper.held(plant_context):
+            self._stuck_opens -= 1  # the fingers stay shut
         elif world.gripper.open(plant, plant_context,
                                 geometry_context) is not None:
             self.grasps[-1].t_release_s = t

@@ -108,6 +108,16 @@ class CameraNoiseConfig:
 
 
 @dc.dataclass
+class GripperConfig:
+    """The hand's fingers. `stuck_opens`: how many of the planner's
+    commands to open them leave them shut, from the first (a jammed
+    gripper: the fault the planner's release check is for; 0 on a working
+    hand)."""
+
+    stuck_opens: int = 0
+
+
+@dc.dataclass
 class SwingConfig:
     duration_s: float = 5.0
     rest_s: float = 0.5  # held still before the swing (sensor calibration)
@@ -154,6 +164,7 @@ class WorldScenario:
     distractor: DistractorConfig = dc.field(default_factory=DistractorConfig)
     post: PostConfig = dc.field(default_factory=PostConfig)
     swing: SwingConfig = dc.field(default_factory=SwingConfig)
+    gripper: GripperConfig = dc.field(default_factory=GripperConfig)
     table_friction: float = 0.3
     rack: list[RackItem] = dc.field(default_factory=list)
 
@@ -325,6 +336,9 @@ def _validate_sensors(s: WorldScenario, source: str):
            f"{source}: camera_noise.pixel_sigma must be >= 0")
     _check(0 <= s.camera_noise.drop_probability < 1,
            f"{source}: camera_noise.drop_probability must be in [0, 1)")
+    _check(isinstance(s.gripper.stuck_opens, int)
+           and s.gripper.stuck_opens >= 0,
+           f"{source}: gripper.stuck_opens must be a whole number >= 0")
     _check(s.camera.width > 0 and s.camera.height > 0 and s.camera.fps > 0,
            f"{source}: camera width, height and fps must be > 0")
 

@@ -22,6 +22,7 @@ from tbas_drake.action.planner.config import Planning
 from tbas_drake.action.planner.estimates import tool_polygon
 from tbas_drake.action.planner.pickup import (
     choice_record,
+    look_from_hand,
     new_epoch,
     object_scores,
     ranked,
@@ -63,6 +64,18 @@ PUT_DOWN_ID = -1
 RECHECK_MARGIN = 0.1
 # Held still with the hand open before backing off.
 OPEN_HOLD_S = 0.4
+# The check swing's inertia estimate is read this long after the swing's
+# end (when the estimator has taken its last samples in; the record's
+# release check reads it as late).
+RELEASE_CHECK_AFTER_S = 0.5
+# The hand still holds what it put down if the check swing finds at least
+# this much beyond the bare hand: half the lightest tool the project
+# knows (issue 35's 0.1 kg hook), 500 times the largest error of a bare
+# hand's check measured (0.1 g, docs/results/tool_choice.md).
+RELEASE_HELD_KG = 0.05
+# A hand that failed to let go this many times keeps what it holds (once
+# may be a slip; a hand that fails again is jammed).
+MAX_RELEASE_FAILURES = 2
 
 
 def better_object(planning: Planning, status: PlannerStatus,
@@ -146,7 +159,9 @@ def swap_if_better(planning: Planning, status: PlannerStatus, t, q, held_G,
     """Starts putting the tool (its learned outline `held_G`) down if
     another object would do better (at least `at_least` likely:
     better_object)."""
-    if not planning.setup.pickup or not status.grip_closed:
+    if not planning.setup.pickup or not status.grip_closed or (
+            status.pickup.get("release_failures", 0)
+            >= MAX_RELEASE_FAILURES):
         return False
     found = better_object(planning, status, likelihood, at_least)
     if found is None:
@@ -269,7 +284,7 @@ def _home(planning: Planning, status: PlannerStatus, t, q):
     pickup.update(stage="home", checks=pickup.get("checks", []) + [{
         "swing_start_s": start,
         "swing_end_s": status.hand_epoch.swing_end_s}])
-    say(status, t, "the hand is empty: a swing to check")
+    say(status, t, "the hand opened: a swing to check that it let go")
     status.motion = Motion(MotionKind.TRANSIT, motion)
 
 
@@ -298,8 +313,48 @@ def step_swap(planning: Planning, status: PlannerStatus, schema, t,
         # on time (see pickup.to_swing).
         pickup["stage"] = "check"
         status.motion = swing_motion(planning, status.hand_epoch.swing_start_s)
-    elif stage == "check" and not any(
-            start_reach(planning, status, t, q, k) for k in pickup["_next"]):
+    elif stage == "check":
+        return _after_check_swing(planning, status, schema, t, q)
+    return False
+
+
+def held_mass_kg(schema) -> float | None:
+    """What the body schema's inertia estimate says the hand holds beyond
+    the bare hand (None: no estimate)."""
+    inertia = schema.inertia
+    if inertia is None or not inertia.valid:
+        return None
+    return float(inertia.mass_kg)
+
+
+def _after_check_swing(planning: Planning, status: PlannerStatus, schema,
+                       t, q) -> bool:
+    """The bare hand's check swing is over: once its estimate is in
+    (RELEASE_CHECK_AFTER_S), a hand that still holds RELEASE_HELD_KG has
+    not let go: it closes on what it holds again and goes on with it
+    (the swing has learned it again); otherwise it takes the next tool.
+    True when the hand's command changed."""
+    pickup = status.pickup
+    ready = status.hand_epoch.swing_end_s + RELEASE_CHECK_AFTER_S
+    if t < ready:
+        status.motion = Motion(MotionKind.HOLD, hold(q, t, ready - t))
+        return False
+    held = held_mass_kg(schema)
+    pickup["checks"][-1].update(held_mass_kg=held, released=(
+        held is None or held < RELEASE_HELD_KG))
+    if held is not None and held >= RELEASE_HELD_KG:
+        pickup["release_failures"] = pickup.get("release_failures", 0) + 1
+        say(status, t, f"the check swing finds {held:.3f} kg in the hand: "
+            "it did not let go")
+        if not schema.assimilated:
+            finish(status, t, "not_found", "the hand holds what it could "
+                   "not let go, and the swing did not learn it", q)
+            return False
+        status.grip_closed = True
+        look_from_hand(status, t, q)
+        return True
+    if not any(start_reach(planning, status, t, q, k)
+               for k in pickup["_next"]):
         finish(status, t, "not_found", "no path to a tool that reaches", q)
     return False
 
