@@ -494,8 +494,8 @@ def test_skin_contact_puts_the_target_along_the_skins_normal():
     """A touch on the bare arm: the target's centre is one radius out along
     the skin's outward normal (the skin's push), not anywhere on the ring
     round the point, and not against the tool polygon (a tool is
-    assimilated, but the arm was touched); the impulse is then the push's,
-    with no tool face to check its sign."""
+    assimilated, but the arm was touched); its release pushes it by
+    nothing the memory knows."""
     rig = Rig(make_memory(a=2.0))
     rig.step()
     point = np.array([0.10, 0.60])
@@ -523,8 +523,10 @@ def test_skin_contact_puts_the_target_along_the_skins_normal():
     # 19 cm within 2 cm of that point); 4σ off the normal's, it is 0.2 %.
     assert mass_within(rig.likelihood(), point - RADIUS * normal, 0.02) < 0.01
 
-    # Released after an impulse along the normal: pushed by the recalled
-    # displacement along it (2 m/(N s)² · 0.2² = 8 cm).
+    # Released after an impulse along the normal: not pushed. The memory
+    # recalls the tool's blows; the skin's impulse (its force integrated)
+    # counts pushes and squeezes alike (an 80 ms push by link 3 read
+    # 0.46 N·s for a 2 cm slide: the recall said 0.92 m).
     rig.set(
         contact=ContactEstimate(
             time_s=0.1,
@@ -536,8 +538,35 @@ def test_skin_contact_puts_the_target_along_the_skins_normal():
         )
     )
     p = rig.step()
-    np.testing.assert_allclose(mean_position(rig, p),
-                               expected + 0.08 * normal, atol=0.004)
+    np.testing.assert_allclose(mean_position(rig, p), expected, atol=0.004)
+
+
+def test_a_contact_felt_but_not_localised_keeps_the_target_round_the_tool():
+    """The wrist felt a contact but no point was found on the tool: the
+    target touched the bar somewhere, its centre one radius from the
+    outline (σ 1 cm), and the back-off after it does not clear that."""
+    rig = Rig(make_memory(a=2.0))
+    pose = (0.005, 0.705, 0.0)
+    rig.set(pose=pose, schema=bar_schema())
+    rig.step()
+    rig.set(contact=ContactEstimate(time_s=0.05, in_contact=True,
+                                    force_W=np.array([1.0, 0.0])))
+    rig.step()
+    rig.set(contact=ContactEstimate(time_s=0.1, in_contact=False,
+                                    impulse_W=np.array([0.1, 0.0]),
+                                    contact_count=1))
+    p = rig.step()
+    # Backing off 5 cm along the bar.
+    for k in range(1, 6):
+        rig.set(pose=(pose[0] - 0.01 * k, pose[1], 0.0))
+        p = rig.step()
+    X, Y = rig.dut.grid.centers()
+    bar_W = shapely.Polygon(transform_polygon(BAR_G, pose))
+    d = shapely.distance(bar_W, shapely.points(X, Y))
+    ring = np.abs(d - RADIUS) <= 0.02  # within 2σ of the ring
+    # Of a Gaussian across the ring, 2σ either side holds 95 %; the back
+    # off (its clearance 2.5 cm, less than the radius) clears none of it.
+    assert p[ring].sum() / p.sum() > 0.9
 
 
 # The memory learning while the robot acts (sensation/memory_experience.py).

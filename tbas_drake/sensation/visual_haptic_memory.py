@@ -39,6 +39,7 @@ from tbas_drake.sensation.likelihood.evidence import (
     seen_target_likelihood,
     skin_push,
     swept_evidence,
+    touched_somewhere_likelihood,
     tracked_contact,
 )
 from tbas_drake.sensation.likelihood.grid import (
@@ -282,10 +283,20 @@ class VisualHapticMemory(LeafSystem):
 
     def _release(self, p, book, inputs: _Inputs, learning: LearningState):
         """Release: the contact that ended pushed the target by what the
-        memory recalls; a blow is recorded for the memory to learn."""
+        memory recalls (a contact on the tool; one on the arm's skin, by
+        nothing known); a blow is recorded for the memory to learn."""
         ended = not inputs.in_contact and (
             inputs.was_in_contact or inputs.new_count)
-        if not ended or inputs.point is None:
+        if not ended:
+            return p, learning
+        if inputs.point is None:
+            # Felt on the tool but not localised: the target touched it
+            # somewhere (what the sweep's negative evidence must not
+            # clear); on the arm, nothing known of where.
+            if inputs.polygon_W is not None and not inputs.contact.on_arm:
+                p = p * touched_somewhere_likelihood(
+                    self._grid, inputs.polygon_W, self._radius_m,
+                    radial_sigma_m=self._parameters.contact_radial_sigma_m)
             return p, learning
         contact, point = inputs.contact, inputs.point
         u = push_direction(contact, inputs.polygon_W, point)
@@ -298,7 +309,10 @@ class VisualHapticMemory(LeafSystem):
             )
             book[_ONSET_POINT] = point
             book[_LAST_POINT] = point
-        if u is None:
+        if u is None or contact.on_arm:
+            # The memory recalls the tool's blows from the wrist's
+            # impulse; the skin's push passes the wrist by: the target
+            # stays where the touch found it.
             return p, learning
         recall = predict(learning.memory, contact.impulse_W)
         learning = self._record_blow(learning, book, inputs, u, recall)

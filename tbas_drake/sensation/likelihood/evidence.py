@@ -35,6 +35,7 @@ from tbas_drake.core.messages import (
 )
 from tbas_drake.sensation.likelihood.grid import (
     GridSpec,
+    bounding_window,
     cell_geometry,
     is_empty,
     window,
@@ -143,6 +144,33 @@ def contact_likelihood(
     L[rows, cols] = np.maximum(
         value.reshape(window_shape(rows, cols)), background
     )
+    return L
+
+
+def touched_somewhere_likelihood(
+    grid: GridSpec,
+    polygon_W: np.ndarray,
+    radius_m: float,
+    *,
+    radial_sigma_m: float = 0.01,
+    background: float = _CONTACT_BACKGROUND,
+) -> np.ndarray:
+    """The likelihood of a contact felt on the tool but not localised: the
+    target's centre is at its radius from the tool polygon, anywhere
+    round it."""
+    L = np.full(grid.shape, background)
+    rows, cols = bounding_window(
+        grid, np.asarray(polygon_W, float),
+        radius_m + _WINDOW_SIGMAS * radial_sigma_m)
+    if is_empty(rows, cols):
+        return L
+    X, Y, _ = cell_geometry(grid)
+    points = np.column_stack([X[rows, cols].ravel(), Y[rows, cols].ravel()])
+    d, _, inside = distance_to_polygon(points, polygon_W)
+    value = np.exp(-0.5 * ((d - radius_m) / radial_sigma_m) ** 2)
+    value[inside] = 0.0
+    L[rows, cols] = np.maximum(
+        value.reshape(window_shape(rows, cols)), background)
     return L
 
 
