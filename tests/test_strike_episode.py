@@ -9,9 +9,11 @@ from tbas_drake.experiments.episode import run_episode
 from tbas_drake.experiments.scenario import load_scenario
 from tbas_drake.world.tools import load_tool
 
-# Near the screen's left edge and beyond the bare hand's reach (0.68 m
-# from the base): a pull takes 8.6 s, the strike 2.4 s.
-TARGET_W = (-0.33, 0.60)
+# Near the screen's left edge, 2 cm further in than the screen's edge in
+# the camera's view reaches (at (-0.33, 0.60) the robot sees the target
+# after the sweep's touch and pulls it), and beyond the bare hand's reach
+# (0.70 m from the base).
+TARGET_W = (-0.33, 0.62)
 
 
 def test_the_cloud_strikes_a_target_out_from_under_the_screen():
