@@ -11,8 +11,8 @@ per world and tool
   QUASI_GRASP_S in all during a pull (`target_held_two_sided_s`);
 - `caged_rate`: the same, held between two faces of the tool
   (`target_caged_s`: touching one, another within 1 mm on the far side,
-  by Drake's signed distances; a target wedged in the branch's fork
-  rests on its stem alone, 0.5 mm from each prong);
+  by Drake's signed distances; a target resting on the branch's stem
+  between its prongs would touch the stem alone, 0.5 mm from each);
 - the action mix, and the time from the first contact to the retrieval
   (median, with a 95 % bootstrap interval);
 - success, targets tipped and off the table.

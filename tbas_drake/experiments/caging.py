@@ -3,12 +3,13 @@ quasi-grasp, Sec. IV), judged from the plant's ground truth for the
 episode monitor: Drake's contact forces on the target and Drake's signed
 distances from the target's wall to each part of the tool.
 
-Drake's contacts alone see a target wedged in a fork as one contact:
-resting on the branch's stem between its two prongs, it is 0.5 mm from
-each (by hand, models/tools/branch.yaml), and point contact reports only
-the stem. So a target counts as held between two faces when the tool
-touches it and two of its parts within CAGE_PLAY_M of it (or touching)
-lie on sides of it more than 90° apart in the plane.
+Drake's contacts alone may see a target wedged in a fork as one
+contact: one resting on the end of the branch's stem between its two
+prongs would lie 0.5 mm from each (by hand, models/tools/branch.yaml),
+and point contact would report only the stem. So a target counts as held
+between two faces when the tool touches it and two of its parts within
+CAGE_PLAY_M of it (or touching) lie on sides of it more than 90° apart
+in the plane.
 """
 
 from dataclasses import dataclass
