@@ -21,6 +21,8 @@ from tbas_drake.experiments.scenario import load_scenario
 from tbas_drake.sensation.inertia_estimator import InertiaEstimator
 from tbas_drake.sensation.inertia_least_squares import (
     make_estimate,
+    mass_properties_from_parameters,
+    mass_property_standard_errors,
     parameters_from_mass_properties,
     tool_regressor,
     weighted_rows,
@@ -359,3 +361,24 @@ def test_estimate_is_solved_from_the_state_and_returned_as_a_copy():
     assert third.num_samples == 120
     gram, count = dut.normal_equations(context)
     assert third.izz_com_kgm2 == make_estimate(gram, count)[0].izz_com_kgm2
+
+
+def test_standard_errors_carry_the_covariance_to_the_mass_properties():
+    """The delta method against a seeded Monte Carlo of θ ~ N(θ̂, Σ):
+    the spread of mass_properties_from_parameters over the draws (an
+    independent oracle of the Jacobian)."""
+    m, com = 0.25, np.array([0.18, 0.03])
+    izz_com = 0.004
+    theta = np.array([m, m * com[0], m * com[1],
+                      izz_com + m * com @ com])
+    rng = np.random.default_rng(0)
+    A = rng.normal(size=(4, 4))
+    covariance = 1e-8 * (A @ A.T + 4 * np.eye(4))
+    draws = rng.multivariate_normal(theta, covariance, size=200_000)
+    properties = np.array([
+        [p[0], *p[1], p[2]] for p in map(mass_properties_from_parameters,
+                                         draws)])
+    errors = mass_property_standard_errors(m, com, covariance)
+    np.testing.assert_allclose(
+        [errors["mass_kg"], *errors["com_G"], errors["izz_com_kgm2"]],
+        properties.std(axis=0), rtol=0.01)

@@ -30,10 +30,12 @@ from tbas_drake.experiments.scoring.assimilation import (
     summarize_contingency,
 )
 from tbas_drake.experiments.scoring.contacts import score_contacts
+from tbas_drake.sensation.inertia_least_squares import (
+    mass_property_standard_errors,
+)
 from tbas_drake.world.tools import ToolSpec
 
 _TERMINATED = SimulatorStatus.ReturnReason.kReachedTerminationCondition
-# The simulation advances this far between progress lines and checks of
 # the planner's end.
 CHUNK_S = 0.5
 # Pokes of a `learn` episode.
@@ -127,7 +129,9 @@ def _inertia_record(log: EpisodeLog, tool: ToolSpec | None,
     est = {"mass_kg": float(estimate.mass_kg),
            "com_G": np.asarray(estimate.com_G, float).tolist(),
            "izz_com_kgm2": float(estimate.izz_com_kgm2),
-           "condition_number": float(estimate.condition_number)}
+           "condition_number": float(estimate.condition_number),
+           "std_error": mass_property_standard_errors(
+               estimate.mass_kg, estimate.com_G, estimate.covariance)}
     rel = None
     if truth is not None:
         c_true = np.asarray(truth["com_G"])

@@ -115,6 +115,27 @@ def mass_properties_from_parameters(theta) -> tuple[float, np.ndarray, float]:
     return m, com, float(theta[3] - m * com @ com)
 
 
+def mass_property_standard_errors(mass_kg: float, com_G,
+                                  covariance) -> dict:
+    """The standard errors of m, p_GoGcm_G and Izz about Gcm, carried from
+    θ's covariance (the least squares' own: its variance factor is the
+    residual's) to first order: J Σ Jᵀ with J the Jacobian of
+    mass_properties_from_parameters at the estimate."""
+    m = float(mass_kg)
+    cx, cy = (float(v) for v in com_G)
+    J = np.array([
+        [1.0, 0.0, 0.0, 0.0],
+        [-cx / m, 1.0 / m, 0.0, 0.0],
+        [-cy / m, 0.0, 1.0 / m, 0.0],
+        [cx * cx + cy * cy, -2.0 * cx, -2.0 * cy, 1.0],
+    ])
+    variances = np.diag(J @ np.asarray(covariance, float) @ J.T)
+    errors = np.sqrt(np.maximum(variances, 0.0))
+    return {"mass_kg": float(errors[0]),
+            "com_G": [float(errors[1]), float(errors[2])],
+            "izz_com_kgm2": float(errors[3])}
+
+
 def physical_violation(mass_kg: float, izz_com_kgm2: float) -> str | None:
     """Why an estimate cannot be a physical planar tool, or None."""
     if not np.isfinite(mass_kg) or mass_kg <= 0:
