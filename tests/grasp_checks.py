@@ -1,11 +1,13 @@
 """Checks shared by the rack episode tests: that the target truly came out,
 and what the robot learned of a tool it held from the table, in the frame
 the world says it held it at (the record's `grasp_G`, read from the
-plant)."""
+plant); and the swap episodes' scenario."""
 
 from shapely.geometry import Polygon
 
+from tbas_drake.experiments.cli import rack_for
 from tbas_drake.experiments.grasps import tool_in_grip
+from tbas_drake.experiments.scenario import load_scenario, validate_scenario
 from tbas_drake.experiments.scoring.outcome import target_retrieved
 from tbas_drake.world.tools import load_tool
 
@@ -17,6 +19,8 @@ from tbas_drake.world.tools import load_tool
 # grasp's offset (G at the file's G) gave 0.46-0.59: the bound and the
 # margin tell the two apart.
 LEARNED_IOU = 0.7
+# Beyond the T's pull reach (0.87 m), within the branch's (0.92 m).
+FAR_TARGET_W = [0.023, 0.894]
 FRAME_MARGIN = 0.1
 MASS_REL_ERROR = 0.02
 
@@ -47,3 +51,18 @@ def assert_brought_out(scenario, record: dict):
                             blinder.y_range)
     assert record["contact_scoring"]["false_contacts"] == 0
     assert record["contact_scoring"]["missed_contacts"] == 0
+
+
+def swap_scenario(time_limit_s: float, stuck_opens: int = 0):
+    """The hand holds the T (a rack object) from the start, the branch
+    lies on the table, the target at FAR_TARGET_W: the robot should put
+    the T down and take the branch. `stuck_opens`: the gripper's first
+    openings that jam."""
+    scenario = load_scenario()
+    scenario.tool = None
+    scenario.rack = rack_for(scenario, ["branch", "T"], holding="T")
+    scenario.target.position_W = list(FAR_TARGET_W)
+    scenario.gripper.stuck_opens = stuck_opens
+    scenario.time_limit_s = time_limit_s
+    validate_scenario(scenario, "test")
+    return scenario

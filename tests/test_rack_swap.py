@@ -8,22 +8,23 @@ the plant's poses, the gripper's state, the tools' files."""
 
 import math
 
-from grasp_checks import assert_brought_out, assert_learned_where_held
+from grasp_checks import (
+    assert_brought_out,
+    assert_learned_where_held,
+    swap_scenario,
+)
 import numpy as np
 from pydrake.math import RigidTransform
 import pytest
 from shapely.geometry import Polygon, box
 
 from tbas_drake.core.arm_model import WORKING_PLANE_Z
-from tbas_drake.experiments.cli import rack_for
 from tbas_drake.experiments.episode import run_episode, swing_tracking_rms
-from tbas_drake.experiments.scenario import load_scenario, validate_scenario
+from tbas_drake.experiments.scenario import load_scenario
 from tbas_drake.world.rack import outline_W
 from tbas_drake.world.scenario import TABLE_X_RANGE, TABLE_Y_RANGE
 from tbas_drake.world.tools import load_tool
 
-# Beyond the T's pull reach (0.87 m), within the branch's (0.92 m).
-FAR_TARGET_W = [0.023, 0.894]
 # The issue's bound on the bare hand's estimate after a release: 2 % of
 # the hand's mass.
 RELEASE_MASS_ERROR = 0.02
@@ -40,12 +41,7 @@ BARE_TRACKING_RTOL = 0.05
 
 @pytest.fixture(scope="module")
 def swap_episode():
-    scenario = load_scenario()
-    scenario.tool = None
-    scenario.rack = rack_for(scenario, ["branch", "T"], holding="T")
-    scenario.target.position_W = list(FAR_TARGET_W)
-    scenario.time_limit_s = 90.0
-    validate_scenario(scenario, "test")
+    scenario = swap_scenario(time_limit_s=90.0)
     return scenario, run_episode(scenario, tool=None, empty_hand=True,
                                  frame_rate_hz=0.0)
 

@@ -5,14 +5,12 @@ it down again (the fingers open this time), and goes on as in the
 working-hand episode. The oracles are the gripper's ground truth and the
 tool files' masses."""
 
+from grasp_checks import swap_scenario
 import pytest
 
-from tbas_drake.experiments.cli import rack_for
 from tbas_drake.experiments.episode import run_episode
-from tbas_drake.experiments.scenario import load_scenario, validate_scenario
 from tbas_drake.world.tools import load_tool
 
-FAR_TARGET_W = [0.023, 0.894]  # test_rack_swap's: beyond the T's reach
 # The check's estimate of what the hand holds, against the true mass:
 # the identification's own targets are 1 % (issue 34); 2 % here.
 HELD_MASS_RTOL = 0.02
@@ -22,13 +20,7 @@ RELEASE_MASS_ERROR = 0.02  # test_rack_swap's bound on an empty hand
 
 @pytest.fixture(scope="module")
 def jammed_episode():
-    scenario = load_scenario()
-    scenario.tool = None
-    scenario.rack = rack_for(scenario, ["branch", "T"], holding="T")
-    scenario.target.position_W = list(FAR_TARGET_W)
-    scenario.gripper.stuck_opens = 1
-    scenario.time_limit_s = 150.0
-    validate_scenario(scenario, "test")
+    scenario = swap_scenario(time_limit_s=150.0, stuck_opens=1)
     return run_episode(scenario, tool=None, empty_hand=True,
                        frame_rate_hz=0.0)
 
