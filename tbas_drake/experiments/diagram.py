@@ -363,6 +363,7 @@ def _add_planner_and_controller(w: _Wiring, setup: PlannerSetup,
     planner = AddRetrievalPlanner(
         w.builder, arm_state_port=w.world.arm_state,
         body_schema_port=w.body_schema, observations_port=w.observations,
+        inertia_port=w.systems["inertia"].GetOutputPort("inertia"),
         config=w.scenario.retrieval_planner, setup=setup,
         arm_model=w.arm_model, **planner_ports)
     w.systems["planner"] = planner

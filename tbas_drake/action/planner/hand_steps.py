@@ -15,9 +15,11 @@ from tbas_drake.core.messages import Observations
 
 
 def step_pickup(planning: Planning, status: PlannerStatus,
-                observations: Observations, schema, t: float, q) -> bool:
+                observations: Observations, schema, t: float, q,
+                inertia=None) -> bool:
     """True when the hand's command changed (the episode applies it before
-    the simulation goes on)."""
+    the simulation goes on). `inertia`: the inertia estimator's estimate
+    (None: not connected), for the release check."""
     stage = status.pickup.setdefault("stage", "look")
     if stage == "look":
         pickup.look(planning, status, observations, t, q)
@@ -25,7 +27,7 @@ def step_pickup(planning: Planning, status: PlannerStatus,
             _after_look_from_hand(planning, status, schema, t, q)
         return False
     if stage in swap.STAGES:
-        return swap.step_swap(planning, status, schema, t, q)
+        return swap.step_swap(planning, status, schema, t, q, inertia)
     if stage == "wait":
         # The swing's motion is already set (to_swing): only its phase
         # waits for its start.

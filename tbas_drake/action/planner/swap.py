@@ -289,8 +289,9 @@ def _home(planning: Planning, status: PlannerStatus, t, q):
 
 
 def step_swap(planning: Planning, status: PlannerStatus, schema, t,
-              q) -> bool:
-    """One update of a swap; True when the hand's command changed."""
+              q, inertia=None) -> bool:
+    """One update of a swap; True when the hand's command changed.
+    `inertia`: the inertia estimator's estimate (None: not connected)."""
     pickup = status.pickup
     stage = pickup["stage"]
     if status.motion is not None and t < status.motion.end_s:
@@ -314,21 +315,21 @@ def step_swap(planning: Planning, status: PlannerStatus, schema, t,
         pickup["stage"] = "check"
         status.motion = swing_motion(planning, status.hand_epoch.swing_start_s)
     elif stage == "check":
-        return _after_check_swing(planning, status, schema, t, q)
+        return _after_check_swing(planning, status, schema, inertia, t, q)
     return False
 
 
-def held_mass_kg(schema) -> float | None:
-    """What the body schema's inertia estimate says the hand holds beyond
-    the bare hand (None: no estimate)."""
-    inertia = schema.inertia
-    if inertia is None or not inertia.valid:
+def held_mass_kg(inertia) -> float | None:
+    """What the inertia estimate says the hand holds beyond the bare hand
+    (None: no estimate). An empty hand's is a mass about 0, invalid as a
+    body, which is the answer."""
+    if inertia is None or inertia.num_samples == 0:
         return None
     return float(inertia.mass_kg)
 
 
 def _after_check_swing(planning: Planning, status: PlannerStatus, schema,
-                       t, q) -> bool:
+                       inertia, t, q) -> bool:
     """The bare hand's check swing is over: once its estimate is in
     (RELEASE_CHECK_AFTER_S), a hand that still holds RELEASE_HELD_KG has
     not let go: it closes on what it holds again and goes on with it
@@ -339,10 +340,12 @@ def _after_check_swing(planning: Planning, status: PlannerStatus, schema,
     if t < ready:
         status.motion = Motion(MotionKind.HOLD, hold(q, t, ready - t))
         return False
-    held = held_mass_kg(schema)
+    held = held_mass_kg(inertia)
     pickup["checks"][-1].update(held_mass_kg=held, released=(
-        held is None or held < RELEASE_HELD_KG))
-    if held is not None and held >= RELEASE_HELD_KG:
+        None if held is None else held < RELEASE_HELD_KG))
+    if held is None:
+        say(status, t, "the check swing gave no estimate: taken as let go")
+    elif held >= RELEASE_HELD_KG:
         pickup["release_failures"] = pickup.get("release_failures", 0) + 1
         say(status, t, f"the check swing finds {held:.3f} kg in the hand: "
             "it did not let go")

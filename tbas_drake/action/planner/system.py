@@ -65,6 +65,7 @@ from tbas_drake.core.messages import (
     DESIRED_STATE_SIZE,
     BodySchema,
     ContactEstimate,
+    InertiaEstimate,
     Likelihood,
     Observations,
 )
@@ -212,6 +213,10 @@ class RetrievalPlanner(LeafSystem):
             "observations", AbstractValue.Make(Observations()))
         self._memory = self.DeclareAbstractInputPort(
             "memory", AbstractValue.Make(AssociativeMemory(0.0)))
+        # The inertia estimator's own estimate (the body schema attaches
+        # one only to a tool): the release check reads an empty hand's.
+        self._inertia = self.DeclareAbstractInputPort(
+            "inertia", AbstractValue.Make(InertiaEstimate()))
         self._status = self.DeclareAbstractState(AbstractValue.Make(
             PlannerStatus(phase=Phase.PICKUP if setup.pickup
                           and not setup.holds_at_start else Phase.SWING,
@@ -298,8 +303,10 @@ class RetrievalPlanner(LeafSystem):
         planning = self._planning
         grip_changed = False
         if status.phase == Phase.PICKUP:
+            inertia = (self._inertia.Eval(context)
+                       if self._inertia.HasValue(context) else None)
             grip_changed = step_pickup(planning, status, inputs.observations,
-                                       inputs.schema, t, q)
+                                       inputs.schema, t, q, inertia)
         elif status.phase == Phase.SWING:
             step_swing(planning, status, t)
         elif status.phase == Phase.ASSIMILATE:
@@ -323,6 +330,7 @@ class RetrievalPlanner(LeafSystem):
 def AddRetrievalPlanner(builder, *, arm_state_port, body_schema_port,
                         observations_port, likelihood_port=None,
                         contact_port=None, memory_port=None,
+                        inertia_port=None,
                         config: PlannerConfig | None = None,
                         setup: PlannerSetup | None = None,
                         arm_model: ArmModel | None = None
@@ -338,4 +346,6 @@ def AddRetrievalPlanner(builder, *, arm_state_port, body_schema_port,
     builder.Connect(observations_port, planner.GetInputPort("observations"))
     if memory_port is not None:
         builder.Connect(memory_port, planner.GetInputPort("memory"))
+    if inertia_port is not None:
+        builder.Connect(inertia_port, planner.GetInputPort("inertia"))
     return planner
