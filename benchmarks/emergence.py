@@ -30,7 +30,6 @@ object (the default world's figures per tool, and every world's).
 
 import argparse
 import json
-import math
 from pathlib import Path
 import subprocess
 import sys
@@ -44,42 +43,17 @@ from tbas_drake.experiments.evaluation.actions import (  # noqa: E402
     contact_to_retrieval_s,
     first_contact_s,
 )
+from tbas_drake.experiments.evaluation.intervals import (  # noqa: E402
+    bootstrap_median,
+    wilson,
+)
 
 OUT = Path(__file__).resolve().parent / "out" / "emergence"
 TOOLS = ("T", "F", "branch", "cloud")
 # models/scenarios/default.yaml's target.
 DEFAULT_WORLD = (0.2, 0.3)
-_Z95 = 1.959963984540054
 # A pull carries the target held on two sides this long in all, at least.
 QUASI_GRASP_S = 0.5
-_BOOTSTRAP = 2000
-_BOOTSTRAP_SEED = 0
-
-
-def wilson(successes: int, n: int) -> tuple[float, float] | None:
-    """The Wilson score 95 % interval of a rate, or None without cases."""
-    if n == 0:
-        return None
-    p = successes / n
-    denominator = 1 + _Z95**2 / n
-    centre = (p + _Z95**2 / (2 * n)) / denominator
-    half = _Z95 * math.sqrt(p * (1 - p) / n + _Z95**2 / (4 * n**2)) / (
-        denominator)
-    # Exactly 0 and 1 at the ends (rounding would leave 1e-17 off).
-    return (0.0 if successes == 0 else max(0.0, centre - half),
-            1.0 if successes == n else min(1.0, centre + half))
-
-
-def bootstrap_median(values, seed: int = _BOOTSTRAP_SEED):
-    """(median, 2.5 %, 97.5 % of the bootstrap medians), or None."""
-    values = np.asarray([v for v in values if v is not None], float)
-    if not len(values):
-        return None
-    rng = np.random.default_rng(seed)
-    medians = np.median(rng.choice(values, (_BOOTSTRAP, len(values))),
-                        axis=1)
-    return (float(np.median(values)), float(np.percentile(medians, 2.5)),
-            float(np.percentile(medians, 97.5)))
 
 
 def single_shot(record: dict) -> bool:

@@ -14,6 +14,7 @@ import statistics
 import pytest
 
 from tbas_drake.experiments.cli import main
+from tbas_drake.experiments.evaluation.intervals import wilson
 from tbas_drake.experiments.evaluation.plan import (
     EpisodeSpec,
     grid_targets,
@@ -386,10 +387,16 @@ def test_beyond_reach_off_table_and_contact_counts_by_hand():
         pytest.approx(0.004))
     table = format_table(summary)
     header = [c.strip() for c in table.splitlines()[0].strip("|").split("|")]
-    assert header[:4] == ["tool", "episodes", "success", "beyond reach"]
+    assert header[:4] == ["tool", "episodes", "success (95 %)",
+                          "beyond reach"]
     assert "false contacts" in header and "missed contacts" in header
     row = [c.strip() for c in table.splitlines()[-1].strip("|").split("|")]
-    assert row[header.index("success")] == "50%"
+    # 2 of 4, with Wilson's interval (tests/test_intervals.py).
+    assert summary["success_interval_95"] == pytest.approx(
+        list(wilson(2, 4)))
+    low, high = wilson(2, 4)
+    assert row[header.index("success (95 %)")] == (
+        f"50% ({100 * low:.0f}-{100 * high:.0f})")
     assert row[header.index("beyond reach")] == "2 (1 right)"
     assert row[header.index("false contacts")] == "2 of 7 felt"
     assert row[header.index("missed contacts")] == "4 of 9"

@@ -120,8 +120,11 @@ def test_the_markdown_table_and_the_csv_columns():
                                          line.strip("|").split("|")]
             for line in lines[2:]}
     assert rows["A"] == ["A", "11", "4 (36%)", "1 (9%)", "4 (36%)",
-                         "1 (9%)", "1 (9%)", "13.4", "8.6–18.2", "2", "1"]
-    assert rows["B"][7:] == ["8.0", "8.0–8.0", "1", "0"]
+                         "1 (9%)", "1 (9%)", "13.4 (8.6-18.2)", "8.6–18.2",
+                         "2", "1"]
+    # Of two values the bootstrap's medians are either, or their mean; of
+    # one, only it.
+    assert rows["B"][7:] == ["8.0 (8.0-8.0)", "8.0–8.0", "1", "0"]
     assert rows["all"][1] == "12"
     markdown = summary_markdown({**summary, "machine": {}, "throughput": {},
                                  "date": "today"})

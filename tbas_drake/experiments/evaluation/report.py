@@ -124,6 +124,22 @@ def _show(value, spec: str) -> str:
     return NO_VALUE if value is None else format(value, spec)
 
 
+def _rate_with_interval(group: dict) -> str:
+    """The success rate and its 95 % interval, as "98% (93-99)"."""
+    rate, interval = group["success_rate"], group.get("success_interval_95")
+    if rate is None or interval is None:
+        return _show(rate, ".0%")
+    return f"{rate:.0%} ({100 * interval[0]:.0f}-{100 * interval[1]:.0f})"
+
+
+def _median_with_interval(timing: dict) -> str:
+    """A median and its 95 % interval, as "3.7 (3.5-6.0)"."""
+    median, interval = timing["median_s"], timing.get("median_interval_95")
+    if median is None or interval is None:
+        return _show(median, ".1f")
+    return f"{median:.1f} ({interval[0]:.1f}-{interval[1]:.1f})"
+
+
 def _table_row(tool: str, group: dict) -> str:
     errors = group["module_errors_median"]
     contact = errors["contact_error_m"]
@@ -131,7 +147,7 @@ def _table_row(tool: str, group: dict) -> str:
     counts = group.get("contact_scoring") or {}
     return (
         f"| {tool} | {group['episodes']} | "
-        f"{_show(group['success_rate'], '.0%')} | "
+        f"{_rate_with_interval(group)} | "
         f"{beyond.get('episodes', 0)} ({beyond.get('right', 0)} right) | "
         f"{_show(group['actions_median'], '.0f')} | "
         f"{_show(group['sim_time_s_median'], '.1f')} | "
@@ -151,7 +167,7 @@ def _table_row(tool: str, group: dict) -> str:
 def format_table(summary: dict) -> str:
     """The per-tool table, as Markdown (README's results section)."""
     lines = [
-        "| tool | episodes | success | beyond reach | actions | "
+        "| tool | episodes | success (95 %) | beyond reach | actions | "
         "sim time (s) | mass err | COG err | Izz err | contact err (mm) | "
         "false contacts | missed contacts | IoU | detected at (s) |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
@@ -169,7 +185,7 @@ def _action_row(tool: str, group: dict) -> str:
     spread = (NO_VALUE if timing["min_s"] is None
               else f"{timing['min_s']:.1f}–{timing['max_s']:.1f}")
     return (f"| {tool} | {mix['actions']} | " + " | ".join(cells)
-            + f" | {_show(timing['median_s'], '.1f')} | {spread} | "
+            + f" | {_median_with_interval(timing)} | {spread} | "
             f"{timing['episodes']} | {timing['without_contact']} |")
 
 
@@ -179,7 +195,8 @@ def format_action_table(summary: dict) -> str:
     kinds = " | ".join(ACTION_KINDS)
     lines = [
         f"| tool | actions | {kinds} | first contact to retrieval (s), "
-        "median | min–max | retrieved with a contact | retrieved without |",
+        "median (95 %) | min–max | retrieved with a contact | "
+        "retrieved without |",
         "|---" * (len(ACTION_KINDS) + 6) + "|",
     ]
     rows = list(summary["per_tool"].items()) + [("all", summary)]
@@ -233,7 +250,9 @@ def summary_markdown(summary: dict) -> str:
         "Actions: how many of each kind the episodes logged, and their "
         "share of all actions. First contact to retrieval: from the first "
         "felt contact's onset to the planner's retrieval, over the "
-        "retrieved episodes with a felt contact.",
+        "retrieved episodes with a felt contact. Intervals: Wilson's for "
+        "the success rates, a seeded bootstrap (2000 draws) for the "
+        "medians.",
         "",
         "![success and actions per tool](success_per_tool.png)",
         "![module errors per tool](module_errors_per_tool.png)",

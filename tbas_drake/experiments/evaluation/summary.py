@@ -7,6 +7,12 @@ import math
 from tbas_drake.experiments.evaluation.actions import (
     action_mix,
     contact_to_retrieval,
+    contact_to_retrieval_s,
+    retrieval_time_s,
+)
+from tbas_drake.experiments.evaluation.intervals import (
+    bootstrap_median,
+    wilson,
 )
 from tbas_drake.experiments.evaluation.numbers import (
     is_finite_number,
@@ -99,9 +105,17 @@ def _group_summary(records: list[dict]) -> dict:
         for name, values in module_errors(record).items():
             pooled[name] += values
     outcomes = _outcome_counts(records)
+    timing = contact_to_retrieval(records)
+    median = bootstrap_median(
+        contact_to_retrieval_s(r) for r in records
+        if retrieval_time_s(r) is not None)
+    timing["median_interval_95"] = None if median is None else list(
+        median[1:])
+    interval = wilson(sum(bool(v) for v in scored), len(scored))
     return {
         "episodes": len(records),
         "success_rate": (sum(scored) / len(scored)) if scored else None,
+        "success_interval_95": None if interval is None else list(interval),
         "scored_episodes": len(scored),
         "beyond_reach": _beyond_reach_summary(records),
         "errors": sum(r.get("outcome") == "error" for r in records),
@@ -116,7 +130,7 @@ def _group_summary(records: list[dict]) -> dict:
         },
         "contact_scoring": contact_counts(records),
         "action_mix": action_mix(records),
-        "contact_to_retrieval_s": contact_to_retrieval(records),
+        "contact_to_retrieval_s": timing,
     }
 
 
@@ -144,7 +158,8 @@ def summarise(records: list[dict]) -> dict:
 
     `success_rate` is over `scored_episodes`: every episode with a success
     value except the beyond-reach cases, which `beyond_reach` counts apart
-    (episodes, right, outcomes) and `beyond_reach_cases` lists.
+    (episodes, right, outcomes) and `beyond_reach_cases` lists;
+    `success_interval_95` is its Wilson interval.
     `contact_scoring` sums the records' counts: felt (located felt
     contacts), scored (against a tool–target contact), false_contacts (felt,
     no tool–target contact then), target_contacts (Drake's tool–target
@@ -152,7 +167,9 @@ def summarise(records: list[dict]) -> dict:
     `targets_tipped` counts the episodes whose target was knocked over.
     `action_mix` (actions per kind and their shares) and
     `contact_to_retrieval_s` (median, min and max over the retrieved
-    episodes, and those without a felt contact) are actions.py's."""
+    episodes, and those without a felt contact) are actions.py's, with
+    the median's bootstrap interval (`median_interval_95`, seeded: the
+    same on any machine)."""
     overall = _group_summary(records)
     tools = {}
     for record in records:
@@ -163,6 +180,7 @@ def summarise(records: list[dict]) -> dict:
         "version": SUMMARY_VERSION,
         "episodes": overall["episodes"],
         "success_rate": overall["success_rate"],
+        "success_interval_95": overall["success_interval_95"],
         "scored_episodes": overall["scored_episodes"],
         "beyond_reach": overall["beyond_reach"],
         "beyond_reach_cases": _beyond_reach_cases(records),
