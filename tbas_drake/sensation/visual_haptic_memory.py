@@ -310,9 +310,10 @@ class VisualHapticMemory(LeafSystem):
             book[_ONSET_POINT] = point
             book[_LAST_POINT] = point
         if u is None or contact.on_arm:
-            # The memory recalls the tool's blows from the wrist's
-            # impulse; the skin's push passes the wrist by: the target
-            # stays where the touch found it.
+            # The memory knows the tool's blows; the skin's integrated
+            # force counts a push or a squeeze as an impulse (0.46 N·s
+            # for a 2 cm push, measured): the target stays where the
+            # touch found it.
             return p, learning
         recall = predict(learning.memory, contact.impulse_W)
         learning = self._record_blow(learning, book, inputs, u, recall)
