@@ -343,6 +343,29 @@ def _scored(outcome, target_W, final_W, *, reach=0.8, counts=None,
     return score_record(record, spec, reach, 0.95)
 
 
+def test_targets_within_the_oracles_resolution_of_its_reach_are_borderline():
+    """0.8 m of reach: a target 0.5 mm beyond it and one 0.5 mm inside are
+    borderline (REACH_RESOLUTION_M, 1 mm) and scored apart; 2 mm inside
+    is not."""
+    out = [0.0, 0.45]
+    records = [
+        _scored("not_found", (0.0, 0.8005), [0.0, 0.8005]),
+        _scored("not_found", (0.0, 0.7995), [0.0, 0.7995]),
+        _scored("retrieved", (0.0, 0.798), out),
+    ]
+    assert [r["borderline_reach"] for r in records] == [True, True, False]
+    assert [r["beyond_reach"] for r in records] == [True, False, False]
+    summary = summarise(records)
+    assert summary["scored_episodes"] == 1 and summary["success_rate"] == 1.0
+    assert summary["borderline"] == {
+        "episodes": 2, "right": 1, "outcomes": {"not_found": 2}}
+    cases = summary["beyond_reach_cases"]
+    assert [(c["episode_id"], c["borderline"]) for c in cases] == [
+        (records[0]["episode_id"], True), (records[1]["episode_id"], True)]
+    text = summary_markdown(summary)
+    assert "Borderline: the target within the reach oracle's" in text
+
+
 def test_beyond_reach_off_table_and_contact_counts_by_hand():
     out = [0.0, 0.45]  # clear of the screen, within the bare reach
     counts = {"felt": 3, "scored": 2, "false_contacts": 1,

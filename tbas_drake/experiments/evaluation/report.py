@@ -32,6 +32,7 @@ CSV_COLUMNS = (
     "outcome",
     "success",
     "beyond_reach",
+    "borderline_reach",
     "target_off_table",
     "target_tipped",
     "actions",
@@ -85,6 +86,7 @@ def _csv_row(record: dict) -> dict:
         "outcome": record.get("outcome"),
         "success": record.get("success"),
         "beyond_reach": record.get("beyond_reach"),
+        "borderline_reach": record.get("borderline_reach"),
         "target_off_table": record.get("target_off_table"),
         "target_tipped": record.get("target_tipped"),
         "actions": record.get("actions"),
@@ -276,13 +278,17 @@ def _beyond_reach_lines(summary: dict) -> list[str]:
     ]
     cases = summary.get("beyond_reach_cases") or []
     if cases:
-        lines += ["| beyond reach | distance (m) | pull reach (m) | outcome "
-                  "| right |", "|---|---|---|---|---|"]
+        lines += ["| beyond reach or borderline | distance (m) | "
+                  "pull reach (m) | borderline | outcome | right |",
+                  "|---|---|---|---|---|---|"]
         for case in cases:
             reach = case.get("pull_reach_m")
             lines.append(
-                f"| {case['episode_id']} | {case['distance_m']:.3f} | "
-                f"{NO_VALUE if reach is None else format(reach, '.3f')} | "
+                f"| {case['episode_id']} | {case['distance_m']:.4f} | "
+                f"{NO_VALUE if reach is None else format(reach, '.4f')} | "
+                f"{'yes' if case.get('borderline') else 'no'} | "
                 f"{case['outcome']} | {'yes' if case['right'] else 'no'} |")
-        lines.append("")
+        lines += ["", "Borderline: the target within the reach oracle's "
+                  "resolution (1 mm) of its pull reach, either side; not "
+                  "in the success rate.", ""]
     return lines

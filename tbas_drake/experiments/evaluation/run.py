@@ -83,7 +83,7 @@ def _progress_bar(plan, records: dict, progress: bool):
 
 def _postfix(bar, records):
     scored = [r.get("success") for r in records.values()
-              if not r.get("beyond_reach")]
+              if not r.get("beyond_reach") and not r.get("borderline_reach")]
     scored = [s for s in scored if s is not None]
     if scored:
         bar.set_postfix(

@@ -96,10 +96,21 @@ def _beyond_reach_summary(records: list[dict]) -> dict:
     }
 
 
+def _borderline_summary(records: list[dict]) -> dict:
+    borderline = [r for r in records if r.get("borderline_reach")]
+    return {
+        "episodes": len(borderline),
+        "right": sum(bool(r.get("success")) for r in borderline),
+        "outcomes": _outcome_counts(borderline),
+    }
+
+
 def _group_summary(records: list[dict]) -> dict:
-    # Beyond-reach cases are counted apart, not in the success rate.
+    # Beyond-reach and borderline cases are counted apart, not in the
+    # success rate.
     scored = [r.get("success") for r in records
-              if r.get("success") is not None and not r.get("beyond_reach")]
+              if r.get("success") is not None and not r.get("beyond_reach")
+              and not r.get("borderline_reach")]
     pooled = {name: [] for name in MODULE_ERRORS}
     for record in records:
         for name, values in module_errors(record).items():
@@ -118,6 +129,7 @@ def _group_summary(records: list[dict]) -> dict:
         "success_interval_95": None if interval is None else list(interval),
         "scored_episodes": len(scored),
         "beyond_reach": _beyond_reach_summary(records),
+        "borderline": _borderline_summary(records),
         "errors": sum(r.get("outcome") == "error" for r in records),
         "targets_tipped": sum(bool(r.get("target_tipped")) for r in records),
         "outcomes": outcomes,
@@ -145,9 +157,11 @@ def _beyond_reach_cases(records: list[dict]) -> list[dict]:
             "outcome": r.get("outcome"),
             "target_out": r.get("target_out"),
             "right": r.get("success"),
+            "borderline": bool(r.get("borderline_reach")),
         }
         for r in records
-        if r.get("beyond_reach") and get_key(r, "spec", "target_W")
+        if (r.get("beyond_reach") or r.get("borderline_reach"))
+        and get_key(r, "spec", "target_W")
     ]
 
 
@@ -158,8 +172,10 @@ def summarise(records: list[dict]) -> dict:
 
     `success_rate` is over `scored_episodes`: every episode with a success
     value except the beyond-reach cases, which `beyond_reach` counts apart
-    (episodes, right, outcomes) and `beyond_reach_cases` lists;
-    `success_interval_95` is its Wilson interval.
+    (episodes, right, outcomes), and the borderline ones (the target within
+    the reach oracle's resolution of its reach, either side), which
+    `borderline` counts apart; `beyond_reach_cases` lists both (each with
+    `borderline`); `success_interval_95` is its Wilson interval.
     `contact_scoring` sums the records' counts: felt (located felt
     contacts), scored (against a tool–target contact), false_contacts (felt,
     no tool–target contact then), target_contacts (Drake's tool–target
@@ -183,6 +199,7 @@ def summarise(records: list[dict]) -> dict:
         "success_interval_95": overall["success_interval_95"],
         "scored_episodes": overall["scored_episodes"],
         "beyond_reach": overall["beyond_reach"],
+        "borderline": overall["borderline"],
         "beyond_reach_cases": _beyond_reach_cases(records),
         "errors": overall["errors"],
         "targets_tipped": overall["targets_tipped"],

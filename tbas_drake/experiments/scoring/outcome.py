@@ -75,6 +75,20 @@ def touch_reaches(plan: list[EpisodeSpec]) -> dict:
     return reaches
 
 
+# The reach oracle's own resolution (scoring/pull_reach.py: within about
+# 1 mm of a grid twice as fine): a target nearer its reach than this,
+# either side, is a borderline case, scored apart.
+REACH_RESOLUTION_M = 0.001
+
+
+def borderline_reach(spec: EpisodeSpec, reach_m: float) -> bool:
+    """A `run` episode whose target lies within the oracle's resolution of
+    the tool's pull reach, inside or beyond it."""
+    return (spec.mode == "run" and spec.target_W is not None
+            and abs(math.hypot(*spec.target_W) - reach_m)
+            <= REACH_RESOLUTION_M)
+
+
 def beyond_reach(spec: EpisodeSpec, reach_m: float) -> bool:
     """A `run` episode whose target lies beyond the tool's pull reach."""
     return (spec.mode == "run" and spec.target_W is not None
@@ -118,7 +132,8 @@ def score_record(record: dict, spec: EpisodeSpec, reach_m: float,
                  touch_reach_m: float | None = None) -> dict:
     """Adds the scoring keys to an episode's record (and returns it):
     target_out (`run` episodes that did not fail), expected_outcome,
-    beyond_reach, pull_reach_m, tool_reach_m and success."""
+    beyond_reach, borderline_reach, pull_reach_m, tool_reach_m and
+    success."""
     expected = expected_outcome(spec, reach_m)
     outcome = record.get("outcome")
     if outcome == "error":
@@ -140,6 +155,7 @@ def score_record(record: dict, spec: EpisodeSpec, reach_m: float,
         success = bool(detected)
     record["expected_outcome"] = expected
     record["beyond_reach"] = beyond_reach(spec, reach_m)
+    record["borderline_reach"] = borderline_reach(spec, reach_m)
     record["pull_reach_m"] = reach_m
     record["tool_reach_m"] = touch_reach_m
     record["success"] = success
