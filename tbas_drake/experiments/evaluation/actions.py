@@ -9,6 +9,7 @@ planner's "outcome retrieved" event (the record's `sim_time_s` where the
 events are missing). Only retrieved episodes count; those with no felt
 contact are counted apart (`without_contact`)."""
 
+from tbas_drake.experiments.evaluation.intervals import bootstrap_median
 from tbas_drake.experiments.evaluation.numbers import (
     is_finite_number,
     median_of,
@@ -97,15 +98,17 @@ def action_mix(records: list[dict]) -> dict:
 
 
 def contact_to_retrieval(records: list[dict]) -> dict:
-    """Over the retrieved records: the median, least and greatest time
-    from the first felt contact to the retrieval, the retrieved episodes
-    that count (`episodes`) and those without a felt contact
-    (`without_contact`)."""
+    """Over the retrieved records: the median (and its seeded bootstrap
+    95 % interval, `median_interval_95`), least and greatest time from the
+    first felt contact to the retrieval, the retrieved episodes that count
+    (`episodes`) and those without a felt contact (`without_contact`)."""
     retrieved = [r for r in records if retrieval_time_s(r) is not None]
     times = [contact_to_retrieval_s(r) for r in retrieved]
     felt = [t for t in times if t is not None]
+    median = bootstrap_median(felt)
     return {
         "median_s": median_of(felt),
+        "median_interval_95": None if median is None else list(median[1:]),
         "min_s": min(felt) if felt else None,
         "max_s": max(felt) if felt else None,
         "episodes": len(felt),

@@ -7,13 +7,8 @@ import math
 from tbas_drake.experiments.evaluation.actions import (
     action_mix,
     contact_to_retrieval,
-    contact_to_retrieval_s,
-    retrieval_time_s,
 )
-from tbas_drake.experiments.evaluation.intervals import (
-    bootstrap_median,
-    wilson,
-)
+from tbas_drake.experiments.evaluation.intervals import wilson
 from tbas_drake.experiments.evaluation.numbers import (
     is_finite_number,
     median_of,
@@ -87,21 +82,14 @@ def _outcome_counts(records: list[dict]) -> dict:
     return outcomes
 
 
-def _beyond_reach_summary(records: list[dict]) -> dict:
-    beyond = [r for r in records if r.get("beyond_reach")]
+def _apart_summary(records: list[dict], flag: str) -> dict:
+    """The records counted apart by `flag` (beyond_reach or
+    borderline_reach): how many, how many right, their outcomes."""
+    apart = [r for r in records if r.get(flag)]
     return {
-        "episodes": len(beyond),
-        "right": sum(bool(r.get("success")) for r in beyond),
-        "outcomes": _outcome_counts(beyond),
-    }
-
-
-def _borderline_summary(records: list[dict]) -> dict:
-    borderline = [r for r in records if r.get("borderline_reach")]
-    return {
-        "episodes": len(borderline),
-        "right": sum(bool(r.get("success")) for r in borderline),
-        "outcomes": _outcome_counts(borderline),
+        "episodes": len(apart),
+        "right": sum(bool(r.get("success")) for r in apart),
+        "outcomes": _outcome_counts(apart),
     }
 
 
@@ -116,20 +104,14 @@ def _group_summary(records: list[dict]) -> dict:
         for name, values in module_errors(record).items():
             pooled[name] += values
     outcomes = _outcome_counts(records)
-    timing = contact_to_retrieval(records)
-    median = bootstrap_median(
-        contact_to_retrieval_s(r) for r in records
-        if retrieval_time_s(r) is not None)
-    timing["median_interval_95"] = None if median is None else list(
-        median[1:])
     interval = wilson(sum(bool(v) for v in scored), len(scored))
     return {
         "episodes": len(records),
         "success_rate": (sum(scored) / len(scored)) if scored else None,
         "success_interval_95": None if interval is None else list(interval),
         "scored_episodes": len(scored),
-        "beyond_reach": _beyond_reach_summary(records),
-        "borderline": _borderline_summary(records),
+        "beyond_reach": _apart_summary(records, "beyond_reach"),
+        "borderline": _apart_summary(records, "borderline_reach"),
         "errors": sum(r.get("outcome") == "error" for r in records),
         "targets_tipped": sum(bool(r.get("target_tipped")) for r in records),
         "outcomes": outcomes,
@@ -142,7 +124,7 @@ def _group_summary(records: list[dict]) -> dict:
         },
         "contact_scoring": contact_counts(records),
         "action_mix": action_mix(records),
-        "contact_to_retrieval_s": timing,
+        "contact_to_retrieval_s": contact_to_retrieval(records),
     }
 
 
@@ -182,10 +164,9 @@ def summarise(records: list[dict]) -> dict:
     contacts that count) and missed_contacts (of those, none felt).
     `targets_tipped` counts the episodes whose target was knocked over.
     `action_mix` (actions per kind and their shares) and
-    `contact_to_retrieval_s` (median, min and max over the retrieved
-    episodes, and those without a felt contact) are actions.py's, with
-    the median's bootstrap interval (`median_interval_95`, seeded: the
-    same on any machine)."""
+    `contact_to_retrieval_s` (median with its seeded bootstrap interval,
+    min and max over the retrieved episodes, and those without a felt
+    contact) are actions.py's."""
     overall = _group_summary(records)
     tools = {}
     for record in records:
