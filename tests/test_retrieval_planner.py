@@ -824,3 +824,49 @@ def test_with_no_colour_known_the_target_is_told_by_its_size(area_m2, found):
                          contour_W=np.zeros((0, 2)), area_m2=area_m2)
     seen = target_seen(dut.setup, Observations(objects=[obj]), BodySchema())
     assert (seen is not None) == found
+
+
+def _arm_and_tool_outlines(arm, polygon, q):
+    return [Polygon(o) for o in arm.link_outlines_W(q)] + [
+        Polygon(strategy.polygon_in_W(Polygon(polygon), arm.hand_pose(q)))]
+
+
+def _way_in_samples(status, samples=200):
+    """The arm's configurations along the approach and the swing-in."""
+    qs = []
+    for motion in [status.motion, status.queue[0]]:
+        trajectory = motion.trajectory
+        for t in np.linspace(trajectory.start_time(), trajectory.end_time(),
+                             samples):
+            qs.append(trajectory.value(t)[:, 0])
+    return qs
+
+
+def test_the_way_in_goes_round_the_objects_lying_on_the_table():
+    # A tool put down on the table lies in the plane the arm's links
+    # sweep (tool_choice.md: the arm struck the T it had put down, 14
+    # times): the retrieval's way in plans round it.
+    from tbas_drake.core.messages import ObservedObject
+    target = np.array([0.05, 0.7])
+    dut, first, planned = _plan_retrieval_at(TEE, target)
+    assert planned and first.motion.kind == "approach"
+    arm = dut.planning.arm
+    # A 6 cm square where the middle link passes halfway along the first
+    # way in (an object the camera saw lying there).
+    q_mid = _way_in_samples(first)[100]
+    joints = arm.joint_positions_W(q_mid)
+    centre = (joints[1] + joints[2]) / 2
+    square = Point(*centre).buffer(0.03, cap_style=3)
+    hits = [any(o.intersects(square) for o in _arm_and_tool_outlines(
+        arm, TEE, q)) for q in _way_in_samples(first)]
+    assert any(hits)  # the first way in goes through it
+    lying = ObservedObject(
+        id=4, color=(0.2, 0.6, 0.9), center_W=np.asarray(centre),
+        axis_angle_rad=0.0, area_m2=square.area,
+        contour_W=np.asarray(square.exterior.coords)[:-1])
+    status = PlannerStatus(phase="search", pickup={"_seen": [lying]})
+    assert plan_retrieval(dut.planning, status, 0.0, np.asarray(
+        dut.setup.swing.home_q), None, TEE, target)
+    assert not any(
+        o.intersects(square) for q in _way_in_samples(status)
+        for o in _arm_and_tool_outlines(arm, TEE, q))

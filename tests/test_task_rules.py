@@ -343,3 +343,20 @@ def test_the_configs_load_from_yaml_and_name_their_problems():
     assert ArmControllerConfig(kd=-1.0, kp_joint=[1.0]).problems() == [
         "kd: must not be negative, got -1.0",
         "kp_joint: must be 3 gains, none negative, got [1.0]"]
+
+
+def test_a_touch_that_stops_the_way_in_counts_against_its_placement():
+    # An arm touch on the way in (not the target: nothing localised) is
+    # counted against the placement as a stopped swing-in is, so that the
+    # same placement goes last after two (find_retrieval).
+    face = FaceCandidate(edge_index=2, point_G=np.array([0.25, 0.04]),
+                         normal_G=np.array([0.0, -1.0]),
+                         target_G=np.array([0.25, 0.07]), enclosure=0.6)
+    status = PlannerStatus(phase=Phase.RETRIEVE, face=face, motion=_held(
+        MotionKind.APPROACH, stop_on_contact=True))
+    touch = ContactEstimate(in_contact=True, contact_count=0)
+    assert task_rules.stop_on_contact(
+        PLANNING, status, TaskInputs(contact=touch), 1.0, Q)
+    assert status.swing_in_misses == [(0.25, 0.07)]
+    assert status.touched_W is None
+    assert status.motion.kind == MotionKind.RETREAT

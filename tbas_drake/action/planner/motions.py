@@ -20,6 +20,7 @@ from tbas_drake.action.motion_planning.timing import (
 )
 from tbas_drake.action.planner.config import Planning
 from tbas_drake.action.planner.estimates import cell_centers
+from tbas_drake.action.planner.pickup_motions import table_obstacles
 from tbas_drake.action.planner.status import (
     ActionKind,
     ActionRecord,
@@ -239,7 +240,8 @@ def release_move(planning: Planning, status: PlannerStatus, t, q,
         allow_partial=True)
 
 
-def _look_planning_model(planning: Planning, polygon, target, q, model):
+def _look_planning_model(planning: Planning, polygon, target, q, model,
+                         table):
     """The model to plan a look with from q: `model` if q is free in it;
     else round the target itself or, still against it (a pocket round it),
     round its middle (brushing it on the way off beats not looking); None
@@ -251,7 +253,7 @@ def _look_planning_model(planning: Planning, polygon, target, q, model):
         if planning_model.is_free(q):
             break
         planning_model = CollisionModel(polygon, [(
-            target[0], target[1], smaller)])
+            target[0], target[1], smaller)] + table)
     return planning_model if planning_model.is_free(q) else None
 
 
@@ -261,10 +263,12 @@ def plan_look(planning: Planning, status: PlannerStatus, t, q, polygon,
     camera does not see it apart from the arm: take the arm home, round
     the target, and look again (no action: the target is not touched)."""
     setup = planning.setup
+    table = table_obstacles(status)
     model = CollisionModel(polygon, [(
-        target[0], target[1], setup.target_radius_m + _LOOK_CLEARANCE_M)])
+        target[0], target[1], setup.target_radius_m + _LOOK_CLEARANCE_M)]
+        + table)
     planning_model = _look_planning_model(planning, polygon, target, q,
-                                          model)
+                                          model, table)
     if planning_model is None:
         return False
     looks = [np.asarray(setup.swing.home_q, float)] + [

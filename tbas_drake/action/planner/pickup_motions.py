@@ -86,6 +86,17 @@ def obstacles_of(planning: Planning, objects,
         if k != leave_out]
 
 
+def table_obstacles(status) -> list:
+    """The outlines of the objects lying on the table (what the camera saw
+    of them, and where the robot put a tool down), not the one in the
+    hand: the task's motions plan round them as the carries do, since the
+    arm's links sweep the table's plane."""
+    pickup = status.pickup
+    held = pickup.get("chosen") if status.grip_closed else None
+    return [PolygonObstacle.of(o.contour_W)
+            for k, o in enumerate(pickup.get("_seen") or []) if k != held]
+
+
 def reach_motion(planning: Planning, objects, grip: Grip, t, q):
     """RRT-Connect round every object to APPROACH_M short of the grip, then
     in along G's x, slowly; None when no path plans, even with every
@@ -166,4 +177,4 @@ def back_off_motion(planning: Planning, t, q):
 
 __all__ = ["APPROACH_M", "approach_pose_W", "backed_off_W", "back_off_motion",
            "carry_motion", "grip_pose_W", "grip_reachable", "obstacles_of",
-           "reach_motion"]
+           "reach_motion", "table_obstacles"]

@@ -29,6 +29,7 @@ from tbas_drake.action.planner.motions import (
     ROUND_TARGET_SHRINK_M,
     backed_off,
 )
+from tbas_drake.action.planner.pickup_motions import table_obstacles
 from tbas_drake.action.planner.status import (
     ActionKind,
     ActionRecord,
@@ -162,15 +163,19 @@ class _RoundTarget:
     `far` keeps a margin for the estimate's error, `near` only misses the
     target itself (the checker pads obstacles by its own padding), and
     `close`, made when first needed, keeps a centimetre for leaving a
-    target the tool lies against; `disk` is the target's outline."""
+    target the tool lies against; `disk` is the target's outline. Each
+    holds the objects lying on the table too (`table`)."""
 
-    def __init__(self, polygon, target, radius_m: float, spread_m: float):
+    def __init__(self, polygon, target, radius_m: float, spread_m: float,
+                 table=()):
         self._polygon, self._target, self._radius_m = polygon, target, (
             radius_m)
+        self._table = list(table)
         self.far = CollisionModel(polygon, [(
-            target[0], target[1], radius_m + spread_m)])
+            target[0], target[1], radius_m + spread_m)] + self._table)
         self.near = CollisionModel(polygon, [(
-            target[0], target[1], radius_m - ROUND_TARGET_SHRINK_M)])
+            target[0], target[1], radius_m - ROUND_TARGET_SHRINK_M)]
+            + self._table)
         self.disk = _disk(target, radius_m)
         self._close = None
 
@@ -182,7 +187,8 @@ class _RoundTarget:
         if self._close is None:
             target = self._target
             self._close = CollisionModel(self._polygon, [(
-                target[0], target[1], self._radius_m + _CLOSE_MARGIN_M)])
+                target[0], target[1], self._radius_m + _CLOSE_MARGIN_M)]
+                + self._table)
         return self._close
 
 
@@ -310,7 +316,8 @@ def find_retrieval(planning: Planning, status: PlannerStatus, t, q,
     # error; the last swing-in only has to miss the target itself.
     spread_m = _DEFAULT_SPREAD_M if likelihood is None else min(
         _MAX_SPREAD_M, spread(likelihood, target, _SPREAD_FRACTION))
-    models = _RoundTarget(polygon, target, setup.target_radius_m, spread_m)
+    models = _RoundTarget(polygon, target, setup.target_radius_m, spread_m,
+                          table_obstacles(status))
     shape = Polygon(polygon)
     # Where the tool still overlaps the likely target (a pull let go of
     # it against the tool), no path can start: back off first.
@@ -323,8 +330,8 @@ def find_retrieval(planning: Planning, status: PlannerStatus, t, q,
     for drag in (False, True):
         options = placements(planning, polygon, target, drag=drag)
         counts.append(len(options))
-        # A place on the tool whose swing-in the target stopped twice
-        # goes last: the same placement would meet it again.
+        # A place on the tool whose way in a contact stopped twice goes
+        # last: the same placement would meet it again.
         options.sort(key=lambda option: misses_near(
             status.swing_in_misses, option[1].target_G)
             >= _MAX_SWING_IN_MISSES)

@@ -134,7 +134,8 @@ def stop_on_contact(planning: Planning, status, inputs, t, q) -> bool:
             and _new_contact(status, contact) and t < motion.end_s):
         return False
     say(status, t, f"contact during {motion.kind.value}: stop and back off")
-    if motion.kind == MotionKind.SWING_IN and status.face is not None:
+    if motion.kind in (MotionKind.SWING_IN, MotionKind.APPROACH) and (
+            status.face is not None):
         status.swing_in_misses.append(tuple(status.face.target_G))
     motions.start_retreat(planning, status, motion, contact, t, q)
     # The contact under way completes later and raises the count.

@@ -8,6 +8,7 @@ from tbas_drake.action.motion_planning.collision import CollisionModel
 from tbas_drake.action.motion_planning.rrt_connect import plan_joint_path
 from tbas_drake.action.motion_planning.timing import time_parameterize
 from tbas_drake.action.planner.config import Planning
+from tbas_drake.action.planner.pickup_motions import table_obstacles
 from tbas_drake.action.planner.status import PlannerStatus
 
 # Cylinders that cover the hidden region for the transit to a sweep:
@@ -34,10 +35,12 @@ def region_obstacles(region):
 
 def transit(planning: Planning, status: PlannerStatus, t, q, start,
              region, polygon, likelihood):
-    """The path to a sweep's start, round the hidden region; from inside
-    it, round the likely target, slower; straight if neither plans."""
+    """The path to a sweep's start, round the hidden region and the
+    objects on the table; from inside the region, round the likely
+    target, slower; straight if neither plans."""
     setup = planning.setup
-    model = CollisionModel(polygon, region_obstacles(region))
+    table = table_obstacles(status)
+    model = CollisionModel(polygon, region_obstacles(region) + table)
     path = plan_joint_path(model, q, start, seed=setup.seed + status.actions)
     limits = None
     if path is None and not model.is_free(q):
@@ -48,7 +51,7 @@ def transit(planning: Planning, status: PlannerStatus, t, q, start,
                               status.released_W) if p is not None]
         model = CollisionModel(polygon, [
             (p[0], p[1], setup.target_radius_m + _AROUND_TARGET_MARGIN_M)
-            for p in around])
+            for p in around] + table)
         path = plan_joint_path(model, q, start,
                                seed=setup.seed + status.actions)
         limits = _THROUGH_REGION_SPEED_SCALE * np.asarray(
