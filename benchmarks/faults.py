@@ -25,6 +25,7 @@ FAULTS_DIR = ROOT / "models" / "scenarios" / "faults"
 FAULTS = (
     "wrench_noise_x3",
     "wrench_bias",
+    "wrench_drift_fast",
     "dropped_frames",
     "pixel_noise",
     "in_step_distractor",
