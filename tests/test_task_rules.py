@@ -102,10 +102,14 @@ def test_the_queued_pull_starts_now_and_forgets_the_misses():
                                               4.0, Q)
 
 
+# A face of the tool, where the tests stop a way in.
+_FACE = FaceCandidate(edge_index=2, point_G=np.array([0.25, 0.04]),
+                      normal_G=np.array([0.0, -1.0]),
+                      target_G=np.array([0.25, 0.07]), enclosure=0.6)
+
+
 def test_a_touch_during_a_swing_in_stops_it_and_places_the_target():
-    face = FaceCandidate(edge_index=2, point_G=np.array([0.25, 0.04]),
-                         normal_G=np.array([0.0, -1.0]),
-                         target_G=np.array([0.25, 0.07]), enclosure=0.6)
+    face = _FACE
     status = PlannerStatus(phase=Phase.RETRIEVE, face=face, motion=_held(
         MotionKind.SWING_IN, stop_on_contact=True))
     touch = ContactEstimate(in_contact=True, contact_count=0,
@@ -349,9 +353,7 @@ def test_a_touch_that_stops_the_way_in_counts_against_its_placement():
     # An arm touch on the way in (not the target: nothing localised) is
     # counted against the placement as a stopped swing-in is, so that the
     # same placement goes last after two (find_retrieval).
-    face = FaceCandidate(edge_index=2, point_G=np.array([0.25, 0.04]),
-                         normal_G=np.array([0.0, -1.0]),
-                         target_G=np.array([0.25, 0.07]), enclosure=0.6)
+    face = _FACE
     status = PlannerStatus(phase=Phase.RETRIEVE, face=face, motion=_held(
         MotionKind.APPROACH, stop_on_contact=True))
     touch = ContactEstimate(in_contact=True, contact_count=0)
