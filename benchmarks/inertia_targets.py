@@ -10,7 +10,7 @@ runs under models/scenarios/faults/wrench_drift_fast.yaml (a zero that
 walks one σ a minute) and models/scenarios/ideal_sensors.yaml are printed
 beside them.
 
-    .venv/bin/python benchmarks/inertia_targets.py [--seeds 10] [--jobs 2]
+    .venv/bin/python benchmarks/inertia_targets.py [--seeds 20] [--jobs 2]
 
 Targets: mass ≤ 1 %, COG ≤ 2 mm, Izz ≤ 3 %, and each estimate's |error|
 ≤ 2 of its standard errors in ≥ 90 % of the runs. The last line is one
@@ -115,7 +115,9 @@ def summary(results: list[dict]) -> dict:
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, default=10)
+    # A seed draws the same sensor noise for every tool, so the runs are
+    # `seeds` draws: 10 measure a 90 % coverage in steps of 10 %.
+    parser.add_argument("--seeds", type=int, default=20)
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--sensors", nargs="+", choices=list(SENSORS),
                         default=list(SENSORS))
