@@ -125,7 +125,8 @@ class PlannerStatus:
     touched_W: np.ndarray | None = None  # felt on the way in behind it
     released_W: np.ndarray | None = None  # where the last pull let go
     face: FaceCandidate | None = None  # the face the last pull holds with
-    # Where on the tool (target_G) swing-ins were stopped by a touch.
+    # Where on the tool (target_G) swing-ins and ways in were stopped by a
+    # touch since the last pull.
     swing_in_misses: list = field(default_factory=list)
     events: list = field(default_factory=list)  # (t, text)
     # `tbas learn`: (impulse_W, torque impulse, displacement_W) per poke,
