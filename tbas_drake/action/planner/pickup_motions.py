@@ -81,9 +81,12 @@ def obstacles_of(planning: Planning, objects,
     (x0, x1), (y0, y1) = setup.blinder_x, setup.blinder_y
     screen = [[x0 - grown, y0 - grown], [x1 + grown, y0 - grown],
               [x1 + grown, y1 + grown], [x0 - grown, y1 + grown]]
-    return [PolygonObstacle.of(screen)] + [
-        PolygonObstacle.of(o.contour_W) for k, o in enumerate(objects)
-        if k != leave_out]
+    return [PolygonObstacle.of(screen)] + _outlines(objects, leave_out)
+
+
+def _outlines(objects, leave_out: int | None) -> list:
+    return [PolygonObstacle.of(o.contour_W) for k, o in enumerate(objects)
+            if k != leave_out]
 
 
 def table_obstacles(status) -> list:
@@ -93,8 +96,7 @@ def table_obstacles(status) -> list:
     arm's links sweep the table's plane."""
     pickup = status.pickup
     held = pickup.get("chosen") if status.grip_closed else None
-    return [PolygonObstacle.of(o.contour_W)
-            for k, o in enumerate(pickup.get("_seen") or []) if k != held]
+    return _outlines(pickup.get("_seen") or [], held)
 
 
 def reach_motion(planning: Planning, objects, grip: Grip, t, q):
